@@ -1,0 +1,367 @@
+"""Flight-controller configuration: frozen dataclasses and the presets of DESIGN 3.
+
+Every gain and limit lives here, in SI units named in the field. A change (a PARAM_SET, a
+scenario override) builds a new config with ``dataclasses.replace``; the laws never see a
+parameter name.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, is_dataclass, replace
+from typing import Any, Literal
+
+Vec3 = tuple[float, float, float]
+
+CONTROLLERS = ("ours", "clatc", "asmc", "pd")
+MASS_LAWS = ("lyapunov", "paper")
+PRESETS = ("paper", "practical")
+
+
+class ConfigError(ValueError):
+    """A configuration value is invalid; the message names the field."""
+
+
+def _positive(name: str, *values: float) -> None:
+    for v in values:
+        if not (isinstance(v, int | float) and math.isfinite(v) and v > 0.0):
+            raise ConfigError(f"{name} must be positive and finite, got {v!r}")
+
+
+def _non_negative(name: str, *values: float) -> None:
+    for v in values:
+        if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0.0):
+            raise ConfigError(f"{name} must be >= 0 and finite, got {v!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleModel:
+    """What the controller assumes of the airframe (nominal values, never the truth)."""
+
+    mass_nominal_kg: float = 2.33
+    inertia_nominal_kgm2: Vec3 = (0.16, 0.16, 0.32)
+    gravity_mps2: float = 9.8
+    arm_length_m: float = 0.25
+    yaw_moment_per_thrust_m: float = 0.016
+    motor_thrust_max_n: float | None = None  # None: unlimited (ideal wrench actuators)
+
+    def __post_init__(self) -> None:
+        _positive("vehicle.mass_nominal_kg", self.mass_nominal_kg)
+        _positive("vehicle.inertia_nominal_kgm2", *self.inertia_nominal_kgm2)
+        _positive("vehicle.gravity_mps2", self.gravity_mps2)
+        _positive("vehicle.arm_length_m", self.arm_length_m)
+        _positive("vehicle.yaw_moment_per_thrust_m", self.yaw_moment_per_thrust_m)
+        if self.motor_thrust_max_n is not None:
+            _positive("vehicle.motor_thrust_max_n", self.motor_thrust_max_n)
+
+
+@dataclass(frozen=True, slots=True)
+class PositionGains:
+    """Virtual PD of eq. (9) and the attitude extraction of eq. (19)."""
+
+    kp_per_s2: Vec3 = (500.0, 500.0, 500.0)
+    kd_per_s: Vec3 = (500.0, 500.0, 500.0)
+    tilt_max_rad: float | None = None  # None: no limit on phi_d, theta_d (the paper)
+
+    def __post_init__(self) -> None:
+        _positive("position.kp_per_s2", *self.kp_per_s2)
+        _positive("position.kd_per_s", *self.kd_per_s)
+        if self.tilt_max_rad is not None and not 0.0 < self.tilt_max_rad < math.pi / 2:
+            raise ConfigError(f"position.tilt_max_rad must be in (0, pi/2), got {self.tilt_max_rad!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class ThrustGains:
+    """Adaptive thrust law, Theorem 1 (eq. 24-25)."""
+
+    ka_n_per_m: float = 500.0
+    kb_ns_per_m: float = 500.0
+    gamma: float = 100.0
+    mass_law: Literal["lyapunov", "paper"] = "lyapunov"
+    q_diag: tuple[float, float] = (1.0, 1.0)  # Q of P_m A_m + A_m^T P_m = -Q (lyapunov law)
+    mass_bounds_kg: tuple[float, float] | None = None  # projection of m_hat; None: none
+
+    def __post_init__(self) -> None:
+        _positive("thrust.ka_n_per_m", self.ka_n_per_m)
+        _positive("thrust.kb_ns_per_m", self.kb_ns_per_m)
+        _positive("thrust.gamma", self.gamma)
+        _positive("thrust.q_diag", *self.q_diag)
+        if self.mass_law not in MASS_LAWS:
+            raise ConfigError(f"thrust.mass_law must be one of {MASS_LAWS}, got {self.mass_law!r}")
+        if self.mass_bounds_kg is not None:
+            lo, hi = self.mass_bounds_kg
+            _positive("thrust.mass_bounds_kg", lo, hi)
+            if lo >= hi:
+                raise ConfigError(f"thrust.mass_bounds_kg must be (low, high), got {self.mass_bounds_kg!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class AngleGains:
+    """Kinematic angle loop nu2_d = J2^-1 (eta2_d' - K_eta (eta2 - eta2_d)) (DESIGN 3).
+
+    derivative: how nu2_d' is formed. "chain": exact chain rule through J2^-1 with the outer
+    loop's analytic eta2_d', eta2_d''. "filtered": a finite difference of nu2_d through a
+    first-order low-pass of bandwidth derivative_filter_hz.
+    target_hold: how the inner loop sees the attitude target between outer updates: "zoh"
+    holds it; "extrapolate" follows its own derivatives from the outer update on.
+    """
+
+    k_eta_per_s: Vec3 = (100.0, 100.0, 100.0)
+    derivative: Literal["chain", "filtered"] = "chain"
+    derivative_filter_hz: float = 50.0
+    target_hold: Literal["zoh", "extrapolate"] = "zoh"
+
+    def __post_init__(self) -> None:
+        _positive("angle.k_eta_per_s", *self.k_eta_per_s)
+        _positive("angle.derivative_filter_hz", self.derivative_filter_hz)
+        if self.derivative not in ("chain", "filtered"):
+            raise ConfigError(f"angle.derivative must be 'chain' or 'filtered', got {self.derivative!r}")
+        if self.target_hold not in ("zoh", "extrapolate"):
+            raise ConfigError(f"angle.target_hold must be 'zoh' or 'extrapolate', got {self.target_hold!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class RateGains:
+    """Adaptive rate law, Theorem 2 (eq. 32-33), and its practical options.
+
+    inertia_bounds_scale: projection of w3_hat to [lo, hi] x nominal inertia (None: none).
+    lag_comp_tau_s: invert a first-order motor model of this time constant (None: off).
+    lag_comp_boost_max: cap on the compensator's high-frequency gain (mixer.LagCompensator).
+    """
+
+    k_per_s: Vec3 = (1000.0, 1000.0, 1000.0)
+    gamma1: Vec3 = (1e4, 1e4, 1e4)
+    gamma2: Vec3 = (5e4, 5e4, 5e4)
+    gamma3: Vec3 = (1e4, 1e4, 1e4)
+    inertia_bounds_scale: tuple[float, float] | None = None
+    lag_comp_tau_s: float | None = None
+    lag_comp_boost_max: float | None = None  # None: exact one-period inversion
+
+    def __post_init__(self) -> None:
+        _positive("rate.k_per_s", *self.k_per_s)
+        if self.lag_comp_boost_max is not None and not self.lag_comp_boost_max >= 1.0:
+            raise ConfigError(f"rate.lag_comp_boost_max must be >= 1, got {self.lag_comp_boost_max!r}")
+        _non_negative("rate.gamma1", *self.gamma1)
+        _non_negative("rate.gamma2", *self.gamma2)
+        _non_negative("rate.gamma3", *self.gamma3)
+        if self.inertia_bounds_scale is not None:
+            lo, hi = self.inertia_bounds_scale
+            _positive("rate.inertia_bounds_scale", lo, hi)
+            if lo >= hi:
+                raise ConfigError(
+                    f"rate.inertia_bounds_scale must be (low, high), got {self.inertia_bounds_scale!r}"
+                )
+        if self.lag_comp_tau_s is not None:
+            _positive("rate.lag_comp_tau_s", self.lag_comp_tau_s)
+
+
+@dataclass(frozen=True, slots=True)
+class AsmcGains:
+    """Adaptive sliding mode baseline (the paper's ref. [35]).
+
+    Altitude: s_z = e_z' + lambda_z e_z; attitude: s = nu2 - nu2_d (the angle loop makes it
+    e_eta' + K_eta e_eta). Switching gains adapt as k' = gamma |s|. boundary_layer = 0 is the
+    sign function; > 0 replaces it by sat(s / boundary_layer).
+    """
+
+    lambda_z_per_s: float = 20.0
+    k_z_per_s: float = 20.0
+    k_switch_z0_mps2: float = 1.0
+    gamma_z: float = 50.0
+    k_rate_per_s: Vec3 = (50.0, 50.0, 50.0)
+    k_switch0_radps2: Vec3 = (5.0, 5.0, 5.0)
+    gamma_rate: Vec3 = (500.0, 500.0, 500.0)
+    boundary_layer: float = 0.0
+
+    def __post_init__(self) -> None:
+        _positive("asmc.lambda_z_per_s", self.lambda_z_per_s)
+        _non_negative("asmc.k_z_per_s", self.k_z_per_s)
+        _non_negative("asmc.k_switch_z0_mps2", self.k_switch_z0_mps2)
+        _non_negative("asmc.gamma_z", self.gamma_z)
+        _non_negative("asmc.k_rate_per_s", *self.k_rate_per_s)
+        _non_negative("asmc.k_switch0_radps2", *self.k_switch0_radps2)
+        _non_negative("asmc.gamma_rate", *self.gamma_rate)
+        _non_negative("asmc.boundary_layer", self.boundary_layer)
+
+
+@dataclass(frozen=True, slots=True)
+class InitialEstimates:
+    """Initial values of the adaptive states (m_hat, w1_hat, w2_hat, w3_hat = inertia)."""
+
+    mass_kg: float = 2.33
+    w1: Vec3 = (0.0, 0.0, 0.0)
+    w2_radps2: Vec3 = (0.0, 0.0, 0.0)
+    w3_kgm2: Vec3 = (0.16, 0.16, 0.32)
+
+    def __post_init__(self) -> None:
+        _non_negative("initial.mass_kg", self.mass_kg)
+        _non_negative("initial.w3_kgm2", *self.w3_kgm2)
+
+
+@dataclass(frozen=True, slots=True)
+class FlightConfig:
+    """The whole cascade: which controller, at which rates, with which gains."""
+
+    preset: str = "paper"
+    controller: Literal["ours", "clatc", "asmc", "pd"] = "ours"
+    inner_rate_hz: float = 10_000.0
+    outer_rate_hz: float = 10_000.0
+    delay_steps: int = 0
+    zeta: Literal["eq37", "none"] = "eq37"
+    vehicle: VehicleModel = field(default_factory=VehicleModel)
+    position: PositionGains = field(default_factory=PositionGains)
+    thrust: ThrustGains = field(default_factory=ThrustGains)
+    angle: AngleGains = field(default_factory=AngleGains)
+    rate: RateGains = field(default_factory=RateGains)
+    asmc: AsmcGains = field(default_factory=AsmcGains)
+    initial: InitialEstimates = field(default_factory=InitialEstimates)
+
+    def __post_init__(self) -> None:
+        if self.controller not in CONTROLLERS:
+            raise ConfigError(f"controller must be one of {CONTROLLERS}, got {self.controller!r}")
+        if self.zeta not in ("eq37", "none"):
+            raise ConfigError(f"zeta must be 'eq37' or 'none', got {self.zeta!r}")
+        _positive("inner_rate_hz", self.inner_rate_hz)
+        _positive("outer_rate_hz", self.outer_rate_hz)
+        if not isinstance(self.delay_steps, int) or self.delay_steps < 0:
+            raise ConfigError(f"delay_steps must be an integer >= 0, got {self.delay_steps!r}")
+        for name in ("inner_rate_hz", "outer_rate_hz"):
+            period_us = 1e6 / getattr(self, name)
+            if abs(period_us - round(period_us)) > 1e-9 * period_us:
+                raise ConfigError(f"{name} must give a whole number of microseconds per period")
+        ratio = self.inner_rate_hz / self.outer_rate_hz
+        if ratio < 1.0 - 1e-12 or abs(ratio - round(ratio)) > 1e-9:
+            raise ConfigError(
+                f"inner_rate_hz ({self.inner_rate_hz}) must be a whole multiple of outer_rate_hz "
+                f"({self.outer_rate_hz})"
+            )
+
+    @property
+    def inner_period_us(self) -> int:
+        return round(1e6 / self.inner_rate_hz)
+
+    @property
+    def outer_period_us(self) -> int:
+        return round(1e6 / self.outer_rate_hz)
+
+
+def paper_preset() -> FlightConfig:
+    """The paper's gains and laws (Section 4), both loops at 10 kHz, no delay, ideal wrench.
+
+    K_eta = 100 is ours (the paper gives no angle loop). The paper starts its estimates
+    "unknown" without printing values; we start w1_hat = w2_hat = w3_hat = 0 (no torque
+    until w3_hat adapts) and m_hat at half the nominal mass (from 0 the vehicle falls
+    before the estimate catches up).
+    Q = diag(430, 430) = diag(2 k_a / m0, 2 k_b / m0) gives P_m = [[., 1], [1, ~1]]: the
+    lyapunov law then adapts on e2 as fast as the paper's P_m = I, plus the e1 term the
+    proof needs.
+    """
+    return FlightConfig(
+        preset="paper",
+        thrust=ThrustGains(q_diag=(430.0, 430.0)),
+        initial=InitialEstimates(mass_kg=0.5 * 2.33, w3_kgm2=(0.0, 0.0, 0.0)),
+    )
+
+
+def practical_preset() -> FlightConfig:
+    """Gains a real flight stack can hold (DESIGN 3): inner 1 kHz, outer 250 Hz, one-step
+    delay, motors with first-order lag and thrust limits.
+
+    Tuned on the practical scenario for the top of the lag range (tau_m 0 to 0.05 s, inner
+    500 Hz to 1 kHz): the lag is compensated by a 0.03 s motor model whose boost is capped
+    at 5 (an exact inversion rings when the true lag is short); the z loop places its three
+    poles (PD + mass adaptation) near -15 rad/s at the nominal mass, so m_hat settles within
+    2 % in about 0.3 s after a +50 % step; the inner loop extrapolates the attitude target
+    between outer updates.
+    """
+    m0, g = 2.33, 9.8
+    return FlightConfig(
+        preset="practical",
+        inner_rate_hz=1000.0,
+        outer_rate_hz=250.0,
+        delay_steps=1,
+        vehicle=VehicleModel(mass_nominal_kg=m0, gravity_mps2=g, motor_thrust_max_n=2.5 * m0 * g / 4.0),
+        position=PositionGains(
+            kp_per_s2=(16.0, 16.0, 16.0), kd_per_s=(8.0, 8.0, 8.0), tilt_max_rad=math.radians(35.0)
+        ),
+        thrust=ThrustGains(
+            ka_n_per_m=1200.0,
+            kb_ns_per_m=105.0,
+            gamma=186.0,
+            mass_law="lyapunov",
+            q_diag=(454.0, 1.0),
+            mass_bounds_kg=(0.25 * m0, 3.0 * m0),
+        ),
+        angle=AngleGains(k_eta_per_s=(6.0, 6.0, 6.0), target_hold="extrapolate"),
+        rate=RateGains(
+            k_per_s=(70.0, 70.0, 70.0),
+            gamma1=(100.0, 100.0, 100.0),
+            gamma2=(3000.0, 3000.0, 3000.0),
+            gamma3=(1000.0, 1000.0, 1000.0),
+            inertia_bounds_scale=(0.5, 2.0),
+            lag_comp_tau_s=0.03,
+            lag_comp_boost_max=5.0,
+        ),
+        asmc=AsmcGains(
+            lambda_z_per_s=4.0,
+            k_z_per_s=4.0,
+            k_switch_z0_mps2=0.5,
+            gamma_z=5.0,
+            k_rate_per_s=(20.0, 20.0, 20.0),
+            k_switch0_radps2=(1.0, 1.0, 1.0),
+            gamma_rate=(20.0, 20.0, 20.0),
+            boundary_layer=0.05,
+        ),
+        initial=InitialEstimates(mass_kg=m0, w3_kgm2=(0.08, 0.08, 0.16)),
+    )
+
+
+def preset(name: str) -> FlightConfig:
+    if name == "paper":
+        return paper_preset()
+    if name == "practical":
+        return practical_preset()
+    raise ConfigError(f"unknown preset {name!r}; expected one of {PRESETS}")
+
+
+def override(config: Any, values: dict[str, Any], where: str = "") -> Any:
+    """A copy of a (nested) frozen config with fields from a mapping such as a TOML table.
+
+    Unknown keys and bad values raise ConfigError naming the full field path; lists become
+    tuples so a TOML array fills a Vec3.
+    """
+    known = {f.name: f for f in fields(config)}
+    changes: dict[str, Any] = {}
+    for key, value in values.items():
+        path = f"{where}{key}"
+        if key not in known:
+            raise ConfigError(f"unknown field {path!r} (known: {', '.join(sorted(known))})")
+        current = getattr(config, key)
+        if is_dataclass(current):
+            if not isinstance(value, dict):
+                raise ConfigError(f"{path} must be a table, got {value!r}")
+            changes[key] = override(current, value, f"{path}.")
+            continue
+        if isinstance(value, list):
+            value = tuple(float(v) if isinstance(v, int | float) and not isinstance(v, bool) else v for v in value)
+            if isinstance(current, tuple) and len(value) != len(current):
+                raise ConfigError(f"{path} must have {len(current)} elements, got {len(value)}")
+        elif isinstance(value, int) and not isinstance(value, bool) and isinstance(current, float):
+            value = float(value)
+        changes[key] = value
+    try:
+        return replace(config, **changes)
+    except ConfigError as exc:
+        raise ConfigError(f"{where}{exc}" if where and not str(exc).startswith(where) else str(exc)) from None
+    except TypeError as exc:
+        raise ConfigError(f"{where.rstrip('.') or 'config'}: {exc}") from None
+
+
+def flight_config_from_table(table: dict[str, Any]) -> FlightConfig:
+    """A scenario's ``[fcu]`` table: ``preset = "paper" | "practical"`` plus overrides of any
+    field, nested as in FlightConfig (``[fcu.rate] k_per_s = [...]``)."""
+    values = dict(table)
+    name = values.pop("preset", "paper")
+    if not isinstance(name, str):
+        raise ConfigError(f"fcu.preset must be a string, got {name!r}")
+    return override(preset(name), values, "fcu.")

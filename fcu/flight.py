@@ -1,0 +1,177 @@
+"""FlightCore: the sans-I/O cascade, ``step(state, now_us, reference) -> ActuatorCommand``.
+
+The core is stepped once per control period (the inner-loop period: the lockstep step).
+From the clock it is given it runs each loop that is due: the outer loop (position PD,
+eq. 9/19, and the thrust law, Theorem 1) and the inner loop (angle loop, rate law of
+Theorem 2, mixer). Outputs are held between updates (zero-order hold). The output delay of
+``delay_steps`` control periods (computation and ESC latency, DESIGN 4) is applied here and
+nowhere else, so an in-process run and a lockstep run of a scenario agree.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+from fcu.config import FlightConfig
+from fcu.core.attitude import AngleLoop, RateStatus, zeta_eq37, zeta_none
+from fcu.core.baselines import build_laws
+from fcu.core.frames import VehicleState, mat_vec, rotation_from_euler
+from fcu.core.mixer import LagCompensator, QuadXMixer, clamp_motors
+from fcu.core.position import AttitudeTarget, PositionLoop
+from fcu.core.thrust import ThrustStatus
+from fcu.core.trajectory import FlatOutput, Reference
+
+Vec3 = tuple[float, float, float]
+Vec4 = tuple[float, float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class ActuatorCommand:
+    """Four motor thrusts (N, PX4 quad-X order) to apply from ``time_usec`` on."""
+
+    time_usec: int
+    motor_thrust_n: Vec4
+
+
+@dataclass(frozen=True, slots=True)
+class FlightStatus:
+    """Everything a log, a plot or a telemetry stream wants of the last step."""
+
+    time_usec: int
+    reference: FlatOutput | None
+    attitude_target: AttitudeTarget | None
+    rate_d_flu_radps: Vec3
+    thrust_n: float
+    torque_flu_nm: Vec3
+    motor_thrust_n: Vec4  # as sent (after the delay line)
+    saturated: bool
+    thrust_law: ThrustStatus
+    rate_law: RateStatus
+
+
+class FlightCore:
+    def __init__(self, config: FlightConfig) -> None:
+        self.config = config
+        v = config.vehicle
+        self.position = PositionLoop(config.position, v.gravity_mps2)
+        self.angle = AngleLoop(config.angle)
+        self.thrust_law, self.rate_law = build_laws(config)
+        self.mixer = QuadXMixer(v.arm_length_m, v.yaw_moment_per_thrust_m)
+        self.lag_comp = (
+            LagCompensator(config.rate.lag_comp_tau_s, v.motor_thrust_max_n,
+                           config.rate.lag_comp_boost_max)
+            if config.rate.lag_comp_tau_s is not None and config.controller != "asmc"
+            else None
+        )
+        self.zeta = zeta_eq37 if config.zeta == "eq37" else zeta_none
+        self.reset()
+
+    def reset(self) -> None:
+        self.thrust_law.reset()
+        self.rate_law.reset()
+        self.angle.reset()
+        if self.lag_comp is not None:
+            self.lag_comp.reset()
+        self._next_outer_us: int | None = None
+        self._next_inner_us: int | None = None
+        self._last_outer_us: int | None = None
+        self._last_inner_us: int | None = None
+        self._ref: FlatOutput | None = None
+        self._target: AttitudeTarget | None = None
+        self._inner_target: AttitudeTarget | None = None
+        self._thrust_n = 0.0
+        self._torque = (0.0, 0.0, 0.0)
+        self._rate_d = (0.0, 0.0, 0.0)
+        self._motors: Vec4 = (0.0, 0.0, 0.0, 0.0)
+        self._saturated = False
+        self._delay: deque[Vec4] = deque()
+        self._out: Vec4 = (0.0, 0.0, 0.0, 0.0)
+        self._now_us = 0
+
+    def set_adaptation_frozen(self, frozen: bool) -> None:
+        """The shell freezes adaptation while disarmed, landed or saturated."""
+        self.thrust_law.frozen = frozen
+        self.rate_law.frozen = frozen
+
+    def _dt(self, last_us: int | None, now_us: int, period_us: int) -> float:
+        # The loop's own dt; bounded so a stalled clock can not kick the integrators.
+        if last_us is None:
+            return period_us * 1e-6
+        return min(max(now_us - last_us, period_us // 2), 2 * period_us) * 1e-6
+
+    def step(self, state: VehicleState, now_us: int, reference: Reference) -> ActuatorCommand:
+        cfg = self.config
+        self._now_us = now_us
+        if self._next_outer_us is None:
+            self._next_outer_us = self._next_inner_us = now_us
+        t_s = now_us * 1e-6
+        if now_us >= self._next_outer_us:
+            dt = self._dt(self._last_outer_us, now_us, cfg.outer_period_us)
+            self._last_outer_us = now_us
+            self._next_outer_us += cfg.outer_period_us * max(
+                1, -(-(now_us + 1 - self._next_outer_us) // cfg.outer_period_us))
+            self._outer(state, reference.sample(t_s), dt)
+        if now_us >= self._next_inner_us:
+            dt = self._dt(self._last_inner_us, now_us, cfg.inner_period_us)
+            self._last_inner_us = now_us
+            self._next_inner_us += cfg.inner_period_us * max(
+                1, -(-(now_us + 1 - self._next_inner_us) // cfg.inner_period_us))
+            self._inner(state, t_s, dt)
+            self._delay.append(self._motors)
+            if len(self._delay) > cfg.delay_steps:
+                self._out = self._delay.popleft()
+            elif len(self._delay) == 1:
+                self._out = self._motors  # before the line fills: the first command, held
+        return ActuatorCommand(now_us, self._out)
+
+    def _outer(self, state: VehicleState, ref: FlatOutput, dt_s: float) -> None:
+        self._ref = ref
+        ph, th, ps = state.euler_zup_rad
+        m_hat = self.thrust_law.status().mass_est_kg  # before this period's update
+        u = self.thrust_law.update(
+            state.pos_zup_m[2] - ref.pos_zup_m[2],
+            state.vel_zup_mps[2] - ref.vel_zup_mps[2],
+            ref.acc_zup_mps2[2],
+            math.cos(ph) * math.cos(th),
+            dt_s,
+        )
+        self._thrust_n = u
+        # Predicted acceleration and jerk for the chain-rule derivatives (position.py).
+        R = rotation_from_euler(state.euler_zup_rad)
+        k = u / max(m_hat, 0.1 * self.config.vehicle.mass_nominal_kg)
+        p, q, _ = state.rate_flu_radps
+        g = self.config.vehicle.gravity_mps2
+        acc = (R[0][2] * k, R[1][2] * k, R[2][2] * k - g)
+        jerk = mat_vec(R, (q * k, -p * k, 0.0))  # R (nu2 x z_e) u / m_hat
+        self._target = self.position.update(state.pos_zup_m, state.vel_zup_mps, acc, jerk, ref)
+
+    def _inner(self, state: VehicleState, t_s: float, dt_s: float) -> None:
+        target = self._target
+        if self.config.angle.target_hold == "extrapolate":
+            target = target.extrapolated((self._now_us - self._last_outer_us) * 1e-6)
+        self._inner_target = target
+        rate_d, rate_dot_d = self.angle.update(state.euler_zup_rad, state.rate_flu_radps,
+                                               target, dt_s)
+        self._rate_d = rate_d
+        self._torque = self.rate_law.update(state.rate_flu_radps, rate_d, rate_dot_d,
+                                            self.zeta(t_s), dt_s)
+        motors = self.mixer.motors_from_wrench(self._thrust_n, self._torque)
+        if self.lag_comp is not None:
+            motors = self.lag_comp.update(motors, dt_s)
+        self._motors, self._saturated = clamp_motors(motors, self.config.vehicle.motor_thrust_max_n)
+
+    def status(self) -> FlightStatus:
+        return FlightStatus(
+            time_usec=self._now_us,
+            reference=self._ref,
+            attitude_target=self._inner_target,
+            rate_d_flu_radps=self._rate_d,
+            thrust_n=self._thrust_n,
+            torque_flu_nm=self._torque,
+            motor_thrust_n=self._out,
+            saturated=self._saturated,
+            thrust_law=self.thrust_law.status(),
+            rate_law=self.rate_law.status(),
+        )

@@ -1,0 +1,92 @@
+"""`quadsitl bench inproc`: speed and memory of the in-process run. A benchmark, not a test.
+
+Physics (Simulation.advance: RK4 substeps) and control (FlightCore.step) are timed apart
+with perf_counter around each call; peak memory is the process's max RSS and tracemalloc's
+peak of Python allocations during the run.
+"""
+
+from __future__ import annotations
+
+import cProfile
+import io
+import pstats
+import resource
+import time
+import tracemalloc
+
+from fcu.core.frames import state_from_odometry
+from fcu.flight import FlightCore
+from gcs_tools.inproc import scenario_config
+from sim.scenario import load_scenario
+from sim.simulation import Simulation
+
+
+def bench_inproc(scenario_name: str = "paper", duration_s: float | None = None,
+                 profile: bool = False) -> dict:
+    import dataclasses
+
+    scenario = load_scenario(scenario_name)
+    if duration_s is not None:
+        scenario = dataclasses.replace(scenario, duration_s=duration_s,
+                                       fitness_window_s=(0.0, duration_s))
+    config, reference = scenario_config(scenario)
+    sim = Simulation(scenario, config.inner_period_us)
+    core = FlightCore(config)
+    t_ctrl = t_phys = 0.0
+    tracemalloc.start()
+    pc = time.perf_counter
+    prof = cProfile.Profile() if profile else None
+    if prof:
+        prof.enable()
+    t0 = pc()
+    while True:
+        a = pc()
+        cmd = core.step(state_from_odometry(sim.odometry()), sim.time_usec, reference)
+        b = pc()
+        t_ctrl += b - a
+        if sim.done:
+            break
+        sim.advance(cmd.motor_thrust_n)
+        t_phys += pc() - b
+    wall = pc() - t0
+    if prof:
+        prof.disable()
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    steps = sim.step_index
+    out = {
+        "scenario": scenario.name,
+        "sim_s": steps * sim.step_us * 1e-6,
+        "control_periods": steps,
+        "physics_substeps_per_period": sim.substeps,
+        "wall_s": wall,
+        "steps_per_s": steps / wall,
+        "realtime_factor": steps * sim.step_us * 1e-6 / wall,
+        "control_us_per_step": 1e6 * t_ctrl / (steps + 1),
+        "physics_us_per_period": 1e6 * t_phys / steps,
+        "physics_us_per_substep": 1e6 * t_phys / (steps * sim.substeps),
+        "control_updates_per_s": (steps + 1) / t_ctrl,
+        "physics_substeps_per_s": steps * sim.substeps / t_phys,
+        "tracemalloc_peak_mb": peak / 2**20,
+        "max_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+    }
+    if prof:
+        s = io.StringIO()
+        pstats.Stats(prof, stream=s).sort_stats("tottime").print_stats(12)
+        out["profile"] = s.getvalue()
+    return out
+
+
+def format_inproc(r: dict) -> str:
+    lines = [
+        f"in-process {r['scenario']}: {r['sim_s']:.2f} s of sim time, {r['control_periods']} control periods "
+        f"x {r['physics_substeps_per_period']} RK4 substeps, {r['wall_s']:.2f} s wall",
+        f"  overall   {r['steps_per_s']:10.0f} control periods/s  (x{r['realtime_factor']:.2f} real time)",
+        f"  control   {r['control_updates_per_s']:10.0f} FlightCore.step/s  ({r['control_us_per_step']:.1f} us each)",
+        f"  physics   {r['physics_substeps_per_s']:10.0f} RK4 substeps/s    ({r['physics_us_per_substep']:.1f} us each, "
+        f"{r['physics_us_per_period']:.1f} us per period)",
+        f"  memory    max RSS {r['max_rss_mb']:.1f} MB, Python peak {r['tracemalloc_peak_mb']:.2f} MB (tracemalloc)",
+    ]
+    if "profile" in r:
+        lines += ["", r["profile"]]
+    return "\n".join(lines)

@@ -1,0 +1,126 @@
+"""The in-process run: the sim and the flight core in one loop, no sockets.
+
+Each period: the sim's odometry (NED/FRD, exactly what ODOMETRY carries; rounded to float32
+with ``quantise=True`` as on the wire) -> FlightCore -> motor command -> sim. A lockstep run
+over UDP goes through the same conversions and the same two classes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fcu.config import ConfigError, FlightConfig, flight_config_from_table
+from fcu.core.frames import state_from_odometry
+from fcu.core.trajectory import Reference, reference_from_table
+from fcu.flight import FlightCore
+from sim.scenario import Scenario
+from sim.simulation import Simulation
+
+COLUMNS = (
+    "t_s", "x_m", "y_m", "z_m", "phi_rad", "theta_rad", "psi_rad", "p_radps", "q_radps", "r_radps",
+    "x_m_d", "y_m_d", "z_m_d", "phi_rad_d", "theta_rad_d", "psi_rad_d",
+    "p_radps_d", "q_radps_d", "r_radps_d",
+    "u_n", "tau_p_nm", "tau_q_nm", "tau_r_nm",
+    "mass_est_kg", "mass_true_kg",
+    "w1_hat_p", "w1_hat_q", "w1_hat_r", "w2_hat_p", "w2_hat_q", "w2_hat_r",
+    "w3_hat_p", "w3_hat_q", "w3_hat_r",
+    "w1_true_p", "w1_true_q", "w1_true_r", "w2_true_p", "w2_true_q", "w2_true_r",
+    "inertia_true_p", "inertia_true_q", "inertia_true_r",
+    "motor1_cmd_n", "motor2_cmd_n", "motor3_cmd_n", "motor4_cmd_n",
+    "motor1_n", "motor2_n", "motor3_n", "motor4_n",
+    "saturated",
+)
+
+
+class ScenarioFailed(RuntimeError):
+    pass
+
+
+@dataclass
+class RunResult:
+    name: str
+    scenario: str
+    config: FlightConfig
+    cols: dict[str, np.ndarray]
+    steps: int
+    wall_s: float
+    diverged_at_s: float | None = None
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def dt_s(self) -> float:
+        return self.config.inner_period_us * 1e-6
+
+
+def scenario_config(scenario: Scenario, **changes) -> tuple[FlightConfig, Reference]:
+    """The scenario's fcu config (preset + overrides) and reference, with ``changes`` on top."""
+    try:
+        config = flight_config_from_table(scenario.fcu_table)
+        if changes:
+            config = dataclasses.replace(config, **changes)
+        return config, reference_from_table(scenario.reference_table)
+    except ConfigError as exc:
+        raise ConfigError(f"{scenario.source}: {exc}") from None
+
+
+def run_name(config: FlightConfig) -> str:
+    if config.controller == "ours":
+        return f"ours-{config.thrust.mass_law}"
+    return config.controller
+
+
+def run_inproc(scenario: Scenario, config: FlightConfig, reference: Reference, *,
+               quantise: bool = False, progress: Callable[[int], None] | None = None,
+               record: bool = True) -> RunResult:
+    """Fly ``scenario`` with ``config``; returns every period's row (``COLUMNS``)."""
+    sim = Simulation(scenario, config.inner_period_us)
+    core = FlightCore(config)
+    rows: list[tuple] = []
+    diverged_at = None
+    every = max(1, sim.n_steps // 200)
+    t0 = time.perf_counter()
+    while True:
+        odo = sim.odometry()
+        if quantise:
+            odo = odo.quantised()
+        cmd = core.step(state_from_odometry(odo), sim.time_usec, reference)
+        if record:
+            rows.append(_row(sim, core))
+        if sim.done:
+            break
+        sim.advance(cmd.motor_thrust_n)
+        if sim.diverged():
+            diverged_at = sim.time_usec * 1e-6
+            break
+        if progress is not None and sim.step_index % every == 0:
+            progress(every)
+    wall = time.perf_counter() - t0
+    cols = {}
+    if record:
+        arr = np.array(rows, dtype=float)
+        cols = {name: arr[:, i] for i, name in enumerate(COLUMNS)}
+    return RunResult(run_name(config), scenario.name, config, cols, sim.step_index, wall, diverged_at)
+
+
+def _row(sim: Simulation, core: FlightCore) -> tuple:
+    s = core.status()
+    tr = sim.truth()
+    p = sim.plant
+    ref = s.reference
+    tgt = s.attitude_target
+    th, rl = s.thrust_law, s.rate_law
+    return (
+        sim.time_usec * 1e-6, *p.pos_zup_m, *p.euler_zup_rad, *p.rate_flu_radps,
+        *ref.pos_zup_m, *tgt.euler_zup_rad, *s.rate_d_flu_radps,
+        s.thrust_n, *s.torque_flu_nm,
+        th.mass_est_kg, tr.mass_kg,
+        *rl.w1_hat, *rl.w2_hat_radps2, *rl.w3_hat_kgm2,
+        *tr.w1, *tr.w2_radps2, *tr.inertia_kgm2,
+        *s.motor_thrust_n, *tr.motor_thrust_n,
+        float(s.saturated),
+    )

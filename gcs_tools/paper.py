@@ -1,0 +1,204 @@
+"""`quadsitl paper`: the paper's Section 4 comparison, in one process.
+
+Runs the scenario once per controller (ours with both mass laws, CLATC, ASMC, PD), prints
+Table 2 (fitness) and Table 3 (efforts) beside the paper's published columns, the
+mass-estimate settling time, and writes summary.json, one CSV per run and the figures.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from fcu.config import FlightConfig
+from fcu.core.thrust import lyapunov_p
+from gcs_tools.inproc import COLUMNS, RunResult, run_inproc, scenario_config
+from gcs_tools.metrics import FITNESS_STATES, effort_table, fitness_table, settle_time_s
+from sim.scenario import Scenario
+
+# Table 2 and Table 3 of the paper, as published (fitness in %).
+PAPER_TABLE2 = {
+    "clatc": {"p": 99.2716, "q": 90.4057, "r": 92.9030, "phi": 98.8907, "theta": 99.8651,
+              "x": 99.9659, "y": 99.9450, "z": 93.2952, "avg": 96.8178},
+    "asmc": {"p": 97.2657, "q": 90.3576, "r": 89.5838, "phi": 97.5545, "theta": 99.6649,
+             "x": 99.9725, "y": 99.6831, "z": 99.3774, "avg": 96.6824},
+    "ours": {"p": 99.9223, "q": 99.2270, "r": 99.3781, "phi": 98.5617, "theta": 99.9276,
+             "x": 99.9973, "y": 99.9962, "z": 99.4648, "avg": 99.5594},
+}
+# The extracted Table 3 has no row labels; the fourth row is the thrust (the text: "the
+# total thrust effort for CLATC was less than our method"), the first three the torques.
+PAPER_TABLE3 = {
+    "clatc": {"tau_p": 55.7138, "tau_q": 17.2888, "tau_r": 8.1215e3, "u": 1.1879e4},
+    "asmc": {"tau_p": 2.4230e3, "tau_q": 2.4419e5, "tau_r": 4.9736e5, "u": 1.6565e5},
+    "ours": {"tau_p": 106.9775, "tau_q": 9.8360, "tau_r": 7.7383e3, "u": 1.4615e4},
+}
+RUN_ORDER = ("ours-lyapunov", "ours-paper", "clatc", "asmc", "pd")
+
+
+def run_configs(base: FlightConfig, controllers: list[str]) -> list[FlightConfig]:
+    """One config per run: "ours" gives two (the lyapunov and the paper mass law)."""
+    out = []
+    for c in controllers:
+        if c == "ours":
+            out.append(dataclasses.replace(base, controller="ours",
+                                           thrust=dataclasses.replace(base.thrust, mass_law="lyapunov")))
+            out.append(paper_law(base))
+        else:
+            out.append(dataclasses.replace(base, controller=c))
+    return out
+
+
+def paper_law(base: FlightConfig) -> FlightConfig:
+    """Ours with P_m = I. In the paper preset that is the paper's law with its own gamma; in
+    other presets gamma is scaled by the Lyapunov P_m[1, 1] so both laws have the same gain
+    on e2 and differ only by the e1 term (a P_m = I with the Lyapunov law's gamma diverges)."""
+    th = base.thrust
+    gamma = th.gamma
+    if base.preset != "paper":
+        P = lyapunov_p(th.ka_n_per_m, th.kb_ns_per_m, base.vehicle.mass_nominal_kg, th.q_diag)
+        gamma = th.gamma * float(P[1, 1])
+    return dataclasses.replace(base, controller="ours",
+                               thrust=dataclasses.replace(th, mass_law="paper", gamma=gamma))
+
+
+def summarise(result: RunResult, scenario: Scenario) -> dict:
+    c = result.cols
+    steps = scenario.payload_step_times_s()
+    settle = None
+    if steps and result.diverged_at_s is None:
+        settle = settle_time_s(c["t_s"], c["mass_est_kg"], c["mass_true_kg"], steps[0])
+    ok = result.diverged_at_s is None
+    fit = fitness_table(c, scenario.fitness_window_s) if ok else {k: None for k in (*FITNESS_STATES, "avg")}
+    eff = effort_table(c, result.dt_s) if ok else {k: None for k in ("u", "tau_p", "tau_q", "tau_r")}
+    t = c["t_s"]
+    after = t >= (steps[0] + 1.0 if steps else t[-1])
+    z_offset = float(np.mean(c["z_m"][after] - c["z_m_d"][after])) if ok and after.any() else None
+    return {
+        "controller": result.config.controller,
+        "run": result.name,
+        "mass_law": result.config.thrust.mass_law if result.config.controller == "ours" else "fixed",
+        "fitness_pct": fit,
+        "effort": eff,
+        "mass_settle_s": settle,
+        "mass_est_final_kg": float(c["mass_est_kg"][-1]),
+        "mass_true_final_kg": float(c["mass_true_kg"][-1]),
+        "z_offset_after_step_m": z_offset,
+        "w3_hat_final_kgm2": [float(c[f"w3_hat_{a}"][-1]) for a in "pqr"],
+        "saturated_fraction": float(np.mean(c["saturated"])),
+        "diverged_at_s": result.diverged_at_s,
+        "wall_s": result.wall_s,
+        "steps": result.steps,
+        "inner_rate_hz": result.config.inner_rate_hz,
+        "outer_rate_hz": result.config.outer_rate_hz,
+        "delay_steps": result.config.delay_steps,
+        "gamma_m": result.config.thrust.gamma,
+    }
+
+
+def write_csv(path: Path, cols: dict[str, np.ndarray]) -> None:
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(COLUMNS)
+        arr = np.column_stack([cols[c] for c in COLUMNS])
+        for row in arr:
+            w.writerow([repr(float(v)) for v in row])
+
+
+def _fmt(v: float | None, width: int = 10) -> str:
+    if v is None or not np.isfinite(v):
+        return "-".rjust(width)
+    if abs(v) >= 1e4 or (abs(v) < 1e-2 and v != 0.0):
+        return f"{v:.3e}".rjust(width)
+    return f"{v:.4f}".rjust(width)
+
+
+def format_tables(summary: dict) -> str:
+    runs = summary["runs"]
+    names = [r["run"] for r in runs]
+    pub = [k for k in ("ours", "clatc", "asmc") if any(r["controller"] == k for r in runs)]
+    head = "".join(n.rjust(14) for n in names) + "".join(f"paper:{k}".rjust(14) for k in pub)
+    lines = [f"Table 2 - fitness (%) over t in {summary['fitness_window_s']} s "
+             f"({summary['scenario']}, preset {summary['preset']})",
+             "state".ljust(8) + head]
+    for s in (*FITNESS_STATES, "avg"):
+        row = s.ljust(8) + "".join(_fmt(r["fitness_pct"][s], 14) for r in runs)
+        row += "".join(_fmt(PAPER_TABLE2[k][s], 14) for k in pub)
+        lines.append(row)
+    lines += ["", "Table 3 - control effort (integral of the square over the run)",
+              "input".ljust(8) + head]
+    for s in ("u", "tau_p", "tau_q", "tau_r"):
+        row = s.ljust(8) + "".join(_fmt(r["effort"][s], 14) for r in runs)
+        row += "".join(_fmt(PAPER_TABLE3[k][s], 14) for k in pub)
+        lines.append(row)
+    lines += ["", "Mass estimate after the payload step (within 2 % for good)"]
+    for r in runs:
+        st = r["mass_settle_s"]
+        extra = f", z offset {r['z_offset_after_step_m'] * 1000:+.2f} mm" if r["z_offset_after_step_m"] is not None else ""
+        state = f"diverged at {r['diverged_at_s']:.3f} s" if r["diverged_at_s"] is not None else (
+            f"settles in {st:.3f} s" if st is not None else "does not settle")
+        lines.append(f"  {r['run']:<14} m_hat {r['mass_est_final_kg']:.4f} kg (true "
+                     f"{r['mass_true_final_kg']:.4f}), {state}{extra}")
+    return "\n".join(lines)
+
+
+def run_paper(scenario: Scenario, preset_name: str | None, controllers: list[str],
+              out_dir: Path | None, *, plots: bool = True, progress: bool = True) -> dict:
+    base, reference = scenario_config(scenario)
+    if preset_name is not None and preset_name != base.preset:
+        from fcu.config import override, preset
+
+        base = override(preset(preset_name), {k: v for k, v in scenario.fcu_table.items() if k != "preset"})
+    configs = run_configs(base, controllers)
+    results = []
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        n = round(scenario.duration_s * 1e6 / base.inner_period_us)
+        bar = tqdm(total=n * len(configs), unit="step", unit_scale=True, file=sys.stderr,
+                   desc="quadsitl paper", dynamic_ncols=True)
+    try:
+        for cfg in configs:
+            if bar is not None:
+                bar.set_postfix_str(cfg.controller if cfg.controller != "ours" else f"ours-{cfg.thrust.mass_law}")
+            res = run_inproc(scenario, cfg, reference, progress=bar.update if bar else None)
+            results.append(res)
+    finally:
+        if bar is not None:
+            bar.close()
+    summary = {
+        "scenario": scenario.name,
+        "preset": base.preset,
+        "source": scenario.source,
+        "duration_s": scenario.duration_s,
+        "fitness_window_s": list(scenario.fitness_window_s),
+        "runs": [summarise(r, scenario) for r in results],
+        "paper_table2": PAPER_TABLE2,
+        "paper_table3": PAPER_TABLE3,
+    }
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2))
+        for r in results:
+            write_csv(out_dir / f"{r.name}.csv", r.cols)
+        if plots:
+            from gcs_tools.plots import paper_figures
+
+            paper_figures(results, scenario, out_dir)
+    return summary
+
+
+def _json_safe(obj):
+    """NaN and inf become null: summary.json stays strict JSON."""
+    if isinstance(obj, float):
+        return obj if np.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_json_safe(v) for v in obj]
+    return obj

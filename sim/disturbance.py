@@ -1,0 +1,39 @@
+"""The attitude disturbance w2 zeta(t) of eq. (5) and (37): an angular acceleration (rad/s^2).
+
+w2 is a diagonal gain held piecewise constant by a schedule; zeta is a known shape.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from dataclasses import dataclass
+
+Vec3 = tuple[float, float, float]
+
+ZETA_SHAPES = ("eq37", "none")
+
+
+def zeta(shape: str, t_s: float) -> Vec3:
+    """eq. (37): (sin t, sin t, cos t); "none": zero."""
+    if shape == "eq37":
+        s = math.sin(t_s)
+        return (s, s, math.cos(t_s))
+    return (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class Disturbance:
+    """w2 schedule as (t_s, w2) pairs sorted by time; before the first entry w2 = 0."""
+
+    shape: str = "none"
+    schedule: tuple[tuple[float, Vec3], ...] = ()
+
+    def w2_at(self, t_s: float) -> Vec3:
+        times = [t for t, _ in self.schedule]
+        i = bisect.bisect_right(times, t_s) - 1
+        return self.schedule[i][1] if i >= 0 else (0.0, 0.0, 0.0)
+
+    def accel_at(self, t_s: float, w2: Vec3) -> Vec3:
+        z = zeta(self.shape, t_s)
+        return (w2[0] * z[0], w2[1] * z[1], w2[2] * z[2])

@@ -1,0 +1,239 @@
+"""Scenarios as TOML (DESIGN 7): the plant's truth, its events and the run's length.
+
+The sim reads the tables it owns (``vehicle``, ``actuators``, ``sim``, ``disturbance``,
+``payload``, ``metrics``) and keeps ``fcu`` and ``reference`` as raw tables for the flight
+controller, which parses them itself (``fcu.config.flight_config_from_table``): the sim never
+imports the controller. Every error names the field it is about.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from sim.actuators import ActuatorSpec
+from sim.disturbance import ZETA_SHAPES, Disturbance
+from sim.payload import TRIGGERS, PayloadEvent
+
+Vec3 = tuple[float, float, float]
+
+
+class ScenarioError(ValueError):
+    """A scenario file is unreadable or a field in it is invalid; the message names it."""
+
+
+@dataclass(frozen=True, slots=True)
+class Scenario:
+    name: str
+    source: str
+    duration_s: float
+    mass_kg: float
+    inertia_kgm2: Vec3
+    gravity_mps2: float
+    actuators: ActuatorSpec
+    physics_dt_s: float
+    ground_contact: bool
+    initial_pos_zup_m: Vec3
+    initial_yaw_zup_rad: float
+    disturbance: Disturbance
+    payload: tuple[PayloadEvent, ...]
+    fitness_window_s: tuple[float, float]
+    fcu_table: dict[str, Any] = field(default_factory=dict)
+    reference_table: dict[str, Any] = field(default_factory=dict)
+    description: str = ""
+
+    def payload_step_times_s(self) -> list[float]:
+        return [e.t_s for e in self.payload if e.trigger == "time"]
+
+
+class _Table:
+    """Typed reads from a TOML table that name the field on error."""
+
+    def __init__(self, data: Any, where: str) -> None:
+        if not isinstance(data, dict):
+            raise ScenarioError(f"{where or 'scenario'} must be a table")
+        self.data = data
+        self.where = where
+        self.used: set[str] = set()
+
+    def _path(self, key: str) -> str:
+        return f"{self.where}.{key}" if self.where else key
+
+    def _get(self, key: str, default: Any) -> Any:
+        self.used.add(key)
+        if key not in self.data:
+            if default is _REQUIRED:
+                raise ScenarioError(f"missing field {self._path(key)!r}")
+            return default
+        return self.data[key]
+
+    def number(self, key: str, default: Any = None, *, positive: bool = False,
+               non_negative: bool = False) -> float:
+        v = self._get(key, default)
+        if v is None:
+            return v
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise ScenarioError(f"field {self._path(key)!r} must be a finite number, got {v!r}")
+        if positive and v <= 0:
+            raise ScenarioError(f"field {self._path(key)!r} must be > 0, got {v!r}")
+        if non_negative and v < 0:
+            raise ScenarioError(f"field {self._path(key)!r} must be >= 0, got {v!r}")
+        return float(v)
+
+    def vec(self, key: str, default: Any = None, n: int = 3, *, positive: bool = False) -> tuple:
+        v = self._get(key, default)
+        if v is None:
+            return v
+        if not isinstance(v, list | tuple) or len(v) != n:
+            raise ScenarioError(f"field {self._path(key)!r} must be an array of {n} numbers, got {v!r}")
+        out = []
+        for i, x in enumerate(v):
+            if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
+                raise ScenarioError(f"field {self._path(key)}[{i}] must be a finite number, got {x!r}")
+            if positive and x <= 0:
+                raise ScenarioError(f"field {self._path(key)}[{i}] must be > 0, got {x!r}")
+            out.append(float(x))
+        return tuple(out)
+
+    def string(self, key: str, default: Any = None, choices: tuple[str, ...] = ()) -> str:
+        v = self._get(key, default)
+        if not isinstance(v, str):
+            raise ScenarioError(f"field {self._path(key)!r} must be a string, got {v!r}")
+        if choices and v not in choices:
+            raise ScenarioError(f"field {self._path(key)!r} must be one of {choices}, got {v!r}")
+        return v
+
+    def boolean(self, key: str, default: Any = None) -> bool:
+        v = self._get(key, default)
+        if not isinstance(v, bool):
+            raise ScenarioError(f"field {self._path(key)!r} must be true or false, got {v!r}")
+        return v
+
+    def table(self, key: str) -> _Table:
+        return _Table(self._get(key, {}), self._path(key))
+
+    def array_of_tables(self, key: str) -> list[_Table]:
+        v = self._get(key, [])
+        if not isinstance(v, list):
+            raise ScenarioError(f"field {self._path(key)!r} must be an array of tables")
+        return [_Table(item, f"{self._path(key)}[{i}]") for i, item in enumerate(v)]
+
+    def raw(self, key: str) -> dict[str, Any]:
+        v = self._get(key, {})
+        if not isinstance(v, dict):
+            raise ScenarioError(f"field {self._path(key)!r} must be a table")
+        return v
+
+    def check_unknown(self) -> None:
+        extra = sorted(set(self.data) - self.used)
+        if extra:
+            raise ScenarioError(f"unknown field {self._path(extra[0])!r}")
+
+
+_REQUIRED = object()
+
+
+def parse_scenario(data: dict[str, Any], source: str = "<string>") -> Scenario:
+    top = _Table(data, "")
+    name = top.string("name", _REQUIRED)
+    description = top.string("description", "")
+    duration = top.number("duration_s", _REQUIRED, positive=True)
+
+    veh = top.table("vehicle")
+    mass = veh.number("mass_kg", _REQUIRED, positive=True)
+    inertia = veh.vec("inertia_kgm2", _REQUIRED, positive=True)
+    gravity = veh.number("gravity_mps2", 9.8, positive=True)
+    arm = veh.number("arm_length_m", 0.25, positive=True)
+    yaw_c = veh.number("yaw_moment_per_thrust_m", 0.016, positive=True)
+    veh.check_unknown()
+
+    act = top.table("actuators")
+    kind = act.string("kind", "ideal", ("ideal", "quad_x"))
+    tmax = act.number("motor_thrust_max_n", None, positive=True)
+    tau_m = act.number("motor_tau_s", 0.0, non_negative=True)
+    act.check_unknown()
+    if kind == "quad_x" and tmax is None:
+        raise ScenarioError("field 'actuators.motor_thrust_max_n' is required for kind = 'quad_x'")
+    actuators = ActuatorSpec(kind, arm, yaw_c, tmax, tau_m)
+
+    sim = top.table("sim")
+    physics_dt = sim.number("physics_dt_s", 1e-4, positive=True)
+    ground = sim.boolean("ground_contact", False)
+    pos0 = sim.vec("initial_pos_zup_m", [0.0, 0.0, 0.0])
+    yaw0 = sim.number("initial_yaw_zup_rad", 0.0)
+    sim.check_unknown()
+    if ground and pos0[2] < 0.0:
+        raise ScenarioError("field 'sim.initial_pos_zup_m'[2] is below the ground")
+
+    dist = top.table("disturbance")
+    shape = dist.string("zeta", "none", ZETA_SHAPES)
+    sched = []
+    for entry in dist.array_of_tables("w2"):
+        t = entry.number("t_s", _REQUIRED, non_negative=True)
+        w2 = entry.vec("w2_radps2", _REQUIRED)
+        entry.check_unknown()
+        sched.append((t, w2))
+    dist.check_unknown()
+    times = [t for t, _ in sched]
+    if times != sorted(times):
+        raise ScenarioError("field 'disturbance.w2' must be sorted by t_s")
+
+    events = []
+    for entry in top.array_of_tables("payload"):
+        trig = entry.string("trigger", "time", TRIGGERS)
+        t = entry.number("t_s", None, non_negative=True)
+        if trig == "time" and t is None:
+            raise ScenarioError(f"missing field '{entry.where}.t_s' (trigger = 'time')")
+        m = entry.number("mass_kg", _REQUIRED, positive=True)
+        j = entry.vec("inertia_kgm2", _REQUIRED, positive=True)
+        entry.check_unknown()
+        events.append(PayloadEvent(m, j, trig, t))
+
+    met = top.table("metrics")
+    window = met.vec("fitness_window_s", [2.0, duration], n=2)
+    met.check_unknown()
+    if not 0.0 <= window[0] < window[1] <= duration + 1e-9:
+        raise ScenarioError(f"field 'metrics.fitness_window_s' must lie within [0, duration_s], got {list(window)}")
+
+    fcu_table = top.raw("fcu")
+    reference_table = top.raw("reference")
+    top.check_unknown()
+    return Scenario(
+        name=name, source=source, duration_s=duration, mass_kg=mass, inertia_kgm2=inertia,
+        gravity_mps2=gravity, actuators=actuators, physics_dt_s=physics_dt,
+        ground_contact=ground, initial_pos_zup_m=pos0, initial_yaw_zup_rad=yaw0,
+        disturbance=Disturbance(shape, tuple(sched)), payload=tuple(events),
+        fitness_window_s=window, fcu_table=fcu_table, reference_table=reference_table,
+        description=description,
+    )
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read a scenario from a file path, or a shipped one by name ("paper", "practical")."""
+    p = Path(path)
+    if not p.exists() and not p.suffix:
+        shipped = resources.files("sim.scenarios").joinpath(f"{path}.toml")
+        if shipped.is_file():
+            return loads_scenario(shipped.read_text(encoding="utf-8"), str(path))
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(f"scenario file {str(path)!r} not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"scenario file {str(path)!r} cannot be read: {exc}") from None
+    return loads_scenario(text, str(path))
+
+
+def loads_scenario(text: str, source: str = "<string>") -> Scenario:
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{source}: not valid TOML: {exc}") from None
+    try:
+        return parse_scenario(data, source)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{source}: {exc}") from None

@@ -1,0 +1,102 @@
+"""The sim side of a run, sans I/O: scenario -> plant, events, odometry out, commands in.
+
+One control period at a time: ``odometry()`` is the state at the current ``time_usec``;
+``advance(motor_cmd_n)`` holds the command over the period (RK4 substeps) and moves the
+clock. The lockstep server (UDP) and the in-process runner both drive this class, so they
+produce the same trajectory.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from fcu.core.frames import Odometry, VehicleState, odometry_from_state
+from sim.actuators import make_actuators
+from sim.payload import PayloadEvent, PayloadSchedule
+from sim.plant import GroundContact, QuadPlant
+from sim.scenario import Scenario
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class Truth:
+    """What only the sim knows: the true parameters at the current time."""
+
+    time_usec: int
+    mass_kg: float
+    inertia_kgm2: Vec3
+    w1: Vec3
+    w2_radps2: Vec3
+    motor_thrust_n: tuple[float, float, float, float]
+    on_ground: bool
+
+
+class Simulation:
+    def __init__(self, scenario: Scenario, step_us: int) -> None:
+        if step_us <= 0:
+            raise ValueError("step_us must be > 0")
+        self.scenario = scenario
+        self.step_us = step_us
+        self.substeps = max(1, round(step_us * 1e-6 / scenario.physics_dt_s))
+        self.n_steps = round(scenario.duration_s * 1e6 / step_us)
+        state0 = [0.0] * 12
+        state0[0:3] = scenario.initial_pos_zup_m
+        state0[8] = scenario.initial_yaw_zup_rad
+        self.actuators = make_actuators(scenario.actuators)
+        self.plant = QuadPlant(
+            scenario.mass_kg, scenario.inertia_kgm2, scenario.gravity_mps2, self.actuators,
+            scenario.disturbance, GroundContact(0.0) if scenario.ground_contact else None, state0,
+        )
+        # In the air the motors start at hover; on the ground, at rest.
+        hover = 0.0 if self.plant.on_ground else self.plant.hover_motor_thrust_n()
+        self.actuators.initialise((hover,) * 4)
+        self.payload = PayloadSchedule(scenario.payload)
+        self.time_usec = 0
+        self.step_index = 0
+        self._apply_due_events()
+
+    @property
+    def done(self) -> bool:
+        return self.step_index >= self.n_steps
+
+    def _apply(self, event: PayloadEvent) -> None:
+        self.plant.set_mass_properties(event.mass_kg, event.inertia_kgm2)
+
+    def _apply_due_events(self) -> None:
+        for event in self.payload.due(self.time_usec * 1e-6):
+            self._apply(event)
+
+    def gripper(self, action: str) -> bool:
+        """A gripper command ("grab" / "release"): applies the scenario's next such event."""
+        event = self.payload.on_gripper(action)
+        if event is not None:
+            self._apply(event)
+        return event is not None
+
+    def state(self) -> VehicleState:
+        p = self.plant
+        return VehicleState(p.pos_zup_m, p.vel_zup_mps, p.euler_zup_rad, p.rate_flu_radps)
+
+    def odometry(self) -> Odometry:
+        return odometry_from_state(self.state(), self.time_usec)
+
+    def truth(self) -> Truth:
+        p = self.plant
+        return Truth(self.time_usec, p.mass_kg, p.inertia_kgm2, p.w1,
+                     self.scenario.disturbance.w2_at(self.time_usec * 1e-6),
+                     tuple(self.actuators.motor_thrust_n), bool(p.on_ground))
+
+    def advance(self, motor_cmd_n) -> None:
+        """Apply the command over one period and move the clock by ``step_us``."""
+        if not all(math.isfinite(c) for c in motor_cmd_n):
+            raise ValueError(f"motor command {tuple(motor_cmd_n)!r} is not finite")
+        self.plant.step(motor_cmd_n, self.time_usec * 1e-6, self.step_us * 1e-6, self.substeps)
+        self.step_index += 1
+        self.time_usec = self.step_index * self.step_us
+        self._apply_due_events()
+
+    def diverged(self) -> bool:
+        x = self.plant.x
+        return not all(math.isfinite(v) for v in x) or abs(x[7]) > 1.5 or max(abs(v) for v in x[:3]) > 1e4

@@ -27,6 +27,18 @@ Vec3 = tuple[float, float, float]
 Vec4 = tuple[float, float, float, float]
 
 
+# One row per control period of what the fcu knows and commands (zup, SI); `t_s` is the
+# time_usec of the state it answered, so it joins with the sim's rows.
+FCU_COLUMNS = (
+    "t_s", "x_m_d", "y_m_d", "z_m_d", "phi_rad_d", "theta_rad_d", "psi_rad_d",
+    "p_radps_d", "q_radps_d", "r_radps_d",
+    "u_n", "tau_p_nm", "tau_q_nm", "tau_r_nm", "mass_est_kg",
+    "w1_hat_p", "w1_hat_q", "w1_hat_r", "w2_hat_p", "w2_hat_q", "w2_hat_r",
+    "w3_hat_p", "w3_hat_q", "w3_hat_r",
+    "motor1_cmd_n", "motor2_cmd_n", "motor3_cmd_n", "motor4_cmd_n", "saturated",
+)
+
+
 @dataclass(frozen=True, slots=True)
 class ActuatorCommand:
     """Four motor thrusts (N, PX4 quad-X order) to apply from ``time_usec`` on."""
@@ -161,6 +173,17 @@ class FlightCore:
         if self.lag_comp is not None:
             motors = self.lag_comp.update(motors, dt_s)
         self._motors, self._saturated = clamp_motors(motors, self.config.vehicle.motor_thrust_max_n)
+
+    def row(self) -> tuple:
+        """The last step in FCU_COLUMNS order."""
+        ref, tgt = self._ref, self._inner_target
+        th, rl = self.thrust_law.status(), self.rate_law.status()
+        return (
+            self._now_us * 1e-6, *ref.pos_zup_m, *tgt.euler_zup_rad, *self._rate_d,
+            self._thrust_n, *self._torque, th.mass_est_kg,
+            *rl.w1_hat, *rl.w2_hat_radps2, *rl.w3_hat_kgm2,
+            *self._out, float(self._saturated),
+        )
 
     def status(self) -> FlightStatus:
         return FlightStatus(

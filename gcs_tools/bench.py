@@ -1,8 +1,8 @@
 """`quadsitl bench inproc`: speed and memory of the in-process run. A benchmark, not a test.
 
 Physics (Simulation.advance: RK4 substeps) and control (FlightCore.step) are timed apart
-with perf_counter around each call; peak memory is the process's max RSS and tracemalloc's
-peak of Python allocations during the run.
+with perf_counter around each call. Peak memory is the process's max RSS; tracemalloc slows
+allocation-heavy Python several times over, so it is not on during the timed run.
 """
 
 from __future__ import annotations
@@ -12,7 +12,6 @@ import io
 import pstats
 import resource
 import time
-import tracemalloc
 
 from fcu.core.frames import state_from_odometry
 from fcu.flight import FlightCore
@@ -33,7 +32,6 @@ def bench_inproc(scenario_name: str = "paper", duration_s: float | None = None,
     sim = Simulation(scenario, config.inner_period_us)
     core = FlightCore(config)
     t_ctrl = t_phys = 0.0
-    tracemalloc.start()
     pc = time.perf_counter
     prof = cProfile.Profile() if profile else None
     if prof:
@@ -51,8 +49,6 @@ def bench_inproc(scenario_name: str = "paper", duration_s: float | None = None,
     wall = pc() - t0
     if prof:
         prof.disable()
-    _, peak = tracemalloc.get_traced_memory()
-    tracemalloc.stop()
     steps = sim.step_index
     out = {
         "scenario": scenario.name,
@@ -67,7 +63,6 @@ def bench_inproc(scenario_name: str = "paper", duration_s: float | None = None,
         "physics_us_per_substep": 1e6 * t_phys / (steps * sim.substeps),
         "control_updates_per_s": (steps + 1) / t_ctrl,
         "physics_substeps_per_s": steps * sim.substeps / t_phys,
-        "tracemalloc_peak_mb": peak / 2**20,
         "max_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }
     if prof:
@@ -85,7 +80,7 @@ def format_inproc(r: dict) -> str:
         f"  control   {r['control_updates_per_s']:10.0f} FlightCore.step/s  ({r['control_us_per_step']:.1f} us each)",
         f"  physics   {r['physics_substeps_per_s']:10.0f} RK4 substeps/s    ({r['physics_us_per_substep']:.1f} us each, "
         f"{r['physics_us_per_period']:.1f} us per period)",
-        f"  memory    max RSS {r['max_rss_mb']:.1f} MB, Python peak {r['tracemalloc_peak_mb']:.2f} MB (tracemalloc)",
+        f"  memory    max RSS {r['max_rss_mb']:.1f} MB",
     ]
     if "profile" in r:
         lines += ["", r["profile"]]

@@ -17,9 +17,10 @@ import numpy as np
 from fcu.config import ConfigError, FlightConfig, flight_config_from_table
 from fcu.core.frames import state_from_odometry
 from fcu.core.trajectory import Reference, reference_from_table
-from fcu.flight import FlightCore
+from fcu.core.frames import f32
+from fcu.flight import FCU_COLUMNS, FlightCore
 from sim.scenario import Scenario
-from sim.simulation import Simulation
+from sim.simulation import SIM_COLUMNS, Simulation
 
 COLUMNS = (
     "t_s", "x_m", "y_m", "z_m", "phi_rad", "theta_rad", "psi_rad", "p_radps", "q_radps", "r_radps",
@@ -77,10 +78,14 @@ def run_name(config: FlightConfig) -> str:
 def run_inproc(scenario: Scenario, config: FlightConfig, reference: Reference, *,
                quantise: bool = False, progress: Callable[[int], None] | None = None,
                record: bool = True) -> RunResult:
-    """Fly ``scenario`` with ``config``; returns every period's row (``COLUMNS``)."""
+    """Fly ``scenario`` with ``config``; returns every period's row (``COLUMNS``).
+
+    ``quantise=True`` rounds the odometry and the motor commands to float32 as the wire
+    does, so the run is bit-identical to a lockstep run of the same scenario."""
     sim = Simulation(scenario, config.inner_period_us)
     core = FlightCore(config)
-    rows: list[tuple] = []
+    sim_rows: list[tuple] = []
+    fcu_rows: list[tuple] = []
     diverged_at = None
     every = max(1, sim.n_steps // 200)
     t0 = time.perf_counter()
@@ -90,37 +95,28 @@ def run_inproc(scenario: Scenario, config: FlightConfig, reference: Reference, *
             odo = odo.quantised()
         cmd = core.step(state_from_odometry(odo), sim.time_usec, reference)
         if record:
-            rows.append(_row(sim, core))
+            sim_rows.append(sim.row())
+            fcu_rows.append(core.row())
         if sim.done:
             break
-        sim.advance(cmd.motor_thrust_n)
+        motors = cmd.motor_thrust_n
+        sim.advance(f32(motors) if quantise else motors)
         if sim.diverged():
             diverged_at = sim.time_usec * 1e-6
             break
         if progress is not None and sim.step_index % every == 0:
             progress(every)
     wall = time.perf_counter() - t0
-    cols = {}
-    if record:
-        arr = np.array(rows, dtype=float)
-        cols = {name: arr[:, i] for i, name in enumerate(COLUMNS)}
+    cols = join_columns(sim_rows, fcu_rows) if record else {}
     return RunResult(run_name(config), scenario.name, config, cols, sim.step_index, wall, diverged_at)
 
 
-def _row(sim: Simulation, core: FlightCore) -> tuple:
-    s = core.status()
-    tr = sim.truth()
-    p = sim.plant
-    ref = s.reference
-    tgt = s.attitude_target
-    th, rl = s.thrust_law, s.rate_law
-    return (
-        sim.time_usec * 1e-6, *p.pos_zup_m, *p.euler_zup_rad, *p.rate_flu_radps,
-        *ref.pos_zup_m, *tgt.euler_zup_rad, *s.rate_d_flu_radps,
-        s.thrust_n, *s.torque_flu_nm,
-        th.mass_est_kg, tr.mass_kg,
-        *rl.w1_hat, *rl.w2_hat_radps2, *rl.w3_hat_kgm2,
-        *tr.w1, *tr.w2_radps2, *tr.inertia_kgm2,
-        *s.motor_thrust_n, *tr.motor_thrust_n,
-        float(s.saturated),
-    )
+def join_columns(sim_rows: list[tuple], fcu_rows: list[tuple]) -> dict[str, np.ndarray]:
+    """Sim rows (SIM_COLUMNS) and fcu rows (FCU_COLUMNS) of the same periods -> columns."""
+    s = np.array(sim_rows, dtype=float).reshape(-1, len(SIM_COLUMNS))
+    f = np.array(fcu_rows, dtype=float).reshape(-1, len(FCU_COLUMNS))
+    if len(s) != len(f) or not np.array_equal(s[:, 0], f[:, 0]):
+        raise ValueError("sim and fcu rows do not cover the same periods")
+    cols = {name: s[:, i] for i, name in enumerate(SIM_COLUMNS)}
+    cols.update({name: f[:, i] for i, name in enumerate(FCU_COLUMNS) if name != "t_s"})
+    return {name: cols[name] for name in COLUMNS}

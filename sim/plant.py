@@ -48,14 +48,17 @@ class QuadPlant:
         self.w1 = ((iy - iz) / ix, (iz - ix) / iy, (ix - iy) / iz)
         self.w3 = (1.0 / ix, 1.0 / iy, 1.0 / iz)
 
-    def _deriv(self, x: list[float], t_s: float, t_into_s: float, w2: Vec3) -> list[float]:
+    def _inputs(self, t_s: float, t_into_s: float, w2: Vec3) -> tuple:
+        """Everything time-dependent in eq. (1)-(5) at one instant: (u/m, tau, w2 zeta)."""
         u, tau = self.actuators.wrench_at(t_into_s)
+        return (u / self.mass_kg, tau, self.disturbance.accel_at(t_s, w2))
+
+    def _deriv(self, x: list[float], inputs: tuple) -> list[float]:
+        a, tau, d = inputs
         ph, th, ps, p, q, r = x[6], x[7], x[8], x[9], x[10], x[11]
         cph, sph = math.cos(ph), math.sin(ph)
         cth, sth = math.cos(th), math.sin(th)
         cps, sps = math.cos(ps), math.sin(ps)
-        a = u / self.mass_kg
-        d = self.disturbance.accel_at(t_s, w2)
         w1, w3 = self.w1, self.w3
         tth = sth / cth
         return [
@@ -76,20 +79,20 @@ class QuadPlant:
         self.actuators.command(motor_cmd_n)
         w2 = self.disturbance.w2_at(t_s)
         h = dt_s / substeps
+        h2, h6 = 0.5 * h, h / 6.0
         x = self.x
+        deriv = self._deriv
         for k in range(substeps):
             t0 = t_s + k * h
-            k1 = self._deriv(x, t0, 0.0, w2)
-            x2 = [xi + 0.5 * h * di for xi, di in zip(x, k1, strict=True)]
-            k2 = self._deriv(x2, t0 + 0.5 * h, 0.5 * h, w2)
-            x3 = [xi + 0.5 * h * di for xi, di in zip(x, k2, strict=True)]
-            k3 = self._deriv(x3, t0 + 0.5 * h, 0.5 * h, w2)
-            x4 = [xi + h * di for xi, di in zip(x, k3, strict=True)]
-            k4 = self._deriv(x4, t0 + h, h, w2)
-            x = [
-                xi + (h / 6.0) * (a + 2.0 * b + 2.0 * c + d)
-                for xi, a, b, c, d in zip(x, k1, k2, k3, k4, strict=True)
-            ]
+            i0 = self._inputs(t0, 0.0, w2)
+            im = self._inputs(t0 + h2, h2, w2)  # k2 and k3 share the midpoint inputs
+            k1 = deriv(x, i0)
+            k2 = deriv([xi + h2 * di for xi, di in zip(x, k1, strict=True)], im)
+            k3 = deriv([xi + h2 * di for xi, di in zip(x, k2, strict=True)], im)
+            k4 = deriv([xi + h * di for xi, di in zip(x, k3, strict=True)],
+                       self._inputs(t0 + h, h, w2))
+            x = [xi + h6 * (a + 2.0 * (b + c) + d)
+                 for xi, a, b, c, d in zip(x, k1, k2, k3, k4, strict=True)]
             self.actuators.advance(h)
             if self.ground is not None:
                 x = self._contact(x)

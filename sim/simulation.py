@@ -19,6 +19,14 @@ from sim.scenario import Scenario
 
 Vec3 = tuple[float, float, float]
 
+# One row per control period, logged by the in-process runner and by `quadsitl sim --log`.
+SIM_COLUMNS = (
+    "t_s", "x_m", "y_m", "z_m", "phi_rad", "theta_rad", "psi_rad", "p_radps", "q_radps", "r_radps",
+    "mass_true_kg", "w1_true_p", "w1_true_q", "w1_true_r", "w2_true_p", "w2_true_q", "w2_true_r",
+    "inertia_true_p", "inertia_true_q", "inertia_true_r",
+    "motor1_n", "motor2_n", "motor3_n", "motor4_n",
+)
+
 
 @dataclass(frozen=True, slots=True)
 class Truth:
@@ -87,6 +95,15 @@ class Simulation:
         return Truth(self.time_usec, p.mass_kg, p.inertia_kgm2, p.w1,
                      self.scenario.disturbance.w2_at(self.time_usec * 1e-6),
                      tuple(self.actuators.motor_thrust_n), bool(p.on_ground))
+
+    def row(self) -> tuple:
+        """The current state and truth, in SIM_COLUMNS order (zup, SI)."""
+        p = self.plant
+        return (
+            self.time_usec * 1e-6, *p.pos_zup_m, *p.euler_zup_rad, *p.rate_flu_radps,
+            p.mass_kg, *p.w1, *self.scenario.disturbance.w2_at(self.time_usec * 1e-6),
+            *p.inertia_kgm2, *self.actuators.motor_thrust_n,
+        )
 
     def advance(self, motor_cmd_n) -> None:
         """Apply the command over one period and move the clock by ``step_us``."""

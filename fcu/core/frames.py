@@ -13,6 +13,7 @@ Quaternions are scalar-first (``q_wxyz``) and rotate body vectors into the world
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass
 
 Vec3 = tuple[float, float, float]
@@ -144,16 +145,15 @@ class Odometry:
         """The same odometry rounded to float32, as it is on the wire."""
         return Odometry(
             self.time_usec,
-            _f32(self.pos_ned_m),
-            _f32(self.q_wxyz_ned_frd),
-            _f32(self.vel_frd_mps),
-            _f32(self.rate_frd_radps),
+            f32(self.pos_ned_m),
+            f32(self.q_wxyz_ned_frd),
+            f32(self.vel_frd_mps),
+            f32(self.rate_frd_radps),
         )
 
 
-def _f32(v: tuple[float, ...]) -> tuple[float, ...]:
-    import struct
-
+def f32(v: tuple[float, ...]) -> tuple[float, ...]:
+    """Round each value to float32 (what a MAVLink float field carries)."""
     return struct.unpack(f"<{len(v)}f", struct.pack(f"<{len(v)}f", *v))
 
 

@@ -50,6 +50,86 @@ def cmd_demo(args) -> int:
     return cmd_paper(ns)
 
 
+def cmd_sim(args) -> int:
+    from gcs_tools.inproc import scenario_config
+    from sim.lockstep import parse_udp_url, run_sim_process
+    from sim.scenario import load_scenario
+
+    try:
+        parse_udp_url(args.fcu)
+    except ValueError as exc:
+        raise ConfigError(f"--fcu: {exc}") from None
+    if args.speed < 0 or (args.no_lockstep and args.speed == 0):
+        raise ConfigError("--speed must be >= 0 (and > 0 with --no-lockstep)")
+    if not args.step_us:
+        config, _ = scenario_config(load_scenario(args.scenario))
+        args.step_us = config.inner_period_us
+    return run_sim_process(args)
+
+
+def _fcu_config(args):
+    """The fcu's config and reference from --scenario (its [fcu] and [reference] tables
+    only: the fcu never reads the truth) or from --preset."""
+    import dataclasses
+    import tomllib
+
+    from fcu.config import flight_config_from_table, preset
+    from fcu.core.trajectory import PaperTrajectory, reference_from_table
+    from sim.scenario import ScenarioError, scenario_text
+
+    if args.scenario:
+        try:
+            data = tomllib.loads(scenario_text(args.scenario))
+        except tomllib.TOMLDecodeError as exc:
+            raise ScenarioError(f"{args.scenario}: not valid TOML: {exc}") from None
+        table = dict(data.get("fcu", {}))
+        if args.preset:
+            table["preset"] = args.preset
+        config = flight_config_from_table(table)
+        reference = reference_from_table(data.get("reference", {}))
+    else:
+        config, reference = preset(args.preset or "practical"), PaperTrajectory()
+    if args.controller:
+        config = dataclasses.replace(config, controller=args.controller)
+    return config, reference
+
+
+def cmd_fcu(args) -> int:
+    import asyncio
+
+    from fcu.flight import FlightCore
+    from fcu.service import ServiceOptions, run_service
+    from sim.lockstep import parse_udp_url
+
+    if args.clock != "lockstep" or args.reference != "scenario":
+        raise ConfigError("only --clock lockstep and --reference scenario are available yet")
+    try:
+        host, port = parse_udp_url(args.sim)
+    except ValueError as exc:
+        raise ConfigError(f"--sim: {exc}") from None
+    config, reference = _fcu_config(args)
+    opts = ServiceOptions(host, port, sim_timeout_s=args.sim_timeout, log_path=args.log, sysid=args.sysid)
+    return asyncio.run(run_service(FlightCore(config), reference, opts))
+
+
+def cmd_up(args) -> int:
+    from gcs_tools.paper import format_tables
+    from gcs_tools.up import run_up
+
+    if args.speed < 0:
+        raise ConfigError("--speed must be >= 0")
+    extra = ["--controller", args.controller] if args.controller else []
+    out = Path(args.out) if args.out else None
+    r = run_up(args.scenario, speed=args.speed, out=out, extra_fcu=extra)
+    print(f"up: sim exit {r['sim_rc']}, fcu exit {r['fcu_rc']}, {r['wall_s']:.2f} s wall")
+    if "summary" in r:
+        print(format_tables(r["summary"]))
+        print(f"\nwrote {out}/summary.json and {r['summary']['runs'][0]['run']}.csv")
+    if r["interrupted"]:
+        return 130
+    return 0 if r["sim_rc"] == 0 and r["fcu_rc"] == 0 else 1
+
+
 def cmd_bench(args) -> int:
     from gcs_tools.bench import bench_inproc, format_inproc
 
@@ -82,6 +162,39 @@ def build_parser() -> argparse.ArgumentParser:
     pd.add_argument("--out", help="output directory (default runs/<timestamp>)")
     pd.add_argument("--no-progress", action="store_true")
     pd.set_defaults(func=cmd_demo)
+
+    ps = sub.add_parser("sim", help="the plant as a process: the lockstep server")
+    ps.add_argument("--scenario", required=True, help="scenario TOML file or shipped name")
+    ps.add_argument("--fcu", required=True, help="where the fcu listens, udp:HOST:PORT")
+    ps.add_argument("--speed", type=float, default=0.0, help="0 = as fast as possible, 1 = real time")
+    ps.add_argument("--no-lockstep", action="store_true", help="free-run at --speed, latest command held")
+    ps.add_argument("--step-us", type=int, default=0, help="control period (default: the scenario's inner loop)")
+    ps.add_argument("--resend-ms", type=float, default=20.0, help="resend the state after this long without a reply")
+    ps.add_argument("--fcu-timeout", type=float, default=10.0, help="give up after this long without a reply (s)")
+    ps.add_argument("--reset-counter", type=int, help="ODOMETRY reset_counter (default: from the pid)")
+    ps.add_argument("--sysid", type=int, default=1)
+    ps.add_argument("--log", help="write the state and truth per period to this CSV")
+    ps.set_defaults(func=cmd_sim)
+
+    pf = sub.add_parser("fcu", help="the flight controller service")
+    pf.add_argument("--sim", default="udp:127.0.0.1:0", help="listen for the sim on udp:HOST:PORT (0: any free port)")
+    pf.add_argument("--scenario", help="take the [fcu] and [reference] tables of this scenario")
+    pf.add_argument("--preset", choices=PRESETS, help="the gains preset (default: the scenario's, else practical)")
+    pf.add_argument("--controller", choices=CONTROLLERS)
+    pf.add_argument("--clock", choices=["lockstep", "wall"], default="lockstep")
+    pf.add_argument("--reference", choices=["scenario"], default="scenario",
+                    help="fly the scenario's reference trajectory from the start")
+    pf.add_argument("--sim-timeout", type=float, default=1.0, help="report the sim lost after this long (s)")
+    pf.add_argument("--sysid", type=int, default=1)
+    pf.add_argument("--log", help="write the fcu's per-period log to this CSV at exit")
+    pf.set_defaults(func=cmd_fcu)
+
+    pu = sub.add_parser("up", help="start sim and fcu in lockstep, wired on free ports")
+    pu.add_argument("--scenario", default="practical")
+    pu.add_argument("--speed", type=float, default=0.0)
+    pu.add_argument("--controller", choices=CONTROLLERS)
+    pu.add_argument("--out", help="write summary.json and the joined CSV here")
+    pu.set_defaults(func=cmd_up)
 
     pb = sub.add_parser("bench", help="benchmarks (speed and memory; not tests)")
     pb.add_argument("what", choices=["inproc"])

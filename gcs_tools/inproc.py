@@ -15,9 +15,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fcu.config import ConfigError, FlightConfig, flight_config_from_table
-from fcu.core.frames import state_from_odometry
+from fcu.core.frames import f32, state_from_odometry
 from fcu.core.trajectory import Reference, reference_from_table
-from fcu.core.frames import f32
 from fcu.flight import FCU_COLUMNS, FlightCore
 from sim.scenario import Scenario
 from sim.simulation import SIM_COLUMNS, Simulation

@@ -7,7 +7,6 @@ mass-estimate settling time, and writes summary.json, one CSV per run and the fi
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import json
 import sys
@@ -17,6 +16,7 @@ import numpy as np
 
 from fcu.config import FlightConfig
 from fcu.core.thrust import lyapunov_p
+from fcu.links.csvlog import write_rows
 from gcs_tools.inproc import COLUMNS, RunResult, run_inproc, scenario_config
 from gcs_tools.metrics import FITNESS_STATES, effort_table, fitness_table, settle_time_s
 from sim.scenario import Scenario
@@ -101,12 +101,7 @@ def summarise(result: RunResult, scenario: Scenario) -> dict:
 
 
 def write_csv(path: Path, cols: dict[str, np.ndarray]) -> None:
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(COLUMNS)
-        arr = np.column_stack([cols[c] for c in COLUMNS])
-        for row in arr:
-            w.writerow([repr(float(v)) for v in row])
+    write_rows(str(path), COLUMNS, np.column_stack([cols[c] for c in COLUMNS]))
 
 
 def _fmt(v: float | None, width: int = 10) -> str:

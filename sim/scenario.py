@@ -212,20 +212,24 @@ def parse_scenario(data: dict[str, Any], source: str = "<string>") -> Scenario:
     )
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read a scenario from a file path, or a shipped one by name ("paper", "practical")."""
+def scenario_text(path: str | Path) -> str:
+    """The text of a scenario file, or of a shipped one by name ("paper", "practical")."""
     p = Path(path)
     if not p.exists() and not p.suffix:
         shipped = resources.files("sim.scenarios").joinpath(f"{path}.toml")
         if shipped.is_file():
-            return loads_scenario(shipped.read_text(encoding="utf-8"), str(path))
+            return shipped.read_text(encoding="utf-8")
     try:
-        text = p.read_text(encoding="utf-8")
+        return p.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ScenarioError(f"scenario file {str(path)!r} not found") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"scenario file {str(path)!r} cannot be read: {exc}") from None
-    return loads_scenario(text, str(path))
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read a scenario from a file path, or a shipped one by name ("paper", "practical")."""
+    return loads_scenario(scenario_text(path), str(path))
 
 
 def loads_scenario(text: str, source: str = "<string>") -> Scenario:

@@ -26,9 +26,9 @@ def test_flight_core_and_plant_are_pure():
         assert not bad, f"{f.relative_to(ROOT)} imports {bad}"
 
 
-def test_fcu_never_imports_sim_and_sim_only_takes_frames():
+def test_fcu_never_imports_sim_and_sim_only_takes_frames_and_codec():
     for f in (ROOT / "fcu").rglob("*.py"):
         assert not any(m.split(".")[0] == "sim" for m in _imports(f)), f
     for f in (ROOT / "sim").rglob("*.py"):
         fcu = {m for m in _imports(f) if m.split(".")[0] == "fcu"}
-        assert fcu <= {"fcu.core.frames"}, f"{f.relative_to(ROOT)} imports {fcu}"
+        assert fcu <= {"fcu.core.frames", "fcu.links.codec", "fcu.links.csvlog"}, f"{f.relative_to(ROOT)} imports {fcu}"

@@ -1,0 +1,85 @@
+"""The fcu's end of the lockstep link, sans I/O (DESIGN 4).
+
+Each ODOMETRY advances the flight core to its ``time_usec`` and is answered by
+HIL_ACTUATOR_CONTROLS with the same ``time_usec``. A repeated ``time_usec`` (the sim's resend)
+is answered from the cache without stepping twice; an older one is dropped. A new
+``reset_counter``, or time going back after the link was lost, is a restarted sim: the core
+is reset and flown again. The fcu never receives truth from the sim.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from fcu.core.frames import state_from_odometry
+from fcu.links.codec import Codec, odometry_from_msg
+
+
+@dataclass
+class ClientStats:
+    steps: int = 0
+    duplicates: int = 0
+    stale: int = 0
+    rejected: int = 0
+    restarts: int = 0
+
+
+class LockstepClient:
+    def __init__(self, core, reference, codec: Codec, *, log=None, record: bool = False) -> None:
+        self.core = core
+        self.reference = reference
+        self.codec = codec
+        self.log = log or (lambda msg: None)
+        self.record = record
+        self.rows: list[tuple] = []
+        self.stats = ClientStats()
+        self.reset_counter: int | None = None
+        self.last_time_usec: int | None = None
+        self._reply: bytes | None = None
+        self.link_lost = False
+
+    def datagram_received(self, data: bytes) -> list[bytes]:
+        out = []
+        for msg in self.codec.decode(data):
+            if msg.get_type() != "ODOMETRY":
+                continue
+            try:
+                odo = odometry_from_msg(msg)
+            except ValueError as exc:
+                self.stats.rejected += 1
+                self.log(f"fcu: rejected ODOMETRY: {exc}")
+                continue
+            reply = self._on_odometry(odo, int(msg.reset_counter))
+            if reply is not None:
+                out.append(reply)
+        return out
+
+    def _on_odometry(self, odo, reset_counter: int) -> bytes | None:
+        t = odo.time_usec
+        if self.reset_counter is None:
+            self.reset_counter = reset_counter
+            self.log(f"fcu: sim connected (reset_counter {reset_counter}) at t = {t * 1e-6:.4f} s")
+        elif reset_counter != self.reset_counter or (self.link_lost and t < self.last_time_usec):
+            self.stats.restarts += 1
+            self.log(f"fcu: sim restarted (reset_counter {self.reset_counter} -> {reset_counter}, "
+                     f"t = {t * 1e-6:.4f} s); flight core reset")
+            self.reset_counter = reset_counter
+            self.core.reset()
+            self.last_time_usec = None
+            self._reply = None
+            self.rows = []
+        self.link_lost = False
+        if self.last_time_usec is not None:
+            if t == self.last_time_usec:
+                self.stats.duplicates += 1
+                return self._reply
+            if t < self.last_time_usec:
+                self.stats.stale += 1
+                return None
+        cmd = self.core.step(state_from_odometry(odo), t, self.reference)
+        self.last_time_usec = t
+        self._reply = self.codec.encode_actuators(t, cmd.motor_thrust_n)
+        self.stats.steps += 1
+        if self.record:
+            self.rows.append(self.core.row())
+        return self._reply

@@ -1,0 +1,106 @@
+"""`quadsitl fcu`: the asyncio flight-controller service.
+
+pymavlink's codec under an ``asyncio.DatagramProtocol`` (no polling). In lockstep the clock
+is the sim's ``time_usec``: FlightCore runs its inner and outer loops on it. A watchdog on
+wall time reports a silent sim; a restarted sim is detected by the lockstep client. Stops
+on SIGINT/SIGTERM, writing its log and a one-line summary.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import signal
+import sys
+import time
+from dataclasses import dataclass
+
+from fcu.flight import FCU_COLUMNS, FlightCore
+from fcu.links.codec import Codec
+from fcu.links.csvlog import write_rows
+from fcu.links.lockstep import LockstepClient
+
+
+def _log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+class SimProtocol(asyncio.DatagramProtocol):
+    """Hands each datagram to the lockstep client and sends its reply to the sender."""
+
+    def __init__(self, client: LockstepClient) -> None:
+        self.client = client
+        self.transport: asyncio.DatagramTransport | None = None
+        self.last_rx = time.monotonic()
+        self.errors = 0
+
+    def connection_made(self, transport) -> None:
+        self.transport = transport
+
+    def datagram_received(self, data: bytes, addr) -> None:
+        self.last_rx = time.monotonic()
+        try:
+            for reply in self.client.datagram_received(data):
+                self.transport.sendto(reply, addr)
+        except Exception as exc:  # noqa: BLE001 - never let one datagram kill the link
+            self.errors += 1
+            _log(f"fcu: error handling a datagram from {addr}: {exc!r}")
+
+    def error_received(self, exc) -> None:
+        _log(f"fcu: socket error: {exc}")
+
+
+@dataclass
+class ServiceOptions:
+    host: str
+    port: int
+    sim_timeout_s: float = 1.0
+    log_path: str | None = None
+    sysid: int = 1
+
+
+async def run_service(core: FlightCore, reference, opts: ServiceOptions) -> int:
+    loop = asyncio.get_running_loop()
+    stop = asyncio.Event()
+    for s in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(s, stop.set)
+    client = LockstepClient(core, reference, Codec(opts.sysid, 1), log=_log,
+                            record=opts.log_path is not None)
+    transport, proto = await loop.create_datagram_endpoint(
+        lambda: SimProtocol(client), local_addr=(opts.host, opts.port))
+    host, port = transport.get_extra_info("sockname")[:2]
+    print(f"fcu: listening for the sim on udp:{host}:{port}", flush=True)
+    t0 = time.monotonic()
+    watch = asyncio.create_task(_watch_sim(client, proto, opts.sim_timeout_s, stop))
+    try:
+        await stop.wait()
+    finally:
+        watch.cancel()
+        try:
+            await watch
+        except asyncio.CancelledError:
+            if not watch.cancelled():
+                raise
+        transport.close()
+        if opts.log_path:
+            write_rows(opts.log_path, FCU_COLUMNS, client.rows)
+        st = client.stats
+        wall = time.monotonic() - t0
+        last = (client.last_time_usec or 0) * 1e-6
+        print(f"fcu: stopped: {st.steps} steps to t = {last:.4f} s in {wall:.2f} s wall, "
+              f"{st.duplicates} duplicates answered from cache, {st.stale} stale dropped, "
+              f"{st.rejected + client.codec.rejected} rejected, {st.restarts} sim restarts, "
+              f"{proto.errors} handler errors", flush=True)
+    return 0
+
+
+async def _watch_sim(client: LockstepClient, proto: SimProtocol, timeout_s: float,
+                     stop: asyncio.Event) -> None:
+    """Report a silent sim once per loss (wall clock: there is no sim time without a sim)."""
+    while not stop.is_set():
+        await asyncio.sleep(timeout_s / 4)
+        silent = time.monotonic() - proto.last_rx
+        if client.reset_counter is not None and not client.link_lost and silent > timeout_s:
+            client.link_lost = True
+            t = (client.last_time_usec or 0) * 1e-6
+            _log(f"fcu: sim link lost: no ODOMETRY for {silent:.1f} s after t = {t:.4f} s; "
+                 "holding, waiting for the sim")

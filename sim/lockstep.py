@@ -1,0 +1,242 @@
+"""The sim's lockstep server (DESIGN 4): sans-I/O core and its UDP shell.
+
+The sim owns the clock. For each step k it sends ODOMETRY(t_k) and waits for
+HIL_ACTUATOR_CONTROLS with the same time_usec; only then does it advance. A missing reply
+is healed by resending the same datagram after ``resend_s`` of wall time; replies for any
+other time_usec (duplicates, stale, reordered) are dropped. So a lossy link changes the
+wall time, never the trajectory. Pacing (``speed``) is the sim's job only: 0 = as fast as
+the link allows, 1 = real time, any factor. With ``lockstep=False`` the sim free-runs at
+``speed`` (> 0) and applies whatever command arrived last (for wall-clock fcu studies).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import socket
+import sys
+import time
+from dataclasses import dataclass
+
+from fcu.links.codec import FLAG_LOCKSTEP, Codec
+from fcu.links.csvlog import write_rows
+from sim.simulation import SIM_COLUMNS, Simulation
+
+
+@dataclass
+class ServerStats:
+    steps: int = 0
+    resends: int = 0
+    replies_dropped: int = 0  # duplicates, stale or for another time_usec
+    rejected: int = 0  # undecodable datagrams, bad commands
+    longest_silence_s: float = 0.0
+
+
+class LockstepServer:
+    """Sans-I/O: ``poll(now)`` gives datagrams to send, ``datagram_received(data, now)``
+    takes replies, ``wakeup(now)`` says when to poll next. ``now`` is wall time in s."""
+
+    def __init__(self, sim: Simulation, codec: Codec, *, reset_counter: int, speed: float = 0.0,
+                 resend_s: float = 0.02, lost_report_s: float = 1.0, peer_timeout_s: float = 10.0,
+                 lockstep: bool = True, log=None) -> None:
+        if not lockstep and not speed > 0:
+            raise ValueError("a free-running sim (no lockstep) needs --speed > 0")
+        self.sim = sim
+        self.codec = codec
+        self.reset_counter = reset_counter & 0xFF
+        self.speed = speed
+        self.resend_s = resend_s
+        self.lost_report_s = lost_report_s
+        self.peer_timeout_s = peer_timeout_s
+        self.lockstep = lockstep
+        self.log = log or (lambda msg: None)
+        self.stats = ServerStats()
+        self.rows: list[tuple] = []
+        self.done = False
+        self.failure: str | None = None
+        self._t0_wall: float | None = None
+        self._pending: bytes | None = None  # ODOMETRY of the current step, awaiting its reply
+        self._sent_at = 0.0
+        self._last_heard = None
+        self._reported_lost = False
+        self._latest_cmd = (0.0, 0.0, 0.0, 0.0)
+
+    # -- timing ----------------------------------------------------------------------
+    def _due(self) -> float:
+        """Wall time at which the current step may be sent (pacing)."""
+        if self.speed <= 0.0:
+            return -math.inf
+        return self._t0_wall + self.sim.time_usec * 1e-6 / self.speed
+
+    def wakeup(self, now: float) -> float:
+        if self.done:
+            return now
+        if self._pending is None:
+            return max(now, self._due()) if self._t0_wall is not None else now
+        return min(self._sent_at + self.resend_s, max(now, self._due()) if not self.lockstep else math.inf)
+
+    # -- sending ---------------------------------------------------------------------
+    def poll(self, now: float) -> list[bytes]:
+        if self.done:
+            return []
+        if self._t0_wall is None:
+            self._t0_wall = now
+            self._last_heard = now
+        if self._pending is None:
+            if now < self._due():
+                return []
+            return [self._send_step(now)]
+        if not self.lockstep and now >= self._due():
+            return self._free_run_step(now)
+        if now - self._sent_at >= self.resend_s:
+            silence = now - self._last_heard
+            self.stats.longest_silence_s = max(self.stats.longest_silence_s, silence)
+            if silence >= self.peer_timeout_s:
+                self._fail(f"no reply from the fcu for {silence:.1f} s at t = {self.sim.time_usec * 1e-6:.4f} s; giving up")
+                return []
+            if silence >= self.lost_report_s and not self._reported_lost:
+                self._reported_lost = True
+                self.log(f"sim: no reply from the fcu for {silence:.1f} s at t = "
+                         f"{self.sim.time_usec * 1e-6:.4f} s; resending, waiting up to {self.peer_timeout_s:.0f} s")
+            self.stats.resends += 1
+            self._sent_at = now
+            return [self._pending]
+        return []
+
+    def _send_step(self, now: float) -> bytes:
+        self.rows.append(self.sim.row())
+        self._pending = self.codec.encode_odometry(self.sim.odometry(), self.reset_counter)
+        self._sent_at = now
+        return self._pending
+
+    def _free_run_step(self, now: float) -> list[bytes]:
+        self._advance(self._latest_cmd)
+        if self.done:
+            return []
+        return [self._send_step(now)]
+
+    # -- receiving -------------------------------------------------------------------
+    def datagram_received(self, data: bytes, now: float) -> None:
+        for msg in self.codec.decode(data):
+            if msg.get_type() != "HIL_ACTUATOR_CONTROLS":
+                continue
+            motors = tuple(msg.controls[0:4])
+            if not all(math.isfinite(c) for c in motors):
+                self.stats.rejected += 1
+                continue
+            self._last_heard = now
+            if self._reported_lost:
+                self._reported_lost = False
+                self.log(f"sim: the fcu answers again at t = {self.sim.time_usec * 1e-6:.4f} s")
+            if not self.lockstep:
+                self._latest_cmd = motors
+                continue
+            if self._pending is None or msg.time_usec != self.sim.time_usec or not msg.flags & FLAG_LOCKSTEP:
+                self.stats.replies_dropped += 1
+                continue
+            self._pending = None
+            if self.sim.done:
+                self.done = True
+                return
+            self._advance(motors)
+
+    def _advance(self, motors) -> None:
+        self.sim.advance(motors)
+        self.stats.steps += 1
+        self._pending = None
+        if self.sim.diverged():
+            self._fail(f"the vehicle diverged at t = {self.sim.time_usec * 1e-6:.4f} s")
+        elif not self.lockstep and self.sim.done:
+            self.done = True
+
+    def _fail(self, why: str) -> None:
+        self.failure = why
+        self.done = True
+
+
+def parse_udp_url(url: str) -> tuple[str, int]:
+    """``udp:HOST:PORT`` (or ``udpout:``/``udpin:``) -> (host, port)."""
+    scheme, _, rest = url.partition(":")
+    host, _, port = rest.rpartition(":")
+    if scheme not in ("udp", "udpin", "udpout") or not host or not port.isdigit() or not 0 <= int(port) < 65536:
+        raise ValueError(f"expected udp:HOST:PORT, got {url!r}")
+    return host, int(port)
+
+
+def serve(server: LockstepServer, fcu_addr: tuple[str, int], bind_host: str = "127.0.0.1",
+          max_wall_s: float | None = None) -> int:
+    """The UDP shell: one socket, blocking waits bounded by the server's next wake-up."""
+    stop = {"signal": None}
+
+    def on_signal(signum, frame):
+        stop["signal"] = signum
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sock.bind((bind_host, 0))
+        t_start = time.monotonic()
+        while not server.done and stop["signal"] is None:
+            now = time.monotonic()
+            if max_wall_s is not None and now - t_start > max_wall_s:
+                server._fail(f"wall-time limit of {max_wall_s} s reached")
+                break
+            for dgram in server.poll(now):
+                try:
+                    sock.sendto(dgram, fcu_addr)
+                except OSError as exc:  # e.g. ECONNREFUSED from a closed port: heal by resend
+                    server.log(f"sim: send failed: {exc}")
+            if server.done:
+                break
+            wait = server.wakeup(time.monotonic()) - time.monotonic()
+            sock.settimeout(min(max(wait, 0.0), 0.5) or 1e-6)
+            try:
+                data, _ = sock.recvfrom(4096)
+            except (TimeoutError, BlockingIOError):
+                continue
+            except OSError as exc:
+                server.log(f"sim: receive failed: {exc}")
+                continue
+            server.datagram_received(data, time.monotonic())
+    finally:
+        sock.close()
+        for s, h in old.items():
+            signal.signal(s, h)
+    return stop["signal"] or 0
+
+
+def run_sim_process(args) -> int:
+    """`quadsitl sim`: parse options, serve, log, print the one-line summary."""
+    from sim.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    step_us = args.step_us
+    sim = Simulation(scenario, step_us)
+    reset_counter = args.reset_counter if args.reset_counter is not None else os.getpid() & 0xFF
+    log = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
+    server = LockstepServer(sim, Codec(args.sysid, 200), reset_counter=reset_counter,
+                            speed=args.speed, resend_s=args.resend_ms * 1e-3,
+                            peer_timeout_s=args.fcu_timeout, lockstep=not args.no_lockstep, log=log)
+    fcu_addr = parse_udp_url(args.fcu)
+    t0 = time.monotonic()
+    sig = serve(server, fcu_addr)
+    wall = time.monotonic() - t0
+    if args.log:
+        write_rows(args.log, SIM_COLUMNS, server.rows)
+    st = server.stats
+    sim_s = sim.time_usec * 1e-6
+    if sig:
+        end = f"stopped by signal {signal.Signals(sig).name}"
+    elif server.failure:
+        end = f"FAILED: {server.failure}"
+    else:
+        end = "done"
+    print(f"sim: {end}: {st.steps} steps, {sim_s:.3f} s sim time in {wall:.2f} s wall "
+          f"({st.steps / max(wall, 1e-9):.0f} steps/s, x{sim_s / max(wall, 1e-9):.2f} real time), "
+          f"{st.resends} resends, {st.replies_dropped} replies dropped, "
+          f"{st.rejected + server.codec.rejected} rejected, reset_counter {server.reset_counter}",
+          flush=True)
+    if server.failure:
+        return 3
+    return 0

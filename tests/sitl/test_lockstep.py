@@ -1,0 +1,109 @@
+"""The lockstep SITL with real processes: equality with the in-process run, loss, restarts."""
+
+from __future__ import annotations
+
+import re
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from fcu.links.csvlog import read_rows
+from gcs_tools.inproc import run_inproc, scenario_config
+from gcs_tools.up import run_up
+from sim.scenario import load_scenario
+from sim.simulation import SIM_COLUMNS
+
+from .conftest import LossyRelay, scenario_file, start_fcu
+
+
+def test_lockstep_run_is_bit_identical_to_the_quantised_inprocess_run(tmp_path):
+    # GIVEN the practical scenario (payload step, delay_steps = 1, quad_x motors)
+    path = scenario_file(tmp_path, "practical")
+    # WHEN it is flown by two processes over UDP
+    r = run_up(path, speed=0.0, out=tmp_path / "out", echo=False)
+    assert r["sim_rc"] == 0 and r["fcu_rc"] == 0, r["sim_lines"][-3:] + r["fcu_lines"][-3:]
+    lock = read_rows(str(tmp_path / "out" / "ours-lyapunov.csv"))
+    # THEN it equals the in-process run that rounds to float32 where the wire does, bit for bit
+    sc = load_scenario(path)
+    cfg, ref = scenario_config(sc)
+    inproc = run_inproc(sc, cfg, ref, quantise=True)
+    header, rows = lock
+    arr = np.array(rows)
+    assert len(arr) == 6001
+    for i, name in enumerate(header):
+        assert np.array_equal(arr[:, i], inproc.cols[name]), name
+    # ... and the unquantised run to float32 precision; the summary agrees to 0.01 points.
+    plain = run_inproc(sc, cfg, ref)
+    assert np.abs(arr[:, header.index("z_m")] - plain.cols["z_m"]).max() < 1e-4
+    fit = r["summary"]["runs"][0]["fitness_pct"]["avg"]
+    from gcs_tools.metrics import fitness_table
+
+    assert abs(fit - fitness_table(plain.cols, sc.fitness_window_s)["avg"]) < 0.01
+
+
+def _sim_log(procs, scenario, port, log, *extra):
+    sim = procs("sim", "sim", "--scenario", scenario, "--fcu", f"udp:127.0.0.1:{port}", "--log", str(log), *extra)
+    sim.proc.wait(120)
+    assert sim.proc.returncode == 0, sim.lines
+    return np.array(read_rows(str(log))[1]), sim
+
+
+def test_lossy_link_changes_wall_time_never_the_trajectory(tmp_path, procs):
+    path = scenario_file(tmp_path, "practical", 1.0)
+    fcu, port = start_fcu(procs, path)
+    clean, _ = _sim_log(procs, path, port, tmp_path / "clean.csv", "--reset-counter", "1")
+    fcu2, port2 = start_fcu(procs, path)
+    with LossyRelay(port2, drop=0.05, dup=0.02, reorder=0.03) as relay:
+        lossy, sim = _sim_log(procs, path, relay.port, tmp_path / "lossy.csv", "--resend-ms", "5",
+                              "--reset-counter", "2")
+    assert relay.counts["dropped"] > 50 and relay.counts["duplicated"] > 10 and relay.counts["reordered"] > 20
+    summary = sim.lines[-1]
+    assert int(re.search(r"(\d+) resends", summary).group(1)) > 0
+    assert lossy.shape == clean.shape == (1001, len(SIM_COLUMNS))
+    assert np.array_equal(lossy, clean)
+
+
+def test_sim_killed_then_restarted_is_detected_and_flown_again(tmp_path, procs):
+    path = scenario_file(tmp_path, "practical", 1.0)
+    fcu, port = start_fcu(procs, path, "--sim-timeout", "0.3")
+    long_path = scenario_file(tmp_path, "practical", 30.0)
+    sim = procs("sim", "sim", "--scenario", long_path, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "1",
+                "--reset-counter", "10")
+    assert fcu.wait_line(re.compile("sim connected"), 20.0)
+    time.sleep(0.5)
+    sim.proc.send_signal(signal.SIGKILL)
+    sim.proc.wait(10)
+    assert fcu.wait_line(re.compile("sim link lost"), 10.0), fcu.lines
+    assert fcu.proc.poll() is None  # the fcu keeps running
+    log, sim2 = _sim_log(procs, path, port, tmp_path / "again.csv", "--reset-counter", "11")
+    assert fcu.wait_line(re.compile(r"sim restarted \(reset_counter 10 -> 11"), 5.0), fcu.lines
+    assert len(log) == 1001 and "done" in sim2.lines[-1]
+    assert fcu.proc.poll() is None
+
+
+def test_fcu_killed_sim_waits_reports_and_exits_cleanly(tmp_path, procs):
+    path = scenario_file(tmp_path, "practical", 30.0)
+    fcu, port = start_fcu(procs, path)
+    sim = procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "1",
+                "--fcu-timeout", "1.5")
+    assert fcu.wait_line(re.compile("sim connected"), 20.0)
+    fcu.proc.send_signal(signal.SIGKILL)
+    fcu.proc.wait(10)
+    sim.proc.wait(15)
+    assert sim.proc.returncode == 3
+    assert sim.wait_line(re.compile("no reply from the fcu for 1.0 s"), 1.0)
+    assert re.search(r"sim: FAILED: no reply from the fcu .* giving up", sim.lines[-1])
+
+
+def test_speed_one_paces_to_real_time(tmp_path):
+    # A sanity check of pacing (the issue's check e), not a benchmark.
+    path = scenario_file(tmp_path, "practical", 2.0)
+    r = run_up(path, speed=1.0, out=None, echo=False)
+    assert r["sim_rc"] == 0
+    line = r["sim_lines"][-1]
+    sim_s, wall_s = map(float, re.search(r"([\d.]+) s sim time in ([\d.]+) s wall", line).groups())
+    assert sim_s == pytest.approx(2.0)
+    ratio = wall_s / sim_s
+    assert 0.9 <= ratio <= 1.1, line

@@ -85,3 +85,158 @@ def format_inproc(r: dict) -> str:
     if "profile" in r:
         lines += ["", r["profile"]]
     return "\n".join(lines)
+
+
+# --- lockstep -----------------------------------------------------------------------------
+class _NullSimulation:
+    """Duck-types sim.simulation.Simulation with no physics: the floor's plant."""
+
+    def __init__(self, n_steps: int, step_us: int) -> None:
+        from fcu.core.frames import Odometry
+
+        self.n_steps, self.step_us = n_steps, step_us
+        self.step_index = 0
+        self.time_usec = 0
+        self._odo = Odometry
+        self.scenario = None
+
+    @property
+    def done(self) -> bool:
+        return self.step_index >= self.n_steps
+
+    def odometry(self):
+        return self._odo(self.time_usec, (0.0, 0.0, -1.0), (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+
+    def row(self) -> tuple:
+        return ()
+
+    def advance(self, motors) -> None:
+        self.step_index += 1
+        self.time_usec = self.step_index * self.step_us
+
+    def diverged(self) -> bool:
+        return False
+
+
+class _NullCore:
+    """Duck-types FlightCore: a constant command, no control."""
+
+    def step(self, state, now_us, reference):
+        from fcu.flight import ActuatorCommand
+
+        return ActuatorCommand(now_us, (5.7, 5.7, 5.7, 5.7))
+
+    def reset(self) -> None:
+        pass
+
+    def row(self) -> tuple:
+        return ()
+
+
+def _pin(cpu: int | None) -> None:
+    import os
+
+    if cpu is not None:
+        os.sched_setaffinity(0, {cpu})
+
+
+def _floor_fcu(port_q, cpu) -> None:
+    import asyncio
+
+    from fcu.service import ServiceOptions, run_service
+
+    _pin(cpu)
+
+    class _Print:  # the service prints its port; hand it to the parent instead
+        pass
+
+    import builtins
+    real_print = builtins.print
+
+    def print_port(*a, **k):
+        if a and isinstance(a[0], str) and a[0].startswith("fcu: listening"):
+            port_q.put(int(a[0].rsplit(":", 1)[1]))
+        elif a and isinstance(a[0], str) and a[0].startswith("fcu: stopped"):
+            pass
+        else:
+            real_print(*a, **k)
+
+    builtins.print = print_port
+    asyncio.run(run_service(_NullCore(), None, ServiceOptions("127.0.0.1", 0, sim_timeout_s=5.0)))
+
+
+def _floor_sim(port: int, n_steps: int, cpu, out_q) -> None:
+    from fcu.links.codec import Codec
+    from sim.lockstep import LockstepServer, serve
+
+    _pin(cpu)
+    server = LockstepServer(_NullSimulation(n_steps, 1000), Codec(1, 200), reset_counter=1)
+    t0 = time.perf_counter()
+    serve(server, ("127.0.0.1", port), max_wall_s=120.0)
+    out_q.put((server.stats.steps, time.perf_counter() - t0))
+
+
+def bench_floor(n_steps: int, cpu: int | None) -> float:
+    import multiprocessing as mp
+    import os
+    import signal
+
+    ctx = mp.get_context("spawn")
+    port_q, out_q = ctx.Queue(), ctx.Queue()
+    fcu = ctx.Process(target=_floor_fcu, args=(port_q, cpu))
+    fcu.start()
+    try:
+        port = port_q.get(timeout=30)
+        sim = ctx.Process(target=_floor_sim, args=(port, n_steps, cpu, out_q))
+        sim.start()
+        steps, wall = out_q.get(timeout=180)
+        sim.join(30)
+    finally:
+        if fcu.is_alive():
+            os.kill(fcu.pid, signal.SIGTERM)
+        fcu.join(10)
+        if fcu.is_alive():
+            fcu.kill()
+    return steps / wall
+
+
+def bench_lockstep(duration_s: float = 6.0, floor_steps: int = 20000) -> dict:
+    import dataclasses
+    import re
+    import tempfile
+    from pathlib import Path
+
+    from gcs_tools.inproc import run_inproc, scenario_config
+    from gcs_tools.up import run_up
+    from sim.scenario import scenario_text
+
+    out: dict = {"scenario": "practical", "sim_s": duration_s}
+    with tempfile.TemporaryDirectory() as tmp:
+        text = re.sub(r"(?m)^duration_s = .*$", f"duration_s = {duration_s}", scenario_text("practical"))
+        text = re.sub(r"(?m)^fitness_window_s = .*$", f"fitness_window_s = [0.0, {duration_s}]", text)
+        path = Path(tmp) / "practical.toml"
+        path.write_text(text)
+        for label, cpu in (("free", None), ("pinned", 0)):
+            out[f"floor_{label}_steps_per_s"] = bench_floor(floor_steps, cpu)
+            r = run_up(str(path), speed=0.0, out=None, echo=False, pin_cpu=cpu)
+            m = re.search(r"(\d+) steps, [\d.]+ s sim time in ([\d.]+) s wall", r["sim_lines"][-1])
+            out[f"lockstep_{label}_steps_per_s"] = int(m.group(1)) / float(m.group(2))
+            out[f"ratio_{label}"] = out[f"lockstep_{label}_steps_per_s"] / out[f"floor_{label}_steps_per_s"]
+        from sim.scenario import loads_scenario
+
+        sc = loads_scenario(text, str(path))
+        cfg, ref = scenario_config(sc)
+        res = run_inproc(sc, cfg, ref, record=False)
+        out["inproc_steps_per_s"] = res.steps / res.wall_s
+        del dataclasses
+    return out
+
+
+def format_lockstep(r: dict) -> str:
+    lines = [f"lockstep benchmark, {r['scenario']} scenario, {r['sim_s']:.1f} s of sim time at 1 kHz"]
+    for label in ("free", "pinned"):
+        lines.append(
+            f"  {label:<6}  floor {r[f'floor_{label}_steps_per_s']:8.0f} steps/s   "
+            f"sim+fcu {r[f'lockstep_{label}_steps_per_s']:8.0f} steps/s   ratio {r[f'ratio_{label}']:.2f}")
+    lines.append(f"  in-process (one process, no sockets) {r['inproc_steps_per_s']:8.0f} steps/s")
+    return "\n".join(lines)

@@ -131,8 +131,14 @@ def cmd_up(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from gcs_tools.bench import bench_inproc, format_inproc
+    from gcs_tools.bench import bench_inproc, bench_lockstep, format_inproc, format_lockstep
 
+    if args.what == "lockstep":
+        r = bench_lockstep(args.duration or 6.0)
+        print(format_lockstep(r))
+        if args.json:
+            Path(args.json).write_text(json.dumps(r, indent=2))
+        return 0
     if args.what == "inproc":
         r = bench_inproc(args.scenario or "paper", args.duration, profile=args.profile)
         print(format_inproc(r))
@@ -197,7 +203,7 @@ def build_parser() -> argparse.ArgumentParser:
     pu.set_defaults(func=cmd_up)
 
     pb = sub.add_parser("bench", help="benchmarks (speed and memory; not tests)")
-    pb.add_argument("what", choices=["inproc"])
+    pb.add_argument("what", choices=["inproc", "lockstep"])
     pb.add_argument("--scenario", help="scenario name or file (default paper)")
     pb.add_argument("--duration", type=float, help="sim seconds to run (default: the scenario's)")
     pb.add_argument("--profile", action="store_true", help="also print a cProfile of the loop")

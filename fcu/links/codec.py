@@ -40,6 +40,8 @@ class Codec:
             msgs = []
             self.rejected += 1
         finally:
+            if self.mav.buf_len() > 0:  # a truncated frame at the end of the datagram
+                self.rejected += 1
             self.mav.buf = bytearray()
             self.mav.buf_index = 0
             self.mav.expected_length = mavlink.HEADER_LEN_V1 + 2

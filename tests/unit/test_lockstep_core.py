@@ -1,0 +1,66 @@
+"""The lockstep client and server, sans I/O: datagrams pumped between two in-memory peers."""
+
+import dataclasses
+
+from fcu.flight import FlightCore
+from fcu.links.codec import Codec
+from fcu.links.lockstep import LockstepClient
+from gcs_tools.inproc import scenario_config
+from sim.lockstep import LockstepServer
+from sim.scenario import load_scenario
+from sim.simulation import Simulation
+
+
+def _pair(duration_s=0.05, reset_counter=5):
+    sc = dataclasses.replace(load_scenario("practical"), duration_s=duration_s,
+                             fitness_window_s=(0.0, duration_s))
+    cfg, ref = scenario_config(sc)
+    server = LockstepServer(Simulation(sc, cfg.inner_period_us), Codec(1, 200),
+                            reset_counter=reset_counter, resend_s=0.01)
+    client = LockstepClient(FlightCore(cfg), ref, Codec(1, 1), record=True)
+    return server, client
+
+
+def _pump(server, client, mangle=lambda d: [d], max_rounds=10_000):
+    now = 0.0
+    for _ in range(max_rounds):
+        if server.done:
+            return
+        for d in server.poll(now):
+            for d2 in mangle(d):
+                for reply in client.datagram_received(d2):
+                    for r2 in mangle(reply):
+                        server.datagram_received(r2, now)
+        now += 0.011  # past the resend timeout: every silence is healed by a resend
+    raise AssertionError("did not finish")
+
+
+def test_in_memory_lockstep_matches_and_survives_duplicates_and_garbage():
+    ref_server, ref_client = _pair()
+    _pump(ref_server, ref_client)
+    server, client = _pair()
+    toggle = {"n": 0}
+
+    def mangle(d):
+        toggle["n"] += 1
+        if toggle["n"] % 7 == 0:
+            return []  # lost: healed by the resend
+        if toggle["n"] % 5 == 0:
+            return [d, d, b"\xfd\x09garbage", d[:-3]]  # duplicated, hostile, truncated
+        return [d]
+
+    _pump(server, client, mangle)
+    assert server.failure is None and server.stats.resends > 0
+    assert client.stats.duplicates > 0 and client.codec.rejected > 0
+    assert server.rows == ref_server.rows
+    assert client.rows == ref_client.rows
+    assert client.stats.steps == ref_client.stats.steps == 51
+
+
+def test_new_reset_counter_resets_the_core():
+    server, client = _pair(0.01, reset_counter=1)
+    _pump(server, client)
+    assert client.stats.steps == 11
+    server2, _ = _pair(0.01, reset_counter=2)
+    _pump(server2, client)
+    assert client.stats.restarts == 1 and client.stats.steps == 22 and len(client.rows) == 11

@@ -32,12 +32,14 @@ class SimProtocol(asyncio.DatagramProtocol):
         self.transport: asyncio.DatagramTransport | None = None
         self.last_rx = time.monotonic()
         self.errors = 0
+        self.peer = None  # the sim's address, learned from its datagrams
 
     def connection_made(self, transport) -> None:
         self.transport = transport
 
     def datagram_received(self, data: bytes, addr) -> None:
         self.last_rx = time.monotonic()
+        self.peer = addr
         try:
             for reply in self.client.datagram_received(data):
                 self.transport.sendto(reply, addr)
@@ -56,6 +58,7 @@ class ServiceOptions:
     sim_timeout_s: float = 1.0
     log_path: str | None = None
     sysid: int = 1
+    clock: str = "lockstep"  # or "wall": loops on wall-clock deadlines, sim free-running
 
 
 async def run_service(core: FlightCore, reference, opts: ServiceOptions) -> int:
@@ -64,23 +67,31 @@ async def run_service(core: FlightCore, reference, opts: ServiceOptions) -> int:
     for s in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(s, stop.set)
     client = LockstepClient(core, reference, Codec(opts.sysid, 1), log=_log,
-                            record=opts.log_path is not None)
+                            record=opts.log_path is not None,
+                            step_on_receive=opts.clock == "lockstep")
     transport, proto = await loop.create_datagram_endpoint(
         lambda: SimProtocol(client), local_addr=(opts.host, opts.port))
     host, port = transport.get_extra_info("sockname")[:2]
     print(f"fcu: listening for the sim on udp:{host}:{port}", flush=True)
     t0 = time.monotonic()
-    watch = asyncio.create_task(_watch_sim(client, proto, opts.sim_timeout_s, stop))
+    tasks = [asyncio.create_task(_watch_sim(client, proto, opts.sim_timeout_s, stop))]
+    jitter: list[float] = []
+    if opts.clock == "wall":
+        tasks.append(asyncio.create_task(_wall_clock_loop(core, reference, client, proto, jitter, stop)))
     try:
         await stop.wait()
     finally:
-        watch.cancel()
-        try:
-            await watch
-        except asyncio.CancelledError:
-            if not watch.cancelled():
-                raise
+        for task in tasks:
+            task.cancel()
+        for task in tasks:
+            try:
+                await task
+            except asyncio.CancelledError:
+                if not task.cancelled():
+                    raise
         transport.close()
+        if jitter:
+            _report_jitter(jitter, core.config.inner_period_us)
         if opts.log_path:
             write_rows(opts.log_path, FCU_COLUMNS, client.rows)
         st = client.stats
@@ -104,3 +115,48 @@ async def _watch_sim(client: LockstepClient, proto: SimProtocol, timeout_s: floa
             t = (client.last_time_usec or 0) * 1e-6
             _log(f"fcu: sim link lost: no ODOMETRY for {silent:.1f} s after t = {t:.4f} s; "
                  "holding, waiting for the sim")
+
+
+_SPIN_S = 1.5e-3
+
+
+async def _wall_clock_loop(core: FlightCore, reference, client: LockstepClient, proto: SimProtocol,
+                           errors_s: list[float], stop: asyncio.Event) -> None:
+    """--clock wall: the control period on wall-clock deadlines (next += period, never a
+    plain sleep), the latest state from the free-running sim, the command sent at once.
+    Records each period's start error against its deadline."""
+    period_s = core.config.inner_period_us * 1e-6
+    t0 = None
+    k = 0
+    while not stop.is_set():
+        if client.latest_state is None or proto.peer is None:
+            await asyncio.sleep(period_s)
+            continue
+        if t0 is None:
+            t0 = time.monotonic()
+        deadline = t0 + k * period_s
+        # epoll times out in whole milliseconds, so asyncio.sleep overshoots by up to 1 ms:
+        # sleep to 1.5 ms before the deadline, then spin, yielding to the loop each turn.
+        delay = deadline - time.monotonic()
+        if delay > _SPIN_S:
+            await asyncio.sleep(delay - _SPIN_S)
+        while time.monotonic() < deadline:
+            await asyncio.sleep(0)
+        now = time.monotonic()
+        if k > 0 and len(errors_s) < 10_000_000:
+            errors_s.append(now - deadline)
+        now_us = round((now - t0) * 1e6)
+        cmd = core.step(client.latest_state, now_us, reference)
+        proto.transport.sendto(client.codec.encode_actuators(now_us, cmd.motor_thrust_n, flags=0), proto.peer)
+        k += 1
+        if now - deadline > 10 * period_s:  # fell far behind (suspended): skip, do not burst
+            k = int((now - t0) / period_s) + 1
+
+
+def _report_jitter(errors_s: list[float], period_us: int) -> None:
+    import statistics
+
+    e = sorted(abs(x) * 1e6 for x in errors_s)
+    p = lambda q: e[min(len(e) - 1, int(q * len(e)))]  # noqa: E731
+    print(f"fcu: wall clock: {len(e)} periods of {period_us} us, start error p50 {p(0.5):.0f} us, "
+          f"p99 {p(0.99):.0f} us, max {e[-1]:.0f} us, mean {statistics.fmean(e):.0f} us", flush=True)

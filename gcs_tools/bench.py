@@ -229,6 +229,7 @@ def bench_lockstep(duration_s: float = 6.0, floor_steps: int = 20000) -> dict:
         res = run_inproc(sc, cfg, ref, record=False)
         out["inproc_steps_per_s"] = res.steps / res.wall_s
         del dataclasses
+    out["wall_clock"] = [bench_wall_clock(1000.0), bench_wall_clock(500.0)]
     return out
 
 
@@ -239,4 +240,38 @@ def format_lockstep(r: dict) -> str:
             f"  {label:<6}  floor {r[f'floor_{label}_steps_per_s']:8.0f} steps/s   "
             f"sim+fcu {r[f'lockstep_{label}_steps_per_s']:8.0f} steps/s   ratio {r[f'ratio_{label}']:.2f}")
     lines.append(f"  in-process (one process, no sockets) {r['inproc_steps_per_s']:8.0f} steps/s")
+    lines.append("  --clock wall, inner-loop period start error against its deadline:")
+    for w in r.get("wall_clock", []):
+        if "error" in w:
+            lines.append(f"    {w['rate_hz']:.0f} Hz: failed: {w['error']}")
+        else:
+            lines.append(f"    {w['rate_hz']:6.0f} Hz  p50 {w['p50_us']:5d} us  p99 {w['p99_us']:5d} us  "
+                         f"max {w['max_us']:6d} us  ({w['periods']} periods)")
     return "\n".join(lines)
+
+
+def bench_wall_clock(rate_hz: float, seconds: float = 3.0) -> dict:
+    """--clock wall: the fcu's loop on wall deadlines against a sim free-running in real
+    time; returns the inner-loop period start error (p50, p99, max, in us)."""
+    import re
+    import tempfile
+    from pathlib import Path
+
+    from gcs_tools.up import run_up
+    from sim.scenario import scenario_text
+
+    with tempfile.TemporaryDirectory() as tmp:
+        text = re.sub(r"(?m)^duration_s = .*$", f"duration_s = {seconds}", scenario_text("practical"))
+        text = re.sub(r"(?m)^fitness_window_s = .*$", f"fitness_window_s = [0.0, {seconds}]", text)
+        text = text.replace('preset = "practical"', f'preset = "practical"\ninner_rate_hz = {rate_hz}\n'
+                            f'outer_rate_hz = {rate_hz / 4 if rate_hz == 1000 else rate_hz / 5}')
+        path = Path(tmp) / "wall.toml"
+        path.write_text(text)
+        r = run_up(str(path), speed=1.0, out=None, echo=False, extra_fcu=["--clock", "wall"],
+                   extra_sim=["--no-lockstep", "--step-us", str(round(1e6 / rate_hz))])
+    line = next((ln for ln in r["fcu_lines"] if "wall clock:" in ln), "")
+    m = re.search(r"(\d+) periods of (\d+) us, start error p50 (\d+) us, p99 (\d+) us, max (\d+) us", line)
+    if not m:
+        return {"rate_hz": rate_hz, "error": " | ".join(r["fcu_lines"][-3:] + r["sim_lines"][-2:])}
+    n, period, p50, p99, mx = map(int, m.groups())
+    return {"rate_hz": rate_hz, "periods": n, "p50_us": p50, "p99_us": p99, "max_us": mx}

@@ -101,14 +101,15 @@ def cmd_fcu(args) -> int:
     from fcu.service import ServiceOptions, run_service
     from sim.lockstep import parse_udp_url
 
-    if args.clock != "lockstep" or args.reference != "scenario":
-        raise ConfigError("only --clock lockstep and --reference scenario are available yet")
+    if args.reference != "scenario":
+        raise ConfigError("only --reference scenario is available yet")
     try:
         host, port = parse_udp_url(args.sim)
     except ValueError as exc:
         raise ConfigError(f"--sim: {exc}") from None
     config, reference = _fcu_config(args)
-    opts = ServiceOptions(host, port, sim_timeout_s=args.sim_timeout, log_path=args.log, sysid=args.sysid)
+    opts = ServiceOptions(host, port, sim_timeout_s=args.sim_timeout, log_path=args.log, sysid=args.sysid,
+                          clock=args.clock)
     return asyncio.run(run_service(FlightCore(config), reference, opts))
 
 

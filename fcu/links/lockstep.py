@@ -25,7 +25,8 @@ class ClientStats:
 
 
 class LockstepClient:
-    def __init__(self, core, reference, codec: Codec, *, log=None, record: bool = False) -> None:
+    def __init__(self, core, reference, codec: Codec, *, log=None, record: bool = False,
+                 step_on_receive: bool = True) -> None:
         self.core = core
         self.reference = reference
         self.codec = codec
@@ -37,6 +38,9 @@ class LockstepClient:
         self.last_time_usec: int | None = None
         self._reply: bytes | None = None
         self.link_lost = False
+        # --clock wall: ODOMETRY only updates the latest state; loops run on wall deadlines.
+        self.step_on_receive = step_on_receive
+        self.latest_state = None
 
     def datagram_received(self, data: bytes) -> list[bytes]:
         out = []
@@ -69,6 +73,11 @@ class LockstepClient:
             self._reply = None
             self.rows = []
         self.link_lost = False
+        if not self.step_on_receive:
+            if self.last_time_usec is None or t > self.last_time_usec:
+                self.latest_state = state_from_odometry(odo)
+                self.last_time_usec = t
+            return None
         if self.last_time_usec is not None:
             if t == self.last_time_usec:
                 self.stats.duplicates += 1

@@ -107,3 +107,21 @@ def test_speed_one_paces_to_real_time(tmp_path):
     assert sim_s == pytest.approx(2.0)
     ratio = wall_s / sim_s
     assert 0.9 <= ratio <= 1.1, line
+
+
+def test_wall_clock_fcu_flies_a_free_running_sim(tmp_path):
+    # --clock wall: the fcu runs its loops on wall deadlines, the sim free-runs in real time.
+    path = scenario_file(tmp_path, "practical", 1.5)
+    log = tmp_path / "wall_sim.csv"
+    r = run_up(path, speed=1.0, out=None, echo=False, extra_fcu=["--clock", "wall"],
+               extra_sim=["--no-lockstep", "--log", str(log)])
+    assert r["sim_rc"] == 0, r["sim_lines"][-3:]
+    assert any("wall clock:" in ln for ln in r["fcu_lines"]), r["fcu_lines"][-3:]
+    header, rows = read_rows(str(log))
+    arr = np.array(rows)
+    z = arr[:, header.index("z_m")]
+    t = arr[:, header.index("t_s")]
+    from fcu.core.trajectory import PaperTrajectory
+
+    z_d = np.array([PaperTrajectory().sample(ti).pos_zup_m[2] for ti in t])
+    assert np.abs(z - z_d).max() < 0.05  # flown, not fallen: the loop closed over the wall clock

@@ -160,3 +160,99 @@ def _report_jitter(errors_s: list[float], period_us: int) -> None:
     p = lambda q: e[min(len(e) - 1, int(q * len(e)))]  # noqa: E731
     print(f"fcu: wall clock: {len(e)} periods of {period_us} us, start error p50 {p(0.5):.0f} us, "
           f"p99 {p(0.99):.0f} us, max {e[-1]:.0f} us, mean {statistics.fmean(e):.0f} us", flush=True)
+
+
+async def run_px4_service(client, url: str, log_path: str | None,
+                          connect_timeout_s: float = 60.0) -> int:
+    """--plant px4: play PX4's simulator_mavlink against a simulator written for PX4 SITL.
+    TCP: connect to the simulator (retrying, as PX4 does); UDP: bind and answer the source
+    of the simulator's datagrams."""
+    loop = asyncio.get_running_loop()
+    stop = asyncio.Event()
+    for s in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(s, stop.set)
+    scheme, _, rest = url.partition(":")
+    host, _, port_s = rest.rpartition(":")
+    port = int(port_s)
+    t0 = time.monotonic()
+    task = None
+    transport = None
+    try:
+        if scheme == "tcp":
+            task = asyncio.create_task(_px4_tcp(client, host, port, connect_timeout_s, stop))
+        else:
+            transport, _ = await loop.create_datagram_endpoint(
+                lambda: _Px4Datagrams(client), local_addr=(host, port))
+            h, p = transport.get_extra_info("sockname")[:2]
+            print(f"fcu: PX4 plant mode, listening for the simulator on udp:{h}:{p}", flush=True)
+        await stop.wait()
+    finally:
+        if task is not None:
+            task.cancel()
+            try:
+                await task
+            except asyncio.CancelledError:
+                if not task.cancelled():
+                    raise
+        if transport is not None:
+            transport.close()
+        if log_path:
+            write_rows(log_path, FCU_COLUMNS, client.rows)
+        print(f"fcu: stopped: {client.steps} PX4 lockstep steps in {time.monotonic() - t0:.2f} s wall, "
+              f"{client.duplicates} repeated, {client.rejected + client.codec.rejected} rejected", flush=True)
+    return 0
+
+
+class _Px4Datagrams(asyncio.DatagramProtocol):
+    def __init__(self, client) -> None:
+        self.client = client
+        self.peer = None
+
+    def connection_made(self, transport) -> None:
+        self.transport = transport
+
+    def datagram_received(self, data: bytes, addr) -> None:
+        try:
+            if addr != self.peer:
+                self.peer = addr
+                self.transport.sendto(self.client.hello(), addr)
+            reply = self.client.received(data, stream=False)
+            if reply:
+                self.transport.sendto(reply, addr)
+        except Exception as exc:  # noqa: BLE001
+            _log(f"fcu: error handling a datagram from {addr}: {exc!r}")
+
+
+async def _px4_tcp(client, host: str, port: int, connect_timeout_s: float, stop: asyncio.Event) -> None:
+    deadline = time.monotonic() + connect_timeout_s
+    _log(f"fcu: PX4 plant mode, connecting to the simulator on tcp:{host}:{port}")
+    while not stop.is_set():
+        try:
+            reader, writer = await asyncio.open_connection(host, port)
+        except OSError:
+            if time.monotonic() > deadline:
+                _log(f"fcu: no simulator on tcp:{host}:{port} after {connect_timeout_s:.0f} s; stopping")
+                stop.set()
+                return
+            await asyncio.sleep(0.2)
+            continue
+        _log(f"fcu: connected to the simulator on tcp:{host}:{port}")
+        try:
+            writer.write(client.hello())
+            while True:
+                data = await reader.read(65536)
+                if not data:
+                    _log("fcu: the simulator closed the connection; waiting for it again")
+                    break
+                try:
+                    reply = client.received(data, stream=True)
+                except Exception as exc:  # noqa: BLE001
+                    _log(f"fcu: error handling simulator data: {exc!r}")
+                    continue
+                if reply:
+                    writer.write(reply)
+        except (ConnectionError, OSError) as exc:
+            _log(f"fcu: simulator link error: {exc}")
+        finally:
+            writer.close()
+        deadline = time.monotonic() + connect_timeout_s

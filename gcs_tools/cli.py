@@ -103,6 +103,8 @@ def cmd_fcu(args) -> int:
 
     if args.reference != "scenario":
         raise ConfigError("only --reference scenario is available yet")
+    if args.plant == "px4":
+        return _cmd_fcu_px4(args)
     try:
         host, port = parse_udp_url(args.sim)
     except ValueError as exc:
@@ -111,6 +113,56 @@ def cmd_fcu(args) -> int:
     opts = ServiceOptions(host, port, sim_timeout_s=args.sim_timeout, log_path=args.log, sysid=args.sysid,
                           clock=args.clock)
     return asyncio.run(run_service(FlightCore(config), reference, opts))
+
+
+def _cmd_fcu_px4(args) -> int:
+    """--plant px4 --sim tcp:HOST:PORT|udp:HOST:PORT --vehicle FILE."""
+    import asyncio
+    import re
+    import tomllib
+
+    from fcu.links.codec import Codec
+    from fcu.links.px4_plant import Px4Motors, Px4PlantClient
+    from fcu.service import run_px4_service
+
+    if not re.fullmatch(r"(tcp|udp):[\w.\-]+:\d{1,5}", args.sim):
+        raise ConfigError(f"--sim: expected tcp:HOST:PORT or udp:HOST:PORT, got {args.sim!r}")
+    if not args.vehicle:
+        raise ConfigError("--plant px4 needs --vehicle FILE (the vehicle TOML: [fcu], [px4])")
+    try:
+        data = tomllib.loads(Path(args.vehicle).read_text())
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError(f"--vehicle {args.vehicle}: {exc}") from None
+    ns = argparse.Namespace(scenario=None, preset=args.preset, controller=args.controller)
+    from fcu.config import flight_config_from_table
+    from fcu.core.trajectory import reference_from_table
+
+    table = dict(data.get("fcu", {}))
+    if ns.preset:
+        table["preset"] = ns.preset
+    config = flight_config_from_table(table)
+    if ns.controller:
+        import dataclasses
+
+        config = dataclasses.replace(config, controller=ns.controller)
+    reference = reference_from_table(data.get("reference", {}))
+    px4 = dict(data.get("px4", {}))
+    try:
+        motors = Px4Motors(
+            thrust_max_n=float(px4.pop("thrust_max_n", config.vehicle.motor_thrust_max_n or 0.0)),
+            thrust_model_factor=float(px4.pop("thrust_model_factor", 0.0)),
+            channels=tuple(int(c) for c in px4.pop("channels", (0, 1, 2, 3))),
+        )
+        if px4:
+            raise ValueError(f"unknown field px4.{sorted(px4)[0]}")
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"--vehicle {args.vehicle}: {exc}") from None
+    from fcu.flight import FlightCore
+
+    client = Px4PlantClient(FlightCore(config), reference, Codec(args.sysid, 1), motors,
+                            log=lambda m: print(m, file=sys.stderr, flush=True),
+                            record=args.log is not None)
+    return asyncio.run(run_px4_service(client, args.sim, args.log))
 
 
 def cmd_up(args) -> int:
@@ -189,6 +241,9 @@ def build_parser() -> argparse.ArgumentParser:
     pf.add_argument("--preset", choices=PRESETS, help="the gains preset (default: the scenario's, else practical)")
     pf.add_argument("--controller", choices=CONTROLLERS)
     pf.add_argument("--clock", choices=["lockstep", "wall"], default="lockstep")
+    pf.add_argument("--plant", choices=["quadsitl", "px4"], default="quadsitl",
+                    help="px4: fly a simulator written for PX4 SITL (HIL_SENSOR/HIL_STATE_QUATERNION in)")
+    pf.add_argument("--vehicle", help="vehicle TOML for --plant px4: [fcu] gains/model, [px4] thrust model")
     pf.add_argument("--reference", choices=["scenario"], default="scenario",
                     help="fly the scenario's reference trajectory from the start")
     pf.add_argument("--sim-timeout", type=float, default=1.0, help="report the sim lost after this long (s)")

@@ -182,3 +182,32 @@ def state_from_odometry(odo: Odometry) -> VehicleState:
         euler_zup_rad=euler_ned_to_zup(euler_ned),
         rate_flu_radps=frd_to_flu(odo.rate_frd_radps),
     )
+
+
+EARTH_RADIUS_M = 6_378_137.0  # WGS84 equatorial radius; flat-earth map around an origin
+
+
+@dataclass(frozen=True, slots=True)
+class FlatEarth:
+    """Geodetic <-> local NED around an origin, in the flat-earth (equirectangular)
+    approximation: good to millimetres within a few kilometres of the origin."""
+
+    lat0_deg: float
+    lon0_deg: float
+    alt0_m: float
+
+    def ned_from_geodetic(self, lat_deg: float, lon_deg: float, alt_m: float) -> Vec3:
+        k = math.pi / 180.0 * EARTH_RADIUS_M
+        return (
+            (lat_deg - self.lat0_deg) * k,
+            (lon_deg - self.lon0_deg) * k * math.cos(math.radians(self.lat0_deg)),
+            -(alt_m - self.alt0_m),
+        )
+
+    def geodetic_from_ned(self, pos_ned_m: Vec3) -> tuple[float, float, float]:
+        k = math.pi / 180.0 * EARTH_RADIUS_M
+        return (
+            self.lat0_deg + pos_ned_m[0] / k,
+            self.lon0_deg + pos_ned_m[1] / (k * math.cos(math.radians(self.lat0_deg))),
+            self.alt0_m - pos_ned_m[2],
+        )

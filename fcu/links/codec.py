@@ -53,6 +53,23 @@ class Codec:
                 good.append(m)
         return good
 
+    def decode_stream(self, data: bytes) -> list:
+        """Messages from a byte stream (TCP): a partial frame waits for the next read."""
+        try:
+            msgs = self.mav.parse_buffer(data) or []
+        except Exception:  # noqa: BLE001
+            msgs = []
+            self.rejected += 1
+            self.mav.buf = bytearray()
+            self.mav.buf_index = 0
+        good = []
+        for m in msgs:
+            if m.get_type() == "BAD_DATA":
+                self.rejected += 1
+            else:
+                good.append(m)
+        return good
+
     def encode_odometry(self, odo: Odometry, reset_counter: int) -> bytes:
         x, y, z = odo.pos_ned_m
         vx, vy, vz = odo.vel_frd_mps

@@ -125,3 +125,40 @@ def test_wall_clock_fcu_flies_a_free_running_sim(tmp_path):
 
     z_d = np.array([PaperTrajectory().sample(ti).pos_zup_m[2] for ti in t])
     assert np.abs(z - z_d).max() < 0.05  # flown, not fallen: the loop closed over the wall clock
+
+
+@pytest.mark.parametrize("transport", ["tcp", "udp"])
+def test_px4_plant_mode_flies_a_simulator_written_for_px4(tmp_path, procs, transport):
+    import sys
+    from pathlib import Path
+
+    from gcs_tools.up import Child
+
+    path = scenario_file(tmp_path, "practical", 2.0)
+    vehicle = str(Path(__file__).resolve().parents[2] / "fcu" / "vehicles" / "generic_quad_x.toml")
+    plant_py = str(Path(__file__).with_name("px4_sim.py"))
+    log = tmp_path / "px4_sim.csv"
+    if transport == "tcp":
+        plant = Child("px4_sim", [sys.executable, plant_py, path, "tcp", str(log)], echo=False)
+        m = plant.wait_line(re.compile(r"listening on tcp:127.0.0.1:(\d+)"), 20.0)
+        assert m, plant.lines
+        fcu = procs("fcu", "fcu", "--plant", "px4", "--sim", f"tcp:127.0.0.1:{m.group(1)}",
+                    "--vehicle", vehicle)
+    else:
+        fcu = procs("fcu", "fcu", "--plant", "px4", "--sim", "udp:127.0.0.1:0", "--vehicle", vehicle)
+        m = fcu.wait_line(re.compile(r"listening for the simulator on udp:127.0.0.1:(\d+)"), 20.0)
+        assert m, fcu.lines
+        plant = Child("px4_sim", [sys.executable, plant_py, path, "udp", m.group(1), str(log)], echo=False)
+    try:
+        plant.proc.wait(120)
+    finally:
+        plant.stop()
+    assert plant.proc.returncode == 0, plant.lines + fcu.lines[-5:]
+    assert "heartbeat seen" in plant.lines[-1]
+    header, rows = read_rows(str(log))
+    arr = np.array(rows)
+    from fcu.core.trajectory import PaperTrajectory
+
+    ref = [PaperTrajectory().sample(t).pos_zup_m for t in arr[:, 0]]
+    err = np.abs(arr[:, 1:4] - np.array(ref)).max(axis=0)
+    assert len(arr) == 2001 and np.all(err < 0.03), err  # tracked to cm despite 1e-7 deg GPS steps

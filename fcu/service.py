@@ -9,6 +9,7 @@ on SIGINT/SIGTERM, writing its log and a one-line summary.
 from __future__ import annotations
 
 import asyncio
+import gc
 import signal
 import sys
 import time
@@ -72,6 +73,7 @@ async def run_service(core: FlightCore, reference, opts: ServiceOptions) -> int:
     transport, proto = await loop.create_datagram_endpoint(
         lambda: SimProtocol(client), local_addr=(opts.host, opts.port))
     host, port = transport.get_extra_info("sockname")[:2]
+    gc.freeze()  # the start-up heap is permanent: keep it out of the collector's scans
     print(f"fcu: listening for the sim on udp:{host}:{port}", flush=True)
     t0 = time.monotonic()
     tasks = [asyncio.create_task(_watch_sim(client, proto, opts.sim_timeout_s, stop))]

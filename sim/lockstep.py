@@ -11,6 +11,7 @@ the link allows, 1 = real time, any factor. With ``lockstep=False`` the sim free
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 import signal
@@ -61,6 +62,10 @@ class LockstepServer:
         self._last_heard = None
         self._reported_lost = False
         self._latest_cmd = (0.0, 0.0, 0.0, 0.0)
+
+    @property
+    def waiting_for_reply(self) -> bool:
+        return self._pending is not None and self.lockstep
 
     # -- timing ----------------------------------------------------------------------
     def _due(self) -> float:
@@ -164,6 +169,9 @@ def parse_udp_url(url: str) -> tuple[str, int]:
     return host, int(port)
 
 
+_SPIN_S = 2e-3
+
+
 def serve(server: LockstepServer, fcu_addr: tuple[str, int], bind_host: str = "127.0.0.1",
           max_wall_s: float | None = None) -> int:
     """The UDP shell: one socket, blocking waits bounded by the server's next wake-up."""
@@ -174,6 +182,7 @@ def serve(server: LockstepServer, fcu_addr: tuple[str, int], bind_host: str = "1
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    gc.freeze()  # everything allocated so far is permanent: keep it out of the collector's scans
     try:
         sock.bind((bind_host, 0))
         t_start = time.monotonic()
@@ -189,7 +198,14 @@ def serve(server: LockstepServer, fcu_addr: tuple[str, int], bind_host: str = "1
                     server.log(f"sim: send failed: {exc}")
             if server.done:
                 break
-            wait = server.wakeup(time.monotonic()) - time.monotonic()
+            wake = server.wakeup(time.monotonic())
+            wait = wake - time.monotonic()
+            if not server.waiting_for_reply and 0.0 < wait < _SPIN_S:
+                # Pacing: socket timeouts round up to whole milliseconds, so the last stretch
+                # before a step's due time is spun (never while the fcu needs the CPU).
+                while time.monotonic() < wake:
+                    pass
+                continue
             sock.settimeout(min(max(wait, 0.0), 0.5) or 1e-6)
             try:
                 data, _ = sock.recvfrom(4096)

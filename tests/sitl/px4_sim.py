@@ -73,7 +73,7 @@ def main() -> int:
             for _read in range(20):
                 try:
                     data = recv()
-                except (TimeoutError, socket.timeout):
+                except TimeoutError:
                     break
                 for m in mav.parse_buffer(data) or []:
                     kind = m.get_type()

@@ -119,7 +119,7 @@ async def _watch_sim(client: LockstepClient, proto: SimProtocol, timeout_s: floa
                  "holding, waiting for the sim")
 
 
-_SPIN_S = 1.5e-3
+_FINE_S = 1.5e-3
 
 
 async def _wall_clock_loop(core: FlightCore, reference, client: LockstepClient, proto: SimProtocol,
@@ -137,11 +137,12 @@ async def _wall_clock_loop(core: FlightCore, reference, client: LockstepClient, 
         if t0 is None:
             t0 = time.monotonic()
         deadline = t0 + k * period_s
-        # epoll times out in whole milliseconds, so asyncio.sleep overshoots by up to 1 ms:
-        # sleep to 1.5 ms before the deadline, then spin, yielding to the loop each turn.
+        # epoll times out in whole milliseconds and a sleeping process takes hundreds of
+        # microseconds to wake here, so: sleep the loop to 1.5 ms before the deadline, then
+        # spin, yielding to the loop each turn so datagrams keep coming in.
         delay = deadline - time.monotonic()
-        if delay > _SPIN_S:
-            await asyncio.sleep(delay - _SPIN_S)
+        if delay > _FINE_S:
+            await asyncio.sleep(delay - _FINE_S)
         while time.monotonic() < deadline:
             await asyncio.sleep(0)
         now = time.monotonic()

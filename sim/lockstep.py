@@ -61,7 +61,7 @@ class LockstepServer:
         self._sent_at = 0.0
         self._last_heard = None
         self._reported_lost = False
-        self._latest_cmd = (0.0, 0.0, 0.0, 0.0)
+        self._latest_cmd = tuple(sim.actuators.motor_thrust_n)  # free-run: hold the start
 
     @property
     def waiting_for_reply(self) -> bool:
@@ -172,6 +172,23 @@ def parse_udp_url(url: str) -> tuple[str, int]:
 _SPIN_S = 2e-3
 
 
+def _drain(sock: socket.socket, server: LockstepServer, limit: int = 1000) -> None:
+    """Hand everything already in the socket buffer to the server, without waiting."""
+    sock.setblocking(False)
+    try:
+        for _ in range(limit):
+            try:
+                data, _ = sock.recvfrom(4096)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError as exc:
+                server.log(f"sim: receive failed: {exc}")
+                return
+            server.datagram_received(data, time.monotonic())
+    finally:
+        sock.setblocking(True)
+
+
 def serve(server: LockstepServer, fcu_addr: tuple[str, int], bind_host: str = "127.0.0.1",
           max_wall_s: float | None = None) -> int:
     """The UDP shell: one socket, blocking waits bounded by the server's next wake-up."""
@@ -198,13 +215,21 @@ def serve(server: LockstepServer, fcu_addr: tuple[str, int], bind_host: str = "1
                     server.log(f"sim: send failed: {exc}")
             if server.done:
                 break
-            wake = server.wakeup(time.monotonic())
-            wait = wake - time.monotonic()
-            if not server.waiting_for_reply and 0.0 < wait < _SPIN_S:
-                # Pacing: socket timeouts round up to whole milliseconds, so the last stretch
-                # before a step's due time is spun (never while the fcu needs the CPU).
-                while time.monotonic() < wake:
-                    pass
+            wait = server.wakeup(time.monotonic()) - time.monotonic()
+            if not server.waiting_for_reply:
+                # Pacing. Socket timeouts round up to whole milliseconds, so: in lockstep the
+                # last 2 ms before a step's due time are spun (the fcu is idle then: it has
+                # answered), which keeps both processes hot; free-running, the sim sleeps
+                # (time.sleep is precise to microseconds) so the fcu keeps its core.
+                # What arrives meanwhile waits in the socket buffer.
+                if wait > 0.0:
+                    if server.lockstep and wait < _SPIN_S:
+                        end = time.monotonic() + wait
+                        while time.monotonic() < end:
+                            pass
+                    else:
+                        time.sleep(min(wait, 0.5))
+                _drain(sock, server)
                 continue
             sock.settimeout(min(max(wait, 0.0), 0.5) or 1e-6)
             try:

@@ -99,6 +99,7 @@ class _NullSimulation:
         self.time_usec = 0
         self._odo = Odometry
         self.scenario = None
+        self.actuators = type("NullActuators", (), {"motor_thrust_n": (5.7, 5.7, 5.7, 5.7)})()
 
     @property
     def done(self) -> bool:
@@ -189,7 +190,15 @@ def bench_floor(n_steps: int, cpu: int | None) -> float:
         port = port_q.get(timeout=30)
         sim = ctx.Process(target=_floor_sim, args=(port, n_steps, cpu, out_q))
         sim.start()
-        steps, wall = out_q.get(timeout=180)
+        for _ in range(1800):  # bounded: 180 s, failing fast if the child dies
+            try:
+                steps, wall = out_q.get(timeout=0.1)
+                break
+            except Exception:  # noqa: BLE001 - queue.Empty
+                if not sim.is_alive():
+                    raise RuntimeError(f"the floor sim died (exit {sim.exitcode})") from None
+        else:
+            raise RuntimeError("the floor run did not finish in 180 s")
         sim.join(30)
     finally:
         if fcu.is_alive():

@@ -62,7 +62,13 @@ class ServiceOptions:
     clock: str = "lockstep"  # or "wall": loops on wall-clock deadlines, sim free-running
 
 
-async def run_service(core: FlightCore, reference, opts: ServiceOptions) -> int:
+def _announce(host: str, port: int) -> None:
+    print(f"fcu: listening for the sim on udp:{host}:{port}", flush=True)
+
+
+async def run_service(core: FlightCore, reference, opts: ServiceOptions, announce=_announce) -> int:
+    """Serve until SIGINT/SIGTERM. ``announce(host, port)`` is told the bound address (the
+    default prints the line `quadsitl up` waits for)."""
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
     for s in (signal.SIGINT, signal.SIGTERM):
@@ -74,7 +80,7 @@ async def run_service(core: FlightCore, reference, opts: ServiceOptions) -> int:
         lambda: SimProtocol(client), local_addr=(opts.host, opts.port))
     host, port = transport.get_extra_info("sockname")[:2]
     gc.freeze()  # the start-up heap is permanent: keep it out of the collector's scans
-    print(f"fcu: listening for the sim on udp:{host}:{port}", flush=True)
+    announce(host, port)
     t0 = time.monotonic()
     tasks = [asyncio.create_task(_watch_sim(client, proto, opts.sim_timeout_s, stop))]
     jitter: list[float] = []

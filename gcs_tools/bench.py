@@ -147,23 +147,8 @@ def _floor_fcu(port_q, cpu) -> None:
     from fcu.service import ServiceOptions, run_service
 
     _pin(cpu)
-
-    class _Print:  # the service prints its port; hand it to the parent instead
-        pass
-
-    import builtins
-    real_print = builtins.print
-
-    def print_port(*a, **k):
-        if a and isinstance(a[0], str) and a[0].startswith("fcu: listening"):
-            port_q.put(int(a[0].rsplit(":", 1)[1]))
-        elif a and isinstance(a[0], str) and a[0].startswith("fcu: stopped"):
-            pass
-        else:
-            real_print(*a, **k)
-
-    builtins.print = print_port
-    asyncio.run(run_service(_NullCore(), None, ServiceOptions("127.0.0.1", 0, sim_timeout_s=5.0)))
+    asyncio.run(run_service(_NullCore(), None, ServiceOptions("127.0.0.1", 0, sim_timeout_s=5.0),
+                            announce=lambda host, port: port_q.put(port)))
 
 
 def _floor_sim(port: int, n_steps: int, cpu, out_q) -> None:

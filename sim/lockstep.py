@@ -172,21 +172,26 @@ def parse_udp_url(url: str) -> tuple[str, int]:
 _SPIN_S = 2e-3
 
 
+def _receive_one(sock: socket.socket, server: LockstepServer) -> bool:
+    """One datagram from the socket to the server, within the socket's timeout; False if
+    none came."""
+    try:
+        data, _ = sock.recvfrom(4096)
+    except (TimeoutError, BlockingIOError, InterruptedError):
+        return False
+    except OSError as exc:
+        server.log(f"sim: receive failed: {exc}")
+        return False
+    server.datagram_received(data, time.monotonic())
+    return True
+
+
 def _drain(sock: socket.socket, server: LockstepServer, limit: int = 1000) -> None:
     """Hand everything already in the socket buffer to the server, without waiting."""
-    sock.setblocking(False)
-    try:
-        for _ in range(limit):
-            try:
-                data, _ = sock.recvfrom(4096)
-            except (BlockingIOError, InterruptedError):
-                return
-            except OSError as exc:
-                server.log(f"sim: receive failed: {exc}")
-                return
-            server.datagram_received(data, time.monotonic())
-    finally:
-        sock.setblocking(True)
+    sock.settimeout(0.0)
+    for _ in range(limit):
+        if not _receive_one(sock, server):
+            return
 
 
 def serve(server: LockstepServer, fcu_addr: tuple[str, int], bind_host: str = "127.0.0.1",
@@ -232,14 +237,7 @@ def serve(server: LockstepServer, fcu_addr: tuple[str, int], bind_host: str = "1
                 _drain(sock, server)
                 continue
             sock.settimeout(min(max(wait, 0.0), 0.5) or 1e-6)
-            try:
-                data, _ = sock.recvfrom(4096)
-            except (TimeoutError, BlockingIOError):
-                continue
-            except OSError as exc:
-                server.log(f"sim: receive failed: {exc}")
-                continue
-            server.datagram_received(data, time.monotonic())
+            _receive_one(sock, server)
     finally:
         sock.close()
         for s, h in old.items():

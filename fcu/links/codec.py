@@ -45,13 +45,7 @@ class Codec:
             self.mav.buf = bytearray()
             self.mav.buf_index = 0
             self.mav.expected_length = mavlink.HEADER_LEN_V1 + 2
-        good = []
-        for m in msgs:
-            if m.get_type() == "BAD_DATA":
-                self.rejected += 1
-            else:
-                good.append(m)
-        return good
+        return self._good(msgs)
 
     def decode_stream(self, data: bytes) -> list:
         """Messages from a byte stream (TCP): a partial frame waits for the next read."""
@@ -62,12 +56,12 @@ class Codec:
             self.rejected += 1
             self.mav.buf = bytearray()
             self.mav.buf_index = 0
-        good = []
-        for m in msgs:
-            if m.get_type() == "BAD_DATA":
-                self.rejected += 1
-            else:
-                good.append(m)
+        return self._good(msgs)
+
+    def _good(self, msgs: list) -> list:
+        """Drops (and counts) what pymavlink's robust parser marked as bad data."""
+        good = [m for m in msgs if m.get_type() != "BAD_DATA"]
+        self.rejected += len(msgs) - len(good)
         return good
 
     def encode_odometry(self, odo: Odometry, reset_counter: int) -> bytes:

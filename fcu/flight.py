@@ -101,6 +101,7 @@ class FlightCore:
         self._delay: deque[Vec4] = deque()
         self._out: Vec4 = (0.0, 0.0, 0.0, 0.0)
         self._now_us = 0
+        self.last_state: VehicleState | None = None
 
     def set_adaptation_frozen(self, frozen: bool) -> None:
         """The shell freezes adaptation while disarmed, landed or saturated."""
@@ -116,6 +117,7 @@ class FlightCore:
     def step(self, state: VehicleState, now_us: int, reference: Reference) -> ActuatorCommand:
         cfg = self.config
         self._now_us = now_us
+        self.last_state = state
         if self._next_outer_us is None:
             self._next_outer_us = self._next_inner_us = now_us
         t_s = now_us * 1e-6

@@ -60,6 +60,7 @@ class ServiceOptions:
     log_path: str | None = None
     sysid: int = 1
     clock: str = "lockstep"  # or "wall": loops on wall-clock deadlines, sim free-running
+    zenoh: object = None  # ZenohOptions, or None for no monitoring plane
 
 
 def _announce(host: str, port: int) -> None:
@@ -68,14 +69,41 @@ def _announce(host: str, port: int) -> None:
 
 async def run_service(core: FlightCore, reference, opts: ServiceOptions, announce=_announce) -> int:
     """Serve until SIGINT/SIGTERM. ``announce(host, port)`` is told the bound address (the
-    default prints the line `quadsitl up` waits for)."""
+    default prints the line `quadsitl up` waits for). The Zenoh session, if any, is always
+    closed on the way out."""
+    session = monitor = None
+    if opts.zenoh is not None and opts.zenoh.enabled:
+        from fcu.links.zenoh_link import FcuMonitor, open_session
+
+        ep = ", ".join(opts.zenoh.listen) or "no listen endpoint"
+        try:
+            session = open_session(opts.zenoh)
+            monitor = FcuMonitor(session, opts.zenoh, core.config)
+            _log(f"fcu: zenoh {opts.zenoh.mode} session on {ep}, publishing quadsitl/{opts.zenoh.sysid}/fcu/* "
+                 f"at {opts.zenoh.rate_hz:g} Hz of sim time")
+        except Exception as exc:  # noqa: BLE001 - monitoring is optional; flying is not
+            if session is not None:
+                session.close()
+            session = monitor = None
+            _log(f"fcu: ERROR: no zenoh session on {ep} ({exc}); flying without the monitoring plane "
+                 "(choose another --zenoh-listen, or --no-zenoh)")
+    try:
+        return await _serve(core, reference, opts, announce, monitor)
+    finally:
+        if monitor is not None:
+            monitor.close()
+        if session is not None:
+            session.close()
+
+
+async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, monitor) -> int:
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
     for s in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(s, stop.set)
     client = LockstepClient(core, reference, Codec(opts.sysid, 1), log=_log,
                             record=opts.log_path is not None,
-                            step_on_receive=opts.clock == "lockstep")
+                            step_on_receive=opts.clock == "lockstep", monitor=monitor)
     transport, proto = await loop.create_datagram_endpoint(
         lambda: SimProtocol(client), local_addr=(opts.host, opts.port))
     host, port = transport.get_extra_info("sockname")[:2]
@@ -85,7 +113,8 @@ async def run_service(core: FlightCore, reference, opts: ServiceOptions, announc
     tasks = [asyncio.create_task(_watch_sim(client, proto, opts.sim_timeout_s, stop))]
     jitter: list[float] = []
     if opts.clock == "wall":
-        tasks.append(asyncio.create_task(_wall_clock_loop(core, reference, client, proto, jitter, stop)))
+        tasks.append(asyncio.create_task(_wall_clock_loop(core, reference, client, proto, jitter, stop,
+                                                          monitor)))
     try:
         await stop.wait()
     finally:
@@ -108,7 +137,8 @@ async def run_service(core: FlightCore, reference, opts: ServiceOptions, announc
         print(f"fcu: stopped: {st.steps} steps to t = {last:.4f} s in {wall:.2f} s wall, "
               f"{st.duplicates} duplicates answered from cache, {st.stale} stale dropped, "
               f"{st.rejected + client.codec.rejected} rejected, {st.restarts} sim restarts, "
-              f"{proto.errors} handler errors", flush=True)
+              f"{proto.errors} handler errors"
+              + (f", {monitor.published} zenoh samples" if monitor is not None else ""), flush=True)
     return 0
 
 
@@ -129,7 +159,7 @@ _FINE_S = 1.5e-3
 
 
 async def _wall_clock_loop(core: FlightCore, reference, client: LockstepClient, proto: SimProtocol,
-                           errors_s: list[float], stop: asyncio.Event) -> None:
+                           errors_s: list[float], stop: asyncio.Event, monitor=None) -> None:
     """--clock wall: the control period on wall-clock deadlines (next += period, never a
     plain sleep), the latest state from the free-running sim, the command sent at once.
     Records each period's start error against its deadline."""
@@ -157,6 +187,8 @@ async def _wall_clock_loop(core: FlightCore, reference, client: LockstepClient, 
         now_us = round((now - t0) * 1e6)
         cmd = core.step(client.latest_state, now_us, reference)
         proto.transport.sendto(client.codec.encode_actuators(now_us, cmd.motor_thrust_n, flags=0), proto.peer)
+        if monitor is not None:
+            monitor.step(core, now_us)
         k += 1
         if now - deadline > 10 * period_s:  # fell far behind (suspended): skip, do not burst
             k = int((now - t0) / period_s) + 1

@@ -210,12 +210,21 @@ def bench_lockstep(duration_s: float = 6.0, floor_steps: int = 20000) -> dict:
         text = re.sub(r"(?m)^fitness_window_s = .*$", f"fitness_window_s = [0.0, {duration_s}]", text)
         path = Path(tmp) / "practical.toml"
         path.write_text(text)
+        def lockstep_rate(cpu, zenoh: bool) -> float:
+            r = run_up(str(path), speed=0.0, out=None, echo=False, pin_cpu=cpu, zenoh=zenoh)
+            m = re.search(r"(\d+) steps, [\d.]+ s sim time in ([\d.]+) s wall", r["sim_lines"][-1])
+            return int(m.group(1)) / float(m.group(2))
+
         for label, cpu in (("free", None), ("pinned", 0)):
             out[f"floor_{label}_steps_per_s"] = bench_floor(floor_steps, cpu)
-            r = run_up(str(path), speed=0.0, out=None, echo=False, pin_cpu=cpu)
-            m = re.search(r"(\d+) steps, [\d.]+ s sim time in ([\d.]+) s wall", r["sim_lines"][-1])
-            out[f"lockstep_{label}_steps_per_s"] = int(m.group(1)) / float(m.group(2))
+            out[f"lockstep_{label}_steps_per_s"] = lockstep_rate(cpu, zenoh=False)
             out[f"ratio_{label}"] = out[f"lockstep_{label}_steps_per_s"] / out[f"floor_{label}_steps_per_s"]
+        # Zenoh's cost, measured in this run: alternate off/on, best of three each.
+        offs, ons = [], []
+        for _ in range(3):
+            offs.append(lockstep_rate(None, zenoh=False))
+            ons.append(lockstep_rate(None, zenoh=True))
+        out["zenoh_off_steps_per_s"], out["zenoh_on_steps_per_s"] = max(offs), max(ons)
         from sim.scenario import loads_scenario
 
         sc = loads_scenario(text, str(path))
@@ -234,6 +243,9 @@ def format_lockstep(r: dict) -> str:
             f"  {label:<6}  floor {r[f'floor_{label}_steps_per_s']:8.0f} steps/s   "
             f"sim+fcu {r[f'lockstep_{label}_steps_per_s']:8.0f} steps/s   ratio {r[f'ratio_{label}']:.2f}")
     lines.append(f"  in-process (one process, no sockets) {r['inproc_steps_per_s']:8.0f} steps/s")
+    lines.append(f"  Zenoh (fcu publishing at 50 Hz of sim time, sim truth, free): off "
+                 f"{r['zenoh_off_steps_per_s']:.0f} steps/s, on {r['zenoh_on_steps_per_s']:.0f} steps/s "
+                 f"({100 * (r['zenoh_on_steps_per_s'] / r['zenoh_off_steps_per_s'] - 1):+.1f} %)")
     lines.append("  --clock wall, inner-loop period start error against its deadline:")
     for w in r.get("wall_clock", []):
         if "error" in w:

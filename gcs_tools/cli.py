@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from fcu.config import CONTROLLERS, PRESETS, ConfigError
+from fcu.links.zenoh_link import DEFAULT_ENDPOINT, add_zenoh_arguments
 
 
 def _scenario_for(args):
@@ -43,11 +44,55 @@ def cmd_paper(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    # Until the lockstep SITL exists the demo is the in-process practical scenario.
+    """The main job until the ground link exists: the practical scenario flown by the sim and
+    fcu processes in lockstep (Zenoh on, recorded), then the in-process comparison with the
+    baselines; everything in runs/<timestamp>/."""
+    from gcs_tools.monitor import plot
+    from gcs_tools.paper import format_tables, run_paper
+    from gcs_tools.up import Child, cli_argv, run_up, zenoh_endpoint
+    from sim.scenario import load_scenario
+
     out = Path(args.out) if args.out else Path("runs") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    ns = argparse.Namespace(scenario=None, preset="practical", controllers="ours,clatc,asmc,pd",
-                            out=str(out), no_plots=False, no_progress=args.no_progress, duration=None)
-    return cmd_paper(ns)
+    out.mkdir(parents=True, exist_ok=True)
+    ep = zenoh_endpoint()
+    print(f"demo: the practical scenario in lockstep (sim + fcu processes, --speed {args.speed:g}); "
+          f"watch it live in another terminal: quadsitl watch --zenoh-connect {ep}", flush=True)
+    rec = Child("record", cli_argv("record", "--out", str(out / "zenoh.jsonl"), "--until-gone",
+                                   "--duration", "3600", "--zenoh-connect", ep), echo=False)
+    try:
+        r = run_up("practical", speed=args.speed, out=out / "lockstep", echo=False, zenoh_ep=ep)
+    finally:
+        _wait_quiet(rec)
+        rec.stop()
+    if r["sim_rc"] != 0 or r["fcu_rc"] != 0:
+        print("demo: the lockstep run failed:\n  " + "\n  ".join(r["sim_lines"][-3:] + r["fcu_lines"][-3:]),
+              file=sys.stderr)
+        return 1
+    print("\n".join(ln for ln in r["sim_lines"][-1:] + r["fcu_lines"][-1:]))
+    print(format_tables(r["summary"]))
+    if rec.lines:
+        print(rec.lines[-1])
+    try:
+        plot(out / "zenoh.jsonl", out / "zenoh")
+    except (OSError, ValueError) as exc:
+        print(f"demo: no Zenoh plots: {exc}", file=sys.stderr)
+    print("\ndemo: the same scenario in process, against the baselines (CLATC, ASMC, PD)", flush=True)
+    summary = run_paper(load_scenario("practical"), None, ["ours", "clatc", "asmc", "pd"], out / "comparison",
+                        progress=not args.no_progress)
+    print(format_tables(summary))
+    print(f"\ndemo: wrote {out}/lockstep (summary.json, CSV, logs), {out}/zenoh.jsonl and "
+          f"{out}/zenoh/*.png, {out}/comparison (summary.json, CSVs, figures)")
+    return 0
+
+
+def _wait_quiet(child, timeout_s: float = 10.0) -> None:
+    """Give the recorder time to see the fcu go and flush (it stops by itself)."""
+    import subprocess
+
+    try:
+        child.proc.wait(timeout_s)
+    except subprocess.TimeoutExpired:
+        pass  # stopped by PID next
 
 
 def cmd_sim(args) -> int:
@@ -64,7 +109,17 @@ def cmd_sim(args) -> int:
     if not args.step_us:
         config, _ = scenario_config(load_scenario(args.scenario))
         args.step_us = config.inner_period_us
+    args.zenoh = _zenoh_options(args)
     return run_sim_process(args)
+
+
+def _zenoh_options(args):
+    from fcu.links.zenoh_link import options_from_args
+
+    try:
+        return options_from_args(args, sysid=args.sysid)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
 
 
 def _fcu_config(args):
@@ -111,7 +166,7 @@ def cmd_fcu(args) -> int:
         raise ConfigError(f"--sim: {exc}") from None
     config, reference = _fcu_config(args)
     opts = ServiceOptions(host, port, sim_timeout_s=args.sim_timeout, log_path=args.log, sysid=args.sysid,
-                          clock=args.clock)
+                          clock=args.clock, zenoh=_zenoh_options(args))
     return asyncio.run(run_service(FlightCore(config), reference, opts))
 
 
@@ -173,7 +228,7 @@ def cmd_up(args) -> int:
         raise ConfigError("--speed must be >= 0")
     extra = ["--controller", args.controller] if args.controller else []
     out = Path(args.out) if args.out else None
-    r = run_up(args.scenario, speed=args.speed, out=out, extra_fcu=extra)
+    r = run_up(args.scenario, speed=args.speed, out=out, extra_fcu=extra, zenoh=not args.no_zenoh)
     print(f"up: sim exit {r['sim_rc']}, fcu exit {r['fcu_rc']}, {r['wall_s']:.2f} s wall")
     if "summary" in r:
         print(format_tables(r["summary"]))
@@ -181,6 +236,35 @@ def cmd_up(args) -> int:
     if r["interrupted"]:
         return 130
     return 0 if r["sim_rc"] == 0 and r["fcu_rc"] == 0 else 1
+
+
+def cmd_watch(args) -> int:
+    from gcs_tools.monitor import watch
+
+    return watch(_zenoh_options(args), sysid=str(args.sysid) if args.sysid else "*",
+                 duration_s=args.duration, plain=args.plain or not sys.stdout.isatty())
+
+
+def cmd_record(args) -> int:
+    from gcs_tools.monitor import record
+
+    r = record(_zenoh_options(args), Path(args.out), sysid=str(args.sysid) if args.sysid else "*",
+               duration_s=args.duration, until_gone=args.until_gone)
+    total = sum(r["samples"].values())
+    print(f"record: {total} samples to {args.out} ({', '.join(f'{k}: {n}' for k, n in sorted(r['samples'].items())) or 'none'}), "
+          f"{r['dropped']} dropped")
+    return 0
+
+
+def cmd_plot(args) -> int:
+    from gcs_tools.monitor import plot
+
+    try:
+        paths = plot(Path(args.file), Path(args.out or Path(args.file).with_suffix("")))
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"plot: {exc}") from None
+    print("plot: wrote " + ", ".join(str(p) for p in paths))
+    return 0
 
 
 def cmd_bench(args) -> int:
@@ -219,6 +303,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     pd = sub.add_parser("demo", help="the main job: fly the practical scenario and report")
     pd.add_argument("--out", help="output directory (default runs/<timestamp>)")
+    pd.add_argument("--speed", type=float, default=0.0, help="0 = as fast as possible (default), 1 = real time")
     pd.add_argument("--no-progress", action="store_true")
     pd.set_defaults(func=cmd_demo)
 
@@ -233,6 +318,7 @@ def build_parser() -> argparse.ArgumentParser:
     ps.add_argument("--reset-counter", type=int, help="ODOMETRY reset_counter (default: from the pid)")
     ps.add_argument("--sysid", type=int, default=1)
     ps.add_argument("--log", help="write the state and truth per period to this CSV")
+    add_zenoh_arguments(ps, connect_default=(DEFAULT_ENDPOINT,))
     ps.set_defaults(func=cmd_sim)
 
     pf = sub.add_parser("fcu", help="the flight controller service")
@@ -249,6 +335,7 @@ def build_parser() -> argparse.ArgumentParser:
     pf.add_argument("--sim-timeout", type=float, default=1.0, help="report the sim lost after this long (s)")
     pf.add_argument("--sysid", type=int, default=1)
     pf.add_argument("--log", help="write the fcu's per-period log to this CSV at exit")
+    add_zenoh_arguments(pf, listen_default=(DEFAULT_ENDPOINT,))
     pf.set_defaults(func=cmd_fcu)
 
     pu = sub.add_parser("up", help="start sim and fcu in lockstep, wired on free ports")
@@ -256,7 +343,28 @@ def build_parser() -> argparse.ArgumentParser:
     pu.add_argument("--speed", type=float, default=0.0)
     pu.add_argument("--controller", choices=CONTROLLERS)
     pu.add_argument("--out", help="write summary.json and the joined CSV here")
+    pu.add_argument("--no-zenoh", action="store_true", help="no monitoring plane")
     pu.set_defaults(func=cmd_up)
+
+    pw = sub.add_parser("watch", help="live view of the adaptation states over Zenoh")
+    pw.add_argument("--sysid", type=int, help="only this vehicle (default: any)")
+    pw.add_argument("--duration", type=float, help="stop after this many seconds")
+    pw.add_argument("--plain", action="store_true", help="a line per second instead of a live table")
+    add_zenoh_arguments(pw, connect_default=(DEFAULT_ENDPOINT,))
+    pw.set_defaults(func=cmd_watch)
+
+    pr = sub.add_parser("record", help="record the Zenoh samples to JSONL (or CSV per key)")
+    pr.add_argument("--out", required=True, help="FILE.jsonl, or FILE.csv for <stem>-<key>.csv files")
+    pr.add_argument("--sysid", type=int)
+    pr.add_argument("--duration", type=float, help="stop after this many seconds")
+    pr.add_argument("--until-gone", action="store_true", help="stop when the fcu's liveliness token goes")
+    add_zenoh_arguments(pr, connect_default=(DEFAULT_ENDPOINT,))
+    pr.set_defaults(func=cmd_record)
+
+    pp2 = sub.add_parser("plot", help="PNGs from a `quadsitl record` JSONL file")
+    pp2.add_argument("file")
+    pp2.add_argument("--out", help="output directory (default: next to the file)")
+    pp2.set_defaults(func=cmd_plot)
 
     pb = sub.add_parser("bench", help="benchmarks (speed and memory; not tests)")
     pb.add_argument("what", choices=["inproc", "lockstep"])

@@ -77,14 +77,39 @@ def cli_argv(*args: str) -> list[str]:
     return [sys.executable, "-m", "gcs_tools.cli", *args]
 
 
+def zenoh_endpoint() -> str:
+    """tcp/127.0.0.1:7447 if it is free (so `quadsitl watch` finds it by default), else a
+    free port."""
+    import socket
+
+    for port in (7447, 0):
+        with socket.socket() as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as a listener would
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+            return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+    raise RuntimeError("no free TCP port for zenoh")
+
+
 def run_up(scenario_path: str, *, speed: float, out: Path | None, echo: bool = True,
            extra_fcu: list[str] = (), extra_sim: list[str] = (), pin_cpu: int | None = None,
-           max_wall_s: float = 3600.0) -> dict:
-    """Start, wire, wait, stop. Returns {"sim_rc", "fcu_rc", "port", "wall_s", "summary"?}."""
+           max_wall_s: float = 3600.0, zenoh: bool = True, zenoh_ep: str | None = None) -> dict:
+    """Start, wire, wait, stop. Returns {"sim_rc", "fcu_rc", "port", "wall_s", "summary"?}.
+    With ``zenoh`` the fcu listens on a Zenoh endpoint (printed) that the sim connects to."""
     logs = out if out is not None else None
     if logs is not None:
         logs.mkdir(parents=True, exist_ok=True)
-    fcu_argv = cli_argv("fcu", "--scenario", scenario_path, "--sim", "udp:127.0.0.1:0", *extra_fcu)
+    zargs_fcu, zargs_sim = ["--no-zenoh"], ["--no-zenoh"]
+    if zenoh:
+        ep = zenoh_ep or zenoh_endpoint()
+        zargs_fcu, zargs_sim = ["--zenoh-listen", ep], ["--zenoh-connect", ep]
+        if echo:
+            print(f"up: zenoh on {ep} (watch it: quadsitl watch --zenoh-connect {ep})",
+                  file=sys.stderr, flush=True)
+    fcu_argv = cli_argv("fcu", "--scenario", scenario_path, "--sim", "udp:127.0.0.1:0", *zargs_fcu,
+                        *extra_fcu)
     if logs is not None:
         fcu_argv += ["--log", str(logs / "fcu_log.csv")]
     fcu = Child("fcu", fcu_argv, echo=echo, cpu=pin_cpu)
@@ -109,7 +134,7 @@ def run_up(scenario_path: str, *, speed: float, out: Path | None, echo: bool = T
         if echo:
             print(f"up: fcu on udp:127.0.0.1:{port} (pid {fcu.proc.pid})", file=sys.stderr, flush=True)
         sim_argv = cli_argv("sim", "--scenario", scenario_path, "--fcu", f"udp:127.0.0.1:{port}",
-                            "--speed", repr(speed), *extra_sim)
+                            "--speed", repr(speed), *zargs_sim, *extra_sim)
         if logs is not None:
             sim_argv += ["--log", str(logs / "sim_log.csv")]
         sim = Child("sim", sim_argv, echo=echo, cpu=pin_cpu)

@@ -40,7 +40,7 @@ class LockstepServer:
 
     def __init__(self, sim: Simulation, codec: Codec, *, reset_counter: int, speed: float = 0.0,
                  resend_s: float = 0.02, lost_report_s: float = 1.0, peer_timeout_s: float = 10.0,
-                 lockstep: bool = True, log=None) -> None:
+                 lockstep: bool = True, log=None, monitor=None) -> None:
         if not lockstep and not speed > 0:
             raise ValueError("a free-running sim (no lockstep) needs --speed > 0")
         self.sim = sim
@@ -52,6 +52,7 @@ class LockstepServer:
         self.peer_timeout_s = peer_timeout_s
         self.lockstep = lockstep
         self.log = log or (lambda msg: None)
+        self.monitor = monitor  # e.g. the Zenoh truth publisher: monitor.step(sim)
         self.stats = ServerStats()
         self.rows: list[tuple] = []
         self.done = False
@@ -111,6 +112,8 @@ class LockstepServer:
 
     def _send_step(self, now: float) -> bytes:
         self.rows.append(self.sim.row())
+        if self.monitor is not None:
+            self.monitor.step(self.sim)
         self._pending = self.codec.encode_odometry(self.sim.odometry(), self.reset_counter)
         self._sent_at = now
         return self._pending
@@ -254,13 +257,32 @@ def run_sim_process(args) -> int:
     sim = Simulation(scenario, step_us)
     reset_counter = args.reset_counter if args.reset_counter is not None else os.getpid() & 0xFF
     log = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
-    server = LockstepServer(sim, Codec(args.sysid, 200), reset_counter=reset_counter,
-                            speed=args.speed, resend_s=args.resend_ms * 1e-3,
-                            peer_timeout_s=args.fcu_timeout, lockstep=not args.no_lockstep, log=log)
-    fcu_addr = parse_udp_url(args.fcu)
-    t0 = time.monotonic()
-    sig = serve(server, fcu_addr)
-    wall = time.monotonic() - t0
+    session = monitor = None
+    if args.zenoh is not None and args.zenoh.enabled:
+        from fcu.links.zenoh_link import TruthPublisher, open_session
+
+        try:
+            session = open_session(args.zenoh)
+            monitor = TruthPublisher(session, args.zenoh)
+        except Exception as exc:  # noqa: BLE001 - monitoring is optional
+            if session is not None:
+                session.close()
+            session = monitor = None
+            log(f"sim: ERROR: no zenoh session ({exc}); running without the truth publisher")
+    try:
+        server = LockstepServer(sim, Codec(args.sysid, 200), reset_counter=reset_counter,
+                                speed=args.speed, resend_s=args.resend_ms * 1e-3,
+                                peer_timeout_s=args.fcu_timeout, lockstep=not args.no_lockstep,
+                                log=log, monitor=monitor)
+        fcu_addr = parse_udp_url(args.fcu)
+        t0 = time.monotonic()
+        sig = serve(server, fcu_addr)
+        wall = time.monotonic() - t0
+    finally:
+        if monitor is not None:
+            monitor.close()
+        if session is not None:
+            session.close()
     if args.log:
         write_rows(args.log, SIM_COLUMNS, server.rows)
     st = server.stats

@@ -26,7 +26,7 @@ class ClientStats:
 
 class LockstepClient:
     def __init__(self, core, reference, codec: Codec, *, log=None, record: bool = False,
-                 step_on_receive: bool = True) -> None:
+                 step_on_receive: bool = True, monitor=None) -> None:
         self.core = core
         self.reference = reference
         self.codec = codec
@@ -41,6 +41,7 @@ class LockstepClient:
         # --clock wall: ODOMETRY only updates the latest state; loops run on wall deadlines.
         self.step_on_receive = step_on_receive
         self.latest_state = None
+        self.monitor = monitor  # e.g. the Zenoh publisher: monitor.step(core, time_usec)
 
     def datagram_received(self, data: bytes) -> list[bytes]:
         out = []
@@ -69,6 +70,8 @@ class LockstepClient:
                      f"t = {t * 1e-6:.4f} s); flight core reset")
             self.reset_counter = reset_counter
             self.core.reset()
+            if self.monitor is not None:
+                self.monitor.reset()
             self.last_time_usec = None
             self._reply = None
             self.rows = []
@@ -91,4 +94,6 @@ class LockstepClient:
         self.stats.steps += 1
         if self.record:
             self.rows.append(self.core.row())
+        if self.monitor is not None:
+            self.monitor.step(self.core, t)
         return self._reply

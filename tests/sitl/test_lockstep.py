@@ -44,7 +44,8 @@ def test_lockstep_run_is_bit_identical_to_the_quantised_inprocess_run(tmp_path):
 
 
 def _sim_log(procs, scenario, port, log, *extra):
-    sim = procs("sim", "sim", "--scenario", scenario, "--fcu", f"udp:127.0.0.1:{port}", "--log", str(log), *extra)
+    sim = procs("sim", "sim", "--scenario", scenario, "--fcu", f"udp:127.0.0.1:{port}", "--log", str(log),
+                "--no-zenoh", *extra)
     sim.proc.wait(120)
     assert sim.proc.returncode == 0, sim.lines
     return np.array(read_rows(str(log))[1]), sim
@@ -69,7 +70,7 @@ def test_sim_killed_then_restarted_is_detected_and_flown_again(tmp_path, procs):
     path = scenario_file(tmp_path, "practical", 1.0)
     fcu, port = start_fcu(procs, path, "--sim-timeout", "0.3")
     long_path = scenario_file(tmp_path, "practical", 30.0)
-    sim = procs("sim", "sim", "--scenario", long_path, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "1",
+    sim = procs("sim", "sim", "--scenario", long_path, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "1", "--no-zenoh",
                 "--reset-counter", "10")
     assert fcu.wait_line(re.compile("sim connected"), 20.0)
     time.sleep(0.5)
@@ -86,7 +87,7 @@ def test_sim_killed_then_restarted_is_detected_and_flown_again(tmp_path, procs):
 def test_fcu_killed_sim_waits_reports_and_exits_cleanly(tmp_path, procs):
     path = scenario_file(tmp_path, "practical", 30.0)
     fcu, port = start_fcu(procs, path)
-    sim = procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "1",
+    sim = procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "1", "--no-zenoh",
                 "--fcu-timeout", "1.5")
     assert fcu.wait_line(re.compile("sim connected"), 20.0)
     fcu.proc.send_signal(signal.SIGKILL)

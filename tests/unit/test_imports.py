@@ -31,4 +31,4 @@ def test_fcu_never_imports_sim_and_sim_only_takes_frames_and_codec():
         assert not any(m.split(".")[0] == "sim" for m in _imports(f)), f
     for f in (ROOT / "sim").rglob("*.py"):
         fcu = {m for m in _imports(f) if m.split(".")[0] == "fcu"}
-        assert fcu <= {"fcu.core.frames", "fcu.links.codec", "fcu.links.csvlog"}, f"{f.relative_to(ROOT)} imports {fcu}"
+        assert fcu <= {"fcu.core.frames", "fcu.links.codec", "fcu.links.csvlog", "fcu.links.zenoh_link"}, f"{f.relative_to(ROOT)} imports {fcu}"

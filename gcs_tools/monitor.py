@@ -1,0 +1,281 @@
+"""Zenoh tools: `quadsitl watch`, `quadsitl record`, `quadsitl plot`.
+
+Subscriber callbacks run on zenoh threads; they only hand samples to a bounded queue that
+the main thread drains (a full queue drops and counts, it never blocks zenoh). Sessions are
+closed in ``finally``: an open session with a callback subscriber hangs interpreter exit.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import queue
+import signal
+import sys
+import time
+from pathlib import Path
+
+from fcu.links.zenoh_link import ROOT, open_session
+
+_ALIVE = "alive"
+
+
+class Feed:
+    """Samples of quadsitl/<sysid>/** and the fcu's liveliness, through a bounded queue."""
+
+    def __init__(self, opts, sysid: str = "*", maxsize: int = 10_000) -> None:
+        self.q: queue.Queue = queue.Queue(maxsize=maxsize)
+        self.dropped = 0
+        self.session = open_session(opts)
+        self._subs = [
+            self.session.declare_subscriber(f"{ROOT}/{sysid}/**", self._on_sample),
+            self.session.liveliness().declare_subscriber(f"{ROOT}/{sysid}/fcu/alive", self._on_alive,
+                                                         history=True),
+        ]
+
+    def _push(self, item) -> None:
+        try:
+            self.q.put_nowait(item)
+        except queue.Full:
+            self.dropped += 1
+
+    def _on_sample(self, sample) -> None:  # zenoh thread
+        try:
+            payload = json.loads(sample.payload.to_bytes())
+        except ValueError:
+            return
+        self._push((str(sample.key_expr), payload))
+
+    def _on_alive(self, sample) -> None:  # zenoh thread
+        self._push((str(sample.key_expr), {_ALIVE: str(sample.kind).endswith("PUT")}))
+
+    def get(self, timeout_s: float):
+        try:
+            return self.q.get(timeout=timeout_s)
+        except queue.Empty:
+            return None
+
+    def close(self) -> None:
+        for s in self._subs:
+            try:
+                s.undeclare()
+            except Exception:  # noqa: BLE001
+                pass
+        self.session.close()
+
+
+def _stopper(duration_s: float | None):
+    flag = {"stop": False}
+
+    def on_signal(signum, frame):
+        flag["stop"] = True
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    end = time.monotonic() + duration_s if duration_s else float("inf")
+    return lambda: flag["stop"] or time.monotonic() > end
+
+
+def kind_of(key: str) -> str:
+    """quadsitl/1/fcu/adaptation -> "adaptation"; .../sim/truth -> "truth"."""
+    return key.rsplit("/", 1)[-1]
+
+
+# --- record ------------------------------------------------------------------------------
+def record(opts, out: Path, *, sysid: str = "*", duration_s: float | None = None,
+           until_gone: bool = False, fmt: str | None = None) -> dict:
+    """Write every sample to JSONL (one object per line, with its key) or, for a .csv
+    name, one CSV per key (<stem>-<kind>.csv). Returns counts."""
+    fmt = fmt or ("csv" if out.suffix == ".csv" else "jsonl")
+    counts: dict[str, int] = {}
+    seen_alive = False
+    stop = _stopper(duration_s)
+    feed = Feed(opts, sysid)
+    files, writers = {}, {}
+    jsonl = out.open("w") if fmt == "jsonl" else None
+
+    def write(key: str, payload: dict) -> None:
+        counts[key] = counts.get(key, 0) + 1
+        if jsonl is not None:
+            jsonl.write(json.dumps({"key": key, **payload}) + "\n")
+            return
+        kind = kind_of(key)
+        if kind not in writers:
+            files[kind] = (out.parent / f"{out.stem}-{kind}.csv").open("w", newline="")
+            writers[kind] = csv.DictWriter(files[kind], fieldnames=list(payload), extrasaction="ignore")
+            writers[kind].writeheader()
+        writers[kind].writerow(payload)
+
+    try:
+        while not stop():
+            item = feed.get(0.1)
+            if item is None:
+                continue
+            key, payload = item
+            if _ALIVE in payload:
+                seen_alive |= payload[_ALIVE]
+                if until_gone and seen_alive and not payload[_ALIVE]:
+                    break
+                continue
+            write(key, payload)
+        # what is still queued when told to stop is written too: nothing received is lost
+        while (item := feed.get(0.0)) is not None:
+            if _ALIVE not in item[1]:
+                write(*item)
+    finally:
+        feed.close()
+        if jsonl is not None:
+            jsonl.close()
+        for f in files.values():
+            f.close()
+    return {"samples": counts, "dropped": feed.dropped}
+
+
+# --- watch -------------------------------------------------------------------------------
+def _row_fmt(v, fmt="{:+.4f}"):
+    return fmt.format(v) if isinstance(v, int | float) else "-"
+
+
+def _watch_table(latest: dict, alive: bool | None):
+    from rich.table import Table
+
+    ad, tr, tk, ct = (latest.get(k, {}) for k in ("adaptation", "truth", "tracking", "control"))
+    t = ad.get("t_s", tr.get("t_s"))
+    state = {None: "[yellow]waiting[/]", True: "[green]alive[/]", False: "[red]gone[/]"}[alive]
+    table = Table(title=f"quadsitl  fcu {state}  t = {_row_fmt(t, '{:.2f}')} s", expand=False)
+    for col in ("", "estimate", "truth", "error"):
+        table.add_column(col, justify="right")
+    m, mt = ad.get("mass_est_kg"), tr.get("mass_kg")
+    err = f"{100 * (m - mt) / mt:+.2f} %" if isinstance(m, float) and isinstance(mt, float) else "-"
+    table.add_row("m_hat (kg)", _row_fmt(m), _row_fmt(mt), err)
+    for a in "pqr":
+        table.add_row(f"w1_hat_{a}", _row_fmt(ad.get(f"w1_hat_{a}")), _row_fmt(tr.get(f"w1_{a}")), "")
+    for a in "pqr":
+        table.add_row(f"w2_hat_{a} (rad/s^2)", _row_fmt(ad.get(f"w2_hat_{a}_radps2")),
+                      _row_fmt(tr.get(f"w2_{a}_radps2")), "")
+    for a in "pqr":
+        bound = " [bound]" if ad.get(f"w3_at_bound_{a}") else ""
+        table.add_row(f"w3_hat_{a} = I (kg m^2)", _row_fmt(ad.get(f"w3_hat_{a}_kgm2")) + bound,
+                      _row_fmt(tr.get(f"inertia_{a}_kgm2")), "")
+    for a in "xyz":
+        table.add_row(f"position error {a} (m)", "", "", _row_fmt(tk.get(f"pos_err_{a}_zup_m")))
+    for a in "pqr":
+        table.add_row(f"rate error {a} (rad/s)", "", "", _row_fmt(tk.get(f"rate_err_{a}_flu_radps")))
+    table.add_row("thrust u (N)", _row_fmt(ct.get("thrust_n"), "{:.3f}"), "", "")
+    return table
+
+
+def watch(opts, *, sysid: str = "*", duration_s: float | None = None, plain: bool = False) -> int:
+    """A live view of m_hat against the true mass, w_hat against truth, the errors, and the
+    vehicle's liveliness. ``plain`` prints one line per second instead of a live table."""
+    latest: dict[str, dict] = {}
+    alive = None
+    stop = _stopper(duration_s)
+    feed = Feed(opts, sysid)
+    try:
+        if plain:
+            next_print = time.monotonic()
+            while not stop():
+                item = feed.get(0.05)
+                if item is not None:
+                    alive = _take(item, latest, alive)
+                if time.monotonic() >= next_print:
+                    next_print += 1.0
+                    ad, tr = latest.get("adaptation", {}), latest.get("truth", {})
+                    print(f"watch: fcu {'alive' if alive else 'gone' if alive is False else 'waiting'} "
+                          f"t={_row_fmt(ad.get('t_s'), '{:.2f}')} s m_hat={_row_fmt(ad.get('mass_est_kg'), '{:.4f}')} kg "
+                          f"mass={_row_fmt(tr.get('mass_kg'), '{:.4f}')} kg", flush=True)
+            return 0
+        from rich.live import Live
+
+        with Live(_watch_table(latest, alive), refresh_per_second=10, transient=False) as live:
+            while not stop():
+                item = feed.get(0.1)
+                while item is not None:
+                    alive = _take(item, latest, alive)
+                    item = feed.get(0.0)
+                live.update(_watch_table(latest, alive))
+        return 0
+    finally:
+        feed.close()
+
+
+def _take(item, latest: dict, alive):
+    key, payload = item
+    if _ALIVE in payload:
+        return payload[_ALIVE]
+    latest[kind_of(key)] = payload
+    return alive
+
+
+# --- plot --------------------------------------------------------------------------------
+def load_jsonl(path: Path) -> dict[str, dict[str, list]]:
+    """JSONL record -> {kind: {field: [values]}}; bad lines are skipped and counted."""
+    out: dict[str, dict[str, list]] = {}
+    bad = 0
+    with path.open() as fh:
+        for line in fh:
+            try:
+                rec = json.loads(line)
+                kind = kind_of(rec.pop("key"))
+            except (ValueError, KeyError, AttributeError):
+                bad += 1
+                continue
+            cols = out.setdefault(kind, {})
+            for k, v in rec.items():
+                cols.setdefault(k, []).append(v)
+    if bad:
+        print(f"plot: skipped {bad} unreadable lines in {path}", file=sys.stderr)
+    return out
+
+
+def plot(path: Path, out_dir: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    data = load_jsonl(path)
+    ad, tr, tk = data.get("adaptation", {}), data.get("truth", {}), data.get("tracking", {})
+    if not ad:
+        raise ValueError(f"{path} holds no adaptation samples")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    fig, ax = plt.subplots(figsize=(9, 3), constrained_layout=True)
+    ax.plot(ad["t_s"], ad["mass_est_kg"], label="m_hat")
+    if tr:
+        ax.plot(tr["t_s"], tr["mass_kg"], "k", lw=1.5, label="true mass")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("kg")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    paths.append(out_dir / "mass.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    for est, truth, name in (("w1_hat_{}", "w1_{}", "w1"), ("w2_hat_{}_radps2", "w2_{}_radps2", "w2"),
+                             ("w3_hat_{}_kgm2", "inertia_{}_kgm2", "w3")):
+        fig, axes = plt.subplots(3, 1, figsize=(9, 6), sharex=True, constrained_layout=True)
+        for axi, a in zip(axes, "pqr", strict=True):
+            axi.plot(ad["t_s"], ad[est.format(a)], label=est.format(a))
+            if tr:
+                axi.plot(tr["t_s"], tr[truth.format(a)], "k", lw=1.2, label="truth")
+            axi.grid(alpha=0.3)
+            axi.legend(fontsize=7)
+        axes[-1].set_xlabel("t (s)")
+        paths.append(out_dir / f"{name}_hat.png")
+        fig.savefig(paths[-1], dpi=110)
+        plt.close(fig)
+    if tk:
+        fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True, constrained_layout=True)
+        for a in "xyz":
+            axes[0].plot(tk["t_s"], tk[f"pos_err_{a}_zup_m"], label=f"e_{a} (m)")
+        for a in "pqr":
+            axes[1].plot(tk["t_s"], tk[f"rate_err_{a}_flu_radps"], label=f"e_{a} (rad/s)")
+        for axi in axes:
+            axi.grid(alpha=0.3)
+            axi.legend(fontsize=7)
+        axes[-1].set_xlabel("t (s)")
+        paths.append(out_dir / "errors.png")
+        fig.savefig(paths[-1], dpi=110)
+        plt.close(fig)
+    return paths

@@ -1,0 +1,165 @@
+"""The Zenoh monitoring plane with real processes: completeness, equality, liveliness,
+queryable, no effect on the flight, sessions closed."""
+
+from __future__ import annotations
+
+import json
+import re
+import signal
+import threading
+import time
+
+import numpy as np
+
+from fcu.links.csvlog import read_rows
+from fcu.links.zenoh_link import ZenohOptions, open_session
+from gcs_tools.up import run_up
+
+from .conftest import scenario_file, start_fcu
+
+
+def _free_endpoint() -> str:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+def test_a_subscriber_in_another_process_gets_every_key_equal_to_the_fcu_log(tmp_path, procs):
+    path = scenario_file(tmp_path, "practical", 1.0)
+    ep = _free_endpoint()
+    rec = procs("record", "record", "--out", str(tmp_path / "rec.jsonl"), "--until-gone",
+                "--duration", "60", "--zenoh-connect", ep)
+    time.sleep(0.5)
+    r = run_up(path, speed=0.0, out=tmp_path / "run", echo=False, zenoh_ep=ep)
+    assert r["sim_rc"] == 0 and r["fcu_rc"] == 0
+    rec.proc.wait(30)
+    assert rec.proc.returncode == 0, rec.lines
+    samples: dict[str, list[dict]] = {}
+    for line in (tmp_path / "rec.jsonl").read_text().splitlines():
+        d = json.loads(line)
+        samples.setdefault(d.pop("key"), []).append(d)
+    fcu_keys = {f"quadsitl/1/fcu/{k}" for k in ("adaptation", "tracking", "control")}
+    assert fcu_keys | {"quadsitl/1/sim/truth"} <= set(samples)
+    for k in fcu_keys:
+        assert [s["time_usec"] for s in samples[k]] == list(range(0, 1_000_001, 20_000)), k
+    header, rows = read_rows(str(tmp_path / "run" / "fcu_log.csv"))
+    by_t = {round(row[0] * 1e6): dict(zip(header, row, strict=True)) for row in rows}
+    for s in samples["quadsitl/1/fcu/adaptation"]:
+        row = by_t[s["time_usec"]]
+        assert s["mass_est_kg"] == row["mass_est_kg"]
+        for a in "pqr":
+            assert s[f"w1_hat_{a}"] == row[f"w1_hat_{a}"]
+            assert s[f"w2_hat_{a}_radps2"] == row[f"w2_hat_{a}"]
+            assert s[f"w3_hat_{a}_kgm2"] == row[f"w3_hat_{a}"]
+    for s in samples["quadsitl/1/fcu/control"]:
+        row = by_t[s["time_usec"]]
+        assert s["thrust_n"] == row["u_n"] and s["torque_p_flu_nm"] == row["tau_p_nm"]
+        assert s["motor1_cmd_n"] == row["motor1_cmd_n"]
+    for s in samples["quadsitl/1/fcu/tracking"]:
+        row = by_t[s["time_usec"]]
+        assert s["pos_d_z_zup_m"] == row["z_m_d"] and s["rate_d_q_flu_radps"] == row["q_radps_d"]
+    sh, srows = read_rows(str(tmp_path / "run" / "sim_log.csv"))
+    sim_by_t = {round(row[0] * 1e6): dict(zip(sh, row, strict=True)) for row in srows}
+    truth = samples["quadsitl/1/sim/truth"]
+    assert len(truth) >= 50
+    for s in truth:
+        assert s["mass_kg"] == sim_by_t[s["time_usec"]]["mass_true_kg"]
+        assert s["pos_z_zup_m"] == sim_by_t[s["time_usec"]]["z_m"]
+
+
+def test_liveliness_and_queryable_follow_the_fcu_and_it_exits_cleanly(tmp_path, procs):
+    path = scenario_file(tmp_path, "practical", 1.0)
+    ep = _free_endpoint()
+    events: list[str] = []
+    changed = threading.Event()
+
+    def on_alive(sample):  # zenoh thread
+        events.append(str(sample.kind).rsplit(".", 1)[-1])
+        changed.set()
+
+    session = open_session(ZenohOptions(connect=(ep,)))
+    sub = session.liveliness().declare_subscriber("quadsitl/*/fcu/alive", on_alive, history=True)
+    try:
+        fcu, _ = start_fcu(procs, path, "--zenoh-listen", ep)
+        for _ in range(100):
+            if "PUT" in events:
+                break
+            changed.wait(0.1)
+            changed.clear()
+        assert events[:1] == ["PUT"]
+        replies = list(session.get("quadsitl/1/fcu/params", timeout=5.0))
+        assert len(replies) == 1
+        body = json.loads(replies[0].ok.payload.to_bytes())
+        assert body["params"]["thrust"]["mass_law"] == "lyapunov"
+        assert body["params"]["inner_rate_hz"] == 1000.0 and "latest" in body
+        fcu.proc.send_signal(signal.SIGTERM)
+        fcu.proc.wait(15)  # a session left open with a callback would hang here
+        assert fcu.proc.returncode == 0
+        for _ in range(100):
+            if "DELETE" in events:
+                break
+            changed.wait(0.1)
+            changed.clear()
+        assert events == ["PUT", "DELETE"]
+    finally:
+        sub.undeclare()
+        session.close()
+
+
+def test_the_flight_is_the_same_with_zenoh_on_off_and_without_a_peer(tmp_path, procs):
+    path = scenario_file(tmp_path, "practical", 1.0)
+    logs = {}
+    for label, zenoh in (("on", True), ("off", False)):
+        out = tmp_path / label
+        r = run_up(path, speed=0.0, out=out, echo=False, zenoh=zenoh)
+        assert r["sim_rc"] == 0 and r["fcu_rc"] == 0
+        logs[label] = np.array(read_rows(str(out / "sim_log.csv"))[1])
+    # no peer: the fcu's session connects to nobody and listens where no one comes
+    fcu, port = start_fcu(procs, path, "--zenoh-connect", _free_endpoint(), "--zenoh-listen",
+                          _free_endpoint())
+    sim = procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--no-zenoh",
+                "--log", str(tmp_path / "alone.csv"))
+    sim.proc.wait(60)
+    assert sim.proc.returncode == 0
+    logs["alone"] = np.array(read_rows(str(tmp_path / "alone.csv"))[1])
+    assert np.array_equal(logs["on"], logs["off"]) and np.array_equal(logs["on"], logs["alone"])
+    fcu.proc.send_signal(signal.SIGTERM)
+    fcu.proc.wait(15)
+    assert fcu.proc.returncode == 0
+    assert re.search(r"\d+ zenoh samples", fcu.lines[-1])
+
+
+def test_the_readme_subscriber_example_runs_as_printed(tmp_path, procs):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    code = re.search(r"```python\n(.*?)```", readme, re.S).group(1)
+    ep = _free_endpoint()
+    code = code.replace("tcp/127.0.0.1:7447", ep).replace("time.sleep(10.0)", "time.sleep(4.0)")
+    (tmp_path / "example.py").write_text(code)
+    path = scenario_file(tmp_path, "practical", 30.0)
+    fcu, port = start_fcu(procs, path, "--zenoh-listen", ep)
+    procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "1", "--no-zenoh")
+    out = subprocess.run([sys.executable, str(tmp_path / "example.py")], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    lines = [ln for ln in out.stdout.splitlines() if ln.startswith("quadsitl/1/fcu/adaptation t=")]
+    assert len(lines) > 20 and "m_hat=2.3" in lines[-1]
+
+
+def test_an_unusable_zenoh_endpoint_is_reported_and_the_fcu_flies_on(tmp_path, procs):
+    import socket
+
+    path = scenario_file(tmp_path, "practical", 0.5)
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen(1)
+        ep = f"tcp/127.0.0.1:{taken.getsockname()[1]}"
+        fcu, port = start_fcu(procs, path, "--zenoh-listen", ep)
+        assert fcu.wait_line(re.compile("ERROR: no zenoh session"), 10.0), fcu.lines
+        sim = procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--no-zenoh")
+        sim.proc.wait(60)
+    assert sim.proc.returncode == 0 and "done: 500 steps" in sim.lines[-1]

@@ -272,7 +272,9 @@ def practical_preset() -> FlightConfig:
     at 5 (an exact inversion rings when the true lag is short); the z loop places its three
     poles (PD + mass adaptation) near -15 rad/s at the nominal mass, so m_hat settles within
     2 % in about 0.3 s after a +50 % step; the inner loop extrapolates the attitude target
-    between outer updates.
+    between outer updates. K = 60 and Gamma2 = 1000 maximise the worst case over lags
+    0 to 0.05 s at both rate pairs (98.8 %); K = 70 with Gamma2 = 3000 tracks 0.1 point
+    better at the nominal lag but rings at 500 Hz with lags near 0.01 s.
     """
     m0, g = 2.33, 9.8
     return FlightConfig(
@@ -294,9 +296,9 @@ def practical_preset() -> FlightConfig:
         ),
         angle=AngleGains(k_eta_per_s=(6.0, 6.0, 6.0), target_hold="extrapolate"),
         rate=RateGains(
-            k_per_s=(70.0, 70.0, 70.0),
+            k_per_s=(60.0, 60.0, 60.0),
             gamma1=(100.0, 100.0, 100.0),
-            gamma2=(3000.0, 3000.0, 3000.0),
+            gamma2=(1000.0, 1000.0, 1000.0),
             gamma3=(1000.0, 1000.0, 1000.0),
             inertia_bounds_scale=(0.5, 2.0),
             lag_comp_tau_s=0.03,

@@ -43,19 +43,14 @@ def test_runs_are_deterministic(practical):
         assert np.array_equal(col, again.cols[name]), name
 
 
-@pytest.mark.parametrize("tau_m", [0.0, 0.01, 0.03, 0.05])
-def test_practical_preset_is_stable_across_motor_lags(tau_m):
-    sc, r = _run("practical", tau_m=tau_m)
+@pytest.mark.parametrize("rates", [(1000.0, 250.0), (500.0, 100.0)])
+@pytest.mark.parametrize("tau_m", [0.0, 0.008, 0.01, 0.03, 0.05])
+def test_practical_preset_holds_across_motor_lags_and_rates(tau_m, rates):
+    sc, r = _run("practical", tau_m=tau_m, inner_rate_hz=rates[0], outer_rate_hz=rates[1])
     assert r.diverged_at_s is None
     fit = fitness_table(r.cols, sc.fitness_window_s)
-    assert fit["avg"] > 98.0, fit
+    assert fit["avg"] > 98.5 and min(fit[k] for k in ("p", "q", "r")) > 96.0, fit  # no ringing
     assert np.abs(r.cols["z_m"] - r.cols["z_m_d"]).max() < 0.1
-
-
-def test_practical_preset_is_stable_at_500_and_100_hz():
-    sc, r = _run("practical", inner_rate_hz=500.0, outer_rate_hz=100.0)
-    assert r.diverged_at_s is None
-    assert fitness_table(r.cols, sc.fitness_window_s)["avg"] > 98.5
 
 
 def test_paper_preset_holds_the_first_second():

@@ -32,4 +32,4 @@ def test_payloads_name_their_units_and_round_trip_through_json():
         assert json.loads(json.dumps(payload)) == payload
     tk = tracking_payload(st, core.last_state)
     assert tk["pos_err_z_zup_m"] == 0.3 - tk["pos_d_z_zup_m"]
-    assert params_payload(core.config)["rate"]["k_per_s"] == [70.0, 70.0, 70.0]
+    assert params_payload(core.config)["rate"]["k_per_s"] == list(core.config.rate.k_per_s)

@@ -103,6 +103,24 @@ class FlightCore:
         self._now_us = 0
         self.last_state: VehicleState | None = None
 
+    def apply_config(self, config: FlightConfig) -> None:
+        """Take new gains between ticks (a PARAM_SET); every estimate and the loop timing are
+        kept. Rates, delay and the airframe model need a restart (fcu.params marks them)."""
+        old = self.config
+        for name in ("inner_rate_hz", "outer_rate_hz", "delay_steps", "vehicle", "controller", "initial"):
+            if getattr(config, name) != getattr(old, name):
+                raise ValueError(f"{name} changes only with a restart")
+        self.config = config
+        self.position.gains = config.position
+        self.angle.gains = config.angle
+        if hasattr(self.thrust_law, "set_gains"):
+            self.thrust_law.set_gains(config.thrust)
+        if hasattr(self.rate_law, "set_gains"):
+            self.rate_law.set_gains(config.rate)
+        if self.lag_comp is not None and config.rate.lag_comp_tau_s is not None:
+            self.lag_comp.tau_s = config.rate.lag_comp_tau_s
+            self.lag_comp.boost_max = config.rate.lag_comp_boost_max
+
     def set_adaptation_frozen(self, frozen: bool) -> None:
         """The shell freezes adaptation while disarmed, landed or saturated."""
         self.thrust_law.frozen = frozen

@@ -61,6 +61,62 @@ class ServiceOptions:
     sysid: int = 1
     clock: str = "lockstep"  # or "wall": loops on wall-clock deadlines, sim free-running
     zenoh: object = None  # ZenohOptions, or None for no monitoring plane
+    gcs_bind: tuple[str, int] | None = None  # the ground link's socket; None: no ground link
+    gcs_outputs: tuple = ()  # where telemetry goes before anyone talks (14550, 14540)
+    home: tuple[float, float, float] | None = None
+
+
+class GroundProtocol(asyncio.DatagramProtocol):
+    """The ground link's socket: datagrams to the sans-I/O GroundLink, its replies back."""
+
+    def __init__(self, link) -> None:
+        self.link = link
+        self.transport = None
+        self.errors = 0
+
+    def connection_made(self, transport) -> None:
+        self.transport = transport
+
+    def datagram_received(self, data: bytes, addr) -> None:
+        try:
+            self.send(self.link.datagram_received(data, addr, self.link.now_us))
+        except Exception as exc:  # noqa: BLE001 - never let one datagram kill the link
+            self.errors += 1
+            _log(f"fcu: ground link error on a datagram from {addr}: {exc!r}")
+
+    def send(self, pairs) -> None:
+        for data, addr in pairs:
+            try:
+                self.transport.sendto(data, addr)
+            except OSError:
+                pass  # a GCS port nobody listens on yet: telemetry is not owed
+
+    def error_received(self, exc) -> None:
+        pass  # ICMP port unreachable from a GCS output nobody listens on: expected
+
+
+class _Hooks:
+    """Everything that runs after each control step on sim time (Zenoh, ground link)."""
+
+    def __init__(self, hooks) -> None:
+        self.hooks = [h for h in hooks if h is not None]
+
+    def step(self, core, time_usec: int) -> None:
+        for h in self.hooks:
+            h.step(core, time_usec)
+
+    def reset(self) -> None:
+        for h in self.hooks:
+            if hasattr(h, "reset"):
+                h.reset()
+
+
+class _GroundTelemetry:
+    def __init__(self, link, proto: GroundProtocol) -> None:
+        self.link, self.proto = link, proto
+
+    def step(self, core, time_usec: int) -> None:
+        self.proto.send(self.link.poll(time_usec))
 
 
 def _announce(host: str, port: int) -> None:
@@ -101,9 +157,27 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
     stop = asyncio.Event()
     for s in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(s, stop.set)
+    ground = gproto = gtransport = None
+    if opts.gcs_bind is not None:
+        from fcu.links.ground import DEFAULT_HOME, GroundLink
+
+        ground = GroundLink(core, Codec(opts.sysid, 1), system_id=opts.sysid, outputs=opts.gcs_outputs,
+                            home=opts.home or DEFAULT_HOME, log=_log)
+        try:
+            gtransport, gproto = await loop.create_datagram_endpoint(lambda: GroundProtocol(ground),
+                                                                     local_addr=opts.gcs_bind)
+        except OSError as exc:
+            ground = None
+            _log(f"fcu: ERROR: no ground link on udp:{opts.gcs_bind[0]}:{opts.gcs_bind[1]} ({exc}); "
+                 "flying without it (choose another --gcs-bind, or --no-gcs)")
+        else:
+            gh, gp = gtransport.get_extra_info("sockname")[:2]
+            outs = ", ".join(f"udp:{h}:{p}" for h, p in opts.gcs_outputs) or "none"
+            _log(f"fcu: ground link on udp:{gh}:{gp} (MAVLink 2), telemetry to {outs} and to every peer")
+    hooks = _Hooks([monitor, _GroundTelemetry(ground, gproto) if ground is not None else None])
     client = LockstepClient(core, reference, Codec(opts.sysid, 1), log=_log,
                             record=opts.log_path is not None,
-                            step_on_receive=opts.clock == "lockstep", monitor=monitor)
+                            step_on_receive=opts.clock == "lockstep", monitor=hooks)
     transport, proto = await loop.create_datagram_endpoint(
         lambda: SimProtocol(client), local_addr=(opts.host, opts.port))
     host, port = transport.get_extra_info("sockname")[:2]
@@ -114,7 +188,7 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
     jitter: list[float] = []
     if opts.clock == "wall":
         tasks.append(asyncio.create_task(_wall_clock_loop(core, reference, client, proto, jitter, stop,
-                                                          monitor)))
+                                                          hooks)))
     try:
         await stop.wait()
     finally:
@@ -127,6 +201,8 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
                 if not task.cancelled():
                     raise
         transport.close()
+        if gtransport is not None:
+            gtransport.close()
         if jitter:
             _report_jitter(jitter, core.config.inner_period_us)
         if opts.log_path:
@@ -138,7 +214,10 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
               f"{st.duplicates} duplicates answered from cache, {st.stale} stale dropped, "
               f"{st.rejected + client.codec.rejected} rejected, {st.restarts} sim restarts, "
               f"{proto.errors} handler errors"
-              + (f", {monitor.published} zenoh samples" if monitor is not None else ""), flush=True)
+              + (f", {monitor.published} zenoh samples" if monitor is not None else "")
+              + (f", ground link: {ground.stats.received} received, {ground.stats.commands} commands, "
+                 f"{ground.stats.rejected + ground.codec.rejected} rejected" if ground is not None else ""),
+              flush=True)
     return 0
 
 

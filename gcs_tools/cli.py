@@ -165,8 +165,26 @@ def cmd_fcu(args) -> int:
     except ValueError as exc:
         raise ConfigError(f"--sim: {exc}") from None
     config, reference = _fcu_config(args)
+    gcs_bind = None
+    outputs = ()
+    if not args.no_gcs:
+        try:
+            gcs_bind = parse_udp_url(args.gcs_bind)
+            outputs = tuple(parse_udp_url(u) for u in (args.gcs if args.gcs is not None else
+                                                        ["udp:127.0.0.1:14550", "udp:127.0.0.1:14540"]))
+        except ValueError as exc:
+            raise ConfigError(f"--gcs/--gcs-bind: {exc}") from None
+    home = None
+    if args.home:
+        try:
+            home = tuple(float(v) for v in args.home.split(","))
+            if len(home) != 3 or not (-90 <= home[0] <= 90 and -180 <= home[1] <= 180):
+                raise ValueError
+        except ValueError:
+            raise ConfigError(f"--home: expected LAT,LON,ALT in degrees and metres, got {args.home!r}") from None
     opts = ServiceOptions(host, port, sim_timeout_s=args.sim_timeout, log_path=args.log, sysid=args.sysid,
-                          clock=args.clock, zenoh=_zenoh_options(args))
+                          clock=args.clock, zenoh=_zenoh_options(args), gcs_bind=gcs_bind,
+                          gcs_outputs=outputs, home=home)
     return asyncio.run(run_service(FlightCore(config), reference, opts))
 
 
@@ -335,6 +353,12 @@ def build_parser() -> argparse.ArgumentParser:
     pf.add_argument("--sim-timeout", type=float, default=1.0, help="report the sim lost after this long (s)")
     pf.add_argument("--sysid", type=int, default=1)
     pf.add_argument("--log", help="write the fcu's per-period log to this CSV at exit")
+    pf.add_argument("--gcs-bind", default="udp:127.0.0.1:18570",
+                    help="the ground link's own socket (PX4 SITL's 18570 by default; port 0 = any)")
+    pf.add_argument("--gcs", action="append", default=None,
+                    help="send telemetry here too before it talks (default udp:127.0.0.1:14550 and :14540)")
+    pf.add_argument("--no-gcs", action="store_true", help="no ground link")
+    pf.add_argument("--home", help="home LAT,LON,ALT (deg, deg, m AMSL) for the global position")
     add_zenoh_arguments(pf, listen_default=(DEFAULT_ENDPOINT,))
     pf.set_defaults(func=cmd_fcu)
 

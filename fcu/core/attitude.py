@@ -125,18 +125,23 @@ class AdaptiveRateLaw:
 
     def __init__(self, gains: RateGains, inertia_nominal_kgm2: Vec3, w1_0: Vec3, w2_0: Vec3,
                  w3_0: Vec3, *, use_disturbance: bool = True, adaptive: bool = True) -> None:
-        self.gains = gains
         self.use_disturbance = use_disturbance
         self.adaptive = adaptive
+        self._inertia_nominal = tuple(inertia_nominal_kgm2)
         self._init = (tuple(w1_0), tuple(w2_0) if use_disturbance else (0.0, 0.0, 0.0), tuple(w3_0))
-        if gains.inertia_bounds_scale is not None:
-            lo, hi = gains.inertia_bounds_scale
-            self._w3_lo = tuple(lo * i for i in inertia_nominal_kgm2)
-            self._w3_hi = tuple(hi * i for i in inertia_nominal_kgm2)
-        else:
-            self._w3_lo = self._w3_hi = None
+        self.set_gains(gains)
         self.frozen = False
         self.reset()
+
+    def set_gains(self, gains: RateGains) -> None:
+        """New gains (a parameter change); the estimates are kept."""
+        self.gains = gains
+        if gains.inertia_bounds_scale is not None:
+            lo, hi = gains.inertia_bounds_scale
+            self._w3_lo = tuple(lo * i for i in self._inertia_nominal)
+            self._w3_hi = tuple(hi * i for i in self._inertia_nominal)
+        else:
+            self._w3_lo = self._w3_hi = None
 
     def reset(self) -> None:
         self.w1, self.w2, self.w3 = (list(v) for v in self._init)

@@ -42,19 +42,24 @@ class AdaptiveThrust:
 
     def __init__(self, gains: ThrustGains, mass_nominal_kg: float, gravity_mps2: float,
                  mass0_kg: float) -> None:
-        self.gains = gains
         self.g = gravity_mps2
-        if gains.mass_law == "paper":
-            P = np.eye(2)
-        else:
-            P = lyapunov_p(gains.ka_n_per_m, gains.kb_ns_per_m, mass_nominal_kg, gains.q_diag)
-        # Only the second column of P_m enters (25), since g_e + g_1 = [0, -(z_d'' + g)].
-        self.p12 = float(P[0, 1])
-        self.p22 = float(P[1, 1])
+        self.mass_nominal_kg = mass_nominal_kg
+        self.set_gains(gains)
         self.mass0_kg = mass0_kg
         self.mass_est_kg = mass0_kg
         self.frozen = False
         self.at_bound = False
+
+    def set_gains(self, gains: ThrustGains) -> None:
+        """New gains (a parameter change); the estimate is kept."""
+        self.gains = gains
+        if gains.mass_law == "paper":
+            P = np.eye(2)
+        else:
+            P = lyapunov_p(gains.ka_n_per_m, gains.kb_ns_per_m, self.mass_nominal_kg, gains.q_diag)
+        # Only the second column of P_m enters (25), since g_e + g_1 = [0, -(z_d'' + g)].
+        self.p12 = float(P[0, 1])
+        self.p22 = float(P[1, 1])
 
     def reset(self) -> None:
         self.mass_est_kg = self.mass0_kg

@@ -45,6 +45,8 @@ def start_fcu(procs, scenario: str, *extra: str) -> tuple[Child, int]:
     """An fcu on a free port; without Zenoh unless ``extra`` asks for it (tests run many)."""
     if not any(a.startswith("--zenoh") for a in extra):
         extra = (*extra, "--no-zenoh")
+    if not any(a.startswith("--gcs") for a in extra):
+        extra = (*extra, "--gcs-bind", "udp:127.0.0.1:0", "--gcs", "udp:127.0.0.1:9")
     fcu = procs("fcu", "fcu", "--scenario", scenario, "--sim", "udp:127.0.0.1:0", *extra)
     m = fcu.wait_line(PORT_LINE, 30.0)
     assert m is not None, fcu.lines

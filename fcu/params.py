@@ -1,0 +1,125 @@
+"""The parameter table: every gain and limit as a MAVLink parameter (16-char PX4-like ids).
+
+Each parameter is declared once, with the config field it maps to, its unit, its range and
+whether it can change in flight. The wrapper converts units (degrees on the wire for tilt),
+so the laws never see a parameter name. A PARAM_SET builds a new FlightConfig with
+``dataclasses.replace``; FlightCore applies it between ticks.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+from fcu.config import ConfigError, FlightConfig
+
+
+@dataclass(frozen=True, slots=True)
+class ParamSpec:
+    id: str
+    path: str  # dotted config path, e.g. "rate.k_per_s"
+    index: int | None  # element of a tuple field, or None
+    unit: str
+    lo: float
+    hi: float
+    live: bool = True  # False: needs a restart (rates, delay, airframe)
+    scale: float = 1.0  # wire value = config value * scale (e.g. rad -> deg)
+    choices: tuple[str, ...] = ()  # an enum field: wire value is the index
+
+    def __post_init__(self) -> None:
+        if len(self.id) > 16:
+            raise ValueError(f"param id {self.id!r} is longer than 16 characters")
+
+
+def _one(pid: str, path: str, unit: str, lo: float, hi: float, index: int | None = None, **kw) -> ParamSpec:
+    return ParamSpec(pid, path, index, unit, lo, hi, **kw)
+
+
+def _axes(prefix: str, path: str, unit: str, lo: float, hi: float, names: str = "RPY", **kw):
+    return [ParamSpec(f"{prefix}_{n}", path, i, unit, lo, hi, **kw) for i, n in enumerate(names)]
+
+
+PARAMS: tuple[ParamSpec, ...] = (
+    *_axes("QS_POS_KP", "position.kp_per_s2", "1/s^2", 0.01, 2000.0, "XYZ"),
+    *_axes("QS_POS_KD", "position.kd_per_s", "1/s", 0.01, 2000.0, "XYZ"),
+    _one("QS_TILT_MAX", "position.tilt_max_rad", "deg", 1.0, 89.0, scale=180.0 / math.pi),
+    _one("QS_THR_KA", "thrust.ka_n_per_m", "N/m", 0.1, 1e5),
+    _one("QS_THR_KB", "thrust.kb_ns_per_m", "N s/m", 0.1, 1e5),
+    _one("QS_MASS_GAMMA", "thrust.gamma", "", 1e-3, 1e5),
+    _one("QS_MASS_Q1", "thrust.q_diag", "", 1e-3, 1e6, 0),
+    _one("QS_MASS_Q2", "thrust.q_diag", "", 1e-3, 1e6, 1),
+    _one("QS_MASS_LAW", "thrust.mass_law", "enum", 0, 1, choices=("lyapunov", "paper")),
+    _one("QS_MASS_MIN", "thrust.mass_bounds_kg", "kg", 0.01, 1000.0, 0),
+    _one("QS_MASS_MAX", "thrust.mass_bounds_kg", "kg", 0.01, 1000.0, 1),
+    *_axes("QS_ANG_K", "angle.k_eta_per_s", "1/s", 0.01, 1000.0),
+    *_axes("QS_RATE_K", "rate.k_per_s", "1/s", 0.01, 1e4),
+    *_axes("QS_RATE_G1", "rate.gamma1", "", 0.0, 1e6),
+    *_axes("QS_RATE_G2", "rate.gamma2", "", 0.0, 1e6),
+    *_axes("QS_RATE_G3", "rate.gamma3", "", 0.0, 1e6),
+    _one("QS_LAG_TAU", "rate.lag_comp_tau_s", "s", 1e-4, 1.0),
+    _one("QS_LAG_BOOST", "rate.lag_comp_boost_max", "", 1.0, 100.0),
+    _one("QS_MASS_NOM", "vehicle.mass_nominal_kg", "kg", 0.01, 1000.0, live=False),
+    *_axes("QS_INERTIA_NOM", "vehicle.inertia_nominal_kgm2", "kg m^2", 1e-5, 100.0, "XYZ", live=False),
+    _one("QS_MOT_TMAX", "vehicle.motor_thrust_max_n", "N", 0.01, 1e4, live=False),
+    _one("QS_RATE_HZ", "inner_rate_hz", "Hz", 1.0, 1e5, live=False),
+    _one("QS_POS_HZ", "outer_rate_hz", "Hz", 1.0, 1e5, live=False),
+    _one("QS_DELAY_STEPS", "delay_steps", "", 0, 100, live=False),
+)
+BY_ID = {p.id: p for p in PARAMS}
+
+
+def _get(config, path: str):
+    obj = config
+    for part in path.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def _set(config, path: str, value):
+    head, _, rest = path.partition(".")
+    if not rest:
+        return dataclasses.replace(config, **{head: value})
+    return dataclasses.replace(config, **{head: _set(getattr(config, head), rest, value)})
+
+
+def value_of(config: FlightConfig, spec: ParamSpec) -> float:
+    """The parameter's wire value (float), or NaN when the option is off (None)."""
+    v = _get(config, spec.path)
+    if spec.choices:
+        return float(spec.choices.index(v))
+    if v is None:
+        return float("nan")
+    if spec.index is not None:
+        v = v[spec.index]
+    return float(v) * spec.scale
+
+
+def with_param(config: FlightConfig, spec: ParamSpec, wire_value: float) -> FlightConfig:
+    """A new config with the parameter set; ConfigError (naming the id) if the value is
+    not finite, out of range, or makes the config invalid. The old config is untouched."""
+    if not math.isfinite(wire_value):
+        raise ConfigError(f"{spec.id}: {wire_value!r} is not a finite number")
+    if not spec.lo <= wire_value <= spec.hi:
+        raise ConfigError(f"{spec.id}: {wire_value:g} out of range [{spec.lo:g}, {spec.hi:g}] {spec.unit}")
+    if spec.choices:
+        if wire_value != int(wire_value):
+            raise ConfigError(f"{spec.id}: {wire_value:g} is not one of 0..{len(spec.choices) - 1}")
+        value = spec.choices[int(wire_value)]
+    elif spec.path == "delay_steps":
+        if wire_value != int(wire_value):
+            raise ConfigError(f"{spec.id}: {wire_value:g} is not a whole number")
+        value = int(wire_value)
+    else:
+        value = wire_value / spec.scale
+        if spec.index is not None:
+            current = _get(config, spec.path)
+            if current is None:
+                raise ConfigError(f"{spec.id}: the option is off in this preset")
+            current = list(current)
+            current[spec.index] = value
+            value = tuple(current)
+    try:
+        return _set(config, spec.path, value)
+    except (ConfigError, TypeError, ValueError) as exc:
+        raise ConfigError(f"{spec.id}: {exc}") from None

@@ -1,0 +1,144 @@
+"""The ground link with a real pymavlink client against a flying fcu (sim at real time)."""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import socket
+import time
+
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+
+from fcu.params import PARAMS  # noqa: E402
+
+from .conftest import scenario_file, start_fcu  # noqa: E402
+
+M = mavutil.mavlink
+
+
+@pytest.fixture
+def flying(tmp_path, procs):
+    path = scenario_file(tmp_path, "practical", 60.0)
+    fcu, port = start_fcu(procs, path, "--gcs-bind", "udp:127.0.0.1:0", "--gcs", "udp:127.0.0.1:9")
+    m = fcu.wait_line(re.compile(r"ground link on udp:127.0.0.1:(\d+)"), 10.0)
+    assert m, fcu.lines
+    procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "1", "--no-zenoh")
+    gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{m.group(1)}", source_system=255, source_component=190)
+    gcs.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+    try:
+        yield gcs, fcu, int(m.group(1))
+    finally:
+        gcs.close()
+
+
+def _wait(gcs, kind, timeout=5.0, cond=lambda m: True):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        msg = gcs.recv_match(type=kind, blocking=True, timeout=0.2)
+        if msg is not None and cond(msg):
+            return msg
+    return None
+
+
+def _ack(gcs, command, timeout=5.0):
+    return _wait(gcs, "COMMAND_ACK", timeout, lambda a: a.command == command)
+
+
+def test_heartbeat_streams_and_the_mass_estimate(flying):
+    gcs, fcu, _ = flying
+    hb = _wait(gcs, "HEARTBEAT", cond=lambda h: h.get_srcSystem() == 1)
+    assert hb.autopilot == M.MAV_AUTOPILOT_GENERIC and hb.type == M.MAV_TYPE_QUADROTOR
+    assert (hb.custom_mode >> 16) & 0xFF == 4 and (hb.custom_mode >> 24) & 0xFF == 4  # PX4 AUTO.MISSION
+    assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+    mass = _wait(gcs, "NAMED_VALUE_FLOAT", cond=lambda n: n.name == "MASS_EST")
+    assert mass.value == pytest.approx(2.33, rel=0.02)
+    for kind in ("ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "GPS_RAW_INT", "SYS_STATUS",
+                 "EXTENDED_SYS_STATE", "HOME_POSITION", "ATTITUDE_QUATERNION"):
+        assert _wait(gcs, kind), kind
+    gpos = _wait(gcs, "GLOBAL_POSITION_INT")
+    assert abs(gpos.lat - 473977420) < 200 and abs(gpos.lon - 85455940) < 300
+    sys_status = _wait(gcs, "SYS_STATUS")
+    assert sys_status.onboard_control_sensors_health & M.MAV_SYS_STATUS_SENSOR_GPS
+
+
+def test_message_interval_request_message_and_command_acks(flying):
+    gcs, fcu, _ = flying
+    gcs.mav.command_long_send(1, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, M.MAVLINK_MSG_ID_ATTITUDE, 20_000,
+                              0, 0, 0, 0, 0)
+    assert _ack(gcs, M.MAV_CMD_SET_MESSAGE_INTERVAL).result == M.MAV_RESULT_ACCEPTED
+    time.sleep(0.3)
+    t_ms = []
+    end = time.monotonic() + 1.5
+    while time.monotonic() < end:
+        a = gcs.recv_match(type="ATTITUDE", blocking=True, timeout=0.2)
+        if a is not None:
+            t_ms.append(a.time_boot_ms)
+    periods = [b - a for a, b in zip(t_ms, t_ms[1:], strict=False)]
+    assert len(periods) > 20 and sorted(periods)[len(periods) // 2] == 20  # 50 Hz of sim time
+    # REQUEST_MESSAGE, sent twice as a retransmission: two ACKs, one AUTOPILOT_VERSION
+    for _ in range(2):
+        gcs.mav.command_long_send(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                                  0, 0, 0, 0, 0, 0)
+    acks, versions = 0, 0
+    end = time.monotonic() + 2.0
+    while time.monotonic() < end:
+        m = gcs.recv_match(type=["COMMAND_ACK", "AUTOPILOT_VERSION"], blocking=True, timeout=0.2)
+        if m is None:
+            continue
+        if m.get_type() == "COMMAND_ACK" and m.command == M.MAV_CMD_REQUEST_MESSAGE:
+            acks += 1
+        elif m.get_type() == "AUTOPILOT_VERSION":
+            versions += 1
+            assert m.capabilities & M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    assert acks == 2 and versions == 1
+    # an unknown command is acknowledged UNSUPPORTED; one for another system is not answered
+    gcs.mav.command_long_send(1, 1, 31000, 0, 0, 0, 0, 0, 0, 0, 0)
+    assert _ack(gcs, 31000).result == M.MAV_RESULT_UNSUPPORTED
+    gcs.mav.command_long_send(7, 1, 31001, 0, 0, 0, 0, 0, 0, 0, 0)
+    assert _ack(gcs, 31001, timeout=1.0) is None
+    gcs.mav.command_long_send(1, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, math.nan, 1e4, 0, 0, 0, 0, 0)
+    assert _ack(gcs, M.MAV_CMD_SET_MESSAGE_INTERVAL).result == M.MAV_RESULT_DENIED
+
+
+def test_parameters_list_set_and_refuse(flying):
+    gcs, fcu, _ = flying
+    gcs.mav.param_request_list_send(1, 1)
+    seen = {}
+    end = time.monotonic() + 5.0
+    while len(seen) < len(PARAMS) and time.monotonic() < end:
+        p = gcs.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2)
+        if p is not None:
+            seen[p.param_id] = p
+            assert p.param_count == len(PARAMS)
+    assert set(seen) == {p.id for p in PARAMS}
+    assert seen["QS_RATE_K_R"].param_value == 60.0
+    assert seen["QS_INERTIA_NOM_X"].param_value == pytest.approx(0.16)  # a 16-char id, no NUL
+
+    def set_and_read(pid, value):
+        gcs.mav.param_set_send(1, 1, pid.encode(), value, M.MAV_PARAM_TYPE_REAL32)
+        return _wait(gcs, "PARAM_VALUE", cond=lambda p: p.param_id == pid)
+
+    assert set_and_read("QS_RATE_K_R", 55.0).param_value == 55.0
+    assert set_and_read("QS_RATE_K_R", 1e9).param_value == 55.0  # out of range: old value kept
+    assert "out of range" in _wait(gcs, "STATUSTEXT", cond=lambda s: "QS_RATE_K_R" in s.text).text
+    assert set_and_read("QS_RATE_K_R", math.nan).param_value == 55.0
+    assert set_and_read("QS_RATE_HZ", 500.0).param_value == 1000.0  # needs a restart
+    gcs.mav.param_set_send(1, 1, b"NO_SUCH_PARAM", 1.0, M.MAV_PARAM_TYPE_REAL32)
+    assert _wait(gcs, "STATUSTEXT", cond=lambda s: "unknown parameter" in s.text)
+    gcs.mav.param_request_read_send(1, 1, b"QS_MASS_LAW", -1)
+    assert _wait(gcs, "PARAM_VALUE", cond=lambda p: p.param_id == "QS_MASS_LAW").param_value == 0.0
+
+
+def test_garbage_on_the_ground_port_disturbs_nothing(flying):
+    gcs, fcu, port = flying
+    rnd = __import__("random").Random(3)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        for _ in range(500):
+            s.sendto(bytes(rnd.randrange(256) for _ in range(rnd.randrange(1, 300))), ("127.0.0.1", port))
+        s.sendto(b"\xfd\x09\x00\x00\x00\xff\xbe\x4c\x00\x00", ("127.0.0.1", port))  # truncated frame
+    assert _wait(gcs, "HEARTBEAT", cond=lambda h: h.get_srcSystem() == 1)
+    assert fcu.proc.poll() is None

@@ -64,6 +64,7 @@ class ServiceOptions:
     gcs_bind: tuple[str, int] | None = None  # the ground link's socket; None: no ground link
     gcs_outputs: tuple = ()  # where telemetry goes before anyone talks (14550, 14540)
     home: tuple[float, float, float] | None = None
+    commander: object = None  # fcu.vehicle.Commander when flown from the ground
 
 
 class GroundProtocol(asyncio.DatagramProtocol):
@@ -159,10 +160,12 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
         loop.add_signal_handler(s, stop.set)
     ground = gproto = gtransport = None
     if opts.gcs_bind is not None:
-        from fcu.links.ground import DEFAULT_HOME, GroundLink
+        from fcu.links.ground import DEFAULT_HOME, GroundLink, VehicleLink
 
-        ground = GroundLink(core, Codec(opts.sysid, 1), system_id=opts.sysid, outputs=opts.gcs_outputs,
-                            home=opts.home or DEFAULT_HOME, log=_log)
+        kw = {"system_id": opts.sysid, "outputs": opts.gcs_outputs, "home": opts.home or DEFAULT_HOME,
+              "log": _log}
+        ground = (VehicleLink(core, Codec(opts.sysid, 1), commander=opts.commander, **kw)
+                  if opts.commander is not None else GroundLink(core, Codec(opts.sysid, 1), **kw))
         try:
             gtransport, gproto = await loop.create_datagram_endpoint(lambda: GroundProtocol(ground),
                                                                      local_addr=opts.gcs_bind)
@@ -177,7 +180,8 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
     hooks = _Hooks([monitor, _GroundTelemetry(ground, gproto) if ground is not None else None])
     client = LockstepClient(core, reference, Codec(opts.sysid, 1), log=_log,
                             record=opts.log_path is not None,
-                            step_on_receive=opts.clock == "lockstep", monitor=hooks)
+                            step_on_receive=opts.clock == "lockstep", monitor=hooks,
+                            commander=opts.commander)
     transport, proto = await loop.create_datagram_endpoint(
         lambda: SimProtocol(client), local_addr=(opts.host, opts.port))
     host, port = transport.get_extra_info("sockname")[:2]

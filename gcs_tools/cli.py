@@ -44,59 +44,25 @@ def cmd_paper(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    """The main job until the ground link exists: the practical scenario flown by the sim and
-    fcu processes in lockstep (Zenoh on, recorded), then the in-process comparison with the
-    baselines; everything in runs/<timestamp>/."""
-    from gcs_tools.monitor import plot
-    from gcs_tools.paper import format_tables, run_paper
-    from gcs_tools.up import Child, cli_argv, run_up, zenoh_endpoint
-    from sim.scenario import load_scenario
+    """The main job: a mission with a payload pickup and drop, flown in lockstep from the
+    ground link (gcs_tools/demo.py); --compare adds the in-process comparison with the
+    baselines on the practical scenario."""
+    from gcs_tools.demo import run_demo
 
     out = Path(args.out) if args.out else Path("runs") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    out.mkdir(parents=True, exist_ok=True)
-    ep = zenoh_endpoint()
-    print(f"demo: the practical scenario in lockstep (sim + fcu processes, --speed {args.speed:g}); "
-          f"watch it live in another terminal: quadsitl watch --zenoh-connect {ep}", flush=True)
-    rec = Child("record", cli_argv("record", "--out", str(out / "zenoh.jsonl"), "--until-gone",
-                                   "--duration", "3600", "--zenoh-connect", ep), echo=False)
-    try:
-        r = run_up("practical", speed=args.speed, out=out / "lockstep", echo=False, zenoh_ep=ep)
-    finally:
-        _wait_quiet(rec)
-        rec.stop()
-    if r["sim_rc"] != 0 or r["fcu_rc"] != 0:
-        print("demo: the lockstep run failed:\n  " + "\n  ".join(r["sim_lines"][-3:] + r["fcu_lines"][-3:]),
-              file=sys.stderr)
-        return 1
-    print("\n".join(ln for ln in r["sim_lines"][-1:] + r["fcu_lines"][-1:]))
-    print(format_tables(r["summary"]))
-    if rec.lines:
-        print(rec.lines[-1])
-    try:
-        plot(out / "zenoh.jsonl", out / "zenoh")
-    except (OSError, ValueError) as exc:
-        print(f"demo: no Zenoh plots: {exc}", file=sys.stderr)
-    print("\ndemo: the same scenario in process, against the baselines (CLATC, ASMC, PD)", flush=True)
-    summary = run_paper(load_scenario("practical"), None, ["ours", "clatc", "asmc", "pd"], out / "comparison",
-                        progress=not args.no_progress)
-    print(format_tables(summary))
-    print(f"\ndemo: wrote {out}/lockstep (summary.json, CSV, logs), {out}/zenoh.jsonl and "
-          f"{out}/zenoh/*.png, {out}/comparison (summary.json, CSVs, figures)")
-    return 0
+    rc = run_demo(out, speed=args.speed, progress=not args.no_progress)
+    if args.compare:
+        from gcs_tools.paper import format_tables, run_paper
+        from sim.scenario import load_scenario
 
-
-def _wait_quiet(child, timeout_s: float = 10.0) -> None:
-    """Give the recorder time to see the fcu go and flush (it stops by itself)."""
-    import subprocess
-
-    try:
-        child.proc.wait(timeout_s)
-    except subprocess.TimeoutExpired:
-        pass  # stopped by PID next
+        print("\ndemo: the practical scenario in process, against the baselines (CLATC, ASMC, PD)")
+        summary = run_paper(load_scenario("practical"), None, ["ours", "clatc", "asmc", "pd"],
+                            out / "comparison", progress=not args.no_progress)
+        print(format_tables(summary))
+    return rc
 
 
 def cmd_sim(args) -> int:
-    from gcs_tools.inproc import scenario_config
     from sim.lockstep import parse_udp_url, run_sim_process
     from sim.scenario import load_scenario
 
@@ -107,8 +73,9 @@ def cmd_sim(args) -> int:
     if args.speed < 0 or (args.no_lockstep and args.speed == 0):
         raise ConfigError("--speed must be >= 0 (and > 0 with --no-lockstep)")
     if not args.step_us:
-        config, _ = scenario_config(load_scenario(args.scenario))
-        args.step_us = config.inner_period_us
+        from fcu.config import flight_config_from_table
+
+        args.step_us = flight_config_from_table(load_scenario(args.scenario).fcu_table).inner_period_us
     args.zenoh = _zenoh_options(args)
     return run_sim_process(args)
 
@@ -156,8 +123,6 @@ def cmd_fcu(args) -> int:
     from fcu.service import ServiceOptions, run_service
     from sim.lockstep import parse_udp_url
 
-    if args.reference != "scenario":
-        raise ConfigError("only --reference scenario is available yet")
     if args.plant == "px4":
         return _cmd_fcu_px4(args)
     try:
@@ -165,6 +130,11 @@ def cmd_fcu(args) -> int:
     except ValueError as exc:
         raise ConfigError(f"--sim: {exc}") from None
     config, reference = _fcu_config(args)
+    commander = None
+    if args.reference == "ground" or reference is None:
+        from fcu.vehicle import Commander
+
+        commander = Commander(log=lambda m: print(m, file=sys.stderr, flush=True))
     gcs_bind = None
     outputs = ()
     if not args.no_gcs:
@@ -184,7 +154,7 @@ def cmd_fcu(args) -> int:
             raise ConfigError(f"--home: expected LAT,LON,ALT in degrees and metres, got {args.home!r}") from None
     opts = ServiceOptions(host, port, sim_timeout_s=args.sim_timeout, log_path=args.log, sysid=args.sysid,
                           clock=args.clock, zenoh=_zenoh_options(args), gcs_bind=gcs_bind,
-                          gcs_outputs=outputs, home=home)
+                          gcs_outputs=outputs, home=home, commander=commander)
     return asyncio.run(run_service(FlightCore(config), reference, opts))
 
 
@@ -322,6 +292,7 @@ def build_parser() -> argparse.ArgumentParser:
     pd = sub.add_parser("demo", help="the main job: fly the practical scenario and report")
     pd.add_argument("--out", help="output directory (default runs/<timestamp>)")
     pd.add_argument("--speed", type=float, default=0.0, help="0 = as fast as possible (default), 1 = real time")
+    pd.add_argument("--compare", action="store_true", help="also the in-process comparison with the baselines")
     pd.add_argument("--no-progress", action="store_true")
     pd.set_defaults(func=cmd_demo)
 
@@ -348,8 +319,10 @@ def build_parser() -> argparse.ArgumentParser:
     pf.add_argument("--plant", choices=["quadsitl", "px4"], default="quadsitl",
                     help="px4: fly a simulator written for PX4 SITL (HIL_SENSOR/HIL_STATE_QUATERNION in)")
     pf.add_argument("--vehicle", help="vehicle TOML for --plant px4: [fcu] gains/model, [px4] thrust model")
-    pf.add_argument("--reference", choices=["scenario"], default="scenario",
-                    help="fly the scenario's reference trajectory from the start")
+    pf.add_argument("--reference", choices=["scenario", "ground"], default="scenario",
+                    help="scenario: fly the scenario's reference from the start; ground: start disarmed "
+                         "and fly what the ground link commands (a scenario with [reference] kind = "
+                         "\"ground\" implies it)")
     pf.add_argument("--sim-timeout", type=float, default=1.0, help="report the sim lost after this long (s)")
     pf.add_argument("--sysid", type=int, default=1)
     pf.add_argument("--log", help="write the fcu's per-period log to this CSV at exit")

@@ -63,7 +63,11 @@ def scenario_config(scenario: Scenario, **changes) -> tuple[FlightConfig, Refere
         config = flight_config_from_table(scenario.fcu_table)
         if changes:
             config = dataclasses.replace(config, **changes)
-        return config, reference_from_table(scenario.reference_table)
+        reference = reference_from_table(scenario.reference_table)
+        if reference is None:
+            raise ConfigError("this scenario is flown from the ground link (reference kind = "
+                              "\"ground\"): fly it with quadsitl up / quadsitl demo")
+        return config, reference
     except ConfigError as exc:
         raise ConfigError(f"{scenario.source}: {exc}") from None
 

@@ -111,12 +111,15 @@ class PaperTrajectory:
 
 
 def reference_from_table(table: dict) -> Reference:
-    """A scenario's ``[reference]`` table: ``kind = "paper"`` (DESIGN 3) or ``kind = "hold"``
-    with ``pos_zup_m`` and ``yaw_zup_rad``."""
+    """A scenario's ``[reference]`` table: ``kind = "paper"`` (DESIGN 3), ``kind = "hold"``
+    with ``pos_zup_m`` and ``yaw_zup_rad``, or ``kind = "ground"`` (None: the vehicle is
+    flown from the ground link)."""
     from fcu.config import ConfigError
 
     values = dict(table)
     kind = values.pop("kind", "paper")
+    if kind == "ground":
+        return None  # flown from the ground link: the shell builds a Commander
     try:
         if kind == "paper":
             return PaperTrajectory(**{k: float(v) for k, v in values.items()})

@@ -29,6 +29,15 @@ from fcu.core.frames import (
 )
 from fcu.links.codec import Codec, mavlink
 from fcu.params import BY_ID, PARAMS, value_of, with_param
+from fcu.vehicle import (
+    DO_CHANGE_SPEED,
+    DO_GRIPPER,
+    MISSION_COMMANDS,
+    NAV_LAND,
+    NAV_RETURN_TO_LAUNCH,
+    PX4_MODE,
+    MissionItem,
+)
 
 M = mavlink
 # PX4 custom_mode (px4_custom_mode.h): main mode << 16 | sub mode << 24.
@@ -320,3 +329,296 @@ def _param_id(raw) -> str:
 
 def _clamp16(v: float) -> int:
     return max(-32767, min(32767, round(v)))
+
+
+# --- the vehicle: commands, modes and the mission protocol ------------------------------
+GLOBAL_FRAMES = {M.MAV_FRAME_GLOBAL: False, M.MAV_FRAME_GLOBAL_INT: False,
+                 M.MAV_FRAME_GLOBAL_RELATIVE_ALT: True, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: True}
+MAX_MISSION_ITEMS = 500
+_RESULT = {"ACCEPTED": M.MAV_RESULT_ACCEPTED, "DENIED": M.MAV_RESULT_DENIED,
+           "TEMPORARILY_REJECTED": M.MAV_RESULT_TEMPORARILY_REJECTED, "FAILED": M.MAV_RESULT_FAILED}
+
+
+class VehicleLink(GroundLink):
+    """The ground link of a vehicle flown from the ground: a Commander (fcu.vehicle) behind
+    the command and mission protocols."""
+
+    def __init__(self, *args, commander, **kw) -> None:
+        super().__init__(*args, **kw)
+        self.commander = commander
+        self.period_us["MISSION_CURRENT"] = 1_000_000
+        self.next_us["MISSION_CURRENT"] = 0
+        self._upload: dict | None = None
+
+    # local zup <-> global
+    def _local_from_global(self, frame: int, x: int, y: int, z: float):
+        rel = GLOBAL_FRAMES[frame]
+        lat, lon = x * 1e-7, y * 1e-7
+        if frame in (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_RELATIVE_ALT) and (abs(x) <= 90 and abs(y) <= 180):
+            lat, lon = float(x), float(y)  # the float frames carry degrees
+        alt = self.home[2] + z if rel else z
+        n, e, d = self.origin.ned_from_geodetic(lat, lon, alt)
+        return (n, -e, -d)
+
+    def poll(self, now_us: int):
+        out = super().poll(now_us)
+        out += [(b, d) for b in self._vehicle_events() for d in self._destinations()]
+        up = self._upload
+        if up is not None and now_us - up["last_us"] > 1_000_000:
+            if up["retries"] >= 5:
+                self._upload = None
+                self.statustext(M.MAV_SEVERITY_WARNING, "mission upload timed out; mission unchanged")
+                out += [(self._mission_ack(M.MAV_MISSION_OPERATION_CANCELLED, up["sys"], up["comp"]), up["addr"])]
+            else:
+                up["retries"] += 1
+                up["last_us"] = now_us
+                out += [(self._request(up["next"], up), up["addr"])]
+        return out
+
+    def _vehicle_events(self) -> list[bytes]:
+        mav, out = self.codec.mav, []
+        for kind, value in self.commander.events:
+            if kind == "reached":
+                out.append(mav.mission_item_reached_encode(value).pack(mav))
+            elif kind == "current":
+                out.append(self._mission_current())
+            elif kind == "text":
+                out.append(mav.statustext_encode(M.MAV_SEVERITY_INFO, value.encode()[:50]).pack(mav))
+        self.commander.events.clear()
+        return out
+
+    def _mission_current(self) -> bytes:
+        c = self.commander
+        return self.codec.mav.mission_current_encode(min(c.current, max(len(c.mission) - 1, 0)),
+                                                     len(c.mission)).pack(self.codec.mav)
+
+    def encode(self, name: str) -> list[bytes]:
+        c, mav = self.commander, self.codec.mav
+        if name == "HEARTBEAT":
+            main, sub = PX4_MODE[c.mode]
+            base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (M.MAV_MODE_FLAG_SAFETY_ARMED if c.armed else 0)
+            state = M.MAV_STATE_ACTIVE if c.armed else M.MAV_STATE_STANDBY
+            return [mav.heartbeat_encode(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_GENERIC, base,
+                                         main << 16 | sub << 24, state).pack(mav)]
+        if name == "EXTENDED_SYS_STATE":
+            landed = self._landed_state()
+            return [mav.extended_sys_state_encode(M.MAV_VTOL_STATE_MC, landed).pack(mav)]
+        if name == "MISSION_CURRENT":
+            return [self._mission_current()]
+        return super().encode(name)
+
+    def _landed_state(self) -> int:
+        c = self.commander
+        if c.mode == "TAKEOFF" and c.landed:
+            return M.MAV_LANDED_STATE_TAKEOFF
+        if c.landed or not c.armed:
+            return M.MAV_LANDED_STATE_ON_GROUND
+        if c.mode == "LAND":
+            return M.MAV_LANDED_STATE_LANDING
+        return M.MAV_LANDED_STATE_IN_AIR
+
+    # commands
+    def handle_cmd_component_arm_disarm(self, p) -> int:
+        return _RESULT[self.commander.arm(p[0] >= 0.5, force=p[1] == 21196)]
+
+    def handle_cmd_nav_takeoff(self, p) -> int:
+        alt = p[6] - self.home[2] if math.isfinite(p[6]) else None  # param7: AMSL, as PX4
+        return _RESULT[self.commander.takeoff(alt)]
+
+    def handle_cmd_nav_land(self, p) -> int:
+        return _RESULT[self.commander.land()]
+
+    def handle_cmd_nav_return_to_launch(self, p) -> int:
+        return _RESULT[self.commander.rtl()]
+
+    def handle_cmd_mission_start(self, p) -> int:
+        first = int(p[0]) if math.isfinite(p[0]) and p[0] > 0 else None
+        return _RESULT[self.commander.start_mission(first)]
+
+    def handle_cmd_do_set_mission_current(self, p) -> int:
+        if not math.isfinite(p[0]):
+            return M.MAV_RESULT_DENIED
+        return M.MAV_RESULT_ACCEPTED if self.commander.set_current(int(p[0])) else M.MAV_RESULT_DENIED
+
+    def handle_cmd_do_gripper(self, p) -> int:
+        if not math.isfinite(p[1]) or p[1] not in (0.0, 1.0):
+            return M.MAV_RESULT_DENIED
+        return _RESULT[self.commander.set_gripper(grab=p[1] == 1.0)]
+
+    def handle_cmd_do_change_speed(self, p) -> int:
+        if not (math.isfinite(p[1]) and 0 < p[1] <= 15):
+            return M.MAV_RESULT_DENIED
+        self.commander.speed_mps = p[1]
+        return M.MAV_RESULT_ACCEPTED
+
+    def handle_cmd_do_reposition(self, p) -> int:
+        c = self.commander
+        if not (math.isfinite(p[4]) and math.isfinite(p[5])):
+            return M.MAV_RESULT_DENIED
+        lat, lon = p[4], p[5]
+        if abs(lat) > 90 or abs(lon) > 180:  # COMMAND_INT carries degE7
+            lat, lon = lat * 1e-7, lon * 1e-7
+        cur = c.state.pos_zup_m if c.state is not None else c.home_zup_m
+        alt = p[6] if math.isfinite(p[6]) else self.home[2] + cur[2]
+        n, e, d = self.origin.ned_from_geodetic(lat, lon, alt)
+        if math.hypot(n, e) > 5000:
+            return M.MAV_RESULT_DENIED
+        speed = p[0] if math.isfinite(p[0]) and p[0] > 0 else None
+        yaw = -math.radians(p[3]) if math.isfinite(p[3]) else None
+        return _RESULT[c.goto((n, -e, -d), yaw, speed)]
+
+    def handle_cmd_do_set_mode(self, p) -> int:
+        c = self.commander
+        if not (math.isfinite(p[0]) and int(p[0]) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED):
+            return M.MAV_RESULT_UNSUPPORTED
+        main, sub = int(p[1]) if math.isfinite(p[1]) else -1, int(p[2]) if math.isfinite(p[2]) else 0
+        actions = {(4, 3): c.hold, (4, 4): c.start_mission, (4, 5): c.rtl, (4, 6): c.land,
+                   (4, 2): c.takeoff, (6, 0): c.start_offboard}
+        action = actions.get((main, sub if main == 4 else 0))
+        if action is None:
+            return M.MAV_RESULT_UNSUPPORTED
+        return _RESULT[action()]
+
+    def handle_set_position_target_local_ned(self, msg) -> list[bytes]:
+        if not self._for_us(msg):
+            return []
+        mask = msg.type_mask
+        if msg.coordinate_frame != M.MAV_FRAME_LOCAL_NED or mask & 0b111:
+            self.statustext(M.MAV_SEVERITY_WARNING, "offboard: only LOCAL_NED position setpoints")
+            return []
+        vals = (msg.x, msg.y, msg.z) + ((msg.yaw,) if not mask & (1 << 10) else ())
+        if not all(math.isfinite(v) for v in vals):
+            self.stats.rejected += 1
+            self.statustext(M.MAV_SEVERITY_WARNING, "offboard: non-finite setpoint refused")
+            return []
+        yaw = -msg.yaw if not mask & (1 << 10) else None
+        self.commander.offboard_setpoint((msg.x, -msg.y, -msg.z), yaw)
+        return []
+
+    # the mission protocol
+    def _mission_ack(self, result: int, sys: int, comp: int, mission_type: int = 0) -> bytes:
+        return self.codec.mav.mission_ack_encode(sys, comp, result, mission_type).pack(self.codec.mav)
+
+    def _request(self, seq: int, up: dict) -> bytes:
+        return self.codec.mav.mission_request_int_encode(up["sys"], up["comp"], seq, 0).pack(self.codec.mav)
+
+    def handle_mission_count(self, msg) -> list[bytes]:
+        if not self._for_us(msg):
+            return []
+        sys, comp = msg.get_srcSystem(), msg.get_srcComponent()
+        mtype = getattr(msg, "mission_type", 0)
+        if mtype != M.MAV_MISSION_TYPE_MISSION:
+            return [self._mission_ack(M.MAV_MISSION_UNSUPPORTED, sys, comp, mtype)]
+        if msg.count == 0:
+            self.commander.mission = []
+            self.commander.current = 0
+            return [self._mission_ack(M.MAV_MISSION_ACCEPTED, sys, comp)]
+        if msg.count > MAX_MISSION_ITEMS:
+            self.statustext(M.MAV_SEVERITY_WARNING, f"mission of {msg.count} items: at most {MAX_MISSION_ITEMS}")
+            return [self._mission_ack(M.MAV_MISSION_NO_SPACE, sys, comp)]
+        self._upload = {"count": msg.count, "items": [], "next": 0, "sys": sys, "comp": comp,
+                        "addr": None, "last_us": self.now_us, "retries": 0}
+        return [self._request(0, self._upload)]
+
+    def datagram_received(self, data: bytes, addr, now_us: int):
+        if self._upload is not None and self._upload["addr"] is None:
+            self._upload["addr"] = addr
+        out = super().datagram_received(data, addr, now_us)
+        if self._upload is not None and self._upload["addr"] is None:
+            self._upload["addr"] = addr
+        return out
+
+    def handle_mission_item_int(self, msg) -> list[bytes]:
+        if not self._for_us(msg):
+            return []
+        up = self._upload
+        sys, comp = msg.get_srcSystem(), msg.get_srcComponent()
+        if up is None:
+            return [self._mission_ack(M.MAV_MISSION_DENIED, sys, comp)]
+        if getattr(msg, "mission_type", 0) != M.MAV_MISSION_TYPE_MISSION:
+            self._upload = None
+            return [self._mission_ack(M.MAV_MISSION_UNSUPPORTED, sys, comp, msg.mission_type)]
+        if msg.seq >= up["count"]:
+            self._upload = None
+            return [self._mission_ack(M.MAV_MISSION_INVALID_SEQUENCE, sys, comp)]
+        if msg.seq != up["next"]:
+            return [self._request(up["next"], up)]  # out of sequence: ask again for the one we need
+        error = self._check_item(msg)
+        if error is not None:
+            self._upload = None
+            self.statustext(M.MAV_SEVERITY_WARNING, f"mission item {msg.seq} refused; mission unchanged")
+            return [self._mission_ack(error, sys, comp)]
+        up["items"].append((msg.seq, msg.frame, msg.command, msg.current, msg.autocontinue, msg.param1,
+                            msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z))
+        up["next"] += 1
+        up["last_us"], up["retries"] = self.now_us, 0
+        if up["next"] < up["count"]:
+            return [self._request(up["next"], up)]
+        self._install(up["items"])
+        self._upload = None
+        return [self._mission_ack(M.MAV_MISSION_ACCEPTED, sys, comp)]
+
+    def _check_item(self, msg) -> int | None:
+        if msg.command not in MISSION_COMMANDS:
+            return M.MAV_MISSION_UNSUPPORTED
+        if msg.command in (DO_CHANGE_SPEED, DO_GRIPPER, NAV_RETURN_TO_LAUNCH):
+            return None
+        if msg.command == NAV_LAND and msg.x == 0 and msg.y == 0:
+            return None  # land where it is
+        if msg.frame not in GLOBAL_FRAMES:
+            return M.MAV_MISSION_UNSUPPORTED_FRAME
+        if not all(math.isfinite(v) for v in (msg.z, msg.param1)):
+            return M.MAV_MISSION_INVALID_PARAM7
+        if not (-90e7 <= msg.x <= 90e7 and -180e7 <= msg.y <= 180e7):
+            return M.MAV_MISSION_INVALID_PARAM5_X
+        n, e, _ = self._local_from_global(msg.frame, msg.x, msg.y, msg.z)
+        if math.hypot(n, e) > 5000 or not -100 <= msg.z <= 1000:
+            return M.MAV_MISSION_INVALID_PARAM7
+        return None
+
+    def _install(self, raw_items: list[tuple]) -> None:
+        items = []
+        for raw in raw_items:
+            seq, frame, command, _, _, p1, p2, p3, p4, x, y, z = raw
+            pos = self._local_from_global(frame, x, y, z) if frame in GLOBAL_FRAMES and (x or y) else None
+            items.append(MissionItem(seq, command, pos, (p1, p2, p3, p4), raw))
+        c = self.commander
+        c.mission, c.current = items, 0
+        self.statustext(M.MAV_SEVERITY_INFO, f"mission of {len(items)} items accepted")
+
+    def handle_mission_request_list(self, msg) -> list[bytes]:
+        if not self._for_us(msg):
+            return []
+        mtype = getattr(msg, "mission_type", 0)
+        count = len(self.commander.mission) if mtype == M.MAV_MISSION_TYPE_MISSION else 0
+        return [self.codec.mav.mission_count_encode(msg.get_srcSystem(), msg.get_srcComponent(), count,
+                                                    mtype).pack(self.codec.mav)]
+
+    def handle_mission_request_int(self, msg) -> list[bytes]:
+        if not self._for_us(msg):
+            return []
+        items = self.commander.mission
+        if not 0 <= msg.seq < len(items) or getattr(msg, "mission_type", 0) != M.MAV_MISSION_TYPE_MISSION:
+            return [self._mission_ack(M.MAV_MISSION_INVALID_SEQUENCE, msg.get_srcSystem(), msg.get_srcComponent())]
+        seq, frame, command, _, autocontinue, p1, p2, p3, p4, x, y, z = items[msg.seq].raw
+        current = 1 if seq == self.commander.current else 0
+        return [self.codec.mav.mission_item_int_encode(
+            msg.get_srcSystem(), msg.get_srcComponent(), seq, frame, command, current, autocontinue,
+            p1, p2, p3, p4, x, y, z, 0).pack(self.codec.mav)]
+
+    handle_mission_request = handle_mission_request_int  # the legacy request is answered the same way
+
+    def handle_mission_clear_all(self, msg) -> list[bytes]:
+        if not self._for_us(msg):
+            return []
+        mtype = getattr(msg, "mission_type", 0)
+        if mtype in (M.MAV_MISSION_TYPE_MISSION, M.MAV_MISSION_TYPE_ALL):
+            self.commander.mission, self.commander.current = [], 0
+        return [self._mission_ack(M.MAV_MISSION_ACCEPTED, msg.get_srcSystem(), msg.get_srcComponent(), mtype)]
+
+    def handle_mission_set_current(self, msg) -> list[bytes]:
+        if not self._for_us(msg):
+            return []
+        if not self.commander.set_current(msg.seq):
+            self.statustext(M.MAV_SEVERITY_WARNING, f"no mission item {msg.seq}")
+        return []

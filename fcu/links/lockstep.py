@@ -26,7 +26,7 @@ class ClientStats:
 
 class LockstepClient:
     def __init__(self, core, reference, codec: Codec, *, log=None, record: bool = False,
-                 step_on_receive: bool = True, monitor=None) -> None:
+                 step_on_receive: bool = True, monitor=None, commander=None) -> None:
         self.core = core
         self.reference = reference
         self.codec = codec
@@ -42,6 +42,11 @@ class LockstepClient:
         self.step_on_receive = step_on_receive
         self.latest_state = None
         self.monitor = monitor  # e.g. the Zenoh publisher: monitor.step(core, time_usec)
+        # flown from the ground: the Commander is the reference and has the last word on
+        # the motors (disarmed, idle) and the adaptation (frozen on the ground)
+        self.commander = commander
+        if commander is not None:
+            self.reference = commander
 
     def datagram_received(self, data: bytes) -> list[bytes]:
         out = []
@@ -88,9 +93,18 @@ class LockstepClient:
             if t < self.last_time_usec:
                 self.stats.stale += 1
                 return None
-        cmd = self.core.step(state_from_odometry(odo), t, self.reference)
+        state = state_from_odometry(odo)
+        gripper = 0.0
+        if self.commander is not None:
+            self.commander.update(state, t * 1e-6)
+            self.core.set_adaptation_frozen(self.commander.adaptation_frozen)
+        cmd = self.core.step(state, t, self.reference)
+        motors = cmd.motor_thrust_n
+        if self.commander is not None:
+            motors = self.commander.motor_override() or motors
+            gripper = self.commander.gripper
         self.last_time_usec = t
-        self._reply = self.codec.encode_actuators(t, cmd.motor_thrust_n)
+        self._reply = self.codec.encode_actuators(t, motors, gripper)
         self.stats.steps += 1
         if self.record:
             self.rows.append(self.core.row())

@@ -1,0 +1,232 @@
+"""`quadsitl demo`: the main job. The sim and the fcu in lockstep, a mission flown from the
+ground link with a payload picked up and dropped, m_hat following it, a summary and plots.
+
+Everything lands in runs/<timestamp>/: fcu_log.csv and sim_log.csv (each side's own log),
+flight.csv (both joined on time_usec, the `quadsitl paper` columns), ground.tlog (the
+ground link, readable by mavlogdump.py), zenoh.jsonl, summary.json and the figures.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import sys
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from fcu.links.csvlog import read_rows
+from gcs_tools.up import Child, cli_argv, zenoh_endpoint
+
+_SIM_PORT = re.compile(r"fcu: listening for the sim on udp:[\d.]+:(\d+)")
+_GCS_PORT = re.compile(r"ground link on udp:[\d.]+:(\d+)")
+
+
+def _shipped(name: str) -> str:
+    return str(resources.files("sim.scenarios").joinpath(name))
+
+
+def join_logs(out: Path) -> dict[str, np.ndarray]:
+    """sim_log.csv and fcu_log.csv on their common times -> the COLUMNS of a run."""
+    from gcs_tools.inproc import join_columns
+
+    sh, srows = read_rows(str(out / "sim_log.csv"))
+    fh, frows = read_rows(str(out / "fcu_log.csv"))
+    ft = {r[0] for r in frows}
+    st = {r[0] for r in srows}
+    srows = [r for r in srows if r[0] in ft]
+    frows = [r for r in frows if r[0] in st]
+    return join_columns(srows, frows)
+
+
+def payload_events(cols) -> list[int]:
+    m = cols["mass_true_kg"]
+    return [int(i) + 1 for i in np.nonzero(np.diff(m) != 0.0)[0]]
+
+
+def summarise_flight(cols, flight) -> dict:
+    t = cols["t_s"]
+    events = payload_events(cols)
+    out_events = []
+    for k, i in enumerate(events):
+        j = events[k + 1] if k + 1 < len(events) else len(t)
+        true_after = cols["mass_true_kg"][i]
+        err = np.abs(cols["mass_est_kg"][i:j] - true_after) / true_after
+        outside = np.nonzero(err > 0.02)[0]
+        settle = 0.0 if len(outside) == 0 else (float(t[i + outside[-1] + 1] - t[i]) if outside[-1] + 1 < j - i else None)
+        dip_sel = (t >= t[i]) & (t <= t[i] + 3.0)
+        out_events.append({
+            "t_s": float(t[i]), "mass_before_kg": float(cols["mass_true_kg"][i - 1]),
+            "mass_after_kg": float(true_after), "mass_est_end_kg": float(cols["mass_est_kg"][j - 1]),
+            "mass_est_error_end_pct": float(100 * err[-1]), "settle_2pct_s": settle,
+            "max_altitude_dip_m": float(np.max(cols["z_m_d"][dip_sel] - cols["z_m"][dip_sel])),
+        })
+    legs = []
+    marks = [(seq, ts) for seq, ts in flight.reached]
+    start = 0.0
+    for seq, ts in marks:
+        sel = (t >= start) & (t < ts)
+        if sel.sum() > 1:
+            e = np.sqrt((cols["x_m"][sel] - cols["x_m_d"][sel]) ** 2 + (cols["y_m"][sel] - cols["y_m_d"][sel]) ** 2
+                        + (cols["z_m"][sel] - cols["z_m_d"][sel]) ** 2)
+            legs.append({"to_seq": seq, "from_s": start, "to_s": ts, "rms_error_m": float(np.sqrt(np.mean(e * e))),
+                         "max_error_m": float(e.max())})
+        start = ts
+    return {"payload_events": out_events, "legs": legs, "reached": flight.reached,
+            "landed_disarmed_s": flight.landed_disarmed_s, "duration_s": float(t[-1])}
+
+
+def format_summary(s: dict) -> str:
+    lines = ["Tracking error per leg (|p - p_d|, m)", "  to item   from (s)    to (s)     rms      max"]
+    for leg in s["legs"]:
+        lines.append(f"  {leg['to_seq']:7d} {leg['from_s']:9.2f} {leg['to_s']:9.2f} {leg['rms_error_m']:8.4f} {leg['max_error_m']:8.4f}")
+    lines.append("Payload events: m_hat against the true mass")
+    for e in s["payload_events"]:
+        st = "not within 2 %" if e["settle_2pct_s"] is None else f"within 2 % after {e['settle_2pct_s']:.2f} s"
+        lines.append(f"  t = {e['t_s']:6.2f} s  {e['mass_before_kg']:.3f} -> {e['mass_after_kg']:.3f} kg: "
+                     f"m_hat {e['mass_est_end_kg']:.3f} kg ({e['mass_est_error_end_pct']:+.2f} %) {st}; "
+                     f"largest altitude dip {1000 * e['max_altitude_dip_m']:.0f} mm")
+    if s["landed_disarmed_s"] is not None:
+        lines.append(f"Landed and disarmed at t = {s['landed_disarmed_s']:.2f} s")
+    return "\n".join(lines)
+
+
+def plot_flight(cols, out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = cols["t_s"]
+    paths = []
+    fig = plt.figure(figsize=(7, 6), constrained_layout=True)
+    ax = fig.add_subplot(projection="3d")
+    ax.plot(cols["x_m_d"], cols["y_m_d"], cols["z_m_d"], "k", lw=1, alpha=0.6, label="setpoint")
+    ax.plot(cols["x_m"], cols["y_m"], cols["z_m"], lw=1.2, label="flown")
+    ax.set_xlabel("x North (m)")
+    ax.set_ylabel("y West (m)")
+    ax.set_zlabel("z Up (m)")
+    ax.legend()
+    paths.append(out / "path3d.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True, constrained_layout=True)
+    axes[0].plot(t, cols["z_m_d"], "k", lw=1, alpha=0.6, label="z setpoint")
+    axes[0].plot(t, cols["z_m"], label="z")
+    axes[0].set_ylabel("altitude (m)")
+    axes[1].plot(t, cols["mass_true_kg"], "k", lw=1.5, label="true mass")
+    axes[1].plot(t, cols["mass_est_kg"], label="m_hat")
+    axes[1].set_ylabel("mass (kg)")
+    axes[1].set_xlabel("t (s)")
+    for a in axes:
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
+    paths.append(out / "altitude_mass.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    fig, axes = plt.subplots(3, 1, figsize=(9, 6), sharex=True, constrained_layout=True)
+    for a, (c, lab) in zip(axes, (("phi_rad", "phi"), ("theta_rad", "theta"), ("psi_rad", "psi")), strict=True):
+        a.plot(t, cols[c + "_d"], "k", lw=1, alpha=0.6)
+        a.plot(t, cols[c])
+        a.set_ylabel(f"{lab} (rad)")
+        a.grid(alpha=0.3)
+    axes[-1].set_xlabel("t (s)")
+    paths.append(out / "attitude.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True, constrained_layout=True)
+    axes[0].plot(t, cols["u_n"])
+    axes[0].set_ylabel("u (N)")
+    for i in range(1, 5):
+        axes[1].plot(t, cols[f"motor{i}_n"], lw=0.8, label=f"motor {i}")
+    axes[1].set_ylabel("motor thrust (N)")
+    axes[1].legend(fontsize=7, ncol=4)
+    axes[-1].set_xlabel("t (s)")
+    for a in axes:
+        a.grid(alpha=0.3)
+    paths.append(out / "inputs.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    return paths
+
+
+def run_demo(out: Path, *, speed: float = 0.0, progress: bool = True, timeout_s: float = 300.0) -> int:
+    from fcu.links.csvlog import write_rows
+    from gcs_tools.fly import fly, format_flight
+    from gcs_tools.inproc import COLUMNS
+    from gcs_tools.mission import MissionError, Tlog, connect, load_plan
+    from gcs_tools.monitor import plot as plot_zenoh
+    from gcs_tools.paper import _json_safe
+
+    out.mkdir(parents=True, exist_ok=True)
+    scenario, plan = _shipped("demo.toml"), _shipped("demo.plan")
+    ep = zenoh_endpoint()
+    print(f"demo: sim and fcu in lockstep (--speed {speed:g}), mission {Path(plan).name} with a payload "
+          f"pickup and drop; watch it live: quadsitl watch --zenoh-connect {ep}", flush=True)
+    children = []
+    try:
+        rec = Child("record", cli_argv("record", "--out", str(out / "zenoh.jsonl"), "--until-gone",
+                                       "--duration", str(timeout_s), "--zenoh-connect", ep), echo=False)
+        children.append(rec)
+        fcu = Child("fcu", cli_argv("fcu", "--scenario", scenario, "--reference", "ground", "--sim",
+                                    "udp:127.0.0.1:0", "--gcs-bind", "udp:127.0.0.1:0", "--zenoh-listen", ep,
+                                    "--log", str(out / "fcu_log.csv")), echo=False)
+        children.append(fcu)
+        m_sim, m_gcs = fcu.wait_line(_SIM_PORT, 30.0), fcu.wait_line(_GCS_PORT, 30.0)
+        if m_sim is None or m_gcs is None:
+            raise MissionError("the fcu did not start: " + " | ".join(fcu.lines[-4:]))
+        sim = Child("sim", cli_argv("sim", "--scenario", scenario, "--fcu", f"udp:127.0.0.1:{m_sim.group(1)}",
+                                    "--speed", repr(speed), "--zenoh-connect", ep,
+                                    "--log", str(out / "sim_log.csv")), echo=False)
+        children.append(sim)
+        conn = connect(f"udpout:127.0.0.1:{m_gcs.group(1)}")
+        tlog = Tlog(conn, out / "ground.tlog")
+        items = load_plan(plan)
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(items), unit="item", desc="demo mission", file=sys.stderr)
+        try:
+            flight = fly(conn, items, timeout_s=timeout_s,
+                         progress=(lambda t, seq, n: bar.update(seq + 1 - bar.n)) if bar else None)
+        finally:
+            if bar is not None:
+                bar.close()
+            tlog.close()
+            conn.close()
+    except MissionError as exc:
+        print(f"demo: FAILED: {exc}", file=sys.stderr)
+        for c in children[::-1]:
+            c.stop()
+        return 1
+    finally:
+        for c in children[::-1]:
+            if c is not rec:
+                c.stop()
+        _wait_quietly(rec, 10.0)
+        rec.stop()
+    print(format_flight(flight, items))
+    cols = join_logs(out)
+    write_rows(str(out / "flight.csv"), COLUMNS, np.column_stack([cols[c] for c in COLUMNS]))
+    summary = summarise_flight(cols, flight)
+    (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2))
+    print(format_summary(summary))
+    plot_flight(cols, out)
+    try:
+        plot_zenoh(out / "zenoh.jsonl", out / "zenoh")
+    except (OSError, ValueError) as exc:
+        print(f"demo: no Zenoh plots: {exc}", file=sys.stderr)
+    print(f"demo: wrote {out}: summary.json, flight.csv, ground.tlog, zenoh.jsonl, *.png")
+    ok = all(e["settle_2pct_s"] is not None for e in summary["payload_events"]) and len(summary["payload_events"]) == 2
+    return 0 if ok else 1
+
+
+def _wait_quietly(child, timeout_s: float) -> None:
+    import subprocess
+
+    try:
+        child.proc.wait(timeout_s)
+    except subprocess.TimeoutExpired:
+        pass  # stopped by PID next

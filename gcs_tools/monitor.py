@@ -113,6 +113,8 @@ def record(opts, out: Path, *, sysid: str = "*", duration_s: float | None = None
                 continue
             key, payload = item
             if _ALIVE in payload:
+                if payload[_ALIVE] and not seen_alive:
+                    print(f"record: {key} is alive", flush=True)
                 seen_alive |= payload[_ALIVE]
                 if until_gone and seen_alive and not payload[_ALIVE]:
                     break

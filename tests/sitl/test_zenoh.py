@@ -29,11 +29,19 @@ def _free_endpoint() -> str:
 def test_a_subscriber_in_another_process_gets_every_key_equal_to_the_fcu_log(tmp_path, procs):
     path = scenario_file(tmp_path, "practical", 1.0)
     ep = _free_endpoint()
+    (tmp_path / "run").mkdir()
+    fcu, port = start_fcu(procs, path, "--zenoh-listen", ep, "--log", str(tmp_path / "run" / "fcu_log.csv"))
     rec = procs("record", "record", "--out", str(tmp_path / "rec.jsonl"), "--until-gone",
                 "--duration", "60", "--zenoh-connect", ep)
-    time.sleep(0.5)
-    r = run_up(path, speed=0.0, out=tmp_path / "run", echo=False, zenoh_ep=ep)
-    assert r["sim_rc"] == 0 and r["fcu_rc"] == 0
+    assert rec.wait_line(re.compile("fcu/alive is alive"), 20.0), rec.lines  # subscribed before the run
+    sim = procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--zenoh-connect", ep,
+                "--log", str(tmp_path / "run" / "sim_log.csv"))
+    sim.proc.wait(60)
+    assert sim.proc.returncode == 0
+    time.sleep(0.3)  # the last samples on their way
+    fcu.proc.send_signal(signal.SIGTERM)
+    fcu.proc.wait(15)
+    assert fcu.proc.returncode == 0
     rec.proc.wait(30)
     assert rec.proc.returncode == 0, rec.lines
     samples: dict[str, list[dict]] = {}

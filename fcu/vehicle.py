@@ -87,6 +87,8 @@ class Segment:
 class CommanderConfig:
     takeoff_alt_m: float = 2.5
     speed_mps: float = 2.0
+    accel_mps2: float = 2.0  # peak acceleration of a segment (about 12 degrees of tilt)
+    jerk_mps3: float = 8.0  # peak jerk of a segment
     climb_mps: float = 1.0
     land_mps: float = 0.6
     acceptance_m: float = 0.3
@@ -120,6 +122,7 @@ class Commander:
         self._landed_since_s: float | None = None
         self._mode_since_s = 0.0
         self._offboard_last_s = -math.inf
+        self._offboard_target: tuple[Vec3, float | None] | None = None
 
     # -- the Reference FlightCore flies ----------------------------------------------
     def sample(self, t_s: float) -> FlatOutput:
@@ -166,12 +169,14 @@ class Commander:
         return (p[0], p[1], p[2]), self._yaw()
 
     def _go(self, target: Vec3, yaw: float | None = None, speed: float | None = None) -> None:
-        """A minimum-jerk segment from the current setpoint to target (peak speed <= speed)."""
+        """A minimum-jerk segment from the current setpoint to target, as short as its peak
+        speed (1.875 D / T), acceleration (5.77 D / T^2) and jerk (60 D / T^3) allow."""
         p0, y0 = self._setpoint_now()
         v = speed or self.speed_mps
         dist = math.dist(p0, target)
         dz = abs(target[2] - p0[2])
-        T = max(1.0, 1.875 * dist / v, 1.875 * dz / self.cfg.climb_mps if dz > 0 else 0.0)
+        T = max(1.0, 1.875 * dist / v, 1.875 * dz / self.cfg.climb_mps,
+                math.sqrt(5.7735 * dist / self.cfg.accel_mps2), (60.0 * dist / self.cfg.jerk_mps3) ** (1 / 3))
         y1 = y0 if yaw is None or not math.isfinite(yaw) else y0 + math.remainder(yaw - y0, 2 * math.pi)
         self.segment = Segment(p0, tuple(target), y0, y1, self.t_s, T)
 
@@ -277,10 +282,16 @@ class Commander:
 
     def offboard_setpoint(self, pos_zup_m: Vec3, yaw: float | None) -> None:
         self._offboard_last_s = self.t_s
+        self._offboard_target = (tuple(pos_zup_m), yaw)
         if self.mode == OFFBOARD:
-            p, _ = self._setpoint_now()
-            if math.dist(p, pos_zup_m) > 0.02 or (self.segment and not self.segment.done(self.t_s)):
-                self._go(pos_zup_m, yaw)
+            self._follow_offboard()
+
+    def _follow_offboard(self) -> None:
+        """A new segment only when the target moves (re-planning each setpoint of a stream
+        would restart from rest every time and never arrive)."""
+        target, yaw = self._offboard_target
+        if self.segment is None or math.dist(self.segment.p1, target) > 0.02:
+            self._go(target, yaw)
 
     def start_offboard(self) -> str:
         if not self.armed or self.landed:
@@ -289,6 +300,8 @@ class Commander:
             self._text("offboard refused: no recent setpoints")
             return "TEMPORARILY_REJECTED"
         self._set_mode(OFFBOARD)
+        self._hold_here()
+        self._follow_offboard()
         return "ACCEPTED"
 
     # -- the mission -------------------------------------------------------------------

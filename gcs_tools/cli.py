@@ -255,6 +255,114 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def _ground(args):
+    from gcs_tools.mission import MissionError, Tlog, connect
+
+    try:
+        conn = connect(args.url, timeout_s=args.timeout)
+    except MissionError as exc:
+        raise ConfigError(str(exc)) from None
+    tlog = Tlog(conn, args.tlog) if args.tlog else None
+    return conn, tlog
+
+
+def cmd_mission(args) -> int:
+    from gcs_tools import mission as ms
+
+    try:
+        items = ms.load_mission(args.file) if args.action == "upload" else None
+    except ms.MissionFileError as exc:
+        raise ConfigError(str(exc)) from None  # a broken file: nothing uploaded
+    conn, tlog = _ground(args)
+    try:
+        if args.action == "upload":
+            ms.upload(conn, items)
+            print(f"mission: uploaded {len(items)} items from {args.file}")
+        elif args.action == "download":
+            got = ms.download(conn)
+            home = _home_of(conn)
+            (ms.save_plan if str(args.file).endswith(".plan") else ms.save_wpl)(args.file, got, home)
+            print(f"mission: downloaded {len(got)} items to {args.file}")
+        else:
+            ms.clear(conn)
+            print("mission: cleared")
+        return 0
+    except ms.MissionError as exc:
+        print(f"quadsitl: error: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        if tlog:
+            tlog.close()
+        conn.close()
+
+
+def _home_of(conn) -> tuple[float, float, float]:
+    from gcs_tools.mission import M
+
+    conn.mav.command_long_send(conn.target_system, conn.target_component, M.MAV_CMD_REQUEST_MESSAGE, 0,
+                               M.MAVLINK_MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0)
+    h = conn.recv_match(type="HOME_POSITION", blocking=True, timeout=3.0)
+    return (h.latitude * 1e-7, h.longitude * 1e-7, h.altitude * 1e-3) if h else (0.0, 0.0, 0.0)
+
+
+def cmd_fly(args) -> int:
+    from gcs_tools import mission as ms
+    from gcs_tools.fly import fly, format_flight
+
+    try:
+        items = ms.load_mission(args.file)
+    except ms.MissionFileError as exc:
+        raise ConfigError(str(exc)) from None
+    conn, tlog = _ground(args)
+    try:
+        log = fly(conn, items, timeout_s=args.flight_timeout)
+        print(format_flight(log, items))
+        return 0
+    except ms.MissionError as exc:
+        print(f"quadsitl: error: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        if tlog:
+            tlog.close()
+        conn.close()
+
+
+def cmd_telemetry(args) -> int:
+    """A live view of the ground link: mode, position, attitude, m_hat (a line per second)."""
+    import math
+    import time
+
+    from gcs_tools.mission import M
+
+    conn, tlog = _ground(args)
+    modes = {(4, 3): "HOLD", (4, 2): "TAKEOFF", (4, 4): "MISSION", (4, 5): "RTL", (4, 6): "LAND", (6, 0): "OFFBOARD"}
+    last = {}
+    end = time.monotonic() + (args.duration or 1e12)
+    next_print = time.monotonic()
+    try:
+        while time.monotonic() < end:
+            m = conn.recv_match(blocking=True, timeout=0.2)
+            if m is not None and m.get_srcSystem() == conn.target_system:
+                last[m.get_type() if m.get_type() != "NAMED_VALUE_FLOAT" else m.name] = m
+            if time.monotonic() >= next_print:
+                next_print += 1.0
+                hb, p, a, mass = (last.get(k) for k in ("HEARTBEAT", "LOCAL_POSITION_NED", "ATTITUDE", "MASS_EST"))
+                mode = modes.get(((hb.custom_mode >> 16) & 0xFF, (hb.custom_mode >> 24) & 0xFF), "?") if hb else "-"
+                armed = "armed" if hb and hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED else "disarmed"
+                pos = f"NED {p.x:+7.2f} {p.y:+7.2f} {p.z:+7.2f} m" if p else "NED -"
+                att = (f"rpy {math.degrees(a.roll):+6.1f} {math.degrees(a.pitch):+6.1f} {math.degrees(a.yaw):+6.1f} deg"
+                       if a else "rpy -")
+                ms = f"m_hat {mass.value:.3f} kg" if mass else "m_hat -"
+                print(f"telemetry: {mode:<8} {armed:<8} {pos}  {att}  {ms}", flush=True)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if tlog:
+            tlog.close()
+        conn.close()
+    return 0
+
+
 def cmd_bench(args) -> int:
     from gcs_tools.bench import bench_inproc, bench_lockstep, format_inproc, format_lockstep
 
@@ -362,6 +470,29 @@ def build_parser() -> argparse.ArgumentParser:
     pp2.add_argument("file")
     pp2.add_argument("--out", help="output directory (default: next to the file)")
     pp2.set_defaults(func=cmd_plot)
+
+    def ground_args(p):
+        p.add_argument("--url", default="udpout:127.0.0.1:18570",
+                       help="pymavlink URL of the fcu's ground link (default udpout:127.0.0.1:18570)")
+        p.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the vehicle")
+        p.add_argument("--tlog", help="record the ground link to this .tlog (mavlogdump.py reads it)")
+
+    pm = sub.add_parser("mission", help="upload, download or clear a mission (.plan or .waypoints)")
+    pm.add_argument("action", choices=["upload", "download", "clear"])
+    pm.add_argument("file", nargs="?", default="mission.plan")
+    ground_args(pm)
+    pm.set_defaults(func=cmd_mission)
+
+    pfl = sub.add_parser("fly", help="upload a mission, arm, fly it, wait until landed; a table per waypoint")
+    pfl.add_argument("file")
+    pfl.add_argument("--flight-timeout", type=float, default=600.0)
+    ground_args(pfl)
+    pfl.set_defaults(func=cmd_fly)
+
+    pt = sub.add_parser("telemetry", help="a live view of mode, position, attitude and m_hat")
+    pt.add_argument("--duration", type=float)
+    ground_args(pt)
+    pt.set_defaults(func=cmd_telemetry)
 
     pb = sub.add_parser("bench", help="benchmarks (speed and memory; not tests)")
     pb.add_argument("what", choices=["inproc", "lockstep"])

@@ -213,21 +213,25 @@ class GroundLink:
         return ok
 
     def handle_command_long(self, msg) -> list[bytes]:
+        # a retransmission carries confirmation > 0 (MAVLink command protocol)
         return self._command(msg, [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5,
-                                   msg.param6, msg.param7])
+                                   msg.param6, msg.param7], retransmission=msg.confirmation > 0)
 
     def handle_command_int(self, msg) -> list[bytes]:
+        # COMMAND_INT has no confirmation field: the same command again within 0.5 s is a repeat
         return self._command(msg, [msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x),
-                                   float(msg.y), msg.z])
+                                   float(msg.y), msg.z], retransmission=None)
 
-    def _command(self, msg, params: list[float]) -> list[bytes]:
+    def _command(self, msg, params: list[float], retransmission: bool | None) -> list[bytes]:
         if not self._for_us(msg):
             return []
         self.stats.commands += 1
         key = (msg.get_srcSystem(), msg.get_srcComponent(), msg.command,
                tuple(p if math.isfinite(p) else repr(p) for p in params))
         cached = self._acks.get(key)
-        if cached is not None and self.now_us - cached[1] < 2_000_000:
+        window_us = 2_000_000 if retransmission else 500_000
+        repeat = cached is not None and self.now_us - cached[1] < window_us and retransmission is not False
+        if repeat:
             self.stats.repeats += 1  # a retransmission: acknowledged again, not executed twice
             result = cached[0]
         else:

@@ -80,9 +80,9 @@ def test_message_interval_request_message_and_command_acks(flying):
     periods = [b - a for a, b in zip(t_ms, t_ms[1:], strict=False)]
     assert len(periods) > 20 and sorted(periods)[len(periods) // 2] == 20  # 50 Hz of sim time
     # REQUEST_MESSAGE, sent twice as a retransmission: two ACKs, one AUTOPILOT_VERSION
-    for _ in range(2):
-        gcs.mav.command_long_send(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
-                                  0, 0, 0, 0, 0, 0)
+    for confirmation in range(2):
+        gcs.mav.command_long_send(1, 1, M.MAV_CMD_REQUEST_MESSAGE, confirmation,
+                                  M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
     acks, versions = 0, 0
     end = time.monotonic() + 2.0
     while time.monotonic() < end:

@@ -237,9 +237,14 @@ class Commander:
         self._set_mode(RTL)
         return "ACCEPTED"
 
+    def _refuse(self, what: str) -> str:
+        why = "disarmed" if not self.armed else "on the ground" if self.landed else self.mode
+        self._text(f"{what} refused: {why}")
+        return "DENIED"
+
     def hold(self) -> str:
         if not self.armed or self.landed:
-            return "DENIED"
+            return self._refuse("hold")
         self._hold_here()
         self._set_mode(HOLD)
         return "ACCEPTED"

@@ -241,6 +241,10 @@ class GroundLink:
             self._acks[key] = (result, self.now_us)
             if len(self._acks) > 256:
                 self._acks = {k: v for k, v in self._acks.items() if self.now_us - v[1] < 2_000_000}
+        cname = M.enums["MAV_CMD"][msg.command].name if msg.command in M.enums["MAV_CMD"] else str(msg.command)
+        rname = M.enums["MAV_RESULT"][result].name if result in M.enums["MAV_RESULT"] else str(result)
+        self.log(f"fcu: command {cname}({', '.join(f'{v:g}' for v in params)}) from "
+                 f"{msg.get_srcSystem()}/{msg.get_srcComponent()}: {rname}{' (repeat)' if repeat else ''}")
         ack = self.codec.mav.command_ack_encode(msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
         return [ack.pack(self.codec.mav)]
 
@@ -426,7 +430,12 @@ class VehicleLink(GroundLink):
         return _RESULT[self.commander.arm(p[0] >= 0.5, force=p[1] == 21196)]
 
     def handle_cmd_nav_takeoff(self, p) -> int:
-        alt = p[6] - self.home[2] if math.isfinite(p[6]) else None  # param7: AMSL, as PX4
+        """param7 is AMSL for PX4 and relative for ArduPilot (and MAVSDK with a generic
+        autopilot): a value that makes sense as AMSL above home is taken so, else as
+        relative; NaN is the default takeoff altitude."""
+        alt = None
+        if math.isfinite(p[6]):
+            alt = p[6] - self.home[2] if 0.5 <= p[6] - self.home[2] <= 120.0 else p[6]
         return _RESULT[self.commander.takeoff(alt)]
 
     def handle_cmd_nav_land(self, p) -> int:
@@ -496,7 +505,12 @@ class VehicleLink(GroundLink):
             self.statustext(M.MAV_SEVERITY_WARNING, "offboard: non-finite setpoint refused")
             return []
         yaw = -msg.yaw if not mask & (1 << 10) else None
-        self.commander.offboard_setpoint((msg.x, -msg.y, -msg.z), yaw)
+        target = (msg.x, -msg.y, -msg.z)
+        if target != getattr(self, "_last_offboard", None):
+            self._last_offboard = target
+            self.log(f"fcu: offboard target NED ({msg.x:g}, {msg.y:g}, {msg.z:g}) m, yaw "
+                     f"{'-' if yaw is None else f'{msg.yaw:g} rad'}, type_mask 0x{mask:04x}")
+        self.commander.offboard_setpoint(target, yaw)
         return []
 
     # the mission protocol

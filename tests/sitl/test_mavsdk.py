@@ -1,0 +1,107 @@
+"""A MAVSDK (4.x, native binding) flow against the fcu: connect, health, arm, takeoff, goto
+(DO_REPOSITION), a mission uploaded from a QGroundControl plan and read back, land, disarm.
+Not here yet: flying the mission to the end through MAVSDK's mission progress, and MAVSDK's
+offboard flow (the vehicle rolls over in it, while the same setpoints sent with pymavlink
+fly: tests/sitl/test_vehicle.py)."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import re
+import socket
+
+import pytest
+
+mavsdk = pytest.importorskip("mavsdk")  # declared in the test extras; here so a bare install says why
+
+from mavsdk.asyncio import Configuration, Mavsdk  # noqa: E402
+from mavsdk.asyncio.component_type import ComponentType  # noqa: E402
+from mavsdk.asyncio.plugins.action.action import ActionAsync  # noqa: E402
+from mavsdk.asyncio.plugins.mission_raw.mission_raw import MissionRawAsync  # noqa: E402
+from mavsdk.asyncio.plugins.telemetry.telemetry import TelemetryAsync  # noqa: E402
+
+from .conftest import start_fcu  # noqa: E402
+
+HOME = (47.397742, 8.545594, 488.0)
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _ll(n: float, e: float) -> list[float]:
+    k = math.pi / 180 * 6378137.0
+    return [HOME[0] + n / k, HOME[1] + e / (k * math.cos(math.radians(HOME[0])))]
+
+
+def _plan() -> str:
+    def item(cmd, frame, p1=0, pos=None, alt=0.0):
+        lat, lon = pos or (0, 0)
+        return {"type": "SimpleItem", "command": cmd, "frame": frame, "params": [p1, 0, 0, None, lat, lon, alt],
+                "autoContinue": True}
+    items = [item(22, 3, pos=_ll(0, 0), alt=2.0), item(16, 3, pos=_ll(3, 0), alt=2.0),
+             item(16, 3, pos=_ll(3, 3), alt=2.5), item(21, 3, pos=_ll(3, 3), alt=0.0)]
+    for i, it in enumerate(items):
+        it["doJumpId"] = i + 1
+    return json.dumps({"fileType": "Plan", "version": 1, "groundStation": "test",
+                       "mission": {"version": 2, "firmwareType": 12, "vehicleType": 2, "cruiseSpeed": 2,
+                                   "hoverSpeed": 2, "plannedHomePosition": list(HOME), "items": items},
+                       "geoFence": {"version": 2, "circles": [], "polygons": []},
+                       "rallyPoints": {"version": 2, "points": []}})
+
+
+async def _until(agen, pred, timeout_s: float):
+    async def first():
+        async for v in agen:
+            if pred(v):
+                return v
+    return await asyncio.wait_for(first(), timeout_s)
+
+
+async def _fly(api_port: int) -> dict:
+    out = {}
+    cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+    async with Mavsdk(cfg) as m:
+        await m.add_any_connection(f"udpin://127.0.0.1:{api_port}")
+        drone = await m.first_autopilot(timeout_s=15)
+        assert drone is not None
+        tel, act, mis = TelemetryAsync(drone), ActionAsync(drone), MissionRawAsync(drone)
+        out["health"] = await _until(tel.subscribe_health_all_ok(), bool, 15)
+        await act.set_takeoff_altitude(2.0)
+        await act.arm()
+        await act.takeoff()
+        await _until(tel.subscribe_position(), lambda p: p.relative_altitude_m > 1.8, 30)
+        lat, lon = _ll(2.0, -2.0)
+        await act.goto_location(lat, lon, HOME[2] + 2.0, 0.0)
+        pos = await _until(tel.subscribe_position_velocity_ned(),
+                           lambda p: abs(p.position.north_m - 2) < 0.15 and abs(p.position.east_m + 2) < 0.15, 30)
+        out["goto"] = (pos.position.north_m, pos.position.east_m)
+        # a mission from a QGroundControl plan: uploaded and read back (flying it with MAVSDK's
+        # mission_raw progress is not covered yet; pymavlink flies missions in test_vehicle)
+        plan = await mis.import_qgroundcontrol_mission_from_string(_plan())
+        await mis.upload_mission(plan.mission_items)
+        out["mission_len"] = len(await mis.download_mission())
+        await act.land()
+        await _until(tel.subscribe_in_air(), lambda ia: not ia, 60)
+        out["armed_after"] = await _until(tel.subscribe_armed(), lambda a: not a, 30)
+    return out
+
+
+def test_mavsdk_flies_the_vehicle(tmp_path, procs):
+    api_port = _free_udp_port()
+    fcu, port = start_fcu(procs, "demo", "--reference", "ground", "--gcs-bind", "udp:127.0.0.1:0",
+                          "--gcs", f"udp:127.0.0.1:{api_port}")
+    assert fcu.wait_line(re.compile("ground link on"), 10.0)
+    procs("sim", "sim", "--scenario", "demo", "--fcu", f"udp:127.0.0.1:{port}", "--speed", "2", "--no-zenoh")
+    try:
+        out = asyncio.run(_fly(api_port))
+    finally:
+        print("\n".join(fcu.lines[-25:]))  # shown on failure
+    assert out["health"] is True
+    assert out["mission_len"] == 4
+    assert out["armed_after"] is False
+    assert fcu.proc.poll() is None

@@ -21,8 +21,10 @@ from dataclasses import dataclass, field
 
 from fcu.core.frames import (
     FlatEarth,
+    euler_ned_to_zup,
     euler_zup_to_ned,
     flu_to_frd,
+    pos_ned_to_zup,
     pos_zup_to_ned,
     quat_from_euler,
     vel_zup_to_ned,
@@ -328,6 +330,10 @@ class GroundLink:
         return [self._param_value(index)]
 
 
+def _yaw_zup(yaw_ned_rad: float) -> float:
+    return euler_ned_to_zup((0.0, 0.0, yaw_ned_rad))[2]
+
+
 def _param_id(raw) -> str:
     """A param_id field: 16 chars, NUL-terminated unless all 16 are used."""
     if isinstance(raw, bytes):
@@ -365,8 +371,7 @@ class VehicleLink(GroundLink):
         if frame in (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_RELATIVE_ALT) and (abs(x) <= 90 and abs(y) <= 180):
             lat, lon = float(x), float(y)  # the float frames carry degrees
         alt = self.home[2] + z if rel else z
-        n, e, d = self.origin.ned_from_geodetic(lat, lon, alt)
-        return (n, -e, -d)
+        return pos_ned_to_zup(self.origin.ned_from_geodetic(lat, lon, alt))
 
     def poll(self, now_us: int):
         out = super().poll(now_us)
@@ -477,8 +482,8 @@ class VehicleLink(GroundLink):
         if math.hypot(n, e) > 5000:
             return M.MAV_RESULT_DENIED
         speed = p[0] if math.isfinite(p[0]) and p[0] > 0 else None
-        yaw = -math.radians(p[3]) if math.isfinite(p[3]) else None
-        return _RESULT[c.goto((n, -e, -d), yaw, speed)]
+        yaw = _yaw_zup(math.radians(p[3])) if math.isfinite(p[3]) else None
+        return _RESULT[c.goto(pos_ned_to_zup((n, e, d)), yaw, speed)]
 
     def handle_cmd_do_set_mode(self, p) -> int:
         c = self.commander
@@ -504,8 +509,8 @@ class VehicleLink(GroundLink):
             self.stats.rejected += 1
             self.statustext(M.MAV_SEVERITY_WARNING, "offboard: non-finite setpoint refused")
             return []
-        yaw = -msg.yaw if not mask & (1 << 10) else None
-        target = (msg.x, -msg.y, -msg.z)
+        yaw = _yaw_zup(msg.yaw) if not mask & (1 << 10) else None
+        target = pos_ned_to_zup((msg.x, msg.y, msg.z))
         if target != getattr(self, "_last_offboard", None):
             self._last_offboard = target
             self.log(f"fcu: offboard target NED ({msg.x:g}, {msg.y:g}, {msg.z:g}) m, yaw "

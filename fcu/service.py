@@ -219,7 +219,9 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
               f"{st.rejected + client.codec.rejected} rejected, {st.restarts} sim restarts, "
               f"{proto.errors} handler errors"
               + (f", {monitor.published} zenoh samples" if monitor is not None else "")
-              + (f", ground link: {ground.stats.received} received, {ground.stats.commands} commands, "
+              + (f", ground link: {ground.stats.received} received ("
+                 + ", ".join(f"{k} {n}" for k, n in sorted(ground.stats.by_type.items(), key=lambda kv: -kv[1]))
+                 + f"), {ground.stats.commands} commands, "
                  f"{ground.stats.rejected + ground.codec.rejected} rejected" if ground is not None else ""),
               flush=True)
     return 0

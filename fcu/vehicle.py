@@ -47,7 +47,9 @@ class MissionItem:
 
 @dataclass
 class Segment:
-    """Minimum-jerk motion from p0 to p1 over duration_s from t0_s (and yaw likewise)."""
+    """A quintic from (p0, v0, a0) to (p1, at rest) over duration_s from t0_s: starting from the
+    setpoint's own velocity and acceleration, a new segment never steps the reference (at
+    rest it is the minimum-jerk profile). Yaw follows a minimum-jerk profile."""
 
     p0: Vec3
     p1: Vec3
@@ -55,29 +57,44 @@ class Segment:
     yaw1: float
     t0_s: float
     duration_s: float
+    v0: Vec3 = (0.0, 0.0, 0.0)
+    a0: Vec3 = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        T = self.duration_s
+        self._c = []
+        for p0, p1, v0, a0 in zip(self.p0, self.p1, self.v0, self.a0, strict=True):
+            d = p1 - p0
+            c3 = (20 * d - 12 * v0 * T - 3 * a0 * T * T) / (2 * T**3)
+            c4 = (-30 * d + 16 * v0 * T + 3 * a0 * T * T) / (2 * T**4)
+            c5 = (12 * d - 6 * v0 * T - a0 * T * T) / (2 * T**5)
+            self._c.append((p0, v0, 0.5 * a0, c3, c4, c5))
 
     def sample(self, t_s: float) -> FlatOutput:
         T = self.duration_s
-        tau = min(max((t_s - self.t0_s) / T, 0.0), 1.0)
+        t = min(max(t_s - self.t0_s, 0.0), T)
         inside = 0.0 < (t_s - self.t0_s) < T
+        pos, vel, acc, jerk, snap = [], [], [], [], []
+        for c0, c1, c2, c3, c4, c5 in self._c:
+            pos.append(c0 + t * (c1 + t * (c2 + t * (c3 + t * (c4 + t * c5)))))
+            if inside:
+                vel.append(c1 + t * (2 * c2 + t * (3 * c3 + t * (4 * c4 + t * 5 * c5))))
+                acc.append(2 * c2 + t * (6 * c3 + t * (12 * c4 + t * 20 * c5)))
+                jerk.append(6 * c3 + t * (24 * c4 + t * 60 * c5))
+                snap.append(24 * c4 + t * 120 * c5)
+            else:
+                vel.append(0.0)
+                acc.append(0.0)
+                jerk.append(0.0)
+                snap.append(0.0)
+        tau = t / T
         s = tau**3 * (10 - 15 * tau + 6 * tau * tau)
-        if inside:
-            ds = 30 * tau * tau * (1 - tau) ** 2 / T
-            dds = 60 * tau * (1 - 3 * tau + 2 * tau * tau) / T**2
-            d3 = (60 - 360 * tau + 360 * tau * tau) / T**3
-            d4 = (-360 + 720 * tau) / T**4
-        else:
-            ds = dds = d3 = d4 = 0.0
-        d = tuple(b - a for a, b in zip(self.p0, self.p1, strict=True))
+        ds = 30 * tau * tau * (1 - tau) ** 2 / T if inside else 0.0
+        dds = 60 * tau * (1 - 3 * tau + 2 * tau * tau) / T**2 if inside else 0.0
         dy = self.yaw1 - self.yaw0
-        return FlatOutput(
-            pos_zup_m=tuple(a + di * s for a, di in zip(self.p0, d, strict=True)),
-            vel_zup_mps=tuple(di * ds for di in d),
-            acc_zup_mps2=tuple(di * dds for di in d),
-            jerk_zup_mps3=tuple(di * d3 for di in d),
-            snap_zup_mps4=tuple(di * d4 for di in d),
-            yaw_zup_rad=self.yaw0 + dy * s, yaw_rate_zup_radps=dy * ds, yaw_acc_zup_radps2=dy * dds,
-        )
+        return FlatOutput(tuple(pos), tuple(vel), tuple(acc), tuple(jerk), tuple(snap),
+                          yaw_zup_rad=self.yaw0 + dy * s, yaw_rate_zup_radps=dy * ds,
+                          yaw_acc_zup_radps2=dy * dds)
 
     def done(self, t_s: float) -> bool:
         return t_s >= self.t0_s + self.duration_s
@@ -162,27 +179,42 @@ class Commander:
             self._mode_since_s = self.t_s
 
     def _setpoint_now(self) -> tuple[Vec3, float]:
+        f = self._setpoint_state()
+        return f.pos_zup_m, f.yaw_zup_rad
+
+    def _setpoint_state(self) -> FlatOutput:
         if self.segment is not None:
-            f = self.segment.sample(self.t_s)
-            return f.pos_zup_m, f.yaw_zup_rad
+            return self.segment.sample(self.t_s)
         p = self.state.pos_zup_m if self.state is not None else self.home_zup_m
-        return (p[0], p[1], p[2]), self._yaw()
+        return FlatOutput((p[0], p[1], p[2]), yaw_zup_rad=self._yaw())
 
     def _go(self, target: Vec3, yaw: float | None = None, speed: float | None = None) -> None:
         """A minimum-jerk segment from the current setpoint to target, as short as its peak
         speed (1.875 D / T), acceleration (5.77 D / T^2) and jerk (60 D / T^3) allow."""
-        p0, y0 = self._setpoint_now()
+        now = self._setpoint_state()
+        p0, y0 = now.pos_zup_m, now.yaw_zup_rad
         v = speed or self.speed_mps
         dist = math.dist(p0, target)
         dz = abs(target[2] - p0[2])
         T = max(1.0, 1.875 * dist / v, 1.875 * dz / self.cfg.climb_mps,
                 math.sqrt(5.7735 * dist / self.cfg.accel_mps2), (60.0 * dist / self.cfg.jerk_mps3) ** (1 / 3))
         y1 = y0 if yaw is None or not math.isfinite(yaw) else y0 + math.remainder(yaw - y0, 2 * math.pi)
-        self.segment = Segment(p0, tuple(target), y0, y1, self.t_s, T)
+        # from the setpoint's own velocity and acceleration: re-planning mid-segment (a new
+        # command, an offboard target) never steps the reference
+        self.segment = Segment(p0, tuple(target), y0, y1, self.t_s, T, now.vel_zup_mps, now.acc_zup_mps2)
 
     def _hold_here(self) -> None:
-        p, y = self._setpoint_now()
-        self.segment = Segment(p, p, y, y, self.t_s, 1e-3)
+        """Come to rest where the setpoint is (smoothly, if it is moving)."""
+        now = self._setpoint_state()
+        p, y = now.pos_zup_m, now.yaw_zup_rad
+        speed = math.sqrt(sum(v * v for v in now.vel_zup_mps))
+        if speed < 1e-6:
+            self.segment = Segment(p, p, y, y, self.t_s, 1e-3)
+            return
+        # stop over the distance a minimum-jerk stop needs at this speed
+        T = max(1.0, 2.0 * speed / self.cfg.accel_mps2)
+        stop = tuple(pi + vi * T * 0.5 for pi, vi in zip(p, now.vel_zup_mps, strict=True))
+        self.segment = Segment(p, stop, y, y, self.t_s, T, now.vel_zup_mps, now.acc_zup_mps2)
 
     # -- commands (return a MAV_RESULT name: "ACCEPTED", "DENIED", "TEMPORARILY_REJECTED") -
     def arm(self, arm: bool, force: bool = False) -> str:

@@ -75,6 +75,7 @@ class GroundStats:
     repeats: int = 0
     param_sets: int = 0
     param_refused: int = 0
+    by_type: dict = field(default_factory=dict)  # received message counts, by type
 
 
 @dataclass
@@ -190,6 +191,8 @@ class GroundLink:
         replies: list[bytes] = []
         for msg in self.codec.decode(data):
             self.stats.received += 1
+            kind = msg.get_type()
+            self.stats.by_type[kind] = self.stats.by_type.get(kind, 0) + 1
             if msg.get_srcSystem() == self.system_id and msg.get_srcComponent() == self.component_id:
                 continue  # our own echo
             self.peers.setdefault(addr, _Peer(addr, now_us)).last_heard_us = now_us

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime as _dt
 import json
 import sys
@@ -255,7 +256,9 @@ def cmd_plot(args) -> int:
     return 0
 
 
+@contextlib.contextmanager
 def _ground(args):
+    """A pymavlink connection to the vehicle (and its --tlog), closed on the way out."""
     from gcs_tools.mission import MissionError, Tlog, connect
 
     try:
@@ -263,7 +266,12 @@ def _ground(args):
     except MissionError as exc:
         raise ConfigError(str(exc)) from None
     tlog = Tlog(conn, args.tlog) if args.tlog else None
-    return conn, tlog
+    try:
+        yield conn
+    finally:
+        if tlog:
+            tlog.close()
+        conn.close()
 
 
 def cmd_mission(args) -> int:
@@ -273,7 +281,11 @@ def cmd_mission(args) -> int:
         items = ms.load_mission(args.file) if args.action == "upload" else None
     except ms.MissionFileError as exc:
         raise ConfigError(str(exc)) from None  # a broken file: nothing uploaded
-    conn, tlog = _ground(args)
+    with _ground(args) as conn:
+        return _mission_action(args, ms, conn, items)
+
+
+def _mission_action(args, ms, conn, items) -> int:
     try:
         if args.action == "upload":
             ms.upload(conn, items)
@@ -290,10 +302,6 @@ def cmd_mission(args) -> int:
     except ms.MissionError as exc:
         print(f"quadsitl: error: {exc}", file=sys.stderr)
         return 1
-    finally:
-        if tlog:
-            tlog.close()
-        conn.close()
 
 
 def _home_of(conn) -> tuple[float, float, float]:
@@ -313,18 +321,14 @@ def cmd_fly(args) -> int:
         items = ms.load_mission(args.file)
     except ms.MissionFileError as exc:
         raise ConfigError(str(exc)) from None
-    conn, tlog = _ground(args)
-    try:
-        log = fly(conn, items, timeout_s=args.flight_timeout)
+    with _ground(args) as conn:
+        try:
+            log = fly(conn, items, timeout_s=args.flight_timeout)
+        except ms.MissionError as exc:
+            print(f"quadsitl: error: {exc}", file=sys.stderr)
+            return 1
         print(format_flight(log, items))
         return 0
-    except ms.MissionError as exc:
-        print(f"quadsitl: error: {exc}", file=sys.stderr)
-        return 1
-    finally:
-        if tlog:
-            tlog.close()
-        conn.close()
 
 
 def cmd_telemetry(args) -> int:
@@ -334,32 +338,28 @@ def cmd_telemetry(args) -> int:
 
     from gcs_tools.mission import M
 
-    conn, tlog = _ground(args)
     modes = {(4, 3): "HOLD", (4, 2): "TAKEOFF", (4, 4): "MISSION", (4, 5): "RTL", (4, 6): "LAND", (6, 0): "OFFBOARD"}
     last = {}
     end = time.monotonic() + (args.duration or 1e12)
     next_print = time.monotonic()
-    try:
-        while time.monotonic() < end:
-            m = conn.recv_match(blocking=True, timeout=0.2)
-            if m is not None and m.get_srcSystem() == conn.target_system:
-                last[m.get_type() if m.get_type() != "NAMED_VALUE_FLOAT" else m.name] = m
-            if time.monotonic() >= next_print:
-                next_print += 1.0
-                hb, p, a, mass = (last.get(k) for k in ("HEARTBEAT", "LOCAL_POSITION_NED", "ATTITUDE", "MASS_EST"))
-                mode = modes.get(((hb.custom_mode >> 16) & 0xFF, (hb.custom_mode >> 24) & 0xFF), "?") if hb else "-"
-                armed = "armed" if hb and hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED else "disarmed"
-                pos = f"NED {p.x:+7.2f} {p.y:+7.2f} {p.z:+7.2f} m" if p else "NED -"
-                att = (f"rpy {math.degrees(a.roll):+6.1f} {math.degrees(a.pitch):+6.1f} {math.degrees(a.yaw):+6.1f} deg"
-                       if a else "rpy -")
-                ms = f"m_hat {mass.value:.3f} kg" if mass else "m_hat -"
-                print(f"telemetry: {mode:<8} {armed:<8} {pos}  {att}  {ms}", flush=True)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        if tlog:
-            tlog.close()
-        conn.close()
+    with _ground(args) as conn:
+        try:
+            while time.monotonic() < end:
+                m = conn.recv_match(blocking=True, timeout=0.2)
+                if m is not None and m.get_srcSystem() == conn.target_system:
+                    last[m.get_type() if m.get_type() != "NAMED_VALUE_FLOAT" else m.name] = m
+                if time.monotonic() >= next_print:
+                    next_print += 1.0
+                    hb, p, a, mass = (last.get(k) for k in ("HEARTBEAT", "LOCAL_POSITION_NED", "ATTITUDE", "MASS_EST"))
+                    mode = modes.get(((hb.custom_mode >> 16) & 0xFF, (hb.custom_mode >> 24) & 0xFF), "?") if hb else "-"
+                    armed = "armed" if hb and hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED else "disarmed"
+                    pos = f"NED {p.x:+7.2f} {p.y:+7.2f} {p.z:+7.2f} m" if p else "NED -"
+                    att = (f"rpy {math.degrees(a.roll):+6.1f} {math.degrees(a.pitch):+6.1f} {math.degrees(a.yaw):+6.1f} deg"
+                           if a else "rpy -")
+                    ms = f"m_hat {mass.value:.3f} kg" if mass else "m_hat -"
+                    print(f"telemetry: {mode:<8} {armed:<8} {pos}  {att}  {ms}", flush=True)
+        except KeyboardInterrupt:
+            pass
     return 0
 
 

@@ -34,6 +34,7 @@ from fcu.params import BY_ID, PARAMS, value_of, with_param
 from fcu.vehicle import (
     DO_CHANGE_SPEED,
     DO_GRIPPER,
+    MISSION,
     MISSION_COMMANDS,
     NAV_LAND,
     NAV_RETURN_TO_LAUNCH,
@@ -42,8 +43,6 @@ from fcu.vehicle import (
 )
 
 M = mavlink
-# PX4 custom_mode (px4_custom_mode.h): main mode << 16 | sub mode << 24.
-PX4_MAIN_AUTO, PX4_SUB_AUTO_MISSION = 4, 4
 CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
                 | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
@@ -134,7 +133,8 @@ class GroundLink:
         st = core.status()
         s = core.last_state
         if name == "HEARTBEAT":
-            custom = PX4_MAIN_AUTO << 16 | PX4_SUB_AUTO_MISSION << 24
+            main, sub = PX4_MODE[MISSION]  # flying the scenario's reference: AUTO.MISSION
+            custom = main << 16 | sub << 24  # PX4 custom_mode (px4_custom_mode.h)
             base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_SAFETY_ARMED | M.MAV_MODE_FLAG_AUTO_ENABLED
             msgs = [mav.heartbeat_encode(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_GENERIC, base, custom,
                                          M.MAV_STATE_ACTIVE)]

@@ -1,8 +1,9 @@
 """The vehicle's state machine and setpoint generator (sans I/O, on sim time).
 
 Modes: DISARMED -> (arm) IDLE on the ground -> TAKEOFF -> HOLD, MISSION, OFFBOARD, RTL, LAND
--> LANDED -> auto-disarm. Between points the setpoint follows minimum-jerk segments (start
-and end at rest, no acceleration step into the laws) with a speed limit; a point is reached
+-> LANDED -> auto-disarm. Between points the setpoint follows smooth segments (degree 9:
+continuous up to snap, ending at rest, so nothing the laws take from the reference ever
+steps) within a speed, acceleration and jerk limit; a point is reached
 when its segment is done and the vehicle is inside the acceptance radius. The Commander is
 the Reference FlightCore flies (``sample(t_s)``), and tells the shell what to send the motors
 (``motor_override``), whether adaptation is frozen (disarmed or on the ground) and the
@@ -13,6 +14,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from fcu.core.trajectory import FlatOutput
 
@@ -45,11 +48,34 @@ class MissionItem:
     raw: tuple = ()
 
 
+# A segment is a degree-9 polynomial in tau = t/T per axis: it starts from the setpoint's own
+# velocity, acceleration, jerk and snap and ends at rest with all four zero, so neither a new
+# segment nor the end of one steps anything the laws differentiate (the desired rates take
+# the jerk, their derivatives the snap). From rest to rest it is the smoothstep
+# 126 tau^5 - 420 tau^6 + 540 tau^7 - 315 tau^8 + 70 tau^9, whose peak speed, acceleration
+# and jerk are these multiples of D/T, D/T^2 and D/T^3:
+PEAK_VEL, PEAK_ACC, PEAK_JERK = 2.4609375, 9.3720, 78.75
+_FACT = np.array([1.0, 1.0, 2.0, 6.0, 24.0])
+# row d: the d-th tau-derivative at tau = 1 of tau^k, for k = 0..9
+_AT_END = np.array([[math.perm(k, d) for k in range(10)] for d in range(5)], dtype=float)
+_END_INV = np.linalg.inv(_AT_END[:, 5:])
+_POWERS = np.arange(10.0)
+
+
+def _coefficients(start: tuple[float, ...], end: float, T: float, end_vel: float = 0.0) -> np.ndarray:
+    """b_0..b_9 of x(tau) = sum b_k tau^k: x and its first four time derivatives at tau = 0
+    are ``start``, and at tau = 1 it is ``end`` moving at ``end_vel`` with no acceleration,
+    jerk or snap."""
+    b = np.zeros(10)
+    b[:5] = np.asarray(start) * T ** np.arange(5) / _FACT
+    b[5:] = _END_INV @ (np.array([end, end_vel * T, 0.0, 0.0, 0.0]) - _AT_END[:, :5] @ b[:5])
+    return b
+
+
 @dataclass
 class Segment:
-    """A quintic from (p0, v0, a0) to (p1, at rest) over duration_s from t0_s: starting from the
-    setpoint's own velocity and acceleration, a new segment never steps the reference (at
-    rest it is the minimum-jerk profile). Yaw follows a minimum-jerk profile."""
+    """From (p0, v0, a0, j0, s0) to p1 at rest over duration_s from t0_s; yaw from (yaw0, its
+    rate and acceleration) to yaw1 at rest. Samples are exact derivatives of one polynomial."""
 
     p0: Vec3
     p1: Vec3
@@ -59,45 +85,103 @@ class Segment:
     duration_s: float
     v0: Vec3 = (0.0, 0.0, 0.0)
     a0: Vec3 = (0.0, 0.0, 0.0)
+    j0: Vec3 = (0.0, 0.0, 0.0)
+    s0: Vec3 = (0.0, 0.0, 0.0)
+    yaw_rate0: float = 0.0
+    yaw_acc0: float = 0.0
+    v1: Vec3 = (0.0, 0.0, 0.0)  # the velocity at the end (a ramp or a cruise piece of a Path)
 
     def __post_init__(self) -> None:
         T = self.duration_s
-        self._c = []
-        for p0, p1, v0, a0 in zip(self.p0, self.p1, self.v0, self.a0, strict=True):
-            d = p1 - p0
-            c3 = (20 * d - 12 * v0 * T - 3 * a0 * T * T) / (2 * T**3)
-            c4 = (-30 * d + 16 * v0 * T + 3 * a0 * T * T) / (2 * T**4)
-            c5 = (12 * d - 6 * v0 * T - a0 * T * T) / (2 * T**5)
-            self._c.append((p0, v0, 0.5 * a0, c3, c4, c5))
+        b = np.array([_coefficients((self.p0[i], self.v0[i], self.a0[i], self.j0[i], self.s0[i]), self.p1[i], T,
+                                    self.v1[i])
+                      for i in range(3)]
+                     + [_coefficients((self.yaw0, self.yaw_rate0, self.yaw_acc0, 0.0, 0.0), self.yaw1, T)])
+        # row 4 d + axis: the d-th time derivative of that axis as a power series in tau
+        self._rows = np.zeros((20, 10))
+        for d in range(5):
+            self._rows[4 * d:4 * d + 4, : 10 - d] = b[:, d:] * np.array([math.perm(k, d) for k in range(d, 10)]) / T**d
 
     def sample(self, t_s: float) -> FlatOutput:
-        T = self.duration_s
-        t = min(max(t_s - self.t0_s, 0.0), T)
-        inside = 0.0 < (t_s - self.t0_s) < T
-        pos, vel, acc, jerk, snap = [], [], [], [], []
-        for c0, c1, c2, c3, c4, c5 in self._c:
-            pos.append(c0 + t * (c1 + t * (c2 + t * (c3 + t * (c4 + t * c5)))))
-            if inside:
-                vel.append(c1 + t * (2 * c2 + t * (3 * c3 + t * (4 * c4 + t * 5 * c5))))
-                acc.append(2 * c2 + t * (6 * c3 + t * (12 * c4 + t * 20 * c5)))
-                jerk.append(6 * c3 + t * (24 * c4 + t * 60 * c5))
-                snap.append(24 * c4 + t * 120 * c5)
-            else:
-                vel.append(0.0)
-                acc.append(0.0)
-                jerk.append(0.0)
-                snap.append(0.0)
-        tau = t / T
-        s = tau**3 * (10 - 15 * tau + 6 * tau * tau)
-        ds = 30 * tau * tau * (1 - tau) ** 2 / T if inside else 0.0
-        dds = 60 * tau * (1 - 3 * tau + 2 * tau * tau) / T**2 if inside else 0.0
-        dy = self.yaw1 - self.yaw0
-        return FlatOutput(tuple(pos), tuple(vel), tuple(acc), tuple(jerk), tuple(snap),
-                          yaw_zup_rad=self.yaw0 + dy * s, yaw_rate_zup_radps=dy * ds,
-                          yaw_acc_zup_radps2=dy * dds)
+        tau = min(max((t_s - self.t0_s) / self.duration_s, 0.0), 1.0)
+        if tau >= 1.0 and not any(self.v1):  # at rest, exactly
+            return FlatOutput(tuple(self.p1), yaw_zup_rad=self.yaw1)
+        v = (self._rows @ tau ** _POWERS).tolist()  # (x, y, z, yaw) of each derivative in turn
+        return FlatOutput((v[0], v[1], v[2]), (v[4], v[5], v[6]), (v[8], v[9], v[10]), (v[12], v[13], v[14]),
+                          (v[16], v[17], v[18]), yaw_zup_rad=v[3], yaw_rate_zup_radps=v[7], yaw_acc_zup_radps2=v[11])
 
     def done(self, t_s: float) -> bool:
         return t_s >= self.t0_s + self.duration_s
+
+    def peaks(self, n: int = 64) -> tuple[float, float, float]:
+        """The largest speed, acceleration and jerk (vector norms, m/s, m/s^2, m/s^3) over n
+        samples of the segment."""
+        v = self._rows @ (np.linspace(0.0, 1.0, n)[None, :] ** _POWERS[:, None])
+        norms = [np.sqrt((v[4 * d:4 * d + 3] ** 2).sum(axis=0)).max() for d in (1, 2, 3)]
+        return float(norms[0]), float(norms[1]), float(norms[2])
+
+
+RAMP_ACC, RAMP_JERK = 2.1875, 7.5132  # peaks of a rest -> v ramp over T: multiples of v/T, v/T^2
+
+
+@dataclass
+class Path:
+    """A ramp from rest to a cruise speed, the cruise, and a ramp down to rest at p1 (each a
+    Segment, continuous up to snap where they meet); yaw follows its own Segment over the
+    whole duration. For long legs: a single polynomial averages only 1/2.46 of its peak
+    speed, this one nearly all of it, as PX4's and ArduPilot's cruise does."""
+
+    pieces: list[Segment]
+    yaw: Segment
+
+    @property
+    def p1(self) -> Vec3:
+        return self.pieces[-1].p1
+
+    @property
+    def t0_s(self) -> float:
+        return self.pieces[0].t0_s
+
+    @property
+    def duration_s(self) -> float:
+        last = self.pieces[-1]
+        return last.t0_s + last.duration_s - self.t0_s
+
+    def done(self, t_s: float) -> bool:
+        return self.pieces[-1].done(t_s)
+
+    def sample(self, t_s: float) -> FlatOutput:
+        piece = next((p for p in self.pieces if not p.done(t_s)), self.pieces[-1])
+        f, y = piece.sample(t_s), self.yaw.sample(t_s)
+        return FlatOutput(f.pos_zup_m, f.vel_zup_mps, f.acc_zup_mps2, f.jerk_zup_mps3, f.snap_zup_mps4,
+                          yaw_zup_rad=y.yaw_zup_rad, yaw_rate_zup_radps=y.yaw_rate_zup_radps,
+                          yaw_acc_zup_radps2=y.yaw_acc_zup_radps2)
+
+    def peaks(self, n: int = 64) -> tuple[float, float, float]:
+        v, a, j = zip(*(p.peaks(n) for p in self.pieces), strict=True)
+        return max(v), max(a), max(j)
+
+    @classmethod
+    def cruise(cls, p0: Vec3, p1: Vec3, yaw0: float, yaw1: float, t0_s: float, speed_mps: float,
+               accel_mps2: float, jerk_mps3: float, yaw_rate_max_radps: float = 1.0) -> Path | None:
+        """From rest at p0 to rest at p1 at speed_mps; None if the leg is too short to reach it."""
+        D = math.dist(p0, p1)
+        v = speed_mps
+        Tr = max(RAMP_ACC * v / accel_mps2, math.sqrt(RAMP_JERK * v / jerk_mps3))
+        Tc = D / v - Tr  # each ramp covers v Tr / 2
+        if D < 1e-9 or Tc <= 0.0:
+            return None
+        u = tuple((b - a) / D for a, b in zip(p0, p1, strict=True))
+        vel = tuple(v * x for x in u)
+        pa = tuple(a + 0.5 * v * Tr * x for a, x in zip(p0, u, strict=True))
+        pb = tuple(a + v * Tc * x for a, x in zip(pa, u, strict=True))
+        T = 2 * Tr + Tc
+        # yaw over the whole leg, unless that turns faster than yaw_rate_max_radps
+        Ty = max(T, PEAK_VEL * abs(yaw1 - yaw0) / yaw_rate_max_radps)
+        return cls([Segment(p0, pa, 0.0, 0.0, t0_s, Tr, v1=vel),
+                    Segment(pa, pb, 0.0, 0.0, t0_s + Tr, Tc, v0=vel, v1=vel),
+                    Segment(pb, tuple(p1), 0.0, 0.0, t0_s + Tr + Tc, Tr, v0=vel)],
+                   Segment(p0, p0, yaw0, yaw1, t0_s, Ty))
 
 
 @dataclass
@@ -134,7 +218,8 @@ class Commander:
         self.events: list[tuple[str, object]] = []  # ("reached", seq), ("text", str), ("current", seq)
         self.t_s = 0.0
         self.state = None
-        self.segment: Segment | None = None
+        self.segment: Segment | Path | None = None
+        self._pending: tuple | None = None  # (target, yaw, speed) to go to once braked to rest
         self._hold_until_s: float | None = None
         self._landed_since_s: float | None = None
         self._mode_since_s = 0.0
@@ -189,32 +274,77 @@ class Commander:
         return FlatOutput((p[0], p[1], p[2]), yaw_zup_rad=self._yaw())
 
     def _go(self, target: Vec3, yaw: float | None = None, speed: float | None = None) -> None:
-        """A minimum-jerk segment from the current setpoint to target, as short as its peak
-        speed (1.875 D / T), acceleration (5.77 D / T^2) and jerk (60 D / T^3) allow."""
+        """A segment from the current setpoint to target, as short as its peak speed,
+        acceleration and jerk allow (from rest; a segment that starts moving is close)."""
         now = self._setpoint_state()
         p0, y0 = now.pos_zup_m, now.yaw_zup_rad
         v = speed or self.speed_mps
         dist = math.dist(p0, target)
         dz = abs(target[2] - p0[2])
-        T = max(1.0, 1.875 * dist / v, 1.875 * dz / self.cfg.climb_mps,
-                math.sqrt(5.7735 * dist / self.cfg.accel_mps2), (60.0 * dist / self.cfg.jerk_mps3) ** (1 / 3))
+        T = max(1.0, PEAK_VEL * dist / v, PEAK_VEL * dz / self.cfg.climb_mps,
+                math.sqrt(PEAK_ACC * dist / self.cfg.accel_mps2), (PEAK_JERK * dist / self.cfg.jerk_mps3) ** (1 / 3))
         y1 = y0 if yaw is None or not math.isfinite(yaw) else y0 + math.remainder(yaw - y0, 2 * math.pi)
-        # from the setpoint's own velocity and acceleration: re-planning mid-segment (a new
-        # command, an offboard target) never steps the reference
-        self.segment = Segment(p0, tuple(target), y0, y1, self.t_s, T, now.vel_zup_mps, now.acc_zup_mps2)
+        speed_now = math.sqrt(sum(x * x for x in now.vel_zup_mps))
+        if speed_now < 1e-3 and not any(now.acc_zup_mps2) and dist > 1e-6:
+            # from rest: cruise at the speed limit (its vertical part within climb_mps)
+            v_c = min(v, self.cfg.climb_mps * dist / dz) if dz > 1e-9 else v
+            path = Path.cruise(p0, tuple(target), y0, y1, self.t_s, v_c, self.cfg.accel_mps2, self.cfg.jerk_mps3)
+            if path is not None and path.duration_s < T:
+                self._pending = None
+                self.segment = path
+                return
+        seg, excess = self._segment_from(now, tuple(target), y1, T, v)
+        toward = sum(x * (b - a) for x, a, b in zip(now.vel_zup_mps, p0, target, strict=True)) / max(dist, 1e-9)
+        if excess > 1.5 or (speed_now > 0.2 and toward < 0.5 * speed_now):
+            # moving away from this target (more than 60 degrees off): one polynomial that
+            # keeps to the limits would swing far past it; brake to rest first, then go
+            self._hold_here()
+            self._pending = (tuple(target), yaw, speed)
+            return
+        self._pending = None
+        self.segment = seg
+
+    def _segment_from(self, now: FlatOutput, p1, yaw1: float, T: float,
+                      speed_mps: float) -> tuple[Segment, float]:
+        """Continuing the setpoint's velocity, acceleration, jerk and snap (and yaw rate and
+        acceleration): re-planning mid-segment (a new command, an offboard target) never
+        steps the reference or anything the laws take from it. A segment that starts moving
+        (or reverses) needs longer than one from rest, but not too long either (the initial
+        jerk and snap it must undo weigh more the longer it is): of durations T..12 T, the
+        first that keeps to the speed, acceleration and jerk limits (or to what the setpoint
+        already has), else the one that exceeds them least; with its largest ratio to a limit.
+        ``p1`` may be a function of the duration (a stop ahead of a moving setpoint)."""
+        v_max = max(speed_mps, math.sqrt(sum(v * v for v in now.vel_zup_mps)), self.cfg.climb_mps)
+        a_max = max(self.cfg.accel_mps2, math.sqrt(sum(a * a for a in now.acc_zup_mps2)))
+        j_max = max(self.cfg.jerk_mps3, math.sqrt(sum(j * j for j in now.jerk_zup_mps3)))
+        best, best_excess = None, math.inf
+        for _ in range(18):  # 1.15^18: 12 times longer
+            seg = Segment(now.pos_zup_m, tuple(p1(T) if callable(p1) else p1), now.yaw_zup_rad, yaw1, self.t_s, T,
+                          now.vel_zup_mps, now.acc_zup_mps2, now.jerk_zup_mps3, now.snap_zup_mps4,
+                          now.yaw_rate_zup_radps, now.yaw_acc_zup_radps2)
+            v, a, j = seg.peaks()
+            excess = max(v / v_max, a / a_max, j / j_max)
+            if excess <= 1.05:
+                return seg, excess
+            if excess < best_excess:
+                best, best_excess = seg, excess
+            T *= 1.15
+        return best, best_excess
 
     def _hold_here(self) -> None:
         """Come to rest where the setpoint is (smoothly, if it is moving)."""
         now = self._setpoint_state()
         p, y = now.pos_zup_m, now.yaw_zup_rad
         speed = math.sqrt(sum(v * v for v in now.vel_zup_mps))
-        if speed < 1e-6:
+        self._pending = None
+        if speed < 1e-6 and not any(now.acc_zup_mps2) and not now.yaw_rate_zup_radps:
             self.segment = Segment(p, p, y, y, self.t_s, 1e-3)
             return
-        # stop over the distance a minimum-jerk stop needs at this speed
-        T = max(1.0, 2.0 * speed / self.cfg.accel_mps2)
-        stop = tuple(pi + vi * T * 0.5 for pi, vi in zip(p, now.vel_zup_mps, strict=True))
-        self.segment = Segment(p, stop, y, y, self.t_s, T, now.vel_zup_mps, now.acc_zup_mps2)
+        # a stop over v T / 2 decelerates monotonically, peaking at 1.09 v / T
+        T = max(1.0, 1.1 * speed / self.cfg.accel_mps2)
+        vel = now.vel_zup_mps
+        self.segment, _ = self._segment_from(
+            now, lambda T: [pi + vi * T * 0.5 for pi, vi in zip(p, vel, strict=True)], y, T, speed)
 
     # -- commands (return a MAV_RESULT name: "ACCEPTED", "DENIED", "TEMPORARILY_REJECTED") -
     def arm(self, arm: bool, force: bool = False) -> str:
@@ -327,7 +457,8 @@ class Commander:
         """A new segment only when the target moves (re-planning each setpoint of a stream
         would restart from rest every time and never arrive)."""
         target, yaw = self._offboard_target
-        if self.segment is None or math.dist(self.segment.p1, target) > 0.02:
+        goal = self._pending[0] if self._pending is not None else self.segment.p1 if self.segment else None
+        if goal is None or math.dist(goal, target) > 0.02:
             self._go(target, yaw)
 
     def start_offboard(self) -> str:
@@ -396,6 +527,8 @@ class Commander:
             self._landed_since_s = self._landed_since_s if self._landed_since_s is not None else t_s
         else:
             self._landed_since_s = None
+        if self._pending is not None and self.segment.done(t_s):
+            self._go(*self._pending)
         seg_done = self.segment is None or self.segment.done(t_s)
         near = self.segment is not None and math.dist(state.pos_zup_m, self.segment.p1) < self.cfg.acceptance_m
         if self.mode == TAKEOFF and seg_done and near:

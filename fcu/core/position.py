@@ -103,6 +103,28 @@ def attitude_from_accel(
     return (phi, theta, psi), (dphi, dtheta, dpsi), (ddphi, ddtheta, ddpsi)
 
 
+def limit_tilt(U, dU, ddU, tilt_max_rad: float, g: float):
+    """Scale the horizontal part of U so that the thrust direction (U1, U2, U3 + g) tilts at
+    most tilt_max_rad, keeping its direction and the vertical part (altitude first): the
+    attitude target stays on the path the PD asks for, and its rate is the derivative of
+    the scaled vector (the second derivative is scaled, not differentiated through the
+    limit). Clipping phi_d and theta_d one by one instead turns the thrust off the path and
+    zeroes their rates, which destabilised fast segments."""
+    c = max(U[2] + g, 0.1 * g)
+    dc = dU[2] if U[2] + g > 0.1 * g else 0.0
+    h = math.hypot(U[0], U[1])
+    tan_t = math.tan(tilt_max_rad)
+    L = c * tan_t
+    if h <= L:
+        return U, dU, ddU
+    k = L / h
+    dh = (U[0] * dU[0] + U[1] * dU[1]) / h
+    dk = (dc * tan_t - k * dh) / h
+    return ([k * U[0], k * U[1], U[2]],
+            [k * dU[0] + dk * U[0], k * dU[1] + dk * U[1], dU[2]],
+            [k * ddU[0], k * ddU[1], ddU[2]])
+
+
 class PositionLoop:
     """Virtual PD (eq. 9) -> attitude target (eq. 19). Pure; no state but the gains."""
 
@@ -127,16 +149,10 @@ class PositionLoop:
             du = ref.jerk_zup_mps3[i] - kd[i] * ea - kp[i] * ev
             ddu = ref.snap_zup_mps4[i] - kd[i] * (jerk_zup_mps3[i] - ref.jerk_zup_mps3[i]) - kp[i] * ea
             U[i], dU[i], ddU[i] = u, du, ddu
+        if self.gains.tilt_max_rad is not None:
+            U, dU, ddU = limit_tilt(U, dU, ddU, self.gains.tilt_max_rad, self.g)
         euler, deuler, ddeuler = attitude_from_accel(
             tuple(U), tuple(dU), tuple(ddU),
             (ref.yaw_zup_rad, ref.yaw_rate_zup_radps, ref.yaw_acc_zup_radps2), self.g,
         )
-        tilt = self.gains.tilt_max_rad
-        if tilt is not None:
-            euler, deuler, ddeuler = list(euler), list(deuler), list(ddeuler)
-            for i in (0, 1):
-                if abs(euler[i]) > tilt:
-                    euler[i] = math.copysign(tilt, euler[i])
-                    deuler[i] = ddeuler[i] = 0.0
-            euler, deuler, ddeuler = tuple(euler), tuple(deuler), tuple(ddeuler)
         return AttitudeTarget(euler, deuler, ddeuler, tuple(U))

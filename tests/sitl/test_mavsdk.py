@@ -1,8 +1,7 @@
 """A MAVSDK (4.x, native binding) flow against the fcu: connect, health, arm, takeoff, goto
-(DO_REPOSITION), a mission uploaded from a QGroundControl plan and read back, land, disarm.
-Not here yet: flying the mission to the end through MAVSDK's mission progress, and MAVSDK's
-offboard flow (the vehicle rolls over in it, while the same setpoints sent with pymavlink
-fly: tests/sitl/test_vehicle.py)."""
+(DO_REPOSITION), offboard position setpoints started while the goto is still moving, a
+mission from a QGroundControl plan uploaded, read back and flown to the end through
+MAVSDK's mission progress, landed and disarmed by the mission's last item."""
 
 from __future__ import annotations
 
@@ -20,7 +19,9 @@ from mavsdk.asyncio import Configuration, Mavsdk  # noqa: E402
 from mavsdk.asyncio.component_type import ComponentType  # noqa: E402
 from mavsdk.asyncio.plugins.action.action import ActionAsync  # noqa: E402
 from mavsdk.asyncio.plugins.mission_raw.mission_raw import MissionRawAsync  # noqa: E402
+from mavsdk.asyncio.plugins.offboard.offboard import OffboardAsync  # noqa: E402
 from mavsdk.asyncio.plugins.telemetry.telemetry import TelemetryAsync  # noqa: E402
+from mavsdk.plugins.offboard.offboard import PositionNedYaw  # noqa: E402
 
 from .conftest import start_fcu  # noqa: E402
 
@@ -62,6 +63,22 @@ async def _until(agen, pred, timeout_s: float):
     return await asyncio.wait_for(first(), timeout_s)
 
 
+async def _tilt_while(tel, work) -> float:
+    """The largest tilt (deg) MAVSDK reports while ``work`` runs."""
+    worst = 0.0
+
+    async def watch():
+        nonlocal worst
+        async for e in tel.subscribe_attitude_euler():
+            worst = max(worst, math.hypot(e.roll_deg, e.pitch_deg))
+    task = asyncio.ensure_future(watch())
+    try:
+        await work
+    finally:
+        task.cancel()
+    return worst
+
+
 async def _fly(api_port: int) -> dict:
     out = {}
     cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
@@ -80,14 +97,31 @@ async def _fly(api_port: int) -> dict:
         pos = await _until(tel.subscribe_position_velocity_ned(),
                            lambda p: abs(p.position.north_m - 2) < 0.15 and abs(p.position.east_m + 2) < 0.15, 30)
         out["goto"] = (pos.position.north_m, pos.position.east_m)
-        # a mission from a QGroundControl plan: uploaded and read back (flying it with MAVSDK's
-        # mission_raw progress is not covered yet; pymavlink flies missions in test_vehicle)
+        # offboard, started while a second goto is still under way (the vehicle is moving
+        # away from the offboard target: it brakes, then turns back)
+        lat, lon = _ll(-1.0, 1.0)
+        await act.goto_location(lat, lon, HOME[2] + 2.0, 0.0)
+        await asyncio.sleep(1.0)
+        off = OffboardAsync(drone)
+        await off.set_position_ned(PositionNedYaw(1.0, -1.0, -2.5, 0.0))
+        await off.start()
+        out["offboard_active"] = await off.is_active()
+        out["tilt_max_deg"] = await _tilt_while(tel, _until(
+            tel.subscribe_position_velocity_ned(),
+            lambda p: math.dist((p.position.north_m, p.position.east_m, p.position.down_m), (1.0, -1.0, -2.5)) < 0.1,
+            40))
+        await off.stop()
+        # a mission from a QGroundControl plan: uploaded, read back and flown to the end
         plan = await mis.import_qgroundcontrol_mission_from_string(_plan())
         await mis.upload_mission(plan.mission_items)
         out["mission_len"] = len(await mis.download_mission())
-        await act.land()
+        await mis.start_mission()
+        prog = await _until(mis.subscribe_mission_progress(), lambda p: p.total > 0 and p.current == p.total, 90)
+        out["progress"] = (prog.current, prog.total)
         await _until(tel.subscribe_in_air(), lambda ia: not ia, 60)
         out["armed_after"] = await _until(tel.subscribe_armed(), lambda a: not a, 30)
+        p = await _until(tel.subscribe_position_velocity_ned(), lambda p: True, 5)
+        out["landed_at"] = (p.position.north_m, p.position.east_m)
     return out
 
 
@@ -102,6 +136,10 @@ def test_mavsdk_flies_the_vehicle(tmp_path, procs):
     finally:
         print("\n".join(fcu.lines[-25:]))  # shown on failure
     assert out["health"] is True
+    assert out["offboard_active"] is True
+    assert out["tilt_max_deg"] < 20.0  # braked and turned within the 2 m/s^2 limit (11.5 deg)
     assert out["mission_len"] == 4
+    assert out["progress"] == (4, 4)
     assert out["armed_after"] is False
+    assert math.dist(out["landed_at"], (3.0, 3.0)) < 0.3  # the plan's last item lands at N 3, E 3
     assert fcu.proc.poll() is None

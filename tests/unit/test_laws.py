@@ -224,3 +224,26 @@ def test_lag_compensator_reaches_steady_state_and_respects_limits(boost):
         comp2.update((0.0,) * 4, 1e-3)
         step = comp2.update((1.0,) * 4, 1e-3)
         assert step[0] <= boost + 1e-9
+
+
+def test_tilt_limit_scales_the_horizontal_thrust_and_differentiates_through_it():
+    from fcu.core.position import limit_tilt
+    g, tilt = 9.81, 0.5
+
+    def U(t):
+        return ([6 * math.sin(t) + 3, 4 * math.cos(2 * t), 1.5 * math.sin(3 * t)],
+                [6 * math.cos(t), -8 * math.sin(2 * t), 4.5 * math.cos(3 * t)],
+                [-6 * math.sin(t), -16 * math.cos(2 * t), -13.5 * math.sin(3 * t)])
+
+    limited = 0
+    for t in np.linspace(0.0, 6.0, 61):
+        u, du, _ = limit_tilt(*U(t), tilt, g)
+        raw = U(t)[0]
+        assert math.atan2(math.hypot(u[0], u[1]), u[2] + g) <= tilt + 1e-12
+        assert u[2] == raw[2]  # altitude first: the vertical part is never scaled
+        assert u[0] * raw[1] - u[1] * raw[0] == pytest.approx(0.0, abs=1e-12)  # same direction
+        limited += math.hypot(u[0], u[1]) < math.hypot(raw[0], raw[1])
+        h = 1e-6
+        num = (np.array(limit_tilt(*U(t + h), tilt, g)[0]) - np.array(limit_tilt(*U(t - h), tilt, g)[0])) / (2 * h)
+        np.testing.assert_allclose(du, num, rtol=1e-5, atol=1e-5)
+    assert 10 < limited < 61  # both sides of the limit were exercised

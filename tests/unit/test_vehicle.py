@@ -1,0 +1,150 @@
+"""The vehicle's setpoint generator and state machine, flown in process (no sockets)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from fcu.config import flight_config_from_table
+from fcu.core.frames import state_from_odometry
+from fcu.flight import FlightCore
+from fcu.vehicle import (
+    HOLD,
+    LANDED,
+    OFFBOARD,
+    PEAK_ACC,
+    PEAK_JERK,
+    PEAK_VEL,
+    RAMP_ACC,
+    Commander,
+    Path,
+    Segment,
+)
+from sim.scenario import load_scenario
+from sim.simulation import Simulation
+
+
+def _derivs(f):
+    return np.array([*f.pos_zup_m, *f.vel_zup_mps, *f.acc_zup_mps2, *f.jerk_zup_mps3, *f.snap_zup_mps4,
+                     f.yaw_zup_rad, f.yaw_rate_zup_radps, f.yaw_acc_zup_radps2])
+
+
+def test_segment_from_rest_is_the_degree_9_smoothstep():
+    s = Segment((0.0, 0.0, 0.0), (2.0, -1.0, 0.5), 0.0, 1.0, 10.0, 3.0)
+    t = np.linspace(10.0, 13.0, 30001)
+    f = [s.sample(x) for x in t]
+    vel = np.array([x.vel_zup_mps[0] for x in f])
+    acc = np.array([x.acc_zup_mps2[0] for x in f])
+    jerk = np.array([x.jerk_zup_mps3[0] for x in f])
+    assert vel.max() == pytest.approx(PEAK_VEL * 2.0 / 3.0, rel=1e-6)
+    assert np.abs(acc).max() == pytest.approx(PEAK_ACC * 2.0 / 9.0, rel=1e-4)
+    assert np.abs(jerk).max() == pytest.approx(PEAK_JERK * 2.0 / 27.0, rel=1e-4)
+    # both ends at rest up to snap: nothing steps when the segment starts or ends
+    for end in (s.sample(10.0 + 1e-9), s.sample(13.0 - 1e-9)):
+        assert np.abs(_derivs(end)[3:15]).max() < 1e-6
+    assert s.sample(13.0).pos_zup_m == (2.0, -1.0, 0.5) and s.sample(13.0).yaw_zup_rad == 1.0
+    # the derivatives are those of the position (central differences)
+    h = 1e-4
+    for k in (0.7, 1.5, 2.2):
+        a, b, c = (_derivs(s.sample(10.0 + k + d)) for d in (-h, 0.0, h))
+        np.testing.assert_allclose((c[:12] - a[:12]) / (2 * h), b[3:15], rtol=1e-5, atol=1e-5)
+
+
+def test_replanning_mid_segment_continues_every_derivative():
+    c = Commander()
+    c.armed, c.mode, c.t_s = True, HOLD, 0.0
+    c._go((3.0, 0.0, 2.0), yaw=0.5)
+    for t, target in ((0.8, (0.0, 3.0, 2.5)), (1.3, (-1.0, -1.0, 1.0))):
+        before = _derivs(c.segment.sample(t))
+        c.t_s = t
+        c._go(target, yaw=-0.3)
+        np.testing.assert_allclose(_derivs(c.segment.sample(t)), before, atol=1e-9)
+    c.t_s = 2.0
+    before = _derivs(c.segment.sample(2.0))
+    c.hold()
+    np.testing.assert_allclose(_derivs(c.segment.sample(2.0)), before, atol=1e-9)
+    end = c.segment.t0_s + c.segment.duration_s
+    assert np.abs(_derivs(c.segment.sample(end - 1e-9))[3:15]).max() < 1e-4
+
+
+def _fly(script, until_s):
+    """The demo scenario's sim and the fcu's core and Commander in one loop; ``script(c, t)``
+    is called each period before the step. Returns per-period rows."""
+    sc = load_scenario("demo")
+    cfg = flight_config_from_table(sc.fcu_table)
+    sim, core = Simulation(sc, cfg.inner_period_us), FlightCore(cfg)
+    c = Commander(ground_z_m=0.0)
+    rows = []
+    while sim.time_usec * 1e-6 < until_s:
+        t = sim.time_usec * 1e-6
+        state = state_from_odometry(sim.odometry())
+        c.update(state, t)
+        script(c, t)
+        core.set_adaptation_frozen(c.adaptation_frozen)
+        cmd = core.step(state, sim.time_usec, c)
+        motors = c.motor_override() or cmd.motor_thrust_n
+        r = core.row()
+        rows.append((t, *state.euler_zup_rad, *state.pos_zup_m, r[7], r[8], r[9]))
+        sim.advance(motors)
+    return np.array(rows), c
+
+
+def test_goto_then_offboard_mid_flight_flies_smoothly():
+    """The MAVSDK flow that rolled the vehicle: take off, a goto, then offboard to a new
+    target before the goto ends. The desired rates take the jerk: they must never step."""
+    def script(c, t):
+        if abs(t - 0.5) < 5e-4:
+            assert c.arm(True, force=True) == "ACCEPTED"
+            assert c.takeoff(2.0) == "ACCEPTED"
+        if abs(t - 7.0) < 5e-4:
+            assert c.goto((2.0, 2.0, 2.0)) == "ACCEPTED"
+        if t > 7.8:
+            c.offboard_setpoint((0.0, 0.0, 2.5), 0.0)
+        if abs(t - 8.0) < 5e-4:
+            assert c.start_offboard() == "ACCEPTED"
+
+    rows, c = _fly(script, 14.0)
+    assert c.mode == OFFBOARD
+    tilt = np.hypot(rows[:, 1], rows[:, 2])
+    assert tilt.max() < 0.35
+    rates_d = rows[:, 7:10]
+    assert np.abs(np.diff(rates_d, axis=0)).max() < 0.02  # rad/s per 1 ms period: no step
+    assert math.dist(rows[-1, 4:7], (0.0, 0.0, 2.5)) < 0.05
+
+
+def test_takeoff_land_and_auto_disarm():
+    def script(c, t):
+        if abs(t - 0.2) < 5e-4:
+            c.arm(True)
+            c.takeoff(1.5)
+        if abs(t - 6.0) < 5e-4:
+            assert c.land() == "ACCEPTED"
+
+    rows, c = _fly(script, 6.0)
+    assert rows[-1, 6] == pytest.approx(1.5, abs=0.05)
+    rows, c = _fly(script, 16.0)
+    assert not c.armed and c.mode != LANDED  # landed, then disarmed itself
+    assert rows[-1, 6] < 0.1
+
+
+def test_a_long_leg_cruises_at_the_speed_limit_and_stays_smooth():
+    c = Commander()
+    c.armed, c.mode, c.t_s = True, HOLD, 5.0
+    c._go((10.0, 0.0, 3.0), yaw=1.0, speed=3.0)
+    path = c.segment
+    assert isinstance(path, Path)
+    t = np.arange(5.0, 5.0 + path.duration_s + 0.5, 1e-3)
+    f = np.array([_derivs(path.sample(x)) for x in t])
+    speed = np.linalg.norm(f[:, 3:6], axis=1)
+    assert speed.max() == pytest.approx(min(3.0, 1.0 * math.dist((0, 0, 0), (10, 0, 3)) / 3.0), rel=1e-6)
+    assert np.linalg.norm(f[:, 6:9], axis=1).max() <= c.cfg.accel_mps2 * 1.001
+    assert np.linalg.norm(f[:, 9:12], axis=1).max() <= c.cfg.jerk_mps3 * 1.001
+    # no step anywhere (the joints between ramps and cruise included): per 1 ms, each
+    # derivative moves by at most its next derivative's bound times 1 ms
+    assert np.abs(np.diff(f[:, 3:15], axis=0)).max() < 0.1
+    np.testing.assert_allclose(f[-1, :3], (10.0, 0.0, 3.0), atol=1e-9)
+    assert f[-1, 15] == pytest.approx(1.0) and np.abs(f[-1, 3:15]).max() == 0.0
+    # the leg takes D / v plus one ramp (v / a 2.19 here), against 2.46 D / v for one polynomial
+    D = math.dist((0, 0, 0), (10, 0, 3))
+    assert path.duration_s == pytest.approx(D / 3.0 + RAMP_ACC * 3.0 / c.cfg.accel_mps2)
+    assert path.duration_s < 0.8 * PEAK_VEL * D / 3.0

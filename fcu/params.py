@@ -123,3 +123,60 @@ def with_param(config: FlightConfig, spec: ParamSpec, wire_value: float) -> Flig
         return _set(config, spec.path, value)
     except (ConfigError, TypeError, ValueError) as exc:
         raise ConfigError(f"{spec.id}: {exc}") from None
+
+
+# -- the parameter file (QGroundControl's .params format; MAVProxy's "NAME VALUE" lines too) --
+MAV_PARAM_TYPE_REAL32 = 9
+
+
+def params_text(config: FlightConfig, system_id: int = 1, component_id: int = 1) -> str:
+    """Every parameter that has a value, as QGroundControl writes a parameter file."""
+    lines = [f"# Onboard parameters for Vehicle {system_id} (quadsitl)", "#",
+             "# Vehicle-Id Component-Id Name Value Type"]
+    for spec in PARAMS:
+        v = value_of(config, spec)
+        if math.isfinite(v):
+            lines.append(f"{system_id}\t{component_id}\t{spec.id}\t{v:.9g}\t{MAV_PARAM_TYPE_REAL32}")
+    return "\n".join(lines) + "\n"
+
+
+def apply_params_text(config: FlightConfig, text: str, source: str = "<params>", *,
+                      live_only: bool = False) -> tuple[FlightConfig, list[str], list[str]]:
+    """Apply a parameter file to config: (new config, ids applied, one error per bad line).
+    A bad line (unknown id, not a number, out of range; with live_only, a restart-only
+    parameter) is reported and skipped; the others still apply. Values equal to the
+    current one (to 7 digits) are left alone and not counted."""
+    applied, errors = [], []
+    for n, raw in enumerate(text.splitlines(), 1):
+        line = raw.strip()
+        if not line or line.startswith("#"):
+            continue
+        fields = line.replace(",", " ").split()
+        if len(fields) >= 4 and fields[0].isdigit() and fields[1].isdigit():
+            pid, value = fields[2], fields[3]  # QGC: sysid compid name value type
+        elif len(fields) == 2:
+            pid, value = fields  # MAVProxy: name value
+        else:
+            errors.append(f"{source}:{n}: expected 'NAME VALUE' or QGC's 5 columns, got {raw!r}")
+            continue
+        spec = BY_ID.get(pid)
+        if spec is None:
+            errors.append(f"{source}:{n}: unknown parameter {pid!r}")
+            continue
+        try:
+            wire = float(value)
+        except ValueError:
+            errors.append(f"{source}:{n}: {pid}: {value!r} is not a number")
+            continue
+        if math.isclose(wire, value_of(config, spec), rel_tol=1e-7, abs_tol=1e-12):
+            continue  # as it is (the file keeps 9 significant digits)
+        if live_only and not spec.live:
+            errors.append(f"{source}:{n}: {pid} takes effect only with a restart; kept")
+            continue
+        try:
+            config = with_param(config, spec, wire)
+        except ConfigError as exc:
+            errors.append(f"{source}:{n}: {exc}")
+            continue
+        applied.append(pid)
+    return config, applied, errors

@@ -65,6 +65,7 @@ class ServiceOptions:
     gcs_outputs: tuple = ()  # where telemetry goes before anyone talks (14550, 14540)
     home: tuple[float, float, float] | None = None
     commander: object = None  # fcu.vehicle.Commander when flown from the ground
+    params_path: str | None = None  # the parameter file MAV_CMD_PREFLIGHT_STORAGE reads and writes
 
 
 class GroundProtocol(asyncio.DatagramProtocol):
@@ -163,7 +164,7 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
         from fcu.links.ground import DEFAULT_HOME, GroundLink, VehicleLink
 
         kw = {"system_id": opts.sysid, "outputs": opts.gcs_outputs, "home": opts.home or DEFAULT_HOME,
-              "log": _log}
+              "log": _log, "params_path": opts.params_path}
         ground = (VehicleLink(core, Codec(opts.sysid, 1), commander=opts.commander, **kw)
                   if opts.commander is not None else GroundLink(core, Codec(opts.sysid, 1), **kw))
         try:

@@ -131,6 +131,8 @@ def cmd_fcu(args) -> int:
     except ValueError as exc:
         raise ConfigError(f"--sim: {exc}") from None
     config, reference = _fcu_config(args)
+    if args.params:
+        config = _load_params_file(config, args.params)
     commander = None
     if args.reference == "ground" or reference is None:
         from fcu.vehicle import Commander
@@ -155,8 +157,29 @@ def cmd_fcu(args) -> int:
             raise ConfigError(f"--home: expected LAT,LON,ALT in degrees and metres, got {args.home!r}") from None
     opts = ServiceOptions(host, port, sim_timeout_s=args.sim_timeout, log_path=args.log, sysid=args.sysid,
                           clock=args.clock, zenoh=_zenoh_options(args), gcs_bind=gcs_bind,
-                          gcs_outputs=outputs, home=home, commander=commander)
+                          gcs_outputs=outputs, home=home, commander=commander, params_path=args.params)
     return asyncio.run(run_service(FlightCore(config), reference, opts))
+
+
+def _load_params_file(config, path: str):
+    """--params FILE at start-up: every valid line applies (restart-only ones too), a bad
+    line is reported and skipped, a missing file is created by the first save."""
+    from fcu.params import apply_params_text
+
+    try:
+        text = Path(path).read_text()
+    except FileNotFoundError:
+        print(f"fcu: parameter file {path} does not exist yet: defaults; "
+              "MAV_CMD_PREFLIGHT_STORAGE (param1 = 1) writes it", file=sys.stderr)
+        return config
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"--params {path}: {exc}") from None
+    config, applied, errors = apply_params_text(config, text, path)
+    for e in errors:
+        print(f"fcu: WARNING: {e}", file=sys.stderr)
+    print(f"fcu: parameters from {path}: {len(applied)} set ({', '.join(applied) or 'none'}), "
+          f"{len(errors)} refused", file=sys.stderr)
+    return config
 
 
 def _cmd_fcu_px4(args) -> int:
@@ -440,6 +463,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="send telemetry here too before it talks (default udp:127.0.0.1:14550 and :14540)")
     pf.add_argument("--no-gcs", action="store_true", help="no ground link")
     pf.add_argument("--home", help="home LAT,LON,ALT (deg, deg, m AMSL) for the global position")
+    pf.add_argument("--params", metavar="FILE",
+                    help="parameter file (QGroundControl .params, or NAME VALUE lines): loaded at start, "
+                         "written by MAV_CMD_PREFLIGHT_STORAGE param1=1, re-read by param1=0")
     add_zenoh_arguments(pf, listen_default=(DEFAULT_ENDPOINT,))
     pf.set_defaults(func=cmd_fcu)
 

@@ -26,12 +26,13 @@ _PORT_LINE = re.compile(r"fcu: listening for the sim on udp:([\d.]+):(\d+)")
 class Child:
     """A child process whose stdout is echoed with a prefix and scanned for a line."""
 
-    def __init__(self, name: str, argv: list[str], *, echo: bool = True, cpu: int | None = None) -> None:
+    def __init__(self, name: str, argv: list[str], *, echo: bool = True, cpu: int | None = None,
+                 stdin: bool = False, cwd: str | None = None) -> None:
         self.name = name
         preexec = (lambda: os.sched_setaffinity(0, {cpu})) if cpu is not None else None
         self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                     stdin=subprocess.DEVNULL, text=True, bufsize=1,
-                                     preexec_fn=preexec)
+                                     stdin=subprocess.PIPE if stdin else subprocess.DEVNULL, text=True, bufsize=1,
+                                     preexec_fn=preexec, cwd=cwd)
         self.lines: list[str] = []
         self._cv = threading.Condition()
         self._echo = echo
@@ -47,11 +48,21 @@ class Child:
             if self._echo:
                 print(f"[{self.name}] {line}", file=sys.stderr, flush=True)
 
-    def wait_line(self, pattern: re.Pattern, timeout_s: float) -> re.Match | None:
+    def send(self, line: str) -> int:
+        """Write one line to its stdin (started with stdin=True); returns how many lines it
+        has printed so far (to wait for what comes after)."""
+        with self._cv:
+            seen = len(self.lines)
+        self.proc.stdin.write(line + "\n")
+        self.proc.stdin.flush()
+        return seen
+
+    def wait_line(self, pattern: re.Pattern, timeout_s: float, since: int = 0) -> re.Match | None:
+        """The first line from line ``since`` on that matches, waiting up to timeout_s."""
         deadline = time.monotonic() + timeout_s
         with self._cv:
             while True:
-                for line in self.lines:
+                for line in self.lines[since:]:
                     m = pattern.search(line)
                     if m:
                         return m

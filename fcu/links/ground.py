@@ -17,6 +17,7 @@ to send. Handlers validate and store; nothing raises out of ``datagram_received`
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 
 from fcu.core.frames import (
@@ -59,6 +60,12 @@ DEFAULT_RATES_HZ = {
 DEFAULT_HOME = (47.397742, 8.545594, 488.0)  # PX4 SITL's default home
 
 
+# MAVLink FTP opcodes and errors (the FTP protocol page)
+_FTP_TERMINATE, _FTP_RESET, _FTP_OPEN_RO, _FTP_OPEN_RW = 1, 2, 4, 11
+_FTP_ACK, _FTP_NAK = 128, 129
+_FTP_ERR_UNKNOWN, _FTP_ERR_NOT_FOUND = 7, 10
+
+
 def _msg_id(name: str) -> int:
     return getattr(M, f"MAVLINK_MSG_ID_{name}")
 
@@ -95,9 +102,11 @@ class GroundLink:
     home: tuple[float, float, float] = DEFAULT_HOME
     log: object = None
     stats: GroundStats = field(default_factory=GroundStats)
+    params_path: str | None = None  # MAV_CMD_PREFLIGHT_STORAGE's file
 
     def __post_init__(self) -> None:
         self.log = self.log or (lambda msg: None)
+        self.default_config = self.core.config  # MAV_CMD_PREFLIGHT_STORAGE param1 = 2
         self.origin = FlatEarth(*self.home)
         self.peers: dict[tuple, _Peer] = {}
         self.period_us = {name: round(1e6 / hz) for name, hz in DEFAULT_RATES_HZ.items()}
@@ -294,6 +303,69 @@ class GroundLink:
         return self.codec.mav.param_value_encode(spec.id.encode(), v, M.MAV_PARAM_TYPE_REAL32,
                                                  len(PARAMS), index).pack(self.codec.mav)
 
+    def handle_cmd_preflight_storage(self, p: list[float]) -> int:
+        """param1: 0 read the parameter file, 1 write it, 2 reset to the start-up values (as
+        PX4: the mission storage in param2 is not kept across restarts here)."""
+        from fcu.params import apply_params_text, params_text
+
+        action = p[0]
+        if action == 2:
+            live = [s for s in PARAMS if s.live]
+            config = self.core.config
+            for spec in live:
+                config = with_param(config, spec, value_of(self.default_config, spec)) \
+                    if math.isfinite(value_of(self.default_config, spec)) else config
+            self.core.apply_config(config)
+            self.statustext(M.MAV_SEVERITY_INFO, "parameters reset to the start-up values")
+            return M.MAV_RESULT_ACCEPTED
+        if action not in (0, 1):
+            return M.MAV_RESULT_DENIED
+        if self.params_path is None:
+            self.statustext(M.MAV_SEVERITY_WARNING, "no parameter file: start the fcu with --params FILE")
+            return M.MAV_RESULT_DENIED
+        try:
+            if action == 1:
+                tmp = f"{self.params_path}.tmp"
+                with open(tmp, "w") as f:
+                    f.write(params_text(self.core.config, self.system_id, self.component_id))
+                os.replace(tmp, self.params_path)  # never a half-written file
+                self.statustext(M.MAV_SEVERITY_INFO, f"parameters saved ({len(PARAMS)})")
+                self.log(f"fcu: parameters written to {self.params_path}")
+                return M.MAV_RESULT_ACCEPTED
+            with open(self.params_path) as f:
+                text = f.read()
+        except OSError as exc:
+            self.statustext(M.MAV_SEVERITY_ERROR, f"parameter file: {exc.strerror or exc}")
+            self.log(f"fcu: parameter file {self.params_path}: {exc}")
+            return M.MAV_RESULT_FAILED
+        config, applied, errors = apply_params_text(self.core.config, text, self.params_path, live_only=True)
+        for e in errors:
+            self.log(f"fcu: WARNING: {e}")
+        self.core.apply_config(config)
+        self.statustext(M.MAV_SEVERITY_INFO if not errors else M.MAV_SEVERITY_WARNING,
+                        f"parameters loaded: {len(applied)} set, {len(errors)} refused")
+        return M.MAV_RESULT_ACCEPTED
+
+    def handle_file_transfer_protocol(self, msg) -> list[bytes]:
+        """MAVLink FTP is not offered (no MAV_PROTOCOL_CAPABILITY_FTP), but MAVProxy and QGC
+        try it for the parameter file anyway: a NAK at once (FileNotFound for an open,
+        UnknownCommand for anything else; resets and terminates are ACKed) lets them fall
+        back to PARAM_REQUEST_LIST instead of timing out."""
+        if msg.target_system not in (0, self.system_id):
+            self.stats.rejected += 1
+            return []
+        raw = bytes(msg.payload)
+        seq, session, opcode = int.from_bytes(raw[0:2], "little"), raw[2], raw[3]
+        if opcode in (_FTP_TERMINATE, _FTP_RESET):
+            reply, size, data = _FTP_ACK, 0, b""
+        else:
+            reply, size = _FTP_NAK, 1
+            data = bytes([_FTP_ERR_NOT_FOUND if opcode in (_FTP_OPEN_RO, _FTP_OPEN_RW) else _FTP_ERR_UNKNOWN])
+        header = ((seq + 1) & 0xFFFF).to_bytes(2, "little") + bytes([session, reply, size, opcode, 0, 0]) + raw[8:12]
+        payload = list((header + data).ljust(251, b"\0"))
+        return [self.codec.mav.file_transfer_protocol_encode(0, msg.get_srcSystem(), msg.get_srcComponent(),
+                                                             payload).pack(self.codec.mav)]
+
     def handle_param_request_list(self, msg) -> list[bytes]:
         if not self._for_us(msg):
             return []
@@ -320,6 +392,7 @@ class GroundLink:
             self.statustext(M.MAV_SEVERITY_WARNING, f"PARAM_SET: unknown parameter {pid!r}")
             return []
         index = PARAMS.index(spec)
+        old = value_of(self.core.config, spec)
         try:
             if not spec.live:
                 raise ValueError(f"{pid} takes effect only with a restart")
@@ -327,9 +400,11 @@ class GroundLink:
             self.core.apply_config(new)
         except ValueError as exc:  # ConfigError included: the old value stays
             self.stats.param_refused += 1
-            self.statustext(M.MAV_SEVERITY_WARNING, f"{exc}; kept {value_of(self.core.config, spec):g}")
+            self.statustext(M.MAV_SEVERITY_WARNING, f"{exc}; kept {old:g}")
             return [self._param_value(index)]
         self.stats.param_sets += 1
+        self.log(f"fcu: param {pid} = {value_of(self.core.config, spec):g} (was {old:g}) "
+                 f"from {msg.get_srcSystem()}/{msg.get_srcComponent()}")
         return [self._param_value(index)]
 
 

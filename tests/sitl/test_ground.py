@@ -142,3 +142,62 @@ def test_garbage_on_the_ground_port_disturbs_nothing(flying):
         s.sendto(b"\xfd\x09\x00\x00\x00\xff\xbe\x4c\x00\x00", ("127.0.0.1", port))  # truncated frame
     assert _wait(gcs, "HEARTBEAT", cond=lambda h: h.get_srcSystem() == 1)
     assert fcu.proc.poll() is None
+
+
+def _param(gcs, pid, timeout=5.0):
+    gcs.mav.param_request_read_send(1, 1, pid.encode(), -1)
+    return _wait(gcs, "PARAM_VALUE", timeout, lambda p: p.param_id == pid)
+
+
+def test_parameters_persist_through_preflight_storage_and_a_restart(tmp_path, procs):
+    """MAV_CMD_PREFLIGHT_STORAGE: 1 writes --params FILE, a restart loads it, 0 re-reads it
+    (a bad line is refused and named, the rest applies), 2 resets; no file: DENIED."""
+    path = scenario_file(tmp_path, "practical", 120.0)
+    pfile = tmp_path / "vehicle.params"
+
+    def start():
+        fcu, port = start_fcu(procs, path, "--gcs-bind", "udp:127.0.0.1:0", "--params", str(pfile))
+        m = fcu.wait_line(re.compile(r"ground link on udp:127.0.0.1:(\d+)"), 10.0)
+        assert m, fcu.lines
+        sim = procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "1",
+                    "--no-zenoh")
+        gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{m.group(1)}", source_system=255, source_component=190)
+        gcs.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        assert _wait(gcs, "HEARTBEAT", 10.0)
+        return fcu, sim, gcs
+
+    def storage(gcs, action):
+        gcs.mav.command_long_send(1, 1, M.MAV_CMD_PREFLIGHT_STORAGE, 0, action, 0, 0, 0, 0, 0, 0)
+        return _ack(gcs, M.MAV_CMD_PREFLIGHT_STORAGE).result
+
+    fcu, sim, gcs = start()
+    assert fcu.wait_line(re.compile("does not exist yet"), 5.0)
+    gcs.mav.param_set_send(1, 1, b"QS_TILT_MAX", 30.0, M.MAV_PARAM_TYPE_REAL32)
+    assert _wait(gcs, "PARAM_VALUE", 5.0, lambda p: p.param_id == "QS_TILT_MAX" and p.param_value == 30.0)
+    assert storage(gcs, 1) == M.MAV_RESULT_ACCEPTED
+    assert re.search(r"(?m)^1\t1\tQS_TILT_MAX\t30\t9$", pfile.read_text())
+    gcs.close()
+    fcu.stop()
+    sim.stop()
+
+    fcu, sim, gcs = start()
+    assert fcu.wait_line(re.compile(r"parameters from .*: 1 set \(QS_TILT_MAX\), 0 refused"), 5.0), fcu.lines
+    assert _param(gcs, "QS_TILT_MAX").param_value == pytest.approx(30.0)
+    pfile.write_text(pfile.read_text().replace("QS_TILT_MAX\t30", "QS_TILT_MAX\t25") + "QS_BOGUS 1\n")
+    assert storage(gcs, 0) == M.MAV_RESULT_ACCEPTED
+    text = _wait(gcs, "STATUSTEXT", 5.0, lambda t: "parameters loaded" in t.text)
+    assert text is not None and "1 set, 1 refused" in text.text
+    assert _param(gcs, "QS_TILT_MAX").param_value == pytest.approx(25.0)
+    assert fcu.wait_line(re.compile(r"unknown parameter 'QS_BOGUS'"), 5.0)
+    assert storage(gcs, 2) == M.MAV_RESULT_ACCEPTED
+    assert _param(gcs, "QS_TILT_MAX").param_value == pytest.approx(30.0)  # the start-up value
+    assert storage(gcs, 7) == M.MAV_RESULT_DENIED
+    assert fcu.proc.poll() is None
+    gcs.close()
+
+
+def test_preflight_storage_without_a_params_file_is_denied(flying):
+    gcs, fcu, _ = flying
+    gcs.mav.command_long_send(1, 1, M.MAV_CMD_PREFLIGHT_STORAGE, 0, 1, 0, 0, 0, 0, 0, 0)
+    assert _ack(gcs, M.MAV_CMD_PREFLIGHT_STORAGE).result == M.MAV_RESULT_DENIED
+    assert _wait(gcs, "STATUSTEXT", 5.0, lambda t: "--params" in t.text)

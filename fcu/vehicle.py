@@ -121,6 +121,64 @@ class Segment:
         return float(norms[0]), float(norms[1]), float(norms[2])
 
 
+class VelocityFollower:
+    """Offboard velocity setpoints: the reference velocity follows the commanded one through
+    a triple pole at -omega (position, velocity, acceleration and jerk continuous; the snap
+    steps with the command), yaw through the same filter. A 1 m/s step peaks at 0.54 omega
+    m/s^2. Advanced on sim time by sample(), in steps of at most 1 ms."""
+
+    def __init__(self, now: FlatOutput, t0_s: float, omega: float = 2.0) -> None:
+        self.t_s = t0_s
+        self.w = omega
+        self.p = list(now.pos_zup_m)
+        self.v = list(now.vel_zup_mps)
+        self.a = list(now.acc_zup_mps2)
+        self.j = list(now.jerk_zup_mps3)
+        self.y = [now.yaw_zup_rad, now.yaw_rate_zup_radps, now.yaw_acc_zup_radps2]
+        self.v_cmd = list(now.vel_zup_mps)
+        self.yaw_cmd = now.yaw_zup_rad
+
+    def command(self, vel_zup_mps: Vec3, yaw: float | None) -> None:
+        self.v_cmd = list(vel_zup_mps)
+        if yaw is not None and math.isfinite(yaw):
+            self.yaw_cmd = self.y[0] + math.remainder(yaw - self.y[0], 2 * math.pi)
+
+    def _snap(self, i: int) -> float:
+        w = self.w
+        return -3 * w * self.j[i] - 3 * w * w * self.a[i] - w**3 * (self.v[i] - self.v_cmd[i])
+
+    def _advance(self, t_s: float) -> None:
+        w = self.w
+        for _ in range(100_000):
+            if self.t_s >= t_s - 1e-12:
+                return
+            h = min(1e-3, t_s - self.t_s)
+            for i in range(3):
+                self.j[i] += self._snap(i) * h
+                self.a[i] += self.j[i] * h
+                self.v[i] += self.a[i] * h
+                self.p[i] += self.v[i] * h
+            y, yr, ya = self.y
+            yj = -3 * w * ya - 3 * w * w * yr - w**3 * (y - self.yaw_cmd)
+            ya += yj * h
+            yr += ya * h
+            self.y = [y + yr * h, yr, ya]
+            self.t_s += h
+
+    def sample(self, t_s: float) -> FlatOutput:
+        self._advance(t_s)
+        return FlatOutput(tuple(self.p), tuple(self.v), tuple(self.a), tuple(self.j),
+                          tuple(self._snap(i) for i in range(3)), yaw_zup_rad=self.y[0],
+                          yaw_rate_zup_radps=self.y[1], yaw_acc_zup_radps2=self.y[2])
+
+    def done(self, t_s: float) -> bool:
+        return False
+
+    @property
+    def p1(self) -> Vec3:
+        return tuple(self.p)
+
+
 RAMP_ACC, RAMP_JERK = 2.1875, 7.5132  # peaks of a rest -> v ramp over T: multiples of v/T, v/T^2
 
 
@@ -218,13 +276,13 @@ class Commander:
         self.events: list[tuple[str, object]] = []  # ("reached", seq), ("text", str), ("current", seq)
         self.t_s = 0.0
         self.state = None
-        self.segment: Segment | Path | None = None
+        self.segment: Segment | Path | VelocityFollower | None = None
         self._pending: tuple | None = None  # (target, yaw, speed) to go to once braked to rest
         self._hold_until_s: float | None = None
         self._landed_since_s: float | None = None
         self._mode_since_s = 0.0
         self._offboard_last_s = -math.inf
-        self._offboard_target: tuple[Vec3, float | None] | None = None
+        self._offboard_target: tuple[str, Vec3, float | None] | None = None  # ("pos" | "vel", ..., yaw)
 
     # -- the Reference FlightCore flies ----------------------------------------------
     def sample(self, t_s: float) -> FlatOutput:
@@ -449,14 +507,31 @@ class Commander:
 
     def offboard_setpoint(self, pos_zup_m: Vec3, yaw: float | None) -> None:
         self._offboard_last_s = self.t_s
-        self._offboard_target = (tuple(pos_zup_m), yaw)
+        self._offboard_target = ("pos", tuple(pos_zup_m), yaw)
+        if self.mode == OFFBOARD:
+            self._follow_offboard()
+
+    def offboard_velocity(self, vel_zup_mps: Vec3, yaw: float | None) -> None:
+        """A velocity setpoint (m/s, zup), capped at the speed and climb limits."""
+        vh = math.hypot(vel_zup_mps[0], vel_zup_mps[1])
+        k = min(1.0, self.speed_mps / vh) if vh > 0 else 1.0
+        vz = max(-self.cfg.climb_mps, min(self.cfg.climb_mps, vel_zup_mps[2]))
+        self._offboard_last_s = self.t_s
+        self._offboard_target = ("vel", (vel_zup_mps[0] * k, vel_zup_mps[1] * k, vz), yaw)
         if self.mode == OFFBOARD:
             self._follow_offboard()
 
     def _follow_offboard(self) -> None:
         """A new segment only when the target moves (re-planning each setpoint of a stream
-        would restart from rest every time and never arrive)."""
-        target, yaw = self._offboard_target
+        would restart from rest every time and never arrive); a velocity target steers the
+        VelocityFollower, started from the setpoint's own state."""
+        kind, target, yaw = self._offboard_target
+        if kind == "vel":
+            if not isinstance(self.segment, VelocityFollower):
+                self._pending = None
+                self.segment = VelocityFollower(self._setpoint_state(), self.t_s)
+            self.segment.command(target, yaw)
+            return
         goal = self._pending[0] if self._pending is not None else self.segment.p1 if self.segment else None
         if goal is None or math.dist(goal, target) > 0.02:
             self._go(target, yaw)

@@ -28,6 +28,7 @@ from fcu.core.frames import (
     pos_ned_to_zup,
     pos_zup_to_ned,
     quat_from_euler,
+    vel_ned_to_zup,
     vel_zup_to_ned,
 )
 from fcu.links.codec import Codec, mavlink
@@ -576,24 +577,44 @@ class VehicleLink(GroundLink):
         return _RESULT[action()]
 
     def handle_set_position_target_local_ned(self, msg) -> list[bytes]:
+        """type_mask (POSITION_TARGET_TYPEMASK): a position (velocity, if given, is not used
+        as a feed-forward), or a velocity alone; yaw if not ignored. Acceleration, force and
+        yaw-rate setpoints are refused with a STATUSTEXT, as are other frames and NaN."""
         if not self._for_us(msg):
             return []
         mask = msg.type_mask
-        if msg.coordinate_frame != M.MAV_FRAME_LOCAL_NED or mask & 0b111:
-            self.statustext(M.MAV_SEVERITY_WARNING, "offboard: only LOCAL_NED position setpoints")
+        use_pos, use_vel = not mask & 0b111, not mask & 0b111000
+        use_yaw, use_yaw_rate = not mask & (1 << 10), not mask & (1 << 11)
+        why = None
+        if msg.coordinate_frame != M.MAV_FRAME_LOCAL_NED:
+            why = "only MAV_FRAME_LOCAL_NED"
+        elif not mask & 0b111000000 == 0b111000000 or mask & (1 << 9):
+            why = "acceleration and force setpoints are not supported"
+        elif not (use_pos or use_vel):
+            why = "neither a position nor a velocity"
+        elif use_yaw_rate and not use_yaw:
+            why = "yaw-rate setpoints are not supported (give a yaw)"
+        if why is not None:
+            self.stats.rejected += 1
+            self.statustext(M.MAV_SEVERITY_WARNING, f"offboard: {why}")
             return []
-        vals = (msg.x, msg.y, msg.z) + ((msg.yaw,) if not mask & (1 << 10) else ())
+        vals = ((msg.x, msg.y, msg.z) if use_pos else (msg.vx, msg.vy, msg.vz)) + ((msg.yaw,) if use_yaw else ())
         if not all(math.isfinite(v) for v in vals):
             self.stats.rejected += 1
             self.statustext(M.MAV_SEVERITY_WARNING, "offboard: non-finite setpoint refused")
             return []
-        yaw = _yaw_zup(msg.yaw) if not mask & (1 << 10) else None
-        target = pos_ned_to_zup((msg.x, msg.y, msg.z))
-        if target != getattr(self, "_last_offboard", None):
-            self._last_offboard = target
-            self.log(f"fcu: offboard target NED ({msg.x:g}, {msg.y:g}, {msg.z:g}) m, yaw "
-                     f"{'-' if yaw is None else f'{msg.yaw:g} rad'}, type_mask 0x{mask:04x}")
-        self.commander.offboard_setpoint(target, yaw)
+        yaw = _yaw_zup(msg.yaw) if use_yaw else None
+        kind = "position" if use_pos else "velocity"
+        target = pos_ned_to_zup((msg.x, msg.y, msg.z)) if use_pos else vel_ned_to_zup((msg.vx, msg.vy, msg.vz))
+        if (kind, target) != getattr(self, "_last_offboard", None):
+            self._last_offboard = (kind, target)
+            shown = (msg.x, msg.y, msg.z) if use_pos else (msg.vx, msg.vy, msg.vz)
+            self.log(f"fcu: offboard {kind} NED ({', '.join(f'{v:g}' for v in shown)}) {'m' if use_pos else 'm/s'}, "
+                     f"yaw {'-' if yaw is None else f'{msg.yaw:g} rad'}, type_mask 0x{mask:04x}")
+        if use_pos:
+            self.commander.offboard_setpoint(target, yaw)
+        else:
+            self.commander.offboard_velocity(target, yaw)
         return []
 
     # the mission protocol

@@ -132,6 +132,21 @@ def test_offboard_setpoints_nan_refused_and_loss_holds(vehicle):
         p = conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=0.05)
         reached = p is not None and abs(p.x - 1.5) < 0.1 and abs(p.y + 1.0) < 0.1 and abs(p.z + 2.5) < 0.1
     assert reached
+    # velocity setpoints (MAVSDK's set_velocity_ned mask): the vehicle flies 1 m/s north
+    vmask = 0b0000_1101_1100_0111  # position, acceleration, yaw and yaw rate ignored
+    end = time.monotonic() + 20
+    speeds = []
+    while time.monotonic() < end and len(speeds) < 20:
+        conn.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, vmask, 0, 0, 0, 1.0, 0, 0, 0, 0, 0, 0, 0)
+        p = conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=0.05)
+        if p is not None and p.x > 7.0:  # well after the start (a 1 m/s step settles to 2 % in 4.2 s)
+            speeds.append((p.vx, p.vy, p.vz))
+    assert len(speeds) == 20
+    assert all(abs(vx - 1.0) < 0.05 and abs(vy) < 0.05 and abs(vz) < 0.05 for vx, vy, vz in speeds), speeds
+    # acceleration setpoints are refused and said so
+    conn.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b0000_1100_0011_1111,
+                                                0, 0, 0, 0, 0, 0, 1.0, 0, 0, 0, 0)
+    assert _until(conn, lambda s: "acceleration" in s.text, 3, kinds=("STATUSTEXT",))
     # the stream stops: the vehicle holds (PX4 AUTO.LOITER)
     hb = _until(conn, lambda h: h.get_type() == "HEARTBEAT" and (h.custom_mode >> 16) & 0xFF == 4
                 and (h.custom_mode >> 24) & 0xFF == 3, 5)

@@ -148,3 +148,25 @@ def test_a_long_leg_cruises_at_the_speed_limit_and_stays_smooth():
     D = math.dist((0, 0, 0), (10, 0, 3))
     assert path.duration_s == pytest.approx(D / 3.0 + RAMP_ACC * 3.0 / c.cfg.accel_mps2)
     assert path.duration_s < 0.8 * PEAK_VEL * D / 3.0
+
+
+def test_offboard_velocity_follows_smoothly_and_a_hold_brakes():
+    c = Commander()
+    c.armed, c.mode, c.t_s = True, HOLD, 0.0
+    c.state = None
+    c.offboard_setpoint((0.0, 0.0, 2.0), 0.0)
+    assert c.start_offboard() == "ACCEPTED"
+    rows = []
+    for k in range(1, 12001):
+        t = k * 1e-3
+        c.t_s = t
+        if t < 8.0:
+            c.offboard_velocity((5.0, 0.0, -3.0), 0.5)  # capped at 2 m/s and the 1 m/s climb
+        elif abs(t - 8.0) < 5e-4:
+            assert c.hold() == "ACCEPTED"
+        rows.append(_derivs(c.sample(t)))
+    f = np.array(rows)
+    assert f[7000, 3] == pytest.approx(2.0, abs=0.01) and f[7000, 5] == pytest.approx(-1.0, abs=0.01)
+    assert f[7000, 15] == pytest.approx(0.5, abs=0.01)
+    assert np.abs(np.diff(f[:, 3:12], axis=0)).max() < 0.05  # velocity, accel, jerk: no step (snap 16 m/s^4 at most)
+    assert np.abs(f[-1, 3:6]).max() < 1e-6  # braked to rest

@@ -26,6 +26,7 @@ class ParamSpec:
     live: bool = True  # False: needs a restart (rates, delay, airframe)
     scale: float = 1.0  # wire value = config value * scale (e.g. rad -> deg)
     choices: tuple[str, ...] = ()  # an enum field: wire value is the index
+    owner: str = "flight"  # whose field: "flight" (FlightConfig), "commander" (CommanderConfig), "link"
 
     def __post_init__(self) -> None:
         if len(self.id) > 16:
@@ -66,7 +67,33 @@ PARAMS: tuple[ParamSpec, ...] = (
     _one("QS_POS_HZ", "outer_rate_hz", "Hz", 1.0, 1e5, live=False),
     _one("QS_DELAY_STEPS", "delay_steps", "", 0, 100, live=False),
 )
-BY_ID = {p.id: p for p in PARAMS}
+# The vehicle's own settings (fcu.vehicle.CommanderConfig), PX4's names; flown from the
+# ground only.
+VEHICLE_PARAMS: tuple[ParamSpec, ...] = tuple(ParamSpec(*a, owner="commander", **kw) for *a, kw in (
+    ("COM_DL_LOSS_T", "dl_loss_s", None, "s", 1.0, 300.0, {}),
+    ("NAV_DLL_ACT", "dl_action", None, "enum", 0, 3, {"choices": ("off", "hold", "rtl", "land")}),
+    ("COM_FAIL_ACT_T", "failsafe_act_s", None, "s", 0.0, 60.0, {}),
+    ("COM_OF_LOSS_T", "offboard_timeout_s", None, "s", 0.1, 60.0, {}),
+    ("GF_ACTION", "fence_action", None, "enum", 0, 5,
+     {"choices": ("none", "warn", "hold", "rtl", "terminate", "land")}),
+    ("GF_MAX_HOR_DIST", "fence_radius_m", None, "m", 0.0, 1e4, {}),
+    ("GF_MAX_VER_DIST", "fence_alt_m", None, "m", 0.0, 1e4, {}),
+    ("MPC_XY_CRUISE", "speed_mps", None, "m/s", 0.1, 20.0, {}),
+    ("MPC_Z_VEL_MAX_UP", "climb_mps", None, "m/s", 0.1, 10.0, {}),
+    ("MPC_LAND_SPEED", "land_mps", None, "m/s", 0.1, 5.0, {}),
+    ("MPC_ACC_HOR", "accel_mps2", None, "m/s^2", 0.1, 20.0, {}),
+    ("MPC_JERK_AUTO", "jerk_mps3", None, "m/s^3", 0.5, 200.0, {}),
+    ("NAV_ACC_RAD", "acceptance_m", None, "m", 0.05, 50.0, {}),
+    ("RTL_RETURN_ALT", "rtl_alt_m", None, "m", 0.5, 500.0, {}),
+    ("MIS_TAKEOFF_ALT", "takeoff_alt_m", None, "m", 0.5, 120.0, {}),
+    ("COM_DISARM_LAND", "disarm_after_land_s", None, "s", 0.0, 60.0, {}),
+))
+# The ground link's own monitor (fcu.links.ground.LinkConfig).
+LINK_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec("QS_EST_PIN_T", "est_pin_s", None, "s", 0.1, 600.0, owner="link"),
+    ParamSpec("QS_REJ_TEXT_T", "rejected_text_s", None, "s", 0.5, 600.0, owner="link"),
+)
+BY_ID = {p.id: p for p in (*PARAMS, *VEHICLE_PARAMS, *LINK_PARAMS)}
 
 
 def _get(config, path: str):
@@ -129,23 +156,31 @@ def with_param(config: FlightConfig, spec: ParamSpec, wire_value: float) -> Flig
 MAV_PARAM_TYPE_REAL32 = 9
 
 
-def params_text(config: FlightConfig, system_id: int = 1, component_id: int = 1) -> str:
-    """Every parameter that has a value, as QGroundControl writes a parameter file."""
+def params_text(owners: dict, specs=PARAMS, system_id: int = 1, component_id: int = 1) -> str:
+    """Every parameter that has a value, as QGroundControl writes a parameter file.
+    ``owners`` maps an owner name ("flight", "commander", "link") to its config object; a
+    bare FlightConfig stands for {"flight": it}."""
+    owners = owners if isinstance(owners, dict) else {"flight": owners}
     lines = [f"# Onboard parameters for Vehicle {system_id} (quadsitl)", "#",
              "# Vehicle-Id Component-Id Name Value Type"]
-    for spec in PARAMS:
-        v = value_of(config, spec)
+    for spec in specs:
+        if spec.owner not in owners:
+            continue
+        v = value_of(owners[spec.owner], spec)
         if math.isfinite(v):
             lines.append(f"{system_id}\t{component_id}\t{spec.id}\t{v:.9g}\t{MAV_PARAM_TYPE_REAL32}")
     return "\n".join(lines) + "\n"
 
 
-def apply_params_text(config: FlightConfig, text: str, source: str = "<params>", *,
-                      live_only: bool = False) -> tuple[FlightConfig, list[str], list[str]]:
-    """Apply a parameter file to config: (new config, ids applied, one error per bad line).
-    A bad line (unknown id, not a number, out of range; with live_only, a restart-only
-    parameter) is reported and skipped; the others still apply. Values equal to the
-    current one (to 7 digits) are left alone and not counted."""
+def apply_params_text(owners, text: str, source: str = "<params>", *,
+                      live_only: bool = False) -> tuple[object, list[str], list[str]]:
+    """Apply a parameter file: (new owners, ids applied, one error per bad line). ``owners``
+    as in params_text (a bare FlightConfig in, a FlightConfig out). A bad line (unknown id,
+    not a number, out of range; with live_only, a restart-only parameter) is reported and
+    skipped; the others still apply. Values equal to the current one (to 7 digits) are left
+    alone and not counted; ids of an owner not given are refused."""
+    bare = not isinstance(owners, dict)
+    owners = dict({"flight": owners} if bare else owners)
     applied, errors = [], []
     for n, raw in enumerate(text.splitlines(), 1):
         line = raw.strip()
@@ -160,7 +195,7 @@ def apply_params_text(config: FlightConfig, text: str, source: str = "<params>",
             errors.append(f"{source}:{n}: expected 'NAME VALUE' or QGC's 5 columns, got {raw!r}")
             continue
         spec = BY_ID.get(pid)
-        if spec is None:
+        if spec is None or spec.owner not in owners:
             errors.append(f"{source}:{n}: unknown parameter {pid!r}")
             continue
         try:
@@ -168,15 +203,16 @@ def apply_params_text(config: FlightConfig, text: str, source: str = "<params>",
         except ValueError:
             errors.append(f"{source}:{n}: {pid}: {value!r} is not a number")
             continue
-        if math.isclose(wire, value_of(config, spec), rel_tol=1e-7, abs_tol=1e-12):
+        obj = owners[spec.owner]
+        if math.isclose(wire, value_of(obj, spec), rel_tol=1e-7, abs_tol=1e-12):
             continue  # as it is (the file keeps 9 significant digits)
         if live_only and not spec.live:
             errors.append(f"{source}:{n}: {pid} takes effect only with a restart; kept")
             continue
         try:
-            config = with_param(config, spec, wire)
+            owners[spec.owner] = with_param(obj, spec, wire)
         except ConfigError as exc:
             errors.append(f"{source}:{n}: {exc}")
             continue
         applied.append(pid)
-    return config, applied, errors
+    return (owners["flight"] if bare else owners), applied, errors

@@ -66,6 +66,7 @@ class ServiceOptions:
     home: tuple[float, float, float] | None = None
     commander: object = None  # fcu.vehicle.Commander when flown from the ground
     params_path: str | None = None  # the parameter file MAV_CMD_PREFLIGHT_STORAGE reads and writes
+    link_cfg: object = None  # fcu.links.ground.LinkConfig (None: defaults)
 
 
 class GroundProtocol(asyncio.DatagramProtocol):
@@ -165,6 +166,8 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
 
         kw = {"system_id": opts.sysid, "outputs": opts.gcs_outputs, "home": opts.home or DEFAULT_HOME,
               "log": _log, "params_path": opts.params_path}
+        if opts.link_cfg is not None:
+            kw["link_cfg"] = opts.link_cfg
         ground = (VehicleLink(core, Codec(opts.sysid, 1), commander=opts.commander, **kw)
                   if opts.commander is not None else GroundLink(core, Codec(opts.sysid, 1), **kw))
         try:
@@ -189,7 +192,9 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
     gc.freeze()  # the start-up heap is permanent: keep it out of the collector's scans
     announce(host, port)
     t0 = time.monotonic()
-    tasks = [asyncio.create_task(_watch_sim(client, proto, opts.sim_timeout_s, stop))]
+    if ground is not None:
+        ground.sim_rejected = lambda: client.stats.rejected + client.codec.rejected
+    tasks = [asyncio.create_task(_watch_sim(client, proto, opts.sim_timeout_s, stop, ground, gproto))]
     jitter: list[float] = []
     if opts.clock == "wall":
         tasks.append(asyncio.create_task(_wall_clock_loop(core, reference, client, proto, jitter, stop,
@@ -229,16 +234,30 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
 
 
 async def _watch_sim(client: LockstepClient, proto: SimProtocol, timeout_s: float,
-                     stop: asyncio.Event) -> None:
-    """Report a silent sim once per loss (wall clock: there is no sim time without a sim)."""
+                     stop: asyncio.Event, ground=None, gproto=None) -> None:
+    """Report a silent sim once per loss (wall clock: there is no sim time without a sim).
+    While it is lost the ground link says so (STATUSTEXT, heartbeat MAV_STATE_CRITICAL,
+    sensors unhealthy) once a second, and again when it is back."""
+    last_beat = 0.0
     while not stop.is_set():
-        await asyncio.sleep(timeout_s / 4)
-        silent = time.monotonic() - proto.last_rx
+        await asyncio.sleep(min(timeout_s / 4, 0.25))
+        now = time.monotonic()
+        silent = now - proto.last_rx
         if client.reset_counter is not None and not client.link_lost and silent > timeout_s:
             client.link_lost = True
             t = (client.last_time_usec or 0) * 1e-6
             _log(f"fcu: sim link lost: no ODOMETRY for {silent:.1f} s after t = {t:.4f} s; "
-                 "holding, waiting for the sim")
+                 "outputs held at zero, waiting for the sim")
+        if ground is None:
+            continue
+        if client.link_lost and not ground.sim_lost:
+            ground.set_sim_lost(True)
+        elif ground.sim_lost and not client.link_lost:
+            ground.set_sim_lost(False)
+            _log("fcu: sim link back")
+        if ground.sim_lost and now - last_beat >= 1.0:
+            last_beat = now
+            gproto.send(ground.poll_lost(ground.now_us))
 
 
 _FINE_S = 1.5e-3
@@ -271,6 +290,10 @@ async def _wall_clock_loop(core: FlightCore, reference, client: LockstepClient, 
         if k > 0 and len(errors_s) < 10_000_000:
             errors_s.append(now - deadline)
         now_us = round((now - t0) * 1e6)
+        if client.link_lost:  # no fresh state: no control step (no windup), motors at zero
+            proto.transport.sendto(client.codec.encode_actuators(now_us, (0.0,) * 4, flags=0), proto.peer)
+            k += 1
+            continue
         cmd = core.step(client.latest_state, now_us, reference)
         proto.transport.sendto(client.codec.encode_actuators(now_us, cmd.motor_thrust_n, flags=0), proto.peer)
         if monitor is not None:

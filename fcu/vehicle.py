@@ -255,7 +255,14 @@ class CommanderConfig:
     idle_thrust_n: float = 0.5  # per motor, armed on the ground
     disarm_after_land_s: float = 1.0
     disarm_idle_s: float = 10.0
-    offboard_timeout_s: float = 0.5
+    offboard_timeout_s: float = 0.5  # COM_OF_LOSS_T: offboard setpoints lost -> hold
+    # failsafes (PX4's parameters, on sim time)
+    dl_loss_s: float = 10.0  # COM_DL_LOSS_T: no ground heartbeat for this long -> hold ...
+    dl_action: str = "rtl"  # NAV_DLL_ACT: ... then, after failsafe_act_s: off | hold | rtl | land
+    failsafe_act_s: float = 5.0  # COM_FAIL_ACT_T
+    fence_action: str = "hold"  # GF_ACTION: none | warn | hold (at the fence) | rtl | terminate | land
+    fence_radius_m: float = 0.0  # GF_MAX_HOR_DIST from home; 0: no limit
+    fence_alt_m: float = 0.0  # GF_MAX_VER_DIST above home; 0: no limit
 
 
 @dataclass
@@ -282,6 +289,10 @@ class Commander:
         self._landed_since_s: float | None = None
         self._mode_since_s = 0.0
         self._offboard_last_s = -math.inf
+        self.gcs_heard_s: float | None = None  # the last ground-station heartbeat (sim time)
+        self.failsafe: str | None = None  # "ground link lost", "geofence" while one is active
+        self._failsafe_action_s: float | None = None
+        self.fence_breaches = 0
         self._offboard_target: tuple[str, Vec3, float | None] | None = None  # ("pos" | "vel", ..., yaw)
 
     # -- the Reference FlightCore flies ----------------------------------------------
@@ -391,18 +402,21 @@ class Commander:
 
     def _hold_here(self) -> None:
         """Come to rest where the setpoint is (smoothly, if it is moving)."""
+        self._pending = None
+        self.segment = self._hold_segment()
+
+    def _hold_segment(self) -> Segment:
         now = self._setpoint_state()
         p, y = now.pos_zup_m, now.yaw_zup_rad
         speed = math.sqrt(sum(v * v for v in now.vel_zup_mps))
-        self._pending = None
         if speed < 1e-6 and not any(now.acc_zup_mps2) and not now.yaw_rate_zup_radps:
-            self.segment = Segment(p, p, y, y, self.t_s, 1e-3)
-            return
+            return Segment(p, p, y, y, self.t_s, 1e-3)
         # a stop over v T / 2 decelerates monotonically, peaking at 1.09 v / T
         T = max(1.0, 1.1 * speed / self.cfg.accel_mps2)
         vel = now.vel_zup_mps
-        self.segment, _ = self._segment_from(
+        seg, _ = self._segment_from(
             now, lambda T: [pi + vi * T * 0.5 for pi, vi in zip(p, vel, strict=True)], y, T, speed)
+        return seg
 
     # -- commands (return a MAV_RESULT name: "ACCEPTED", "DENIED", "TEMPORARILY_REJECTED") -
     def arm(self, arm: bool, force: bool = False) -> str:
@@ -436,6 +450,9 @@ class Commander:
             self._text(f"takeoff altitude {alt:g} m out of [0.5, 120]")
             return "DENIED"
         p, _ = self._setpoint_now()
+        if self.outside_fence((p[0], p[1], self.ground_z_m + alt)):
+            self._text("takeoff refused: above the geofence")
+            return "DENIED"
         self._go((p[0], p[1], self.ground_z_m + alt), speed=self.cfg.climb_mps)
         self._set_mode(TAKEOFF)
         return "ACCEPTED"
@@ -474,12 +491,19 @@ class Commander:
             return "DENIED"
         if speed is not None and not (math.isfinite(speed) and speed > 0):
             speed = None
+        if self.outside_fence(target):
+            self._text("goto refused: outside the geofence")
+            return "DENIED"
         self._go(target, yaw, speed)
         self._set_mode(HOLD)
         return "ACCEPTED"
 
     def start_mission(self, first: int | None = None) -> str:
         if not self.armed or not self.mission:
+            return "DENIED"
+        outside = [it.seq for it in self.mission if it.pos_zup_m is not None and self.outside_fence(it.pos_zup_m)]
+        if outside:
+            self._text(f"mission refused: item {outside[0]} outside the geofence")
             return "DENIED"
         if first is not None:
             if not 0 <= first < len(self.mission):
@@ -591,9 +615,106 @@ class Commander:
             self.events.append(("reached", self.current))
         self.current += 1
 
+    # -- failsafes ------------------------------------------------------------------------
+    def gcs_heartbeat(self, t_s: float) -> None:
+        """A ground station's heartbeat arrived."""
+        self.gcs_heard_s = t_s
+        if self.failsafe == "ground link lost":
+            self.failsafe = None
+            self._failsafe_action_s = None
+            self._text("ground link regained")
+
+    def _in_air(self) -> bool:
+        return self.armed and not self.landed and self.mode not in (IDLE, LANDED, DISARMED)
+
+    def _failsafe_action(self, action: str) -> None:
+        if action == "rtl":
+            self.rtl()
+        elif action == "land":
+            self.land()
+        elif action == "terminate":
+            self._text("flight termination: motors off")
+            self.armed = False
+            self._set_mode(DISARMED)
+        elif action == "hold" and self.mode != HOLD:
+            self.hold()
+
+    def _check_datalink(self, t_s: float) -> None:
+        cfg = self.cfg
+        if cfg.dl_action == "off" or self.gcs_heard_s is None or not self._in_air():
+            return
+        if self.failsafe != "ground link lost":
+            if t_s - self.gcs_heard_s > cfg.dl_loss_s:
+                self.failsafe = "ground link lost"
+                self._text(f"ground link lost ({cfg.dl_loss_s:g} s): hold, then {cfg.dl_action}")
+                if self.mode not in (RTL, LAND):
+                    self.hold()
+                self._failsafe_action_s = t_s + cfg.failsafe_act_s
+        elif self._failsafe_action_s is not None and t_s >= self._failsafe_action_s:
+            self._failsafe_action_s = None
+            if self.mode not in (RTL, LAND):
+                self._failsafe_action(cfg.dl_action)
+
+    def outside_fence(self, p: Vec3, margin_m: float = 0.0) -> bool:
+        cfg, h = self.cfg, self.home_zup_m
+        out_r = cfg.fence_radius_m > 0 and math.hypot(p[0] - h[0], p[1] - h[1]) > cfg.fence_radius_m - margin_m
+        out_z = cfg.fence_alt_m > 0 and p[2] - h[2] > cfg.fence_alt_m - margin_m
+        return out_r or out_z
+
+    def _inside(self, p: Vec3, margin_m: float) -> Vec3:
+        """p moved back inside the fence by margin_m (radially and below the ceiling)."""
+        cfg, h = self.cfg, self.home_zup_m
+        x, y, z = p
+        if cfg.fence_radius_m > 0:
+            r = math.hypot(x - h[0], y - h[1])
+            lim = max(cfg.fence_radius_m - margin_m, 0.0)
+            if r > lim:
+                x, y = h[0] + (x - h[0]) * lim / r, h[1] + (y - h[1]) * lim / r
+        if cfg.fence_alt_m > 0:
+            z = min(z, h[2] + max(cfg.fence_alt_m - margin_m, 0.5))
+        return (x, y, z)
+
+    def _far_stop_point(self) -> Vec3:
+        """An upper bound on where the setpoint would come to rest if it braked now (the
+        hold's stop with twice its shortest duration); cheap, for every tick."""
+        now = self._setpoint_state()
+        v = now.vel_zup_mps
+        speed = math.sqrt(sum(x * x for x in v))
+        T = 2.0 * max(1.0, 1.1 * speed / self.cfg.accel_mps2)
+        return tuple(p + x * T * 0.5 for p, x in zip(now.pos_zup_m, v, strict=True))
+
+    def _check_fence(self, state) -> None:
+        """Predictive, as PX4's GF_PREDICT: it acts when the vehicle is outside or when braking
+        now would only stop outside, so a hold stops at the fence, then settles 0.5 m inside."""
+        cfg = self.cfg
+        if cfg.fence_radius_m <= 0 and cfg.fence_alt_m <= 0:
+            return
+        if cfg.fence_action == "none" or not self._in_air() or self.mode in (RTL, LAND):
+            return
+        hold = None
+        if self.outside_fence(self._far_stop_point()):  # near the fence: plan the stop exactly
+            hold = self._hold_segment()
+        stop = hold.p1 if hold is not None else state.pos_zup_m
+        if not (self.outside_fence(state.pos_zup_m) or self.outside_fence(stop)):
+            if self.failsafe == "geofence" and not self.outside_fence(state.pos_zup_m, margin_m=0.25):
+                self.failsafe = None
+            return
+        if self.failsafe == "geofence":
+            return  # already acting on it
+        self.failsafe = "geofence"
+        self.fence_breaches += 1
+        self._text(f"geofence: {'breached' if self.outside_fence(state.pos_zup_m) else 'ahead'}, "
+                   f"{cfg.fence_action}")
+        if cfg.fence_action == "hold":
+            self.segment = hold if hold is not None else self._hold_segment()  # stops at the fence ...
+            self._pending = (self._inside(stop, 0.5), None, None)  # ... then settles inside
+            self._set_mode(HOLD)
+        elif cfg.fence_action != "warn":
+            self._failsafe_action(cfg.fence_action)
+
     # -- the tick ------------------------------------------------------------------------
     def update(self, state, t_s: float) -> None:
-        """Before each control step: landed detection, arrivals, timeouts."""
+        """Before each control step: landed detection, arrivals, timeouts, failsafes."""
         self.t_s = t_s
         self.state = state
         on_ground = state.pos_zup_m[2] < self.ground_z_m + 0.08 and abs(state.vel_zup_mps[2]) < 0.2
@@ -602,6 +723,8 @@ class Commander:
             self._landed_since_s = self._landed_since_s if self._landed_since_s is not None else t_s
         else:
             self._landed_since_s = None
+        self._check_datalink(t_s)
+        self._check_fence(state)
         if self._pending is not None and self.segment.done(t_s):
             self._go(*self._pending)
         seg_done = self.segment is None or self.segment.done(t_s)

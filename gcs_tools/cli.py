@@ -121,6 +121,7 @@ def cmd_fcu(args) -> int:
     import asyncio
 
     from fcu.flight import FlightCore
+    from fcu.links.ground import LinkConfig
     from fcu.service import ServiceOptions, run_service
     from sim.lockstep import parse_udp_url
 
@@ -131,13 +132,22 @@ def cmd_fcu(args) -> int:
     except ValueError as exc:
         raise ConfigError(f"--sim: {exc}") from None
     config, reference = _fcu_config(args)
-    if args.params:
-        config = _load_params_file(config, args.params)
     commander = None
     if args.reference == "ground" or reference is None:
         from fcu.vehicle import Commander
 
         commander = Commander(log=lambda m: print(m, file=sys.stderr, flush=True))
+    if args.params:
+        owners = {"flight": config, "link": LinkConfig()}
+        if commander is not None:
+            owners["commander"] = commander.cfg
+        owners = _load_params_file(owners, args.params)
+        config = owners["flight"]
+        link_cfg = owners["link"]
+        if commander is not None:
+            commander.cfg = owners["commander"]
+    else:
+        link_cfg = LinkConfig()
     gcs_bind = None
     outputs = ()
     if not args.no_gcs:
@@ -157,11 +167,12 @@ def cmd_fcu(args) -> int:
             raise ConfigError(f"--home: expected LAT,LON,ALT in degrees and metres, got {args.home!r}") from None
     opts = ServiceOptions(host, port, sim_timeout_s=args.sim_timeout, log_path=args.log, sysid=args.sysid,
                           clock=args.clock, zenoh=_zenoh_options(args), gcs_bind=gcs_bind,
-                          gcs_outputs=outputs, home=home, commander=commander, params_path=args.params)
+                          gcs_outputs=outputs, home=home, commander=commander, params_path=args.params,
+                          link_cfg=link_cfg)
     return asyncio.run(run_service(FlightCore(config), reference, opts))
 
 
-def _load_params_file(config, path: str):
+def _load_params_file(owners: dict, path: str) -> dict:
     """--params FILE at start-up: every valid line applies (restart-only ones too), a bad
     line is reported and skipped, a missing file is created by the first save."""
     from fcu.params import apply_params_text
@@ -171,15 +182,15 @@ def _load_params_file(config, path: str):
     except FileNotFoundError:
         print(f"fcu: parameter file {path} does not exist yet: defaults; "
               "MAV_CMD_PREFLIGHT_STORAGE (param1 = 1) writes it", file=sys.stderr)
-        return config
+        return owners
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"--params {path}: {exc}") from None
-    config, applied, errors = apply_params_text(config, text, path)
+    owners, applied, errors = apply_params_text(owners, text, path)
     for e in errors:
         print(f"fcu: WARNING: {e}", file=sys.stderr)
     print(f"fcu: parameters from {path}: {len(applied)} set ({', '.join(applied) or 'none'}), "
           f"{len(errors)} refused", file=sys.stderr)
-    return config
+    return owners
 
 
 def _cmd_fcu_px4(args) -> int:

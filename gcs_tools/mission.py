@@ -213,7 +213,9 @@ def clear(conn, timeout_s: float = 5.0) -> None:
 
 def connect(url: str, timeout_s: float = 10.0):
     """A pymavlink connection (udpout:HOST:PORT to the fcu's ground port, or udpin:...),
-    with the vehicle's heartbeat seen."""
+    with the vehicle's heartbeat seen. From then on it sends a GCS heartbeat every second,
+    as QGroundControl and MAVSDK do (the vehicle's datalink-loss failsafe watches for it),
+    until ``conn.close()``."""
     from pymavlink import mavutil
 
     conn = mavutil.mavlink_connection(url, source_system=255, source_component=190, dialect="common")
@@ -223,9 +225,35 @@ def connect(url: str, timeout_s: float = 10.0):
         hb = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
         if hb is not None and hb.type != M.MAV_TYPE_GCS:
             conn.target_system, conn.target_component = hb.get_srcSystem(), hb.get_srcComponent()
+            _keep_heartbeat(conn)
             return conn
     conn.close()
     raise MissionError(f"no vehicle heartbeat on {url} in {timeout_s:.0f} s")
+
+
+def _keep_heartbeat(conn, period_s: float = 1.0) -> None:
+    import threading
+
+    stop = threading.Event()
+
+    def beat() -> None:
+        while not stop.wait(period_s):
+            try:
+                conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            except (OSError, ValueError):  # the socket went away: nothing more to send
+                return
+
+    thread = threading.Thread(target=beat, name="gcs-heartbeat", daemon=True)
+    thread.start()
+    close = conn.close
+
+    def close_and_stop() -> None:
+        stop.set()
+        thread.join(2.0)
+        close()
+
+    conn.close = close_and_stop
+    conn.stop_heartbeat = stop.set  # for tests of the vehicle's datalink-loss failsafe
 
 
 def command(conn, cmd: int, *params: float, timeout_s: float = 5.0) -> int:
@@ -246,14 +274,19 @@ class Tlog:
     def __init__(self, conn, path: str | Path) -> None:
         import struct
 
+        import threading
+
         self._fh = open(path, "wb")  # noqa: SIM115 - closed in close()
         self._pack = struct.Struct(">Q").pack
+        self._lock = threading.Lock()  # the heartbeat thread sends too
         conn.mav.set_callback(self._write)
         conn.mav.set_send_callback(self._write)
 
     def _write(self, msg, *args, **kwargs) -> None:
-        if msg.get_type() != "BAD_DATA" and not self._fh.closed:
-            self._fh.write(self._pack(int(time.time() * 1e6) & ~3) + bytes(msg.get_msgbuf()))
+        with self._lock:
+            if msg.get_type() != "BAD_DATA" and not self._fh.closed:
+                self._fh.write(self._pack(int(time.time() * 1e6) & ~3) + bytes(msg.get_msgbuf()))
 
     def close(self) -> None:
-        self._fh.close()
+        with self._lock:
+            self._fh.close()

@@ -32,7 +32,7 @@ from fcu.core.frames import (
     vel_zup_to_ned,
 )
 from fcu.links.codec import Codec, mavlink
-from fcu.params import BY_ID, PARAMS, value_of, with_param
+from fcu.params import BY_ID, LINK_PARAMS, PARAMS, VEHICLE_PARAMS, value_of, with_param
 from fcu.vehicle import (
     DO_CHANGE_SPEED,
     DO_GRIPPER,
@@ -49,9 +49,9 @@ CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILIT
                 | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
                 | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
                 | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
-SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-           | M.MAV_SYS_STATUS_SENSOR_3D_MAG | M.MAV_SYS_STATUS_SENSOR_GPS
-           | M.MAV_SYS_STATUS_PREARM_CHECK)
+SIM_SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+               | M.MAV_SYS_STATUS_SENSOR_3D_MAG | M.MAV_SYS_STATUS_SENSOR_GPS)  # what the sim provides
+SENSORS = SIM_SENSORS | M.MAV_SYS_STATUS_PREARM_CHECK
 DEFAULT_RATES_HZ = {
     "HEARTBEAT": 1.0, "SYS_STATUS": 1.0, "ATTITUDE": 20.0, "ATTITUDE_QUATERNION": 10.0,
     "LOCAL_POSITION_NED": 10.0, "GLOBAL_POSITION_INT": 5.0, "GPS_RAW_INT": 1.0,
@@ -86,6 +86,14 @@ class GroundStats:
 
 
 @dataclass
+class LinkConfig:
+    """The ground link's own monitor (parameters QS_EST_PIN_T, QS_REJ_TEXT_T)."""
+
+    est_pin_s: float = 2.0  # an estimate at its projection bound this long: a warning
+    rejected_text_s: float = 5.0  # at most one "rejected packets" STATUSTEXT per this (sim s)
+
+
+@dataclass
 class _Peer:
     addr: tuple
     last_heard_us: int
@@ -104,10 +112,18 @@ class GroundLink:
     log: object = None
     stats: GroundStats = field(default_factory=GroundStats)
     params_path: str | None = None  # MAV_CMD_PREFLIGHT_STORAGE's file
+    link_cfg: LinkConfig = field(default_factory=LinkConfig)
+    sim_rejected: object = None  # () -> int: packets the sim socket refused (the service's)
 
     def __post_init__(self) -> None:
         self.log = self.log or (lambda msg: None)
-        self.default_config = self.core.config  # MAV_CMD_PREFLIGHT_STORAGE param1 = 2
+        self.param_specs: tuple = (*PARAMS, *LINK_PARAMS)
+        self._defaults = None  # MAV_CMD_PREFLIGHT_STORAGE param1 = 2: the start-up values
+        self.sim_lost = False
+        self._pinned_since: dict[str, float] = {}  # estimate -> sim time it reached its bound
+        self._pinned_told: set[str] = set()
+        self._rejected_told = 0
+        self._rejected_text_us = -(1 << 62)
         self.origin = FlatEarth(*self.home)
         self.peers: dict[tuple, _Peer] = {}
         self.period_us = {name: round(1e6 / hz) for name, hz in DEFAULT_RATES_HZ.items()}
@@ -124,9 +140,60 @@ class GroundLink:
         self.log(f"fcu: statustext: {text}")
         self._pending.append(self.codec.mav.statustext_encode(severity, text.encode()[:50]).pack(self.codec.mav))
 
+    def rejected_total(self) -> int:
+        """Packets refused so far: undecodable or hostile on this link, and on the sim link."""
+        sim = self.sim_rejected() if self.sim_rejected is not None else 0
+        return self.stats.rejected + self.codec.rejected + sim
+
+    def _monitor(self, now_us: int) -> None:
+        """Once per sim step: estimates pinned at a projection bound for est_pin_s, and a
+        rate-limited count of rejected packets (STATUSTEXT and the log)."""
+        st = self.core.status()
+        pinned = {"mass": st.thrust_law.at_bound}
+        for axis, b in zip("pqr", st.rate_law.w3_at_bound, strict=True):
+            pinned[f"inertia_{axis}"] = b
+        t = now_us * 1e-6
+        for name, at in pinned.items():
+            if not at:
+                self._pinned_since.pop(name, None)
+                self._pinned_told.discard(name)
+                continue
+            since = self._pinned_since.setdefault(name, t)
+            if t - since >= self.link_cfg.est_pin_s and name not in self._pinned_told:
+                self._pinned_told.add(name)
+                self.statustext(M.MAV_SEVERITY_WARNING, f"{name} estimate pinned at its bound {t - since:.1f} s")
+        n = self.rejected_total()
+        if n > self._rejected_told and now_us - self._rejected_text_us >= self.link_cfg.rejected_text_s * 1e6:
+            self.statustext(M.MAV_SEVERITY_NOTICE, f"{n - self._rejected_told} packets rejected ({n} in all)")
+            self._rejected_told, self._rejected_text_us = n, now_us
+
+    def _sys_status(self, present: int, enabled: int, health: int):
+        """SYS_STATUS: the sim's sensors unhealthy while it is lost; errors_comm counts the
+        rejected packets (mod 65536)."""
+        if self.sim_lost:
+            health &= ~SIM_SENSORS
+        return self.codec.mav.sys_status_encode(present, enabled, health, 0, 16800, -1, 100, 0,
+                                                self.rejected_total() % 65536, 0, 0, 0, 0)
+
+    def set_sim_lost(self, lost: bool) -> None:
+        """The service's watchdog: the sim is silent (no sensor data) or back."""
+        if lost != self.sim_lost:
+            self.sim_lost = lost
+            self.statustext(M.MAV_SEVERITY_CRITICAL if lost else M.MAV_SEVERITY_INFO,
+                            "sim lost: no sensor data" if lost else "sim link back")
+
+    def poll_lost(self, now_us: int) -> list[tuple[bytes, tuple]]:
+        """While the sim is lost there is no sim time: the heartbeat (MAV_STATE_CRITICAL) and
+        SYS_STATUS (sensors unhealthy), and anything queued, on the wall clock."""
+        out = self._pending
+        self._pending = []
+        out += self.encode("HEARTBEAT") + self.encode("SYS_STATUS")
+        return [(b, d) for b in out for d in self._destinations()]
+
     def poll(self, now_us: int) -> list[tuple[bytes, tuple]]:
         """Streams due at this sim time, and anything queued, to every destination."""
         self.now_us = now_us
+        self._monitor(now_us)
         out = self._pending
         self._pending = []
         for name, period in self.period_us.items():
@@ -147,12 +214,12 @@ class GroundLink:
             custom = main << 16 | sub << 24  # PX4 custom_mode (px4_custom_mode.h)
             base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_SAFETY_ARMED | M.MAV_MODE_FLAG_AUTO_ENABLED
             msgs = [mav.heartbeat_encode(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_GENERIC, base, custom,
-                                         M.MAV_STATE_ACTIVE)]
+                                         M.MAV_STATE_CRITICAL if self.sim_lost else M.MAV_STATE_ACTIVE)]
         elif name == "AUTOPILOT_VERSION":
             msgs = [mav.autopilot_version_encode(CAPABILITIES, 0x00010000, 0, 0, 0, [0] * 8, [0] * 8,
                                                  [0] * 8, 0, 0, self.system_id)]
         elif name == "SYS_STATUS":
-            msgs = [mav.sys_status_encode(SENSORS, SENSORS, SENSORS, 0, 16800, -1, 100, 0, 0, 0, 0, 0, 0)]
+            msgs = [self._sys_status(SENSORS, SENSORS, SENSORS)]
         elif name == "EXTENDED_SYS_STATE":
             msgs = [mav.extended_sys_state_encode(M.MAV_VTOL_STATE_MC, M.MAV_LANDED_STATE_IN_AIR)]
         elif name == "BATTERY_STATUS":
@@ -298,11 +365,27 @@ class GroundLink:
         return M.MAV_RESULT_ACCEPTED
 
     # -- parameters ------------------------------------------------------------------
+    # -- parameters: the flight core's, the link's, the vehicle's (VehicleLink) -------
+    def _owners(self) -> dict:
+        return {"flight": self.core.config, "link": self.link_cfg}
+
+    def _set_owner(self, owner: str, obj) -> None:
+        if owner == "flight":
+            self.core.apply_config(obj)
+        elif owner == "link":
+            self.link_cfg = obj
+
+    def _value(self, spec) -> float:
+        return value_of(self._owners()[spec.owner], spec)
+
     def _param_value(self, index: int) -> bytes:
-        spec = PARAMS[index]
-        v = value_of(self.core.config, spec)
-        return self.codec.mav.param_value_encode(spec.id.encode(), v, M.MAV_PARAM_TYPE_REAL32,
-                                                 len(PARAMS), index).pack(self.codec.mav)
+        spec = self.param_specs[index]
+        return self.codec.mav.param_value_encode(spec.id.encode(), self._value(spec), M.MAV_PARAM_TYPE_REAL32,
+                                                 len(self.param_specs), index).pack(self.codec.mav)
+
+    def _spec(self, pid: str):
+        spec = BY_ID.get(pid)
+        return spec if spec in self.param_specs else None
 
     def handle_cmd_preflight_storage(self, p: list[float]) -> int:
         """param1: 0 read the parameter file, 1 write it, 2 reset to the start-up values (as
@@ -310,13 +393,12 @@ class GroundLink:
         from fcu.params import apply_params_text, params_text
 
         action = p[0]
+        if self._defaults is None:
+            self._defaults = params_text(self._owners(), self.param_specs)
         if action == 2:
-            live = [s for s in PARAMS if s.live]
-            config = self.core.config
-            for spec in live:
-                config = with_param(config, spec, value_of(self.default_config, spec)) \
-                    if math.isfinite(value_of(self.default_config, spec)) else config
-            self.core.apply_config(config)
+            owners, _, _ = apply_params_text(self._owners(), self._defaults, "defaults", live_only=True)
+            for name, obj in owners.items():
+                self._set_owner(name, obj)
             self.statustext(M.MAV_SEVERITY_INFO, "parameters reset to the start-up values")
             return M.MAV_RESULT_ACCEPTED
         if action not in (0, 1):
@@ -328,9 +410,9 @@ class GroundLink:
             if action == 1:
                 tmp = f"{self.params_path}.tmp"
                 with open(tmp, "w") as f:
-                    f.write(params_text(self.core.config, self.system_id, self.component_id))
+                    f.write(params_text(self._owners(), self.param_specs, self.system_id, self.component_id))
                 os.replace(tmp, self.params_path)  # never a half-written file
-                self.statustext(M.MAV_SEVERITY_INFO, f"parameters saved ({len(PARAMS)})")
+                self.statustext(M.MAV_SEVERITY_INFO, f"parameters saved ({len(self.param_specs)})")
                 self.log(f"fcu: parameters written to {self.params_path}")
                 return M.MAV_RESULT_ACCEPTED
             with open(self.params_path) as f:
@@ -339,10 +421,11 @@ class GroundLink:
             self.statustext(M.MAV_SEVERITY_ERROR, f"parameter file: {exc.strerror or exc}")
             self.log(f"fcu: parameter file {self.params_path}: {exc}")
             return M.MAV_RESULT_FAILED
-        config, applied, errors = apply_params_text(self.core.config, text, self.params_path, live_only=True)
+        owners, applied, errors = apply_params_text(self._owners(), text, self.params_path, live_only=True)
         for e in errors:
             self.log(f"fcu: WARNING: {e}")
-        self.core.apply_config(config)
+        for name, obj in owners.items():
+            self._set_owner(name, obj)
         self.statustext(M.MAV_SEVERITY_INFO if not errors else M.MAV_SEVERITY_WARNING,
                         f"parameters loaded: {len(applied)} set, {len(errors)} refused")
         return M.MAV_RESULT_ACCEPTED
@@ -370,41 +453,40 @@ class GroundLink:
     def handle_param_request_list(self, msg) -> list[bytes]:
         if not self._for_us(msg):
             return []
-        return [self._param_value(i) for i in range(len(PARAMS))]
+        return [self._param_value(i) for i in range(len(self.param_specs))]
 
     def handle_param_request_read(self, msg) -> list[bytes]:
         if not self._for_us(msg):
             return []
-        if 0 <= msg.param_index < len(PARAMS):
+        if 0 <= msg.param_index < len(self.param_specs):
             return [self._param_value(msg.param_index)]
-        spec = BY_ID.get(_param_id(msg.param_id))
+        spec = self._spec(_param_id(msg.param_id))
         if spec is None:
             self.statustext(M.MAV_SEVERITY_WARNING, f"unknown parameter {_param_id(msg.param_id)!r}")
             return []
-        return [self._param_value(PARAMS.index(spec))]
+        return [self._param_value(self.param_specs.index(spec))]
 
     def handle_param_set(self, msg) -> list[bytes]:
         if not self._for_us(msg):
             return []
         pid = _param_id(msg.param_id)
-        spec = BY_ID.get(pid)
+        spec = self._spec(pid)
         if spec is None:
             self.stats.param_refused += 1
             self.statustext(M.MAV_SEVERITY_WARNING, f"PARAM_SET: unknown parameter {pid!r}")
             return []
-        index = PARAMS.index(spec)
-        old = value_of(self.core.config, spec)
+        index = self.param_specs.index(spec)
+        old = self._value(spec)
         try:
             if not spec.live:
                 raise ValueError(f"{pid} takes effect only with a restart")
-            new = with_param(self.core.config, spec, float(msg.param_value))
-            self.core.apply_config(new)
+            self._set_owner(spec.owner, with_param(self._owners()[spec.owner], spec, float(msg.param_value)))
         except ValueError as exc:  # ConfigError included: the old value stays
             self.stats.param_refused += 1
             self.statustext(M.MAV_SEVERITY_WARNING, f"{exc}; kept {old:g}")
             return [self._param_value(index)]
         self.stats.param_sets += 1
-        self.log(f"fcu: param {pid} = {value_of(self.core.config, spec):g} (was {old:g}) "
+        self.log(f"fcu: param {pid} = {self._value(spec):g} (was {old:g}) "
                  f"from {msg.get_srcSystem()}/{msg.get_srcComponent()}")
         return [self._param_value(index)]
 
@@ -439,9 +521,25 @@ class VehicleLink(GroundLink):
     def __init__(self, *args, commander, **kw) -> None:
         super().__init__(*args, **kw)
         self.commander = commander
+        self.param_specs = (*self.param_specs, *VEHICLE_PARAMS)
         self.period_us["MISSION_CURRENT"] = 1_000_000
         self.next_us["MISSION_CURRENT"] = 0
         self._upload: dict | None = None
+
+    def _owners(self) -> dict:
+        return {**super()._owners(), "commander": self.commander.cfg}
+
+    def _set_owner(self, owner: str, obj) -> None:
+        if owner == "commander":
+            self.commander.cfg = obj
+        else:
+            super()._set_owner(owner, obj)
+
+    def handle_heartbeat(self, msg) -> list[bytes]:
+        """A ground station's heartbeat feeds the datalink-loss failsafe (COM_DL_LOSS_T)."""
+        if msg.type == M.MAV_TYPE_GCS:
+            self.commander.gcs_heartbeat(self.now_us * 1e-6)
+        return []
 
     # local zup <-> global
     def _local_from_global(self, frame: int, x: int, y: int, z: float):
@@ -489,7 +587,8 @@ class VehicleLink(GroundLink):
         if name == "HEARTBEAT":
             main, sub = PX4_MODE[c.mode]
             base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (M.MAV_MODE_FLAG_SAFETY_ARMED if c.armed else 0)
-            state = M.MAV_STATE_ACTIVE if c.armed else M.MAV_STATE_STANDBY
+            state = (M.MAV_STATE_CRITICAL if self.sim_lost or c.failsafe else
+                     M.MAV_STATE_ACTIVE if c.armed else M.MAV_STATE_STANDBY)
             return [mav.heartbeat_encode(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_GENERIC, base,
                                          main << 16 | sub << 24, state).pack(mav)]
         if name == "EXTENDED_SYS_STATE":
@@ -497,6 +596,10 @@ class VehicleLink(GroundLink):
             return [mav.extended_sys_state_encode(M.MAV_VTOL_STATE_MC, landed).pack(mav)]
         if name == "MISSION_CURRENT":
             return [self._mission_current()]
+        if name == "SYS_STATUS":
+            fence = M.MAV_SYS_STATUS_GEOFENCE if c.cfg.fence_radius_m > 0 or c.cfg.fence_alt_m > 0 else 0
+            ok = 0 if c.failsafe == "geofence" else fence
+            return [self._sys_status(SENSORS | fence, SENSORS | fence, SENSORS | ok).pack(mav)]
         return super().encode(name)
 
     def _landed_state(self) -> int:

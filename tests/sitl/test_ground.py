@@ -13,7 +13,7 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
-from fcu.params import PARAMS  # noqa: E402
+from fcu.params import LINK_PARAMS, PARAMS  # noqa: E402
 
 from .conftest import scenario_file, start_fcu  # noqa: E402
 
@@ -108,13 +108,14 @@ def test_parameters_list_set_and_refuse(flying):
     gcs, fcu, _ = flying
     gcs.mav.param_request_list_send(1, 1)
     seen = {}
+    specs = (*PARAMS, *LINK_PARAMS)  # a scenario flight: the vehicle's own (COM_*, GF_*) are not there
     end = time.monotonic() + 5.0
-    while len(seen) < len(PARAMS) and time.monotonic() < end:
+    while len(seen) < len(specs) and time.monotonic() < end:
         p = gcs.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2)
         if p is not None:
             seen[p.param_id] = p
-            assert p.param_count == len(PARAMS)
-    assert set(seen) == {p.id for p in PARAMS}
+            assert p.param_count == len(specs)
+    assert set(seen) == {p.id for p in specs}
     assert seen["QS_RATE_K_R"].param_value == 60.0
     assert seen["QS_INERTIA_NOM_X"].param_value == pytest.approx(0.16)  # a 16-char id, no NUL
 

@@ -13,7 +13,7 @@ import shutil
 import sys
 from pathlib import Path
 
-from fcu.params import PARAMS
+from fcu.params import LINK_PARAMS, PARAMS, VEHICLE_PARAMS
 from gcs_tools.up import Child
 
 from .conftest import start_fcu
@@ -48,7 +48,7 @@ def test_mavproxy_lists_sets_params_loads_waypoints_and_arms(tmp_path, procs):
             return found
 
         got = do("param fetch", r"Received (\d+) parameters", 30.0)
-        assert int(got.group(1)) == len(PARAMS)
+        assert int(got.group(1)) == len(PARAMS) + len(LINK_PARAMS) + len(VEHICLE_PARAMS)
         mp.send("param set QS_TILT_MAX 30")
         shown = []
         for _ in range(10):  # ask the vehicle (MAVProxy's cache can lag a set: it retries)

@@ -273,7 +273,6 @@ class Tlog:
 
     def __init__(self, conn, path: str | Path) -> None:
         import struct
-
         import threading
 
         self._fh = open(path, "wb")  # noqa: SIM115 - closed in close()

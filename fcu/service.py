@@ -67,6 +67,7 @@ class ServiceOptions:
     commander: object = None  # fcu.vehicle.Commander when flown from the ground
     params_path: str | None = None  # the parameter file MAV_CMD_PREFLIGHT_STORAGE reads and writes
     link_cfg: object = None  # fcu.links.ground.LinkConfig (None: defaults)
+    signing: object = None  # fcu.links.signing.Signing for the ground link, or None
 
 
 class GroundProtocol(asyncio.DatagramProtocol):
@@ -168,6 +169,7 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
               "log": _log, "params_path": opts.params_path}
         if opts.link_cfg is not None:
             kw["link_cfg"] = opts.link_cfg
+        kw["signing"] = opts.signing
         ground = (VehicleLink(core, Codec(opts.sysid, 1), commander=opts.commander, **kw)
                   if opts.commander is not None else GroundLink(core, Codec(opts.sysid, 1), **kw))
         try:

@@ -165,10 +165,22 @@ def cmd_fcu(args) -> int:
                 raise ValueError
         except ValueError:
             raise ConfigError(f"--home: expected LAT,LON,ALT in degrees and metres, got {args.home!r}") from None
+    signing = None
+    if args.signing_key:
+        from fcu.links.signing import Signing, SigningError, load_key
+
+        try:
+            signing = Signing(load_key(args.signing_key), trusted=args.signing_trusted)
+        except SigningError as exc:
+            raise ConfigError(str(exc)) from None
+        print(f"fcu: ground link signed ({signing!r}){', SETUP_SIGNING accepted' if signing.trusted else ''}",
+              file=sys.stderr)
+    elif args.signing_trusted:
+        raise ConfigError("--signing-trusted needs --signing-key")
     opts = ServiceOptions(host, port, sim_timeout_s=args.sim_timeout, log_path=args.log, sysid=args.sysid,
                           clock=args.clock, zenoh=_zenoh_options(args), gcs_bind=gcs_bind,
                           gcs_outputs=outputs, home=home, commander=commander, params_path=args.params,
-                          link_cfg=link_cfg)
+                          link_cfg=link_cfg, signing=signing)
     return asyncio.run(run_service(FlightCore(config), reference, opts))
 
 
@@ -474,6 +486,11 @@ def build_parser() -> argparse.ArgumentParser:
                     help="send telemetry here too before it talks (default udp:127.0.0.1:14550 and :14540)")
     pf.add_argument("--no-gcs", action="store_true", help="no ground link")
     pf.add_argument("--home", help="home LAT,LON,ALT (deg, deg, m AMSL) for the global position")
+    pf.add_argument("--signing-key", metavar="FILE",
+                    help="MAVLink 2 signing on the ground link with this 32-byte key (raw or 64 hex digits): "
+                         "unsigned changes are refused, telemetry is signed; the key is never logged")
+    pf.add_argument("--signing-trusted", action="store_true",
+                    help="accept SETUP_SIGNING (a new key) on the ground link")
     pf.add_argument("--params", metavar="FILE",
                     help="parameter file (QGroundControl .params, or NAME VALUE lines): loaded at start, "
                          "written by MAV_CMD_PREFLIGHT_STORAGE param1=1, re-read by param1=0")

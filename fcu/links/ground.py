@@ -67,6 +67,11 @@ _FTP_ACK, _FTP_NAK = 128, 129
 _FTP_ERR_UNKNOWN, _FTP_ERR_NOT_FOUND = 7, 10
 
 
+# With signing on, what an unsigned peer may still send: it changes nothing on the vehicle.
+READ_ONLY = frozenset({"HEARTBEAT", "PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "MISSION_REQUEST_LIST",
+                       "MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK", "PING", "FILE_TRANSFER_PROTOCOL"})
+
+
 def _msg_id(name: str) -> int:
     return getattr(M, f"MAVLINK_MSG_ID_{name}")
 
@@ -114,9 +119,13 @@ class GroundLink:
     params_path: str | None = None  # MAV_CMD_PREFLIGHT_STORAGE's file
     link_cfg: LinkConfig = field(default_factory=LinkConfig)
     sim_rejected: object = None  # () -> int: packets the sim socket refused (the service's)
+    signing: object = None  # fcu.links.signing.Signing: refuse unsigned changes, sign telemetry
 
     def __post_init__(self) -> None:
         self.log = self.log or (lambda msg: None)
+        if self.signing is not None:
+            self.signing.apply_outgoing(self.codec.mav)
+        self._signed_now = False  # the message being handled was signed with our key
         self.param_specs: tuple = (*PARAMS, *LINK_PARAMS)
         self._defaults = None  # MAV_CMD_PREFLIGHT_STORAGE param1 = 2: the start-up values
         self.sim_lost = False
@@ -272,6 +281,8 @@ class GroundLink:
             self.stats.by_type[kind] = self.stats.by_type.get(kind, 0) + 1
             if msg.get_srcSystem() == self.system_id and msg.get_srcComponent() == self.component_id:
                 continue  # our own echo
+            if self.signing is not None and not self._signature_ok(msg, addr):
+                continue
             self.peers.setdefault(addr, _Peer(addr, now_us)).last_heard_us = now_us
             handler = getattr(self, f"handle_{msg.get_type().lower()}", None)
             if handler is None:
@@ -285,6 +296,50 @@ class GroundLink:
         out += [(b, d) for b in self._pending for d in self._destinations()]
         self._pending = []
         return out
+
+    def _signature_ok(self, msg, addr) -> bool:
+        """With a key: a message signed with it (and new) goes on; an unsigned one only if it
+        changes nothing (READ_ONLY), a wrongly signed or replayed one never. Refusals are
+        counted (rejected) and logged, the first ten and then every hundredth."""
+        kind = msg.get_type()
+        why = self.signing.check(msg)
+        self._signed_now = why is None
+        if why is None or (why == "unsigned" and kind in READ_ONLY):
+            return True
+        if kind == "SETUP_SIGNING" and self.signing.trusted:
+            return True  # a trusted link may set a key without knowing the old one
+        self.stats.rejected += 1
+        self.signing.count(why)
+        n = self.signing.refused
+        if n <= 10 or n % 100 == 0:
+            self.log(f"fcu: ground link: {why} {kind} from {msg.get_srcSystem()}/{msg.get_srcComponent()} "
+                     f"at {addr[0]}:{addr[1]} refused ({n} refused so far)")
+        return False
+
+    def handle_setup_signing(self, msg) -> list[bytes]:
+        """A new key (and timestamp) from the ground: only on a link started as trusted
+        (--signing-trusted; PX4 and ArduPilot take it over USB only). The key is not logged."""
+        from fcu.links.signing import Signing
+
+        if not self._for_us(msg):
+            return []
+        if self.signing is None or not self.signing.trusted:
+            self.stats.rejected += 1
+            self.statustext(M.MAV_SEVERITY_WARNING, "SETUP_SIGNING refused: not a trusted link")
+            self.log(f"fcu: SETUP_SIGNING from {msg.get_srcSystem()}/{msg.get_srcComponent()} refused: "
+                     "not a trusted link")
+            return []
+        key = bytes(msg.secret_key)
+        if len(key) != 32 or not any(key):
+            self.statustext(M.MAV_SEVERITY_WARNING, "SETUP_SIGNING refused: an all-zero key")
+            return []
+        self.signing = Signing(key, self.signing.link_id, trusted=True)
+        self.signing.apply_outgoing(self.codec.mav)
+        self.codec.mav.signing.timestamp = max(self.codec.mav.signing.timestamp, int(msg.initial_timestamp))
+        self.log(f"fcu: signing key set by SETUP_SIGNING from {msg.get_srcSystem()}/{msg.get_srcComponent()} "
+                 f"({self.signing!r})")
+        self.statustext(M.MAV_SEVERITY_NOTICE, "signing key changed")
+        return []
 
     def _for_us(self, msg) -> bool:
         ts = getattr(msg, "target_system", 0)
@@ -537,7 +592,7 @@ class VehicleLink(GroundLink):
 
     def handle_heartbeat(self, msg) -> list[bytes]:
         """A ground station's heartbeat feeds the datalink-loss failsafe (COM_DL_LOSS_T)."""
-        if msg.type == M.MAV_TYPE_GCS:
+        if msg.type == M.MAV_TYPE_GCS and (self.signing is None or self._signed_now):
             self.commander.gcs_heartbeat(self.now_us * 1e-6)
         return []
 

@@ -196,6 +196,8 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
     t0 = time.monotonic()
     if ground is not None:
         ground.sim_rejected = lambda: client.stats.rejected + client.codec.rejected
+    if monitor is not None:
+        monitor.health = lambda: _health(client, ground, opts.commander)
     tasks = [asyncio.create_task(_watch_sim(client, proto, opts.sim_timeout_s, stop, ground, gproto))]
     jitter: list[float] = []
     if opts.clock == "wall":
@@ -233,6 +235,24 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
                  f"{ground.stats.rejected + ground.codec.rejected} rejected" if ground is not None else ""),
               flush=True)
     return 0
+
+
+def _health(client, ground, commander) -> dict:
+    """The fcu's counters and states for Zenoh (fcu/health)."""
+    out = {"sim_rejected_packets": client.stats.rejected + client.codec.rejected,
+           "sim_duplicates": client.stats.duplicates, "sim_stale": client.stats.stale,
+           "sim_restarts": client.stats.restarts, "sim_lost": bool(client.link_lost)}
+    if ground is not None:
+        out.update({"ground_received_packets": ground.stats.received,
+                    "ground_rejected_packets": ground.stats.rejected + ground.codec.rejected,
+                    "ground_commands": ground.stats.commands})
+        if ground.signing is not None:
+            s = ground.signing
+            out.update({"signing_refused_unsigned": s.refused_unsigned, "signing_refused_bad": s.refused_bad,
+                        "signing_refused_replay": s.refused_replay})
+    if commander is not None:
+        out.update({"mode": commander.mode, "armed": commander.armed, "failsafe": commander.failsafe or ""})
+    return out
 
 
 async def _watch_sim(client: LockstepClient, proto: SimProtocol, timeout_s: float,

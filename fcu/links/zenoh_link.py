@@ -4,6 +4,7 @@ Keys (``<sysid>`` is the MAVLink system id):
     quadsitl/<sysid>/fcu/adaptation   m_hat, w1_hat, w2_hat, w3_hat and their status
     quadsitl/<sysid>/fcu/tracking     setpoint, measured state, errors
     quadsitl/<sysid>/fcu/control      u, tau, motor commands
+    quadsitl/<sysid>/fcu/health       1 Hz: rejected packets per link, sim lost, failsafe, mode
     quadsitl/<sysid>/fcu/alive        liveliness token, while the fcu runs
     quadsitl/<sysid>/fcu/params       queryable: the current parameters and latest states
     quadsitl/<sysid>/sim/truth        true mass, inertia, w1, w2 and the state (the sim)
@@ -151,7 +152,9 @@ class FcuMonitor:
     opts: ZenohOptions
     config: object
     published: int = 0
+    health: object = None  # () -> dict of counters and states (the service's), published at 1 Hz
     _next_us: int = 0
+    _next_health_us: int = 0
     _snapshot: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -160,7 +163,7 @@ class FcuMonitor:
         s, sid = self.session, self.opts.sysid
         kw = {"encoding": zenoh.Encoding.APPLICATION_JSON, "congestion_control": zenoh.CongestionControl.DROP}
         self._pubs = {name: s.declare_publisher(key(sid, "fcu", name), **kw)
-                      for name in ("adaptation", "tracking", "control")}
+                      for name in ("adaptation", "tracking", "control", "health")}
         self._token = s.liveliness().declare_token(key(sid, "fcu", "alive"))
         self._period_us = round(1e6 / self.opts.rate_hz)
         self._snapshot = {"params": params_payload(self.config), "latest": {}}
@@ -173,9 +176,13 @@ class FcuMonitor:
 
     def reset(self) -> None:
         self._next_us = 0
+        self._next_health_us = 0
 
     def step(self, core, time_usec: int) -> None:
         """After each control step: publish when the next sample of sim time is due."""
+        if self.health is not None and time_usec >= self._next_health_us:
+            self._next_health_us = time_usec - time_usec % 1_000_000 + 1_000_000
+            self._pubs["health"].put(json.dumps({"time_usec": time_usec, "t_s": time_usec * 1e-6, **self.health()}))
         if time_usec < self._next_us:
             return
         self._next_us = time_usec - time_usec % self._period_us + self._period_us

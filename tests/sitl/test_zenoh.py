@@ -52,6 +52,9 @@ def test_a_subscriber_in_another_process_gets_every_key_equal_to_the_fcu_log(tmp
     assert fcu_keys | {"quadsitl/1/sim/truth"} <= set(samples)
     for k in fcu_keys:
         assert [s["time_usec"] for s in samples[k]] == list(range(0, 1_000_001, 20_000)), k
+    health = samples["quadsitl/1/fcu/health"]
+    assert [s["time_usec"] for s in health] == [0, 1_000_000]
+    assert health[-1]["sim_rejected_packets"] == 0 and health[-1]["sim_lost"] is False
     header, rows = read_rows(str(tmp_path / "run" / "fcu_log.csv"))
     by_t = {round(row[0] * 1e6): dict(zip(header, row, strict=True)) for row in rows}
     for s in samples["quadsitl/1/fcu/adaptation"]:
@@ -75,6 +78,32 @@ def test_a_subscriber_in_another_process_gets_every_key_equal_to_the_fcu_log(tmp
     for s in truth:
         assert s["mass_kg"] == sim_by_t[s["time_usec"]]["mass_true_kg"]
         assert s["pos_z_zup_m"] == sim_by_t[s["time_usec"]]["z_m"]
+
+
+def test_rejected_packets_are_counted_on_zenoh(tmp_path, procs):
+    import socket
+
+    path = scenario_file(tmp_path, "practical", 3.0)
+    ep = _free_endpoint()
+    fcu, port = start_fcu(procs, path, "--zenoh-listen", ep, "--gcs-bind", "udp:127.0.0.1:0")
+    m = fcu.wait_line(re.compile(r"ground link on udp:127.0.0.1:(\d+)"), 10.0)
+    rec = procs("record", "record", "--out", str(tmp_path / "rec.jsonl"), "--until-gone",
+                "--duration", "60", "--zenoh-connect", ep)
+    assert rec.wait_line(re.compile("fcu/alive is alive"), 20.0), rec.lines
+    sim = procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "2", "--no-zenoh")
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as raw:
+        for i in range(20):  # garbage, and a MAVLink 2 start byte with nothing valid after it
+            raw.sendto(b"\xfd" + bytes([i]) * 30, ("127.0.0.1", int(m.group(1))))
+            raw.sendto(b"not mavlink at all", ("127.0.0.1", port))
+    sim.proc.wait(60)
+    fcu.proc.send_signal(signal.SIGTERM)
+    fcu.proc.wait(15)
+    rec.proc.wait(30)
+    health = [json.loads(line) for line in (tmp_path / "rec.jsonl").read_text().splitlines()]
+    health = [h for h in health if h["key"] == "quadsitl/1/fcu/health"]
+    assert health and health[-1]["ground_rejected_packets"] >= 20 and health[-1]["sim_rejected_packets"] >= 20
+    stop = next(line for line in fcu.lines if line.startswith("fcu: stopped:"))
+    assert re.search(r"(\d+) rejected, \d+ sim restarts", stop) and int(re.search(r"(\d+) rejected, \d+ sim", stop)[1]) >= 20
 
 
 def test_liveliness_and_queryable_follow_the_fcu_and_it_exits_cleanly(tmp_path, procs):

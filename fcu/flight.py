@@ -6,6 +6,15 @@ eq. 9/19, and the thrust law, Theorem 1) and the inner loop (angle loop, rate la
 Theorem 2, mixer). Outputs are held between updates (zero-order hold). The output delay of
 ``delay_steps`` control periods (computation and ESC latency, DESIGN 4) is applied here and
 nowhere else, so an in-process run and a lockstep run of a scenario agree.
+
+Saturation (DESIGN 3, issue 6): the mixer desaturates with priority (yaw, then collective,
+then roll/pitch; ``QuadXMixer.mix``) and the lag compensator limits its boost the same way.
+While the law's wrench does not fit, the adaptation it drives is frozen so the estimates do
+not wind up on an error the motors cannot remove: the mass law while the collective or
+roll/pitch gave, the rate law while any torque gave (``AdaptiveRateLaw`` has one freeze for
+its three axes). The mixer runs after the laws, so the freeze takes effect from the laws'
+next update: one period late at the onset. The shell's own reason (disarmed, landed) is
+ORed in.
 """
 
 from __future__ import annotations
@@ -18,13 +27,27 @@ from fcu.config import FlightConfig
 from fcu.core.attitude import AngleLoop, RateStatus, zeta_eq37, zeta_none
 from fcu.core.baselines import build_laws
 from fcu.core.frames import VehicleState, mat_vec, rotation_from_euler
-from fcu.core.mixer import LagCompensator, QuadXMixer, clamp_motors
+from fcu.core.mixer import UNSATURATED, LagCompensator, QuadXMixer, Saturation
 from fcu.core.position import AttitudeTarget, PositionLoop
 from fcu.core.thrust import ThrustStatus
 from fcu.core.trajectory import FlatOutput, Reference
 
 Vec3 = tuple[float, float, float]
 Vec4 = tuple[float, float, float, float]
+
+# Hovering on more than this fraction of the total maximum thrust is reported as "cannot
+# carry": what is left (10 %) is all the z loop has to climb or reject a gust (0.1 g) and
+# all there is to tilt at constant altitude (acos 0.9 = 26 deg, under the practical 35 deg
+# limit). +100 % on the practical airframe (T/W 2.5) hovers at 80 %.
+HOVER_FRACTION_MAX = 0.9
+# With the collective held at the top this long while the vertical speed did not grow, the
+# weight exceeds the motors' total thrust, whatever m_hat says (it is frozen meanwhile).
+OVERLOAD_HOLD_S = 0.25
+# To lift motors off zero for roll/pitch the mixer may raise the collective up to this
+# fraction of the hover thrust m_hat g, no further: the vehicle still brakes at g / 2 (level)
+# when the z loop asks for less (PX4 without airmode never raises it; raising it to 4 T_max
+# climbed away 2.6 m after an overload was dropped).
+RAISE_HOVER_FRACTION = 0.5
 
 
 # One row per control period of what the fcu knows and commands (zup, SI); `t_s` is the
@@ -58,9 +81,12 @@ class FlightStatus:
     thrust_n: float
     torque_flu_nm: Vec3
     motor_thrust_n: Vec4  # as sent (after the delay line)
-    saturated: bool
+    saturated: bool  # the command was limited (mixer or lag compensator)
     thrust_law: ThrustStatus
     rate_law: RateStatus
+    saturation: Saturation  # what of the law's wrench gave (mixer), in priority order
+    thrust_margin: float | None  # 1 - m_hat g / (4 T_max); None: motors without a limit
+    cannot_carry: bool  # hover above HOVER_FRACTION_MAX of 4 T_max, or sinking at full collective
 
 
 class FlightCore:
@@ -73,11 +99,12 @@ class FlightCore:
         self.mixer = QuadXMixer(v.arm_length_m, v.yaw_moment_per_thrust_m)
         self.lag_comp = (
             LagCompensator(config.rate.lag_comp_tau_s, v.motor_thrust_max_n,
-                           config.rate.lag_comp_boost_max)
+                           config.rate.lag_comp_boost_max, mixer=self.mixer)
             if config.rate.lag_comp_tau_s is not None and config.controller != "asmc"
             else None
         )
         self.zeta = zeta_eq37 if config.zeta == "eq37" else zeta_none
+        self._shell_frozen = False
         self.reset()
 
     def reset(self) -> None:
@@ -98,6 +125,11 @@ class FlightCore:
         self._rate_d = (0.0, 0.0, 0.0)
         self._motors: Vec4 = (0.0, 0.0, 0.0, 0.0)
         self._saturated = False
+        self._saturation = UNSATURATED
+        self._top_since_us: int | None = None  # collective held at the top since
+        self._top_vz0_mps = 0.0  # vertical speed (zup) when it got there
+        self._overloaded = False
+        self._apply_freeze()
         self._delay: deque[Vec4] = deque()
         self._out: Vec4 = (0.0, 0.0, 0.0, 0.0)
         self._now_us = 0
@@ -122,9 +154,15 @@ class FlightCore:
             self.lag_comp.boost_max = config.rate.lag_comp_boost_max
 
     def set_adaptation_frozen(self, frozen: bool) -> None:
-        """The shell freezes adaptation while disarmed, landed or saturated."""
-        self.thrust_law.frozen = frozen
-        self.rate_law.frozen = frozen
+        """The shell freezes adaptation while disarmed or landed; the core adds saturation."""
+        self._shell_frozen = frozen
+        self._apply_freeze()
+
+    def _apply_freeze(self) -> None:
+        sat = self._saturation
+        rp = sat.roll_pitch_limited
+        self.thrust_law.frozen = self._shell_frozen or sat.thrust_limited or rp
+        self.rate_law.frozen = self._shell_frozen or sat.yaw_limited or rp
 
     def _dt(self, last_us: int | None, now_us: int, period_us: int) -> float:
         # The loop's own dt; bounded so a stalled clock can not kick the integrators.
@@ -170,9 +208,13 @@ class FlightCore:
             dt_s,
         )
         self._thrust_n = u
-        # Predicted acceleration and jerk for the chain-rule derivatives (position.py).
+        # Predicted acceleration and jerk for the chain-rule derivatives (position.py), from
+        # the collective the motors can give: a demand beyond it (a large z error) would
+        # predict accelerations that never come and kick the attitude target's derivatives.
+        max_n = self.config.vehicle.motor_thrust_max_n
+        u_fly = u if max_n is None else min(max(u, 0.0), 4.0 * max_n)
         R = rotation_from_euler(state.euler_zup_rad)
-        k = u / max(m_hat, 0.1 * self.config.vehicle.mass_nominal_kg)
+        k = u_fly / max(m_hat, 0.1 * self.config.vehicle.mass_nominal_kg)
         p, q, _ = state.rate_flu_radps
         g = self.config.vehicle.gravity_mps2
         acc = (R[0][2] * k, R[1][2] * k, R[2][2] * k - g)
@@ -189,10 +231,32 @@ class FlightCore:
         self._rate_d = rate_d
         self._torque = self.rate_law.update(state.rate_flu_radps, rate_d, rate_dot_d,
                                             self.zeta(t_s), dt_s)
-        motors = self.mixer.motors_from_wrench(self._thrust_n, self._torque)
+        v = self.config.vehicle
+        raise_max = RAISE_HOVER_FRACTION * self.thrust_law.status().mass_est_kg * v.gravity_mps2
+        motors, sat = self.mixer.mix(self._thrust_n, self._torque, v.motor_thrust_max_n, raise_max)
+        saturated = sat.saturated
         if self.lag_comp is not None:
-            motors = self.lag_comp.update(motors, dt_s)
-        self._motors, self._saturated = clamp_motors(motors, self.config.vehicle.motor_thrust_max_n)
+            motors = self.lag_comp.update(motors, dt_s, raise_max)
+            saturated = saturated or self.lag_comp.saturation.saturated
+        self._motors, self._saturated, self._saturation = motors, saturated, sat
+        self._watch_overload(sat, state.vel_zup_mps[2])
+        self._apply_freeze()  # for the next updates of the laws
+
+    def _watch_overload(self, sat: Saturation, vz_zup_mps: float) -> None:
+        if sat.thrust_shift_n >= 0.0:
+            self._top_since_us, self._overloaded = None, False
+        elif self._top_since_us is None:
+            self._top_since_us, self._top_vz0_mps = self._now_us, vz_zup_mps
+        elif self._now_us - self._top_since_us >= OVERLOAD_HOLD_S * 1e6:
+            self._overloaded = vz_zup_mps <= self._top_vz0_mps
+
+    def thrust_margin(self) -> float | None:
+        """1 - m_hat g / (4 T_max): the fraction of the total thrust left over at hover."""
+        max_n = self.config.vehicle.motor_thrust_max_n
+        if max_n is None:
+            return None
+        m_hat = self.thrust_law.status().mass_est_kg
+        return 1.0 - m_hat * self.config.vehicle.gravity_mps2 / (4.0 * max_n)
 
     def row(self) -> tuple:
         """The last step in FCU_COLUMNS order."""
@@ -206,6 +270,7 @@ class FlightCore:
         )
 
     def status(self) -> FlightStatus:
+        margin = self.thrust_margin()
         return FlightStatus(
             time_usec=self._now_us,
             reference=self._ref,
@@ -217,4 +282,7 @@ class FlightCore:
             saturated=self._saturated,
             thrust_law=self.thrust_law.status(),
             rate_law=self.rate_law.status(),
+            saturation=self._saturation,
+            thrust_margin=margin,
+            cannot_carry=self._overloaded or (margin is not None and margin < 1.0 - HOVER_FRACTION_MAX),
         )

@@ -239,7 +239,9 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
 
 def _health(client, ground, commander) -> dict:
     """The fcu's counters and states for Zenoh (fcu/health)."""
-    out = {"sim_rejected_packets": client.stats.rejected + client.codec.rejected,
+    st = client.core.status()
+    out = {"thrust_margin": st.thrust_margin, "cannot_carry": st.cannot_carry, "saturated": st.saturated,
+           "sim_rejected_packets": client.stats.rejected + client.codec.rejected,
            "sim_duplicates": client.stats.duplicates, "sim_stale": client.stats.stale,
            "sim_restarts": client.stats.restarts, "sim_lost": bool(client.link_lost)}
     if ground is not None:

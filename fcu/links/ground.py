@@ -133,6 +133,8 @@ class GroundLink:
         self._pinned_told: set[str] = set()
         self._rejected_told = 0
         self._rejected_text_us = -(1 << 62)
+        self._monitor_next_us = 0
+        self._overload_told = False
         self.origin = FlatEarth(*self.home)
         self.peers: dict[tuple, _Peer] = {}
         self.period_us = {name: round(1e6 / hz) for name, hz in DEFAULT_RATES_HZ.items()}
@@ -155,8 +157,11 @@ class GroundLink:
         return self.stats.rejected + self.codec.rejected + sim
 
     def _monitor(self, now_us: int) -> None:
-        """Once per sim step: estimates pinned at a projection bound for est_pin_s, and a
+        """At 10 Hz of sim time: estimates pinned at a projection bound for est_pin_s, and a
         rate-limited count of rejected packets (STATUSTEXT and the log)."""
+        if now_us < self._monitor_next_us:
+            return
+        self._monitor_next_us = now_us - now_us % 100_000 + 100_000
         st = self.core.status()
         pinned = {"mass": st.thrust_law.at_bound}
         for axis, b in zip("pqr", st.rate_law.w3_at_bound, strict=True):
@@ -171,6 +176,12 @@ class GroundLink:
             if t - since >= self.link_cfg.est_pin_s and name not in self._pinned_told:
                 self._pinned_told.add(name)
                 self.statustext(M.MAV_SEVERITY_WARNING, f"{name} estimate pinned at its bound {t - since:.1f} s")
+        if st.cannot_carry and not self._overload_told:
+            self._overload_told = True
+            margin = "" if st.thrust_margin is None else f": hover needs {100 * (1 - st.thrust_margin):.0f} % of max thrust"
+            self.statustext(M.MAV_SEVERITY_CRITICAL, f"cannot carry the payload{margin}")
+        elif not st.cannot_carry and self._overload_told and (st.thrust_margin is None or st.thrust_margin > 0.15):
+            self._overload_told = False  # told again if it comes back (5 % hysteresis)
         n = self.rejected_total()
         if n > self._rejected_told and now_us - self._rejected_text_us >= self.link_cfg.rejected_text_s * 1e6:
             self.statustext(M.MAV_SEVERITY_NOTICE, f"{n - self._rejected_told} packets rejected ({n} in all)")

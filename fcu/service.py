@@ -33,20 +33,35 @@ class SimProtocol(asyncio.DatagramProtocol):
         self.transport: asyncio.DatagramTransport | None = None
         self.last_rx = time.monotonic()
         self.errors = 0
-        self.peer = None  # the sim's address, learned from its datagrams
+        self.foreign = 0  # datagrams from another address while the sim is there
+        self.peer = None  # the sim's address, learned from its first datagram
 
     def connection_made(self, transport) -> None:
         self.transport = transport
 
     def datagram_received(self, data: bytes, addr) -> None:
-        self.last_rx = time.monotonic()
-        self.peer = addr
+        # One sim at a time: the first address that talks is the sim's, another one is taken
+        # only after the link is lost (a restarted sim on a new port). Until then datagrams
+        # from elsewhere are counted and dropped unread: they can neither step the core nor
+        # keep the watchdog from seeing a silent sim.
+        # An address becomes the sim's only with a usable ODOMETRY (garbage from elsewhere
+        # cannot take the link), and only usable traffic feeds the watchdog.
+        if self.peer is not None and addr != self.peer and not self.client.link_lost:
+            self.foreign += 1
+            return
+        c = self.client
+        before = (c.stats.steps, c.stats.duplicates, c.stats.stale, c.last_time_usec)
         try:
-            for reply in self.client.datagram_received(data):
-                self.transport.sendto(reply, addr)
+            replies = c.datagram_received(data)
         except Exception as exc:  # noqa: BLE001 - never let one datagram kill the link
             self.errors += 1
             _log(f"fcu: error handling a datagram from {addr}: {exc!r}")
+            return
+        if (c.stats.steps, c.stats.duplicates, c.stats.stale, c.last_time_usec) != before:
+            self.peer = addr
+            self.last_rx = time.monotonic()
+        for reply in replies:
+            self.transport.sendto(reply, addr)
 
     def error_received(self, exc) -> None:
         _log(f"fcu: socket error: {exc}")
@@ -195,9 +210,9 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
     announce(host, port)
     t0 = time.monotonic()
     if ground is not None:
-        ground.sim_rejected = lambda: client.stats.rejected + client.codec.rejected
+        ground.sim_rejected = lambda: client.stats.rejected + client.codec.rejected + proto.foreign
     if monitor is not None:
-        monitor.health = lambda: _health(client, ground, opts.commander)
+        monitor.health = lambda: _health(client, proto, ground, opts.commander)
     tasks = [asyncio.create_task(_watch_sim(client, proto, opts.sim_timeout_s, stop, ground, gproto))]
     jitter: list[float] = []
     if opts.clock == "wall":
@@ -226,22 +241,24 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
         last = (client.last_time_usec or 0) * 1e-6
         print(f"fcu: stopped: {st.steps} steps to t = {last:.4f} s in {wall:.2f} s wall, "
               f"{st.duplicates} duplicates answered from cache, {st.stale} stale dropped, "
-              f"{st.rejected + client.codec.rejected} rejected, {st.restarts} sim restarts, "
-              f"{proto.errors} handler errors"
+              f"{st.rejected + client.codec.rejected} rejected, {proto.foreign} from other addresses, "
+              f"{st.restarts} sim restarts, {proto.errors} handler errors"
               + (f", {monitor.published} zenoh samples" if monitor is not None else "")
               + (f", ground link: {ground.stats.received} received ("
                  + ", ".join(f"{k} {n}" for k, n in sorted(ground.stats.by_type.items(), key=lambda kv: -kv[1]))
                  + f"), {ground.stats.commands} commands, "
-                 f"{ground.stats.rejected + ground.codec.rejected} rejected" if ground is not None else ""),
+                 f"{ground.stats.rejected + ground.codec.rejected} rejected, {gproto.errors} handler errors"
+                 if ground is not None else ""),
               flush=True)
     return 0
 
 
-def _health(client, ground, commander) -> dict:
+def _health(client, proto, ground, commander) -> dict:
     """The fcu's counters and states for Zenoh (fcu/health)."""
     st = client.core.status()
     out = {"thrust_margin": st.thrust_margin, "cannot_carry": st.cannot_carry, "saturated": st.saturated,
            "sim_rejected_packets": client.stats.rejected + client.codec.rejected,
+           "sim_foreign_packets": proto.foreign,
            "sim_duplicates": client.stats.duplicates, "sim_stale": client.stats.stale,
            "sim_restarts": client.stats.restarts, "sim_lost": bool(client.link_lost)}
     if ground is not None:

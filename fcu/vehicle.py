@@ -242,6 +242,12 @@ class Path:
                    Segment(p0, p0, yaw0, yaw1, t0_s, Ty))
 
 
+# Targets beyond these from home are refused whatever the geofence says (as for mission
+# items): a hostile or mistyped 1e30 must not send the vehicle away.
+MAX_RANGE_M = 5000.0
+ALT_RANGE_M = (-100.0, 1000.0)
+
+
 @dataclass
 class CommanderConfig:
     takeoff_alt_m: float = 2.5
@@ -486,8 +492,16 @@ class Commander:
         self._set_mode(HOLD)
         return "ACCEPTED"
 
+    def reachable(self, p: Vec3) -> bool:
+        h = self.home_zup_m
+        return (all(math.isfinite(x) for x in p) and math.hypot(p[0] - h[0], p[1] - h[1]) <= MAX_RANGE_M
+                and ALT_RANGE_M[0] <= p[2] - h[2] <= ALT_RANGE_M[1])
+
     def goto(self, target: Vec3, yaw: float | None = None, speed: float | None = None) -> str:
         if not self.armed or self.landed:
+            return "DENIED"
+        if not self.reachable(target):
+            self._text("goto refused: beyond 5 km or outside -100..1000 m from home")
             return "DENIED"
         if speed is not None and not (math.isfinite(speed) and speed > 0):
             speed = None
@@ -529,11 +543,15 @@ class Commander:
         self._text(f"gripper: {'grab' if grab else 'release'}")
         return "ACCEPTED"
 
-    def offboard_setpoint(self, pos_zup_m: Vec3, yaw: float | None) -> None:
+    def offboard_setpoint(self, pos_zup_m: Vec3, yaw: float | None) -> bool:
+        """False (and ignored) for a target beyond MAX_RANGE_M / ALT_RANGE_M from home."""
+        if not self.reachable(pos_zup_m):
+            return False
         self._offboard_last_s = self.t_s
         self._offboard_target = ("pos", tuple(pos_zup_m), yaw)
         if self.mode == OFFBOARD:
             self._follow_offboard()
+        return True
 
     def offboard_velocity(self, vel_zup_mps: Vec3, yaw: float | None) -> None:
         """A velocity setpoint (m/s, zup), capped at the speed and climb limits."""

@@ -424,6 +424,14 @@ def cmd_bench(args) -> int:
         if args.json:
             Path(args.json).write_text(json.dumps({k: v for k, v in r.items() if k != "profile"}, indent=2))
         return 0
+    if args.what == "soak":
+        from gcs_tools.bench import format_soak, run_soak
+
+        r = run_soak(args.sim_seconds, inner_rate_hz=args.rate_hz)
+        print(format_soak(r))
+        if args.json:
+            Path(args.json).write_text(json.dumps(r, indent=2))
+        return 0 if r["ok"] else 1
     raise ConfigError(f"unknown benchmark {args.what!r}")
 
 
@@ -549,7 +557,10 @@ def build_parser() -> argparse.ArgumentParser:
     pt.set_defaults(func=cmd_telemetry)
 
     pb = sub.add_parser("bench", help="benchmarks (speed and memory; not tests)")
-    pb.add_argument("what", choices=["inproc", "lockstep"])
+    pb.add_argument("what", choices=["inproc", "lockstep", "soak"])
+    pb.add_argument("--sim-seconds", type=float, default=3600.0,
+                    help="soak: sim time to fly in lockstep at full speed with a ground script (s)")
+    pb.add_argument("--rate-hz", type=float, help="soak: inner loop rate (default: the demo's, 1 kHz)")
     pb.add_argument("--scenario", help="scenario name or file (default paper)")
     pb.add_argument("--duration", type=float, help="sim seconds to run (default: the scenario's)")
     pb.add_argument("--profile", action="store_true", help="also print a cProfile of the loop")

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fcu.links.csvlog import read_rows
+from fcu.links.csvlog import read_array
 from gcs_tools.up import Child, cli_argv, zenoh_endpoint
 
 _SIM_PORT = re.compile(r"fcu: listening for the sim on udp:[\d.]+:(\d+)")
@@ -31,12 +31,10 @@ def join_logs(out: Path) -> dict[str, np.ndarray]:
     """sim_log.csv and fcu_log.csv on their common times -> the COLUMNS of a run."""
     from gcs_tools.inproc import join_columns
 
-    sh, srows = read_rows(str(out / "sim_log.csv"))
-    fh, frows = read_rows(str(out / "fcu_log.csv"))
-    ft = {r[0] for r in frows}
-    st = {r[0] for r in srows}
-    srows = [r for r in srows if r[0] in ft]
-    frows = [r for r in frows if r[0] in st]
+    _, srows = read_array(str(out / "sim_log.csv"))
+    _, frows = read_array(str(out / "fcu_log.csv"))
+    srows = srows[np.isin(srows[:, 0], frows[:, 0])]
+    frows = frows[np.isin(frows[:, 0], srows[:, 0])]
     return join_columns(srows, frows)
 
 
@@ -209,7 +207,14 @@ def run_demo(out: Path, *, speed: float = 0.0, progress: bool = True, timeout_s:
         rec.stop()
     print(format_flight(flight, items))
     cols = join_logs(out)
-    write_rows(str(out / "flight.csv"), COLUMNS, np.column_stack([cols[c] for c in COLUMNS]))
+    # flight.csv (2.6 M floats, each by repr: seconds) is written by a forked child while
+    # this process makes the summary and the plots: two cores, half the wait
+    import multiprocessing
+
+    writer = multiprocessing.get_context("fork").Process(
+        target=write_rows, args=(str(out / "flight.csv"), COLUMNS, np.column_stack([cols[c] for c in COLUMNS])),
+        name="flight.csv")
+    writer.start()
     summary = summarise_flight(cols, flight)
     (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2))
     print(format_summary(summary))
@@ -218,6 +223,13 @@ def run_demo(out: Path, *, speed: float = 0.0, progress: bool = True, timeout_s:
         plot_zenoh(out / "zenoh.jsonl", out / "zenoh")
     except (OSError, ValueError) as exc:
         print(f"demo: no Zenoh plots: {exc}", file=sys.stderr)
+    writer.join(120.0)
+    if writer.exitcode != 0:
+        if writer.is_alive():
+            writer.kill()
+            writer.join(5.0)
+        print(f"demo: FAILED to write {out / 'flight.csv'} (exit {writer.exitcode})", file=sys.stderr)
+        return 1
     print(f"demo: wrote {out}: summary.json, flight.csv, ground.tlog, zenoh.jsonl, *.png")
     ok = all(e["settle_2pct_s"] is not None for e in summary["payload_events"]) and len(summary["payload_events"]) == 2
     return 0 if ok else 1

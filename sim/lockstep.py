@@ -7,6 +7,11 @@ other time_usec (duplicates, stale, reordered) are dropped. So a lossy link chan
 wall time, never the trajectory. Pacing (``speed``) is the sim's job only: 0 = as fast as
 the link allows, 1 = real time, any factor. With ``lockstep=False`` the sim free-runs at
 ``speed`` (> 0) and applies whatever command arrived last (for wall-clock fcu studies).
+
+Hostile input never moves the sim: the shell takes datagrams from the fcu's address only
+(others are counted in ``stats.foreign``), and the core refuses and counts everything but a
+MAVLink 2 HIL_ACTUATOR_CONTROLS from the fcu's system and component with finite motors.
+A handler error is counted (``stats.errors``), never raised out of the shell.
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ import sys
 import time
 from dataclasses import dataclass
 
-from fcu.links.codec import FLAG_LOCKSTEP, Codec
+from fcu.links.codec import FCU_COMPONENT_ID, FLAG_LOCKSTEP, SIM_COMPONENT_ID, Codec, from_peer
 from fcu.links.csvlog import write_rows
 from sim.simulation import SIM_COLUMNS, Simulation
 
@@ -30,7 +35,9 @@ class ServerStats:
     steps: int = 0
     resends: int = 0
     replies_dropped: int = 0  # duplicates, stale or for another time_usec
-    rejected: int = 0  # undecodable datagrams, bad commands
+    rejected: int = 0  # not a usable reply: other types, MAVLink 1, other sources, non-finite
+    foreign: int = 0  # datagrams from another address than the fcu's (dropped unread)
+    errors: int = 0  # handler errors caught by the shell
     longest_silence_s: float = 0.0
 
 
@@ -40,7 +47,7 @@ class LockstepServer:
 
     def __init__(self, sim: Simulation, codec: Codec, *, reset_counter: int, speed: float = 0.0,
                  resend_s: float = 0.02, lost_report_s: float = 1.0, peer_timeout_s: float = 10.0,
-                 lockstep: bool = True, log=None, monitor=None) -> None:
+                 lockstep: bool = True, log=None, monitor=None, record: bool = True) -> None:
         if not lockstep and not speed > 0:
             raise ValueError("a free-running sim (no lockstep) needs --speed > 0")
         self.sim = sim
@@ -54,6 +61,7 @@ class LockstepServer:
         self.log = log or (lambda msg: None)
         self.monitor = monitor  # e.g. the Zenoh truth publisher: monitor.step(sim)
         self.stats = ServerStats()
+        self.record = record  # keep a row per step (for --log); off, memory stays flat
         self.rows: list[tuple] = []
         self.done = False
         self.failure: str | None = None
@@ -112,7 +120,8 @@ class LockstepServer:
         return []
 
     def _send_step(self, now: float) -> bytes:
-        self.rows.append(self.sim.row())
+        if self.record:
+            self.rows.append(self.sim.row())
         if self.monitor is not None:
             self.monitor.step(self.sim)
         self._pending = self.codec.encode_odometry(self.sim.odometry(), self.reset_counter)
@@ -127,8 +136,10 @@ class LockstepServer:
 
     # -- receiving -------------------------------------------------------------------
     def datagram_received(self, data: bytes, now: float) -> None:
+        system_id = self.codec.mav.srcSystem
         for msg in self.codec.decode(data):
-            if msg.get_type() != "HIL_ACTUATOR_CONTROLS":
+            if msg.get_type() != "HIL_ACTUATOR_CONTROLS" or not from_peer(msg, system_id, FCU_COMPONENT_ID):
+                self.stats.rejected += 1
                 continue
             motors = tuple(msg.controls[0:4])
             if not all(math.isfinite(c) for c in motors):
@@ -187,25 +198,37 @@ def parse_udp_url(url: str) -> tuple[str, int]:
 _SPIN_S = 2e-3
 
 
-def _receive_one(sock: socket.socket, server: LockstepServer) -> bool:
+def _receive_one(sock: socket.socket, server: LockstepServer, peer: tuple[str | None, int]) -> bool:
     """One datagram from the socket to the server, within the socket's timeout; False if
-    none came."""
+    none came. Only the fcu's address is heard (its port on any host if ``peer`` has no
+    host): anything else is counted and dropped."""
     try:
-        data, _ = sock.recvfrom(4096)
+        data, addr = sock.recvfrom(4096)
     except (TimeoutError, BlockingIOError, InterruptedError):
         return False
     except OSError as exc:
         server.log(f"sim: receive failed: {exc}")
         return False
-    server.datagram_received(data, time.monotonic())
+    if addr[1] != peer[1] or (peer[0] is not None and addr[0] != peer[0]):
+        server.stats.foreign += 1
+        if server.stats.foreign in (1, 1000) or server.stats.foreign % 100_000 == 0:
+            server.log(f"sim: datagram from udp:{addr[0]}:{addr[1]}, not the fcu: dropped "
+                       f"({server.stats.foreign} so far)")
+        return True
+    try:
+        server.datagram_received(data, time.monotonic())
+    except Exception as exc:  # noqa: BLE001 - one datagram never stops the sim
+        server.stats.errors += 1
+        if server.stats.errors <= 10:
+            server.log(f"sim: error handling a datagram from the fcu: {exc!r}")
     return True
 
 
-def _drain(sock: socket.socket, server: LockstepServer, limit: int = 1000) -> None:
+def _drain(sock: socket.socket, server: LockstepServer, peer: tuple[str | None, int], limit: int = 1000) -> None:
     """Hand everything already in the socket buffer to the server, without waiting."""
     sock.settimeout(0.0)
     for _ in range(limit):
-        if not _receive_one(sock, server):
+        if not _receive_one(sock, server, peer):
             return
 
 
@@ -222,6 +245,11 @@ def serve(server: LockstepServer, fcu_addr: tuple[str, int], bind_host: str = "1
     gc.freeze()  # everything allocated so far is permanent: keep it out of the collector's scans
     try:
         sock.bind((bind_host, 0))
+        peer_ip = socket.gethostbyname(fcu_addr[0])  # as recvfrom reports it
+        # sent to 0.0.0.0 (this host), the fcu answers from whichever local address: its port
+        peer = (None if peer_ip == "0.0.0.0" else peer_ip, fcu_addr[1])
+        host, port = sock.getsockname()[:2]
+        server.log(f"sim: lockstep socket on udp:{host}:{port}, fcu on udp:{peer_ip}:{peer[1]}")
         t_start = time.monotonic()
         while not server.done and stop["signal"] is None:
             now = time.monotonic()
@@ -249,10 +277,10 @@ def serve(server: LockstepServer, fcu_addr: tuple[str, int], bind_host: str = "1
                             pass
                     else:
                         time.sleep(min(wait, 0.5))
-                _drain(sock, server)
+                _drain(sock, server, peer)
                 continue
             sock.settimeout(min(max(wait, 0.0), 0.5) or 1e-6)
-            _receive_one(sock, server)
+            _receive_one(sock, server, peer)
     finally:
         sock.close()
         for s, h in old.items():
@@ -282,10 +310,10 @@ def run_sim_process(args) -> int:
             session = monitor = None
             log(f"sim: ERROR: no zenoh session ({exc}); running without the truth publisher")
     try:
-        server = LockstepServer(sim, Codec(args.sysid, 200), reset_counter=reset_counter,
+        server = LockstepServer(sim, Codec(args.sysid, SIM_COMPONENT_ID), reset_counter=reset_counter,
                                 speed=args.speed, resend_s=args.resend_ms * 1e-3,
                                 peer_timeout_s=args.fcu_timeout, lockstep=not args.no_lockstep,
-                                log=log, monitor=monitor)
+                                log=log, monitor=monitor, record=bool(args.log))
         fcu_addr = parse_udp_url(args.fcu)
         t0 = time.monotonic()
         sig = serve(server, fcu_addr)
@@ -308,7 +336,8 @@ def run_sim_process(args) -> int:
     print(f"sim: {end}: {st.steps} steps, {sim_s:.3f} s sim time in {wall:.2f} s wall "
           f"({st.steps / max(wall, 1e-9):.0f} steps/s, x{sim_s / max(wall, 1e-9):.2f} real time), "
           f"{st.resends} resends, {st.replies_dropped} replies dropped, "
-          f"{st.rejected + server.codec.rejected} rejected, reset_counter {server.reset_counter}",
+          f"{st.rejected + server.codec.rejected} rejected, {st.foreign} from other addresses, "
+          f"{st.errors} handler errors, reset_counter {server.reset_counter}",
           flush=True)
     if server.failure:
         return 3

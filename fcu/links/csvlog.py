@@ -4,13 +4,17 @@ from __future__ import annotations
 
 import csv
 
+import numpy as np
+
 
 def write_rows(path: str, columns, rows) -> None:
+    """rows: a 2-D array or an iterable of rows of numbers. Each value is written as the
+    shortest repr of its float64, which reads back bit for bit."""
+    if isinstance(rows, np.ndarray):
+        rows = rows.tolist()  # Python floats: repr without a per-value numpy conversion
     with open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(columns)
-        for r in rows:
-            w.writerow([repr(float(v)) for v in r])
+        fh.write(",".join(columns) + "\n")
+        fh.writelines(",".join(map(repr, map(float, r))) + "\n" for r in rows)
 
 
 def read_rows(path: str) -> tuple[list[str], list[tuple[float, ...]]]:
@@ -18,3 +22,12 @@ def read_rows(path: str) -> tuple[list[str], list[tuple[float, ...]]]:
         r = csv.reader(fh)
         header = next(r)
         return header, [tuple(float(v) for v in row) for row in r]
+
+
+def read_array(path: str) -> tuple[list[str], np.ndarray]:
+    """The header and an (n, columns) float64 array (numpy's C parser: several times faster
+    than read_rows on a long log)."""
+    with open(path, newline="") as fh:
+        header = next(csv.reader(fh))
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, dtype=float)
+    return header, data.reshape(-1, len(header))

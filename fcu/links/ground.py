@@ -72,6 +72,9 @@ READ_ONLY = frozenset({"HEARTBEAT", "PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", 
                        "MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK", "PING", "FILE_TRANSFER_PROTOCOL"})
 
 
+MAX_PEERS = 16
+
+
 def _msg_id(name: str) -> int:
     return getattr(M, f"MAVLINK_MSG_ID_{name}")
 
@@ -294,7 +297,8 @@ class GroundLink:
                 continue  # our own echo
             if self.signing is not None and not self._signature_ok(msg, addr):
                 continue
-            self.peers.setdefault(addr, _Peer(addr, now_us)).last_heard_us = now_us
+            if getattr(msg, "target_system", 0) in (0, self.system_id):
+                self._heard(addr, now_us)
             handler = getattr(self, f"handle_{msg.get_type().lower()}", None)
             if handler is None:
                 continue
@@ -307,6 +311,18 @@ class GroundLink:
         out += [(b, d) for b in self._pending for d in self._destinations()]
         self._pending = []
         return out
+
+    def _heard(self, addr, now_us: int) -> None:
+        """Every peer that talks to us gets telemetry, at most MAX_PEERS of them: a new one
+        beyond that displaces the one silent longest (a flood from many ports cannot grow
+        the list or the telemetry it costs)."""
+        peer = self.peers.get(addr)
+        if peer is not None:
+            peer.last_heard_us = now_us
+            return
+        if len(self.peers) >= MAX_PEERS:
+            del self.peers[min(self.peers, key=lambda a: self.peers[a].last_heard_us)]
+        self.peers[addr] = _Peer(addr, now_us)
 
     def _signature_ok(self, msg, addr) -> bool:
         """With a key: a message signed with it (and new) goes on; an unsigned one only if it
@@ -387,8 +403,9 @@ class GroundLink:
             handler = getattr(self, f"handle_cmd_{name.removeprefix('mav_cmd_')}", None) if name else None
             result = handler(params) if handler is not None else M.MAV_RESULT_UNSUPPORTED
             self._acks[key] = (result, self.now_us)
-            if len(self._acks) > 256:
-                self._acks = {k: v for k, v in self._acks.items() if self.now_us - v[1] < 2_000_000}
+            if len(self._acks) > 256:  # a flood of distinct commands: keep the newest 128
+                recent = {k: v for k, v in self._acks.items() if self.now_us - v[1] < 2_000_000}
+                self._acks = dict(sorted(recent.items(), key=lambda kv: kv[1][1])[-128:])
         cname = M.enums["MAV_CMD"][msg.command].name if msg.command in M.enums["MAV_CMD"] else str(msg.command)
         rname = M.enums["MAV_RESULT"][result].name if result in M.enums["MAV_RESULT"] else str(result)
         self.log(f"fcu: command {cname}({', '.join(f'{v:g}' for v in params)}) from "
@@ -501,7 +518,7 @@ class GroundLink:
         try it for the parameter file anyway: a NAK at once (FileNotFound for an open,
         UnknownCommand for anything else; resets and terminates are ACKed) lets them fall
         back to PARAM_REQUEST_LIST instead of timing out."""
-        if msg.target_system not in (0, self.system_id):
+        if msg.target_system not in (0, self.system_id) or msg.target_component not in (0, self.component_id):
             self.stats.rejected += 1
             return []
         raw = bytes(msg.payload)
@@ -781,7 +798,11 @@ class VehicleLink(GroundLink):
             self.log(f"fcu: offboard {kind} NED ({', '.join(f'{v:g}' for v in shown)}) {'m' if use_pos else 'm/s'}, "
                      f"yaw {'-' if yaw is None else f'{msg.yaw:g} rad'}, type_mask 0x{mask:04x}")
         if use_pos:
-            self.commander.offboard_setpoint(target, yaw)
+            if not self.commander.offboard_setpoint(target, yaw):
+                self.stats.rejected += 1
+                if target != getattr(self, "_last_refused_offboard", None):  # once per target
+                    self._last_refused_offboard = target
+                    self.statustext(M.MAV_SEVERITY_WARNING, "offboard: target beyond 5 km or -100..1000 m")
         else:
             self.commander.offboard_velocity(target, yaw)
         return []

@@ -5,6 +5,10 @@ HIL_ACTUATOR_CONTROLS with the same ``time_usec``. A repeated ``time_usec`` (the
 is answered from the cache without stepping twice; an older one is dropped. A new
 ``reset_counter``, or time going back after the link was lost, is a restarted sim: the core
 is reset and flown again. The fcu never receives truth from the sim.
+
+Anything else is refused and counted in ``stats.rejected`` before it touches the core: other
+message types, MAVLink 1 frames, frames from another system or component than the sim's,
+ODOMETRY in frames we do not speak or with non-finite or implausible fields.
 """
 
 from __future__ import annotations
@@ -12,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from fcu.core.frames import state_from_odometry
-from fcu.links.codec import Codec, odometry_from_msg
+from fcu.links.codec import SIM_COMPONENT_ID, Codec, from_peer, odometry_from_msg
 
 
 @dataclass
@@ -20,7 +24,7 @@ class ClientStats:
     steps: int = 0
     duplicates: int = 0
     stale: int = 0
-    rejected: int = 0
+    rejected: int = 0  # not a usable ODOMETRY from the sim (undecodable frames: codec.rejected)
     restarts: int = 0
 
 
@@ -50,21 +54,25 @@ class LockstepClient:
 
     def datagram_received(self, data: bytes) -> list[bytes]:
         out = []
+        system_id = self.codec.mav.srcSystem
         for msg in self.codec.decode(data):
-            if msg.get_type() != "ODOMETRY":
+            if msg.get_type() != "ODOMETRY" or not from_peer(msg, system_id, SIM_COMPONENT_ID):
+                self.stats.rejected += 1
                 continue
             try:
                 odo = odometry_from_msg(msg)
+                state = state_from_odometry(odo)  # before anything changes: it may refuse too
             except ValueError as exc:
                 self.stats.rejected += 1
-                self.log(f"fcu: rejected ODOMETRY: {exc}")
+                if self.stats.rejected <= 10 or self.stats.rejected % 1000 == 0:
+                    self.log(f"fcu: rejected ODOMETRY ({self.stats.rejected} so far): {exc}")
                 continue
-            reply = self._on_odometry(odo, int(msg.reset_counter))
+            reply = self._on_odometry(odo, state, int(msg.reset_counter))
             if reply is not None:
                 out.append(reply)
         return out
 
-    def _on_odometry(self, odo, reset_counter: int) -> bytes | None:
+    def _on_odometry(self, odo, state, reset_counter: int) -> bytes | None:
         t = odo.time_usec
         if self.reset_counter is None:
             self.reset_counter = reset_counter
@@ -83,7 +91,7 @@ class LockstepClient:
         self.link_lost = False
         if not self.step_on_receive:
             if self.last_time_usec is None or t > self.last_time_usec:
-                self.latest_state = state_from_odometry(odo)
+                self.latest_state = state
                 self.last_time_usec = t
             return None
         if self.last_time_usec is not None:
@@ -93,7 +101,6 @@ class LockstepClient:
             if t < self.last_time_usec:
                 self.stats.stale += 1
                 return None
-        state = state_from_odometry(odo)
         gripper = 0.0
         if self.commander is not None:
             self.commander.update(state, t * 1e-6)

@@ -101,9 +101,12 @@ def test_rejected_packets_are_counted_on_zenoh(tmp_path, procs):
     rec.proc.wait(30)
     health = [json.loads(line) for line in (tmp_path / "rec.jsonl").read_text().splitlines()]
     health = [h for h in health if h["key"] == "quadsitl/1/fcu/health"]
-    assert health and health[-1]["ground_rejected_packets"] >= 20 and health[-1]["sim_rejected_packets"] >= 20
+    last = health[-1]
+    assert last["ground_rejected_packets"] >= 20
+    assert last["sim_rejected_packets"] + last["sim_foreign_packets"] >= 20  # not the sim's address: foreign
     stop = next(line for line in fcu.lines if line.startswith("fcu: stopped:"))
-    assert re.search(r"(\d+) rejected, \d+ sim restarts", stop) and int(re.search(r"(\d+) rejected, \d+ sim", stop)[1]) >= 20
+    m = re.search(r"(\d+) rejected, (\d+) from other addresses", stop)
+    assert m and int(m[1]) + int(m[2]) >= 20, stop
 
 
 def test_liveliness_and_queryable_follow_the_fcu_and_it_exits_cleanly(tmp_path, procs):

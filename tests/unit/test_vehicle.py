@@ -170,3 +170,14 @@ def test_offboard_velocity_follows_smoothly_and_a_hold_brakes():
     assert f[7000, 15] == pytest.approx(0.5, abs=0.01)
     assert np.abs(np.diff(f[:, 3:12], axis=0)).max() < 0.05  # velocity, accel, jerk: no step (snap 16 m/s^4 at most)
     assert np.abs(f[-1, 3:6]).max() < 1e-6  # braked to rest
+
+
+def test_targets_beyond_range_are_refused_whatever_the_fence():
+    c = Commander()
+    c.armed, c.mode, c.t_s = True, HOLD, 0.0
+    c.segment = Segment((0.0, 0.0, 2.0), (0.0, 0.0, 2.0), 0.0, 0.0, 0.0, 1e-3)
+    for far in ((0.0, 0.0, 1e30), (6000.0, 0.0, 2.0), (0.0, 0.0, -200.0), (math.inf, 0.0, 2.0)):
+        assert c.goto(far) == "DENIED"
+        assert c.offboard_setpoint(far, None) is False
+    assert c.goto((10.0, 0.0, 2.0)) == "ACCEPTED"
+    assert c.offboard_setpoint((10.0, 0.0, 3.0), None) is True

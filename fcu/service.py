@@ -52,7 +52,7 @@ class SimProtocol(asyncio.DatagramProtocol):
         c = self.client
         before = (c.stats.steps, c.stats.duplicates, c.stats.stale, c.last_time_usec)
         try:
-            replies = c.datagram_received(data)
+            replies = c.datagram_received(data, time.monotonic())
         except Exception as exc:  # noqa: BLE001 - never let one datagram kill the link
             self.errors += 1
             _log(f"fcu: error handling a datagram from {addr}: {exc!r}")
@@ -98,7 +98,7 @@ class GroundProtocol(asyncio.DatagramProtocol):
 
     def datagram_received(self, data: bytes, addr) -> None:
         try:
-            self.send(self.link.datagram_received(data, addr, self.link.now_us))
+            self.send(self.link.datagram_received(data, addr, self.link.now_us, time.monotonic()))
         except Exception as exc:  # noqa: BLE001 - never let one datagram kill the link
             self.errors += 1
             _log(f"fcu: ground link error on a datagram from {addr}: {exc!r}")

@@ -242,6 +242,28 @@ class Path:
                    Segment(p0, p0, yaw0, yaw1, t0_s, Ty))
 
 
+@dataclass
+class LinkTimer:
+    """When a ground link was last heard, on both clocks (DESIGN 5): ground stations send on
+    wall time while the vehicle may run at any speed, so a link is silent only once the
+    timeout has passed in sim time *and* in wall time; speed-up or slow-down never fakes a
+    loss. Runners without a wall clock (in process) pass ``wall_s = None``: sim time alone."""
+
+    sim_s: float | None = None
+    wall_s: float | None = None
+
+    def heard(self, sim_s: float, wall_s: float | None) -> None:
+        self.sim_s, self.wall_s = sim_s, wall_s
+
+    def silent(self, sim_s: float, wall_s: float | None, timeout_s: float) -> bool:
+        """True if never heard, or heard more than timeout_s ago on both clocks."""
+        if self.sim_s is None:
+            return True
+        if sim_s - self.sim_s <= timeout_s:
+            return False
+        return wall_s is None or self.wall_s is None or wall_s - self.wall_s > timeout_s
+
+
 # Targets beyond these from home are refused whatever the geofence says (as for mission
 # items): a hostile or mistyped 1e30 must not send the vehicle away.
 MAX_RANGE_M = 5000.0
@@ -294,8 +316,9 @@ class Commander:
         self._hold_until_s: float | None = None
         self._landed_since_s: float | None = None
         self._mode_since_s = 0.0
-        self._offboard_last_s = -math.inf
-        self.gcs_heard_s: float | None = None  # the last ground-station heartbeat (sim time)
+        self.wall_s: float | None = None  # the wall clock at the last update (None: in process)
+        self.offboard_heard = LinkTimer()  # the last offboard setpoint
+        self.gcs_heard = LinkTimer()  # the last ground-station heartbeat
         self.failsafe: str | None = None  # "ground link lost", "geofence" while one is active
         self._failsafe_action_s: float | None = None
         self.fence_breaches = 0
@@ -543,22 +566,23 @@ class Commander:
         self._text(f"gripper: {'grab' if grab else 'release'}")
         return "ACCEPTED"
 
-    def offboard_setpoint(self, pos_zup_m: Vec3, yaw: float | None) -> bool:
-        """False (and ignored) for a target beyond MAX_RANGE_M / ALT_RANGE_M from home."""
+    def offboard_setpoint(self, pos_zup_m: Vec3, yaw: float | None, wall_s: float | None = None) -> bool:
+        """False (and ignored) for a target beyond MAX_RANGE_M / ALT_RANGE_M from home.
+        ``wall_s``: the wall clock when it arrived (None: sim time alone)."""
         if not self.reachable(pos_zup_m):
             return False
-        self._offboard_last_s = self.t_s
+        self.offboard_heard.heard(self.t_s, wall_s)
         self._offboard_target = ("pos", tuple(pos_zup_m), yaw)
         if self.mode == OFFBOARD:
             self._follow_offboard()
         return True
 
-    def offboard_velocity(self, vel_zup_mps: Vec3, yaw: float | None) -> None:
+    def offboard_velocity(self, vel_zup_mps: Vec3, yaw: float | None, wall_s: float | None = None) -> None:
         """A velocity setpoint (m/s, zup), capped at the speed and climb limits."""
         vh = math.hypot(vel_zup_mps[0], vel_zup_mps[1])
         k = min(1.0, self.speed_mps / vh) if vh > 0 else 1.0
         vz = max(-self.cfg.climb_mps, min(self.cfg.climb_mps, vel_zup_mps[2]))
-        self._offboard_last_s = self.t_s
+        self.offboard_heard.heard(self.t_s, wall_s)
         self._offboard_target = ("vel", (vel_zup_mps[0] * k, vel_zup_mps[1] * k, vz), yaw)
         if self.mode == OFFBOARD:
             self._follow_offboard()
@@ -581,7 +605,7 @@ class Commander:
     def start_offboard(self) -> str:
         if not self.armed or self.landed:
             return "DENIED"
-        if self.t_s - self._offboard_last_s > self.cfg.offboard_timeout_s:
+        if self.offboard_heard.silent(self.t_s, self.wall_s, self.cfg.offboard_timeout_s):
             self._text("offboard refused: no recent setpoints")
             return "TEMPORARILY_REJECTED"
         self._set_mode(OFFBOARD)
@@ -634,9 +658,9 @@ class Commander:
         self.current += 1
 
     # -- failsafes ------------------------------------------------------------------------
-    def gcs_heartbeat(self, t_s: float) -> None:
-        """A ground station's heartbeat arrived."""
-        self.gcs_heard_s = t_s
+    def gcs_heartbeat(self, t_s: float, wall_s: float | None = None) -> None:
+        """A ground station's heartbeat arrived (at sim time t_s, wall clock wall_s)."""
+        self.gcs_heard.heard(t_s, wall_s)
         if self.failsafe == "ground link lost":
             self.failsafe = None
             self._failsafe_action_s = None
@@ -659,10 +683,10 @@ class Commander:
 
     def _check_datalink(self, t_s: float) -> None:
         cfg = self.cfg
-        if cfg.dl_action == "off" or self.gcs_heard_s is None or not self._in_air():
+        if cfg.dl_action == "off" or self.gcs_heard.sim_s is None or not self._in_air():
             return
         if self.failsafe != "ground link lost":
-            if t_s - self.gcs_heard_s > cfg.dl_loss_s:
+            if self.gcs_heard.silent(t_s, self.wall_s, cfg.dl_loss_s):
                 self.failsafe = "ground link lost"
                 self._text(f"ground link lost ({cfg.dl_loss_s:g} s): hold, then {cfg.dl_action}")
                 if self.mode not in (RTL, LAND):
@@ -731,9 +755,12 @@ class Commander:
             self._failsafe_action(cfg.fence_action)
 
     # -- the tick ------------------------------------------------------------------------
-    def update(self, state, t_s: float) -> None:
-        """Before each control step: landed detection, arrivals, timeouts, failsafes."""
+    def update(self, state, t_s: float, wall_s: float | None = None) -> None:
+        """Before each control step: landed detection, arrivals, timeouts, failsafes.
+        ``wall_s``: the runner's wall clock (s, any origin), for the ground-link timeouts;
+        None in process, where sim time alone counts."""
         self.t_s = t_s
+        self.wall_s = wall_s
         self.state = state
         on_ground = state.pos_zup_m[2] < self.ground_z_m + 0.08 and abs(state.vel_zup_mps[2]) < 0.2
         rising = self.segment is not None and self.segment.p1[2] > state.pos_zup_m[2] + 0.1
@@ -764,7 +791,7 @@ class Commander:
             self._text("no takeoff: auto-disarm")
             self.armed = False
             self._set_mode(DISARMED)
-        elif self.mode == OFFBOARD and t_s - self._offboard_last_s > self.cfg.offboard_timeout_s:
+        elif self.mode == OFFBOARD and self.offboard_heard.silent(t_s, wall_s, self.cfg.offboard_timeout_s):
             self._text("offboard setpoints lost: hold")
             self.hold()
         elif self.mode == MISSION and self.current < len(self.mission):

@@ -145,6 +145,7 @@ class GroundLink:
         self._pending: list[bytes] = []  # one-shots and STATUSTEXT, sent on the next poll
         self._acks: dict[tuple, tuple[int, int]] = {}  # command key -> (result, time_us)
         self.now_us = 0
+        self.wall_s: float | None = None
 
     # -- outbound --------------------------------------------------------------------
     def _destinations(self) -> list[tuple]:
@@ -286,8 +287,12 @@ class GroundLink:
         return []
 
     # -- inbound ---------------------------------------------------------------------
-    def datagram_received(self, data: bytes, addr, now_us: int) -> list[tuple[bytes, tuple]]:
+    def datagram_received(self, data: bytes, addr, now_us: int,
+                          wall_s: float | None = None) -> list[tuple[bytes, tuple]]:
+        """``now_us``: sim time; ``wall_s``: the wall clock on arrival (for the ground-link
+        timeouts, which count on both clocks), None where there is none."""
         self.now_us = now_us
+        self.wall_s = wall_s
         replies: list[bytes] = []
         for msg in self.codec.decode(data):
             self.stats.received += 1
@@ -621,7 +626,7 @@ class VehicleLink(GroundLink):
     def handle_heartbeat(self, msg) -> list[bytes]:
         """A ground station's heartbeat feeds the datalink-loss failsafe (COM_DL_LOSS_T)."""
         if msg.type == M.MAV_TYPE_GCS and (self.signing is None or self._signed_now):
-            self.commander.gcs_heartbeat(self.now_us * 1e-6)
+            self.commander.gcs_heartbeat(self.now_us * 1e-6, self.wall_s)
         return []
 
     # local zup <-> global
@@ -798,13 +803,13 @@ class VehicleLink(GroundLink):
             self.log(f"fcu: offboard {kind} NED ({', '.join(f'{v:g}' for v in shown)}) {'m' if use_pos else 'm/s'}, "
                      f"yaw {'-' if yaw is None else f'{msg.yaw:g} rad'}, type_mask 0x{mask:04x}")
         if use_pos:
-            if not self.commander.offboard_setpoint(target, yaw):
+            if not self.commander.offboard_setpoint(target, yaw, self.wall_s):
                 self.stats.rejected += 1
                 if target != getattr(self, "_last_refused_offboard", None):  # once per target
                     self._last_refused_offboard = target
                     self.statustext(M.MAV_SEVERITY_WARNING, "offboard: target beyond 5 km or -100..1000 m")
         else:
-            self.commander.offboard_velocity(target, yaw)
+            self.commander.offboard_velocity(target, yaw, self.wall_s)
         return []
 
     # the mission protocol
@@ -832,10 +837,10 @@ class VehicleLink(GroundLink):
                         "addr": None, "last_us": self.now_us, "retries": 0}
         return [self._request(0, self._upload)]
 
-    def datagram_received(self, data: bytes, addr, now_us: int):
+    def datagram_received(self, data: bytes, addr, now_us: int, wall_s: float | None = None):
         if self._upload is not None and self._upload["addr"] is None:
             self._upload["addr"] = addr
-        out = super().datagram_received(data, addr, now_us)
+        out = super().datagram_received(data, addr, now_us, wall_s)
         if self._upload is not None and self._upload["addr"] is None:
             self._upload["addr"] = addr
         return out

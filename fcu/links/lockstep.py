@@ -45,6 +45,7 @@ class LockstepClient:
         # --clock wall: ODOMETRY only updates the latest state; loops run on wall deadlines.
         self.step_on_receive = step_on_receive
         self.latest_state = None
+        self.wall_s: float | None = None
         self.monitor = monitor  # e.g. the Zenoh publisher: monitor.step(core, time_usec)
         # flown from the ground: the Commander is the reference and has the last word on
         # the motors (disarmed, idle) and the adaptation (frozen on the ground)
@@ -52,7 +53,9 @@ class LockstepClient:
         if commander is not None:
             self.reference = commander
 
-    def datagram_received(self, data: bytes) -> list[bytes]:
+    def datagram_received(self, data: bytes, wall_s: float | None = None) -> list[bytes]:
+        """``wall_s``: the wall clock on arrival, for the ground-link timeouts (None: none)."""
+        self.wall_s = wall_s
         out = []
         system_id = self.codec.mav.srcSystem
         for msg in self.codec.decode(data):
@@ -103,7 +106,7 @@ class LockstepClient:
                 return None
         gripper = 0.0
         if self.commander is not None:
-            self.commander.update(state, t * 1e-6)
+            self.commander.update(state, t * 1e-6, self.wall_s)
             self.core.set_adaptation_frozen(self.commander.adaptation_frozen)
         cmd = self.core.step(state, t, self.reference)
         motors = cmd.motor_thrust_n

@@ -56,7 +56,9 @@ def _take_off(conn, alt_m=2.0):
 
 
 def test_ground_heartbeat_lost_holds_then_lands(procs):
-    fcu, sim, conn = _ground_vehicle(procs)
+    # GIVEN the sim at 4x real time and a 2 s timeout: heartbeats (1 Hz, wall clock) are 4 s of
+    # sim time apart, so a loss counted on sim time alone would trip while they flow
+    fcu, sim, conn = _ground_vehicle(procs, speed="4")
     try:
         _set(conn, "COM_DL_LOSS_T", 2.0)
         _set(conn, "COM_FAIL_ACT_T", 2.0)

@@ -181,3 +181,42 @@ def test_targets_beyond_range_are_refused_whatever_the_fence():
         assert c.offboard_setpoint(far, None) is False
     assert c.goto((10.0, 0.0, 2.0)) == "ACCEPTED"
     assert c.offboard_setpoint((10.0, 0.0, 3.0), None) is True
+
+
+def test_link_timer_needs_silence_on_both_clocks():
+    from fcu.vehicle import LinkTimer
+
+    # GIVEN a link heard at sim 10 s, wall 100 s, and a 2 s timeout
+    t = LinkTimer()
+    assert t.silent(0.0, 0.0, 2.0)  # never heard
+    t.heard(10.0, 100.0)
+    # WHEN the sim runs 4x faster than the wall clock: 8 s of sim time in 2 s of wall time
+    assert not t.silent(18.0, 102.0, 2.0)
+    # WHEN the sim runs 4x slower: 0.5 s of sim time in 2.5 s of wall time
+    assert not t.silent(10.5, 102.5, 2.0)
+    # THEN only silence on both clocks is a loss
+    assert t.silent(12.5, 102.5, 2.0)
+    # and without a wall clock (in process) sim time alone counts
+    assert t.silent(12.5, None, 2.0)
+
+
+def test_datalink_loss_at_speed_does_not_trip_while_heartbeats_flow():
+    from fcu.core.frames import VehicleState
+    from fcu.vehicle import HOLD, Commander, CommanderConfig
+
+    c = Commander(CommanderConfig(dl_loss_s=2.0, failsafe_act_s=2.0, dl_action="land"))
+    hover = VehicleState((0.0, 0.0, 2.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    c.update(VehicleState((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)), 0.0, 0.0)
+    assert c.arm(True) == "ACCEPTED" and c.takeoff(2.0) == "ACCEPTED"
+    c.mode = HOLD
+    # GIVEN sim time at 4x the wall clock, a heartbeat every wall second (4 sim s)
+    for k in range(40):
+        t_s, wall_s = k * 0.1 * 4, k * 0.1
+        if k % 10 == 0:
+            c.gcs_heartbeat(t_s, wall_s)
+        c.update(hover, t_s, wall_s)
+        assert c.failsafe is None, (k, c.failsafe)
+    # WHEN they stop: after 2 s on both clocks the loss is declared
+    for k in range(40, 80):
+        c.update(hover, k * 0.4, k * 0.1)
+    assert c.failsafe == "ground link lost"

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from fcu.config import FlightConfig
 from fcu.core.attitude import AngleLoop, RateStatus, zeta_eq37, zeta_none
 from fcu.core.baselines import build_laws
-from fcu.core.frames import VehicleState, mat_vec, rotation_from_euler
+from contract.frames import VehicleState, mat_vec, rotation_from_euler
 from fcu.core.mixer import UNSATURATED, LagCompensator, QuadXMixer, Saturation
 from fcu.core.position import AttitudeTarget, PositionLoop
 from fcu.core.thrust import ThrustStatus

@@ -16,8 +16,9 @@ import time
 from dataclasses import dataclass
 
 from fcu.flight import FCU_COLUMNS, FlightCore
-from fcu.links.codec import Codec
-from fcu.links.csvlog import write_rows
+from contract.codec import Codec
+from contract.csvlog import write_rows
+from contract.urls import gcs_port_line, parse_endpoint, px4_port_line, sim_port_line
 from fcu.links.lockstep import LockstepClient
 
 
@@ -139,7 +140,7 @@ class _GroundTelemetry:
 
 
 def _announce(host: str, port: int) -> None:
-    print(f"fcu: listening for the sim on udp:{host}:{port}", flush=True)
+    print(sim_port_line(host, port), flush=True)
 
 
 async def run_service(core: FlightCore, reference, opts: ServiceOptions, announce=_announce) -> int:
@@ -148,7 +149,8 @@ async def run_service(core: FlightCore, reference, opts: ServiceOptions, announc
     closed on the way out."""
     session = monitor = None
     if opts.zenoh is not None and opts.zenoh.enabled:
-        from fcu.links.zenoh_link import FcuMonitor, open_session
+        from contract.monitoring import open_session
+        from fcu.links.zenoh_link import FcuMonitor
 
         ep = ", ".join(opts.zenoh.listen) or "no listen endpoint"
         try:
@@ -197,7 +199,7 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
         else:
             gh, gp = gtransport.get_extra_info("sockname")[:2]
             outs = ", ".join(f"udp:{h}:{p}" for h, p in opts.gcs_outputs) or "none"
-            _log(f"fcu: ground link on udp:{gh}:{gp} (MAVLink 2), telemetry to {outs} and to every peer")
+            _log(f"{gcs_port_line(gh, gp)}, telemetry to {outs} and to every peer")
     hooks = _Hooks([monitor, _GroundTelemetry(ground, gproto) if ground is not None else None])
     client = LockstepClient(core, reference, Codec(opts.sysid, 1), log=_log,
                             record=opts.log_path is not None,
@@ -362,9 +364,7 @@ async def run_px4_service(client, url: str, log_path: str | None,
     stop = asyncio.Event()
     for s in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(s, stop.set)
-    scheme, _, rest = url.partition(":")
-    host, _, port_s = rest.rpartition(":")
-    port = int(port_s)
+    scheme, host, port = parse_endpoint(url, ("tcp", "udp"))
     t0 = time.monotonic()
     task = None
     transport = None
@@ -375,7 +375,7 @@ async def run_px4_service(client, url: str, log_path: str | None,
             transport, _ = await loop.create_datagram_endpoint(
                 lambda: _Px4Datagrams(client), local_addr=(host, port))
             h, p = transport.get_extra_info("sockname")[:2]
-            print(f"fcu: PX4 plant mode, listening for the simulator on udp:{h}:{p}", flush=True)
+            print(px4_port_line(h, p), flush=True)
         await stop.wait()
     finally:
         if task is not None:

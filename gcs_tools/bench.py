@@ -15,7 +15,7 @@ import pstats
 import resource
 import time
 
-from fcu.core.frames import state_from_odometry
+from contract.frames import state_from_odometry
 from fcu.flight import FlightCore
 from gcs_tools.inproc import scenario_config
 from sim.scenario import load_scenario
@@ -94,7 +94,7 @@ class _NullSimulation:
     """Duck-types sim.simulation.Simulation with no physics: the floor's plant."""
 
     def __init__(self, n_steps: int, step_us: int) -> None:
-        from fcu.core.frames import Odometry
+        from contract.frames import Odometry
 
         self.n_steps, self.step_us = n_steps, step_us
         self.step_index = 0
@@ -154,7 +154,7 @@ def _floor_fcu(port_q, cpu) -> None:
 
 
 def _floor_sim(port: int, n_steps: int, cpu, out_q) -> None:
-    from fcu.links.codec import Codec
+    from contract.codec import Codec
     from sim.lockstep import LockstepServer, serve
 
     _pin(cpu)

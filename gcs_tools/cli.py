@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 from fcu.config import CONTROLLERS, PRESETS, ConfigError
-from fcu.links.zenoh_link import DEFAULT_ENDPOINT, add_zenoh_arguments
+from contract.monitoring import DEFAULT_ENDPOINT, add_zenoh_arguments
 
 
 def _scenario_for(args):
@@ -64,7 +64,8 @@ def cmd_demo(args) -> int:
 
 
 def cmd_sim(args) -> int:
-    from sim.lockstep import parse_udp_url, run_sim_process
+    from contract.urls import parse_udp_url
+    from sim.lockstep import run_sim_process
     from sim.scenario import load_scenario
 
     try:
@@ -82,7 +83,7 @@ def cmd_sim(args) -> int:
 
 
 def _zenoh_options(args):
-    from fcu.links.zenoh_link import options_from_args
+    from contract.monitoring import options_from_args
 
     try:
         return options_from_args(args, sysid=args.sysid)
@@ -123,7 +124,7 @@ def cmd_fcu(args) -> int:
     from fcu.flight import FlightCore
     from fcu.links.ground import LinkConfig
     from fcu.service import ServiceOptions, run_service
-    from sim.lockstep import parse_udp_url
+    from contract.urls import parse_udp_url
 
     if args.plant == "px4":
         return _cmd_fcu_px4(args)
@@ -211,12 +212,15 @@ def _cmd_fcu_px4(args) -> int:
     import re
     import tomllib
 
-    from fcu.links.codec import Codec
+    from contract.codec import Codec
+    from contract.urls import parse_endpoint
     from fcu.links.px4_plant import Px4Motors, Px4PlantClient
     from fcu.service import run_px4_service
 
-    if not re.fullmatch(r"(tcp|udp):[\w.\-]+:\d{1,5}", args.sim):
-        raise ConfigError(f"--sim: expected tcp:HOST:PORT or udp:HOST:PORT, got {args.sim!r}")
+    try:
+        parse_endpoint(args.sim, ("tcp", "udp"))
+    except ValueError as exc:
+        raise ConfigError(f"--sim: {exc}") from None
     if not args.vehicle:
         raise ConfigError("--plant px4 needs --vehicle FILE (the vehicle TOML: [fcu], [px4])")
     try:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fcu.links.csvlog import read_array
+from contract.csvlog import read_array
 from gcs_tools.up import Child, cli_argv, zenoh_endpoint
 
 _SIM_PORT = re.compile(r"fcu: listening for the sim on udp:[\d.]+:(\d+)")
@@ -150,7 +150,7 @@ def plot_flight(cols, out: Path) -> list[Path]:
 
 
 def run_demo(out: Path, *, speed: float = 0.0, progress: bool = True, timeout_s: float = 300.0) -> int:
-    from fcu.links.csvlog import write_rows
+    from contract.csvlog import write_rows
     from gcs_tools.fly import fly, format_flight
     from gcs_tools.inproc import COLUMNS
     from gcs_tools.mission import MissionError, Tlog, connect, load_plan

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fcu.config import ConfigError, FlightConfig, flight_config_from_table
-from fcu.core.frames import f32, state_from_odometry
+from contract.frames import f32, state_from_odometry
 from fcu.core.trajectory import Reference, reference_from_table
 from fcu.flight import FCU_COLUMNS, FlightCore
 from sim.scenario import Scenario

@@ -15,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-from fcu.links.zenoh_link import ROOT, open_session
+from contract.monitoring import ROOT, open_session
 
 _ALIVE = "alive"
 

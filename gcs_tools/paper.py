@@ -16,7 +16,7 @@ import numpy as np
 
 from fcu.config import FlightConfig
 from fcu.core.thrust import lyapunov_p
-from fcu.links.csvlog import write_rows
+from contract.csvlog import write_rows
 from gcs_tools.inproc import COLUMNS, RunResult, run_inproc, scenario_config
 from gcs_tools.metrics import FITNESS_STATES, effort_table, fitness_table, settle_time_s
 from sim.scenario import Scenario

@@ -18,7 +18,7 @@ import threading
 import time
 from pathlib import Path
 
-from fcu.links.csvlog import read_rows
+from contract.csvlog import read_rows
 
 _PORT_LINE = re.compile(r"fcu: listening for the sim on udp:([\d.]+):(\d+)")
 

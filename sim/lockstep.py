@@ -25,8 +25,9 @@ import sys
 import time
 from dataclasses import dataclass
 
-from fcu.links.codec import FCU_COMPONENT_ID, FLAG_LOCKSTEP, SIM_COMPONENT_ID, Codec, from_peer
-from fcu.links.csvlog import write_rows
+from contract.codec import FCU_COMPONENT_ID, FLAG_LOCKSTEP, SIM_COMPONENT_ID, Codec, from_peer
+from contract.csvlog import write_rows
+from contract.urls import parse_udp_url
 from sim.simulation import SIM_COLUMNS, Simulation
 
 
@@ -186,15 +187,6 @@ class LockstepServer:
         self.done = True
 
 
-def parse_udp_url(url: str) -> tuple[str, int]:
-    """``udp:HOST:PORT`` (or ``udpout:``/``udpin:``) -> (host, port)."""
-    scheme, _, rest = url.partition(":")
-    host, _, port = rest.rpartition(":")
-    if scheme not in ("udp", "udpin", "udpout") or not host or not port.isdigit() or not 0 <= int(port) < 65536:
-        raise ValueError(f"expected udp:HOST:PORT, got {url!r}")
-    return host, int(port)
-
-
 _SPIN_S = 2e-3
 
 
@@ -299,7 +291,8 @@ def run_sim_process(args) -> int:
     log = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
     session = monitor = None
     if args.zenoh is not None and args.zenoh.enabled:
-        from fcu.links.zenoh_link import TruthPublisher, open_session
+        from contract.monitoring import open_session
+        from sim.truth import TruthPublisher
 
         try:
             session = open_session(args.zenoh)

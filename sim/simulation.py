@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from fcu.core.frames import Odometry, VehicleState, odometry_from_state
+from contract.frames import Odometry, VehicleState, odometry_from_state
 from sim.actuators import make_actuators
 from sim.payload import PayloadEvent, PayloadSchedule
 from sim.plant import GroundContact, QuadPlant

@@ -19,7 +19,7 @@ import math
 from dataclasses import dataclass
 
 from fcu.config import AngleGains, RateGains
-from fcu.core.frames import wrap_pi
+from contract.frames import wrap_pi
 from fcu.core.position import AttitudeTarget
 
 Vec3 = tuple[float, float, float]

@@ -20,7 +20,7 @@ import math
 import os
 from dataclasses import dataclass, field
 
-from fcu.core.frames import (
+from contract.frames import (
     FlatEarth,
     euler_ned_to_zup,
     euler_zup_to_ned,
@@ -31,7 +31,7 @@ from fcu.core.frames import (
     vel_ned_to_zup,
     vel_zup_to_ned,
 )
-from fcu.links.codec import Codec, mavlink
+from contract.codec import Codec, mavlink
 from fcu.params import BY_ID, LINK_PARAMS, PARAMS, VEHICLE_PARAMS, value_of, with_param
 from fcu.vehicle import (
     DO_CHANGE_SPEED,

@@ -15,8 +15,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from fcu.core.frames import state_from_odometry
-from fcu.links.codec import SIM_COMPONENT_ID, Codec, from_peer, odometry_from_msg
+from contract.frames import state_from_odometry
+from contract.codec import SIM_COMPONENT_ID, Codec, from_peer, odometry_from_msg
 
 
 @dataclass

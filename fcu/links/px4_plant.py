@@ -20,8 +20,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from fcu.core.frames import FlatEarth, Odometry, state_from_odometry
-from fcu.links.codec import Codec, mavlink
+from contract.frames import FlatEarth, Odometry, state_from_odometry
+from contract.codec import Codec, mavlink
 
 
 @dataclass(frozen=True, slots=True)
@@ -55,7 +55,7 @@ class Px4Motors:
 
 def odometry_from_hil_state(msg, origin: FlatEarth) -> Odometry:
     """HIL_STATE_QUATERNION -> Odometry (body velocity FRD from the NED one)."""
-    from fcu.core.frames import euler_from_quat, mat_t_vec, rotation_from_euler
+    from contract.frames import euler_from_quat, mat_t_vec, rotation_from_euler
 
     q = tuple(msg.attitude_quaternion)
     pos = origin.ned_from_geodetic(msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3)

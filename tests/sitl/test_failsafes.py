@@ -12,6 +12,7 @@ import time
 
 import pytest
 
+from contract.urls import GCS_PORT_LINE
 from gcs_tools.mission import M, command, connect
 
 from .conftest import scenario_file, start_fcu
@@ -22,11 +23,11 @@ HOME_ALT = 488.0
 def _ground_vehicle(procs, speed="2"):
     fcu, port = start_fcu(procs, "demo", "--reference", "ground", "--gcs-bind", "udp:127.0.0.1:0",
                           "--gcs", "udp:127.0.0.1:9")
-    m = fcu.wait_line(re.compile(r"ground link on udp:127.0.0.1:(\d+)"), 10.0)
+    m = fcu.wait_line(GCS_PORT_LINE, 10.0)
     assert m, fcu.lines
     sim = procs("sim", "sim", "--scenario", "demo", "--fcu", f"udp:127.0.0.1:{port}", "--speed", speed,
                 "--no-zenoh")
-    return fcu, sim, connect(f"udpout:127.0.0.1:{m.group(1)}")
+    return fcu, sim, connect(f"udpout:127.0.0.1:{m.group(2)}")
 
 
 def _recv(conn, kinds, pred, timeout_s):
@@ -131,9 +132,9 @@ def test_sim_lost_is_critical_and_recovers_when_it_returns(tmp_path, procs):
     path = scenario_file(tmp_path, "practical", 600.0)
     fcu, port = start_fcu(procs, path, "--gcs-bind", "udp:127.0.0.1:0", "--gcs", "udp:127.0.0.1:9",
                           "--sim-timeout", "0.5")
-    m = fcu.wait_line(re.compile(r"ground link on udp:127.0.0.1:(\d+)"), 10.0)
+    m = fcu.wait_line(GCS_PORT_LINE, 10.0)
     sim = procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "1", "--no-zenoh")
-    conn = connect(f"udpout:127.0.0.1:{m.group(1)}")
+    conn = connect(f"udpout:127.0.0.1:{m.group(2)}")
     try:
         assert _recv(conn, "HEARTBEAT", lambda h: h.system_status == M.MAV_STATE_ACTIVE, 5)
         sim.stop()
@@ -157,9 +158,9 @@ def test_an_estimate_pinned_at_its_bound_is_reported(tmp_path, procs):
     3.0 kg m_hat sits on its bound, and after QS_EST_PIN_T the ground is told."""
     path = scenario_file(tmp_path, "practical", 600.0)
     fcu, port = start_fcu(procs, path, "--gcs-bind", "udp:127.0.0.1:0", "--gcs", "udp:127.0.0.1:9")
-    m = fcu.wait_line(re.compile(r"ground link on udp:127.0.0.1:(\d+)"), 10.0)
+    m = fcu.wait_line(GCS_PORT_LINE, 10.0)
     procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "1", "--no-zenoh")
-    conn = connect(f"udpout:127.0.0.1:{m.group(1)}")  # before the payload step at 4 s of sim time
+    conn = connect(f"udpout:127.0.0.1:{m.group(2)}")  # before the payload step at 4 s of sim time
     try:
         _set(conn, "QS_EST_PIN_T", 0.5)
         _set(conn, "QS_MASS_MAX", 3.0)
@@ -183,9 +184,9 @@ def test_a_payload_too_heavy_to_carry_is_reported(tmp_path, procs):
     path = tmp_path / "overload.toml"
     path.write_text(text)
     fcu, port = start_fcu(procs, str(path), "--gcs-bind", "udp:127.0.0.1:0", "--gcs", "udp:127.0.0.1:9")
-    m = fcu.wait_line(re.compile(r"ground link on udp:127.0.0.1:(\d+)"), 10.0)
+    m = fcu.wait_line(GCS_PORT_LINE, 10.0)
     procs("sim", "sim", "--scenario", str(path), "--fcu", f"udp:127.0.0.1:{port}", "--speed", "1", "--no-zenoh")
-    conn = connect(f"udpout:127.0.0.1:{m.group(1)}")
+    conn = connect(f"udpout:127.0.0.1:{m.group(2)}")
     try:
         text = _recv(conn, "STATUSTEXT", lambda s: "cannot carry" in s.text, 10)
         assert text is not None and text.severity == M.MAV_SEVERITY_CRITICAL

@@ -23,16 +23,17 @@ import time
 import numpy as np
 
 os.environ.setdefault("MAVLINK20", "1")
+from contract.urls import GCS_PORT_LINE
 from hypothesis import HealthCheck, example, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 from hypothesis.strategies import SearchStrategy  # noqa: E402
 from pymavlink.dialects.v10 import common as mavlink1  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
-from fcu.core.frames import VehicleState  # noqa: E402
+from contract.frames import VehicleState  # noqa: E402
 from fcu.flight import FCU_COLUMNS, FlightCore  # noqa: E402
-from fcu.links.codec import FCU_COMPONENT_ID, SIM_COMPONENT_ID, Codec  # noqa: E402
-from fcu.links.csvlog import read_rows  # noqa: E402
+from contract.codec import FCU_COMPONENT_ID, SIM_COMPONENT_ID, Codec  # noqa: E402
+from contract.csvlog import read_rows  # noqa: E402
 from fcu.links.lockstep import LockstepClient  # noqa: E402
 from fcu.params import BY_ID  # noqa: E402
 from gcs_tools.inproc import run_inproc, scenario_config  # noqa: E402
@@ -495,7 +496,7 @@ def test_a_vehicle_link_refuses_a_hostile_mission_upload():
 
 
 # --- real processes ---------------------------------------------------------------------------
-GCS_LINE = re.compile(r"ground link on udp:127\.0\.0\.1:(\d+)")
+GCS_LINE = GCS_PORT_LINE
 SIM_SOCKET = re.compile(r"sim: lockstep socket on udp:127\.0\.0\.1:(\d+)")
 FCU_STOP = re.compile(r"fcu: stopped: (\d+) steps to t = ([\d.]+) s .*?, (\d+) stale dropped, (\d+) rejected, "
                       r"(\d+) from other addresses, (\d+) sim restarts, (\d+) handler errors.*ground link: .* "
@@ -523,7 +524,7 @@ def _plausible_odometry(k: int) -> bytes:
     """A well-formed ODOMETRY as the sim sends it, from the sim's system and component, far
     ahead in time (and now and then with another reset_counter): what a third party could
     inject into the fcu's lockstep if it listened to anyone."""
-    from fcu.core.frames import Odometry
+    from contract.frames import Odometry
 
     odo = Odometry(10**9 + k * 1000, (0.0, 0.0, -5.0), (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
     return Codec(1, SIM_COMPONENT_ID).encode_odometry(odo, 7 if k % 3 else 8)
@@ -543,7 +544,7 @@ def test_fuzzing_every_port_of_a_flying_pair_changes_nothing(tmp_path, procs):
     fcu, fcu_sim_port = start_fcu(procs, path, "--log", str(fcu_log))
     m = fcu.wait_line(GCS_LINE, 10.0)
     assert m, fcu.lines
-    ground_port = int(m.group(1))
+    ground_port = int(m.group(2))
     sim = procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{fcu_sim_port}", "--speed", "1",
                 "--log", str(sim_log), "--no-zenoh", "--reset-counter", "9")
     m = sim.wait_line(SIM_SOCKET, 20.0)

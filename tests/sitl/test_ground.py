@@ -11,6 +11,7 @@ import time
 import pytest
 
 os.environ.setdefault("MAVLINK20", "1")
+from contract.urls import GCS_PORT_LINE
 from pymavlink import mavutil  # noqa: E402
 
 from fcu.params import LINK_PARAMS, PARAMS  # noqa: E402
@@ -24,13 +25,13 @@ M = mavutil.mavlink
 def flying(tmp_path, procs):
     path = scenario_file(tmp_path, "practical", 60.0)
     fcu, port = start_fcu(procs, path, "--gcs-bind", "udp:127.0.0.1:0", "--gcs", "udp:127.0.0.1:9")
-    m = fcu.wait_line(re.compile(r"ground link on udp:127.0.0.1:(\d+)"), 10.0)
+    m = fcu.wait_line(GCS_PORT_LINE, 10.0)
     assert m, fcu.lines
     procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "1", "--no-zenoh")
-    gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{m.group(1)}", source_system=255, source_component=190)
+    gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{m.group(2)}", source_system=255, source_component=190)
     gcs.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
     try:
-        yield gcs, fcu, int(m.group(1))
+        yield gcs, fcu, int(m.group(2))
     finally:
         gcs.close()
 
@@ -158,11 +159,11 @@ def test_parameters_persist_through_preflight_storage_and_a_restart(tmp_path, pr
 
     def start():
         fcu, port = start_fcu(procs, path, "--gcs-bind", "udp:127.0.0.1:0", "--params", str(pfile))
-        m = fcu.wait_line(re.compile(r"ground link on udp:127.0.0.1:(\d+)"), 10.0)
+        m = fcu.wait_line(GCS_PORT_LINE, 10.0)
         assert m, fcu.lines
         sim = procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "1",
                     "--no-zenoh")
-        gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{m.group(1)}", source_system=255, source_component=190)
+        gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{m.group(2)}", source_system=255, source_component=190)
         gcs.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
         assert _wait(gcs, "HEARTBEAT", 10.0)
         return fcu, sim, gcs

@@ -9,7 +9,8 @@ import time
 import numpy as np
 import pytest
 
-from fcu.links.csvlog import read_rows
+from contract.urls import GCS_PORT_LINE, PX4_PORT_LINE
+from contract.csvlog import read_rows
 from gcs_tools.inproc import run_inproc, scenario_config
 from gcs_tools.up import run_up
 from sim.scenario import load_scenario
@@ -147,9 +148,9 @@ def test_px4_plant_mode_flies_a_simulator_written_for_px4(tmp_path, procs, trans
                     "--vehicle", vehicle)
     else:
         fcu = procs("fcu", "fcu", "--plant", "px4", "--sim", "udp:127.0.0.1:0", "--vehicle", vehicle)
-        m = fcu.wait_line(re.compile(r"listening for the simulator on udp:127.0.0.1:(\d+)"), 20.0)
+        m = fcu.wait_line(PX4_PORT_LINE, 20.0)
         assert m, fcu.lines
-        plant = Child("px4_sim", [sys.executable, plant_py, path, "udp", m.group(1), str(log)], echo=False)
+        plant = Child("px4_sim", [sys.executable, plant_py, path, "udp", m.group(2), str(log)], echo=False)
     try:
         plant.proc.wait(120)
     finally:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import re
 import shutil
 import sys
+from contract.urls import GCS_PORT_LINE
 from pathlib import Path
 
 from fcu.params import LINK_PARAMS, PARAMS, VEHICLE_PARAMS
@@ -34,11 +35,11 @@ def _mavproxy() -> str:
 
 def test_mavproxy_lists_sets_params_loads_waypoints_and_arms(tmp_path, procs):
     fcu, port = start_fcu(procs, "demo", "--reference", "ground", "--gcs-bind", "udp:127.0.0.1:0")
-    m = fcu.wait_line(re.compile(r"ground link on udp:127\.0\.0\.1:(\d+)"), 10.0)
+    m = fcu.wait_line(GCS_PORT_LINE, 10.0)
     assert m, fcu.lines
     procs("sim", "sim", "--scenario", "demo", "--fcu", f"udp:127.0.0.1:{port}", "--speed", "1", "--no-zenoh")
     (tmp_path / "m.waypoints").write_text(WAYPOINTS)
-    mp = Child("mavproxy", [sys.executable, _mavproxy(), "--master", f"udpout:127.0.0.1:{m.group(1)}"], echo=False, stdin=True, cwd=str(tmp_path))
+    mp = Child("mavproxy", [sys.executable, _mavproxy(), "--master", f"udpout:127.0.0.1:{m.group(2)}"], echo=False, stdin=True, cwd=str(tmp_path))
     try:
         assert mp.wait_line(re.compile(r"Detected vehicle 1:1"), 30.0), mp.lines
 

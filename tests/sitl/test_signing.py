@@ -14,6 +14,7 @@ import time
 import pytest
 
 os.environ.setdefault("MAVLINK20", "1")
+from contract.urls import GCS_PORT_LINE
 from pymavlink import mavutil  # noqa: E402
 
 from .conftest import start_fcu  # noqa: E402
@@ -53,10 +54,10 @@ def signed_vehicle(tmp_path, procs):
     def start(*extra):
         fcu, port = start_fcu(procs, "demo", "--reference", "ground", "--gcs-bind", "udp:127.0.0.1:0",
                               "--gcs", "udp:127.0.0.1:9", "--signing-key", str(tmp_path / "key"), *extra)
-        m = fcu.wait_line(re.compile(r"ground link on udp:127.0.0.1:(\d+)"), 10.0)
+        m = fcu.wait_line(GCS_PORT_LINE, 10.0)
         assert m, fcu.lines
         procs("sim", "sim", "--scenario", "demo", "--fcu", f"udp:127.0.0.1:{port}", "--speed", "1", "--no-zenoh")
-        return fcu, int(m.group(1))
+        return fcu, int(m.group(2))
     return key, start
 
 

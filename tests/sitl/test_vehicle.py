@@ -9,6 +9,7 @@ import time
 
 import pytest
 
+from contract.urls import GCS_PORT_LINE
 from gcs_tools.mission import Item, M, clear, command, connect, download, upload
 
 from .conftest import start_fcu
@@ -26,9 +27,9 @@ def _ll(n: float, e: float) -> tuple[int, int]:
 def vehicle(procs):
     fcu, port = start_fcu(procs, DEMO, "--reference", "ground", "--gcs-bind", "udp:127.0.0.1:0",
                           "--gcs", "udp:127.0.0.1:9")
-    m = fcu.wait_line(re.compile(r"ground link on udp:127.0.0.1:(\d+)"), 10.0)
+    m = fcu.wait_line(GCS_PORT_LINE, 10.0)
     procs("sim", "sim", "--scenario", DEMO, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "2", "--no-zenoh")
-    conn = connect(f"udpout:127.0.0.1:{m.group(1)}")
+    conn = connect(f"udpout:127.0.0.1:{m.group(2)}")
     try:
         yield conn, fcu
     finally:

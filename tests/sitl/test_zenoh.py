@@ -11,8 +11,9 @@ import time
 
 import numpy as np
 
-from fcu.links.csvlog import read_rows
-from fcu.links.zenoh_link import ZenohOptions, open_session
+from contract.urls import GCS_PORT_LINE
+from contract.csvlog import read_rows
+from contract.monitoring import ZenohOptions, open_session
 from gcs_tools.up import run_up
 
 from .conftest import scenario_file, start_fcu
@@ -86,14 +87,14 @@ def test_rejected_packets_are_counted_on_zenoh(tmp_path, procs):
     path = scenario_file(tmp_path, "practical", 3.0)
     ep = _free_endpoint()
     fcu, port = start_fcu(procs, path, "--zenoh-listen", ep, "--gcs-bind", "udp:127.0.0.1:0")
-    m = fcu.wait_line(re.compile(r"ground link on udp:127.0.0.1:(\d+)"), 10.0)
+    m = fcu.wait_line(GCS_PORT_LINE, 10.0)
     rec = procs("record", "record", "--out", str(tmp_path / "rec.jsonl"), "--until-gone",
                 "--duration", "60", "--zenoh-connect", ep)
     assert rec.wait_line(re.compile("fcu/alive is alive"), 20.0), rec.lines
     sim = procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "2", "--no-zenoh")
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as raw:
         for i in range(20):  # garbage, and a MAVLink 2 start byte with nothing valid after it
-            raw.sendto(b"\xfd" + bytes([i]) * 30, ("127.0.0.1", int(m.group(1))))
+            raw.sendto(b"\xfd" + bytes([i]) * 30, ("127.0.0.1", int(m.group(2))))
             raw.sendto(b"not mavlink at all", ("127.0.0.1", port))
     sim.proc.wait(60)
     fcu.proc.send_signal(signal.SIGTERM)

@@ -3,7 +3,7 @@ import dataclasses
 import numpy as np
 
 from fcu.config import practical_preset
-from fcu.core.frames import VehicleState
+from contract.frames import VehicleState
 from fcu.core.trajectory import Hold, PaperTrajectory
 from fcu.flight import FlightCore
 

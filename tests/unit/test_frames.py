@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from fcu.core import frames as fr
+from contract import frames as fr
 
 
 def test_ned_zup_is_its_own_inverse(rng):

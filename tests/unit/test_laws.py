@@ -33,7 +33,7 @@ def test_paper_trajectory_derivatives_and_rest_start():
 
 
 def test_eq19_attitude_points_thrust_along_commanded_acceleration(rng):
-    from fcu.core.frames import rotation_from_euler
+    from contract.frames import rotation_from_euler
 
     for _ in range(100):
         U = tuple(rng.normal(scale=3.0, size=3))

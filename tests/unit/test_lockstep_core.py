@@ -3,7 +3,7 @@
 import dataclasses
 
 from fcu.flight import FlightCore
-from fcu.links.codec import Codec
+from contract.codec import Codec
 from fcu.links.lockstep import LockstepClient
 from gcs_tools.inproc import scenario_config
 from sim.lockstep import LockstepServer

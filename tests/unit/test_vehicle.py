@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fcu.config import flight_config_from_table
-from fcu.core.frames import state_from_odometry
+from contract.frames import state_from_odometry
 from fcu.flight import FlightCore
 from fcu.vehicle import (
     HOLD,
@@ -201,7 +201,7 @@ def test_link_timer_needs_silence_on_both_clocks():
 
 
 def test_datalink_loss_at_speed_does_not_trip_while_heartbeats_flow():
-    from fcu.core.frames import VehicleState
+    from contract.frames import VehicleState
     from fcu.vehicle import HOLD, Commander, CommanderConfig
 
     c = Commander(CommanderConfig(dl_loss_s=2.0, failsafe_act_s=2.0, dl_action="land"))

@@ -4,10 +4,10 @@ import json
 import re
 
 from fcu.config import practical_preset
-from fcu.core.frames import VehicleState
+from contract.frames import VehicleState
 from fcu.core.trajectory import PaperTrajectory
 from fcu.flight import FlightCore
-from fcu.links.zenoh_link import (
+from contract.monitoring import (
     adaptation_payload,
     control_payload,
     params_payload,

@@ -17,7 +17,7 @@ os.environ.setdefault("MAVLINK20", "1")  # before pymavlink is imported anywhere
 
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
-from fcu.core.frames import Odometry  # noqa: E402
+from contract.frames import Odometry  # noqa: E402
 
 FLAG_LOCKSTEP = 1
 SIM_COMPONENT_ID = 200  # the sim's MAVLink component; the fcu is component 1 of the same system

@@ -15,6 +15,7 @@ import sys
 import time
 from dataclasses import dataclass
 
+from fcu.autopilot import Autopilot
 from fcu.flight import FCU_COLUMNS, FlightCore
 from contract.codec import Codec
 from contract.csvlog import write_rows
@@ -84,6 +85,8 @@ class ServiceOptions:
     params_path: str | None = None  # the parameter file MAV_CMD_PREFLIGHT_STORAGE reads and writes
     link_cfg: object = None  # fcu.links.ground.LinkConfig (None: defaults)
     signing: object = None  # fcu.links.signing.Signing for the ground link, or None
+    stats_json: str | None = None  # where the stop statistics go as JSON (None: only the stop line)
+    script_path: str | None = None  # a scripted ground station on sim time (fcu.script), or None
 
 
 class GroundProtocol(asyncio.DatagramProtocol):
@@ -121,9 +124,9 @@ class _Hooks:
     def __init__(self, hooks) -> None:
         self.hooks = [h for h in hooks if h is not None]
 
-    def step(self, core, time_usec: int) -> None:
+    def step(self, autopilot, time_usec: int) -> None:
         for h in self.hooks:
-            h.step(core, time_usec)
+            h.step(autopilot, time_usec)
 
     def reset(self) -> None:
         for h in self.hooks:
@@ -135,7 +138,7 @@ class _GroundTelemetry:
     def __init__(self, link, proto: GroundProtocol) -> None:
         self.link, self.proto = link, proto
 
-    def step(self, core, time_usec: int) -> None:
+    def step(self, autopilot, time_usec: int) -> None:
         self.proto.send(self.link.poll(time_usec))
 
 
@@ -201,10 +204,21 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
             outs = ", ".join(f"udp:{h}:{p}" for h, p in opts.gcs_outputs) or "none"
             _log(f"{gcs_port_line(gh, gp)}, telemetry to {outs} and to every peer")
     hooks = _Hooks([monitor, _GroundTelemetry(ground, gproto) if ground is not None else None])
-    client = LockstepClient(core, reference, Codec(opts.sysid, 1), log=_log,
+    pre_step = None
+    if opts.script_path is not None:
+        from fcu.script import ScriptedGround, load_script
+
+        if ground is None or opts.commander is None:
+            raise ValueError("--script needs a vehicle flown from the ground (a ground link and --reference ground)")
+        script = ScriptedGround(load_script(opts.script_path), system_id=opts.sysid, log=_log)
+        _log(f"fcu: script {opts.script_path}: {len(script.steps)} steps on sim time")
+
+        def pre_step(t_us: int) -> None:  # on sim time only: wall_s None keeps it deterministic
+            script.before_step(ground, t_us, None)
+    autopilot = Autopilot(core, None if opts.commander is not None else reference, opts.commander)
+    client = LockstepClient(autopilot, Codec(opts.sysid, 1), log=_log,
                             record=opts.log_path is not None,
-                            step_on_receive=opts.clock == "lockstep", monitor=hooks,
-                            commander=opts.commander)
+                            step_on_receive=opts.clock == "lockstep", monitor=hooks, pre_step=pre_step)
     transport, proto = await loop.create_datagram_endpoint(
         lambda: SimProtocol(client), local_addr=(opts.host, opts.port))
     host, port = transport.get_extra_info("sockname")[:2]
@@ -215,22 +229,18 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
         ground.sim_rejected = lambda: client.stats.rejected + client.codec.rejected + proto.foreign
     if monitor is not None:
         monitor.health = lambda: _health(client, proto, ground, opts.commander)
-    tasks = [asyncio.create_task(_watch_sim(client, proto, opts.sim_timeout_s, stop, ground, gproto))]
     jitter: list[float] = []
-    if opts.clock == "wall":
-        tasks.append(asyncio.create_task(_wall_clock_loop(core, reference, client, proto, jitter, stop,
-                                                          hooks)))
     try:
-        await stop.wait()
+        # Supervision: a task that dies takes the group down with its traceback, and the
+        # process exits non-zero (asyncio.run re-raises), never silently.
+        async with asyncio.TaskGroup() as tg:
+            tg.create_task(_watch_sim(client, proto, opts.sim_timeout_s, stop, ground, gproto))
+            if opts.clock == "wall":
+                tg.create_task(_wall_clock_loop(autopilot, client, proto, jitter, stop, hooks))
+            tg.create_task(_until(stop))
+    except* _Stopped:
+        pass
     finally:
-        for task in tasks:
-            task.cancel()
-        for task in tasks:
-            try:
-                await task
-            except asyncio.CancelledError:
-                if not task.cancelled():
-                    raise
         transport.close()
         if gtransport is not None:
             gtransport.close()
@@ -241,6 +251,8 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
         st = client.stats
         wall = time.monotonic() - t0
         last = (client.last_time_usec or 0) * 1e-6
+        if opts.stats_json:
+            _write_stats(opts.stats_json, client, proto, ground, gproto, monitor, wall, last)
         print(f"fcu: stopped: {st.steps} steps to t = {last:.4f} s in {wall:.2f} s wall, "
               f"{st.duplicates} duplicates answered from cache, {st.stale} stale dropped, "
               f"{st.rejected + client.codec.rejected} rejected, {proto.foreign} from other addresses, "
@@ -253,6 +265,36 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
                  if ground is not None else ""),
               flush=True)
     return 0
+
+
+class _Stopped(Exception):
+    """SIGINT or SIGTERM: the orderly end of the task group."""
+
+
+async def _until(stop: asyncio.Event) -> None:
+    await stop.wait()
+    raise _Stopped
+
+
+def _write_stats(path: str, client, proto, ground, gproto, monitor, wall_s: float, t_end_s: float) -> None:
+    """The stop statistics as JSON (--stats-json), for launchers and benches: no regexes."""
+    import json
+
+    st = client.stats
+    out = {"steps": st.steps, "duplicates": st.duplicates, "stale": st.stale,
+           "rejected": st.rejected + client.codec.rejected, "foreign": proto.foreign, "restarts": st.restarts,
+           "handler_errors": proto.errors, "t_end_s": t_end_s, "wall_s": wall_s,
+           "zenoh_samples": monitor.published if monitor is not None else None, "ground": None}
+    if ground is not None:
+        g = ground.stats
+        out["ground"] = {"received": g.received, "commands": g.commands,
+                         "rejected": g.rejected + ground.codec.rejected, "handler_errors": gproto.errors,
+                         "by_type": dict(g.by_type)}
+    try:
+        with open(path, "w") as fh:
+            json.dump(out, fh, indent=1)
+    except OSError as exc:
+        _log(f"fcu: ERROR: cannot write --stats-json {path}: {exc}")
 
 
 def _health(client, proto, ground, commander) -> dict:
@@ -306,12 +348,13 @@ async def _watch_sim(client: LockstepClient, proto: SimProtocol, timeout_s: floa
 _FINE_S = 1.5e-3
 
 
-async def _wall_clock_loop(core: FlightCore, reference, client: LockstepClient, proto: SimProtocol,
+async def _wall_clock_loop(autopilot: Autopilot, client: LockstepClient, proto: SimProtocol,
                            errors_s: list[float], stop: asyncio.Event, monitor=None) -> None:
     """--clock wall: the control period on wall-clock deadlines (next += period, never a
-    plain sleep), the latest state from the free-running sim, the command sent at once.
-    Records each period's start error against its deadline."""
-    period_s = core.config.inner_period_us * 1e-6
+    plain sleep), the latest state from the free-running sim, the vehicle tick, the command
+    sent at once (and logged, with --log). Records each period's start error against its
+    deadline."""
+    period_s = autopilot.config.inner_period_us * 1e-6
     t0 = None
     k = 0
     while not stop.is_set():
@@ -337,10 +380,14 @@ async def _wall_clock_loop(core: FlightCore, reference, client: LockstepClient, 
             proto.transport.sendto(client.codec.encode_actuators(now_us, (0.0,) * 4, flags=0), proto.peer)
             k += 1
             continue
-        cmd = core.step(client.latest_state, now_us, reference)
-        proto.transport.sendto(client.codec.encode_actuators(now_us, cmd.motor_thrust_n, flags=0), proto.peer)
+        cmd = autopilot.step(client.latest_state, now_us, now)
+        proto.transport.sendto(client.codec.encode_actuators(now_us, cmd.motor_thrust_n, cmd.gripper, flags=0),
+                               proto.peer)
+        client.stats.steps += 1
+        if client.record:
+            client.rows.append(autopilot.row())
         if monitor is not None:
-            monitor.step(core, now_us)
+            monitor.step(autopilot, now_us)
         k += 1
         if now - deadline > 10 * period_s:  # fell far behind (suspended): skip, do not burst
             k = int((now - t0) / period_s) + 1

@@ -17,6 +17,7 @@ import numpy as np
 from fcu.config import ConfigError, FlightConfig, flight_config_from_table
 from contract.frames import f32, state_from_odometry
 from fcu.core.trajectory import Reference, reference_from_table
+from fcu.autopilot import Autopilot
 from fcu.flight import FCU_COLUMNS, FlightCore
 from sim.scenario import Scenario
 from sim.simulation import SIM_COLUMNS, Simulation
@@ -86,7 +87,7 @@ def run_inproc(scenario: Scenario, config: FlightConfig, reference: Reference, *
     ``quantise=True`` rounds the odometry and the motor commands to float32 as the wire
     does, so the run is bit-identical to a lockstep run of the same scenario."""
     sim = Simulation(scenario, config.inner_period_us)
-    core = FlightCore(config)
+    autopilot = Autopilot(FlightCore(config), reference)
     sim_rows: list[tuple] = []
     fcu_rows: list[tuple] = []
     diverged_at = None
@@ -96,10 +97,10 @@ def run_inproc(scenario: Scenario, config: FlightConfig, reference: Reference, *
         odo = sim.odometry()
         if quantise:
             odo = odo.quantised()
-        cmd = core.step(state_from_odometry(odo), sim.time_usec, reference)
+        cmd = autopilot.step(state_from_odometry(odo), sim.time_usec)
         if record:
             sim_rows.append(sim.row())
-            fcu_rows.append(core.row())
+            fcu_rows.append(autopilot.row())
         if sim.done:
             break
         motors = cmd.motor_thrust_n
@@ -123,3 +124,55 @@ def join_columns(sim_rows: list[tuple], fcu_rows: list[tuple]) -> dict[str, np.n
     cols = {name: s[:, i] for i, name in enumerate(SIM_COLUMNS)}
     cols.update({name: f[:, i] for i, name in enumerate(FCU_COLUMNS) if name != "t_s"})
     return {name: cols[name] for name in COLUMNS}
+
+
+def run_ground_inproc(scenario: Scenario, steps, *, config: FlightConfig | None = None,
+                      quantise: bool = True, stop_when_landed: bool = True,
+                      home: tuple[float, float, float] | None = None, log=None) -> tuple[RunResult, object]:
+    """Fly a ground scenario (``[reference] kind = "ground"``) in one process: the vehicle's
+    ground link and Commander driven by a scripted ground station (fcu.script) on sim time,
+    no sockets. The same script given to `quadsitl fcu --script` in lockstep flies the same
+    trajectory (quantise=True rounds to float32 as the wire does). Stops at the scenario's
+    duration, or once landed and disarmed after the script is done. Returns the run and
+    the station's FlightRecord (reached items, results, texts, m_hat, landed time)."""
+    from contract.codec import Codec
+    from fcu.links.ground import DEFAULT_HOME, VehicleLink
+    from fcu.script import ADDR, ScriptedGround
+    from fcu.vehicle import Commander
+
+    if config is None:
+        try:
+            config = flight_config_from_table(scenario.fcu_table)
+        except ConfigError as exc:
+            raise ConfigError(f"{scenario.source}: {exc}") from None
+    sim = Simulation(scenario, config.inner_period_us)
+    core = FlightCore(config)
+    commander = Commander(log=log)
+    autopilot = Autopilot(core, commander=commander)
+    link = VehicleLink(core, Codec(1, 1), commander=commander, outputs=(ADDR,), home=home or DEFAULT_HOME,
+                       log=log)
+    ground = ScriptedGround(steps, log=log)
+    sim_rows: list[tuple] = []
+    fcu_rows: list[tuple] = []
+    diverged_at = None
+    t0 = time.perf_counter()
+    while True:
+        odo = sim.odometry()
+        if quantise:
+            odo = odo.quantised()
+        now_us = sim.time_usec
+        ground.before_step(link, now_us)
+        cmd = autopilot.step(state_from_odometry(odo), now_us)
+        ground.observe(link.poll(now_us), now_us)
+        sim_rows.append(sim.row())
+        fcu_rows.append(autopilot.row())
+        if sim.done or (stop_when_landed and ground.done and ground.record.landed_disarmed_s is not None):
+            break
+        sim.apply_gripper_channel(cmd.gripper)
+        sim.advance(f32(cmd.motor_thrust_n) if quantise else cmd.motor_thrust_n)
+        if sim.diverged():
+            diverged_at = sim.time_usec * 1e-6
+            break
+    wall = time.perf_counter() - t0
+    cols = join_columns(sim_rows, fcu_rows)
+    return RunResult(run_name(config), scenario.name, config, cols, sim.step_index, wall, diverged_at), ground.record

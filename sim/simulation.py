@@ -61,6 +61,7 @@ class Simulation:
         hover = 0.0 if self.plant.on_ground else self.plant.hover_motor_thrust_n()
         self.actuators.initialise((hover,) * 4)
         self.payload = PayloadSchedule(scenario.payload)
+        self._gripper_state: str | None = None  # the last gripper action applied (an edge applies an event)
         self.time_usec = 0
         self.step_index = 0
         self._apply_due_events()
@@ -75,6 +76,16 @@ class Simulation:
     def _apply_due_events(self) -> None:
         for event in self.payload.due(self.time_usec * 1e-6):
             self._apply(event)
+
+    def apply_gripper_channel(self, channel: float) -> tuple[str, bool] | None:
+        """The fcu's gripper channel (controls[4]): > 0.5 grab, < -0.5 release. Each change
+        applies the scenario's next payload event of that kind (the fcu is never told the new
+        mass). Returns (action, applied) on a change, else None."""
+        action = "grab" if channel > 0.5 else "release" if channel < -0.5 else None
+        if action is None or action == self._gripper_state:
+            return None
+        self._gripper_state = action
+        return action, self.gripper(action)
 
     def gripper(self, action: str) -> bool:
         """A gripper command ("grab" / "release"): applies the scenario's next such event."""

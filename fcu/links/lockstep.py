@@ -29,10 +29,12 @@ class ClientStats:
 
 
 class LockstepClient:
-    def __init__(self, core, reference, codec: Codec, *, log=None, record: bool = False,
-                 step_on_receive: bool = True, monitor=None, commander=None) -> None:
-        self.core = core
-        self.reference = reference
+    """The fcu's end of the lockstep link around one vehicle tick (fcu.autopilot.Autopilot)."""
+
+    def __init__(self, autopilot, codec: Codec, *, log=None, record: bool = False,
+                 step_on_receive: bool = True, monitor=None, pre_step=None) -> None:
+        self.autopilot = autopilot
+        self.core = autopilot.core
         self.codec = codec
         self.log = log or (lambda msg: None)
         self.record = record
@@ -46,12 +48,8 @@ class LockstepClient:
         self.step_on_receive = step_on_receive
         self.latest_state = None
         self.wall_s: float | None = None
-        self.monitor = monitor  # e.g. the Zenoh publisher: monitor.step(core, time_usec)
-        # flown from the ground: the Commander is the reference and has the last word on
-        # the motors (disarmed, idle) and the adaptation (frozen on the ground)
-        self.commander = commander
-        if commander is not None:
-            self.reference = commander
+        self.monitor = monitor  # e.g. the Zenoh publisher: monitor.step(autopilot, time_usec)
+        self.pre_step = pre_step  # pre_step(time_usec) before each tick (a scripted ground station)
 
     def datagram_received(self, data: bytes, wall_s: float | None = None) -> list[bytes]:
         """``wall_s``: the wall clock on arrival, for the ground-link timeouts (None: none)."""
@@ -85,7 +83,7 @@ class LockstepClient:
             self.log(f"fcu: sim restarted (reset_counter {self.reset_counter} -> {reset_counter}, "
                      f"t = {t * 1e-6:.4f} s); flight core reset")
             self.reset_counter = reset_counter
-            self.core.reset()
+            self.autopilot.reset()
             if self.monitor is not None:
                 self.monitor.reset()
             self.last_time_usec = None
@@ -104,20 +102,14 @@ class LockstepClient:
             if t < self.last_time_usec:
                 self.stats.stale += 1
                 return None
-        gripper = 0.0
-        if self.commander is not None:
-            self.commander.update(state, t * 1e-6, self.wall_s)
-            self.core.set_adaptation_frozen(self.commander.adaptation_frozen)
-        cmd = self.core.step(state, t, self.reference)
-        motors = cmd.motor_thrust_n
-        if self.commander is not None:
-            motors = self.commander.motor_override() or motors
-            gripper = self.commander.gripper
+        if self.pre_step is not None:
+            self.pre_step(t)
+        cmd = self.autopilot.step(state, t, self.wall_s)
         self.last_time_usec = t
-        self._reply = self.codec.encode_actuators(t, motors, gripper)
+        self._reply = self.codec.encode_actuators(t, cmd.motor_thrust_n, cmd.gripper)
         self.stats.steps += 1
         if self.record:
-            self.rows.append(self.core.row())
+            self.rows.append(self.autopilot.row())
         if self.monitor is not None:
-            self.monitor.step(self.core, t)
+            self.monitor.step(self.autopilot, t)
         return self._reply

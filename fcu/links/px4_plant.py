@@ -68,10 +68,10 @@ def odometry_from_hil_state(msg, origin: FlatEarth) -> Odometry:
 class Px4PlantClient:
     """Feed it bytes from the simulator; it returns bytes to send back."""
 
-    def __init__(self, core, reference, codec: Codec, motors: Px4Motors, *, log=None,
+    def __init__(self, autopilot, codec: Codec, motors: Px4Motors, *, log=None,
                  record: bool = False) -> None:
-        self.core = core
-        self.reference = reference
+        self.autopilot = autopilot  # fcu.autopilot.Autopilot: the vehicle tick
+        self.core = autopilot.core
         self.codec = codec
         self.motors = motors
         self.log = log or (lambda msg: None)
@@ -130,11 +130,11 @@ class Px4PlantClient:
         if self.last_time_usec is not None and t <= self.last_time_usec:
             self.duplicates += 1
             return b""
-        cmd = self.core.step(self.state, t - self.t0_usec, self.reference)
+        cmd = self.autopilot.step(self.state, t - self.t0_usec)
         self.last_time_usec = t
         self.steps += 1
         if self.record:
-            self.rows.append(self.core.row())
+            self.rows.append(self.autopilot.row())
         controls = [0.0] * 16
         for thrust, ch in zip(cmd.motor_thrust_n, self.motors.channels, strict=True):
             controls[ch] = self.motors.normalised(thrust)

@@ -31,6 +31,7 @@ from pymavlink.dialects.v10 import common as mavlink1  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
 from contract.frames import VehicleState  # noqa: E402
+from fcu.autopilot import Autopilot  # noqa: E402
 from fcu.flight import FCU_COLUMNS, FlightCore  # noqa: E402
 from contract.codec import FCU_COMPONENT_ID, SIM_COMPONENT_ID, Codec  # noqa: E402
 from contract.csvlog import read_rows  # noqa: E402
@@ -346,7 +347,7 @@ def _reply_time(reply: bytes) -> int:
 def test_the_fcu_lockstep_client_refuses_and_counts_every_hostile_datagram(data):
     # GIVEN a client that has flown step 0 of a sim
     cfg, ref = _practical()
-    client = LockstepClient(FlightCore(cfg), ref, Codec(1, 1))
+    client = LockstepClient(Autopilot(FlightCore(cfg), ref), Codec(1, 1))
     assert _reply_time(client.datagram_received(valid_odometry(0))[0]) == 0
     rejected = client.stats.rejected + client.codec.rejected
     # WHEN a hostile datagram comes
@@ -356,7 +357,7 @@ def test_the_fcu_lockstep_client_refuses_and_counts_every_hostile_datagram(data)
     assert (client.stats.steps, client.stats.restarts, client.last_time_usec, client.reset_counter) == (1, 0, 0, 7)
     assert client.stats.rejected + client.codec.rejected > rejected
     # ... and the next step is the one an undisturbed core takes, bit for bit
-    clean = LockstepClient(FlightCore(cfg), ref, Codec(1, 1))
+    clean = LockstepClient(Autopilot(FlightCore(cfg), ref), Codec(1, 1))
     clean.datagram_received(valid_odometry(0))
     assert client.datagram_received(valid_odometry(1000)) == clean.datagram_received(valid_odometry(1000))
 

@@ -2,6 +2,7 @@
 
 import dataclasses
 
+from fcu.autopilot import Autopilot
 from fcu.flight import FlightCore
 from contract.codec import Codec
 from fcu.links.lockstep import LockstepClient
@@ -17,7 +18,7 @@ def _pair(duration_s=0.05, reset_counter=5):
     cfg, ref = scenario_config(sc)
     server = LockstepServer(Simulation(sc, cfg.inner_period_us), Codec(1, 200),
                             reset_counter=reset_counter, resend_s=0.01)
-    client = LockstepClient(FlightCore(cfg), ref, Codec(1, 1), record=True)
+    client = LockstepClient(Autopilot(FlightCore(cfg), ref), Codec(1, 1), record=True)
     return server, client
 
 

@@ -1,0 +1,118 @@
+"""The one vehicle tick, sans I/O: what every runner calls and nothing else wires.
+
+``Autopilot.step(state, now_us, wall_s=None) -> ActuatorCommand(motors, gripper)`` runs, in
+this order, what the lockstep client, the PX4-plant client, the wall-clock loop, the
+in-process runner, the benches and the tests used to write out each on their own:
+
+1. the Commander's update (flown from the ground: modes, setpoints, failsafes, landing), or
+   nothing for a scripted reference;
+2. the adaptation freeze the shell decides (disarmed or landed; the core adds saturation);
+3. FlightCore's step (the cascade of the paper's laws, on the Commander or the reference);
+4. the motor override (disarmed: zero; armed on the ground: idle thrust);
+5. the gripper channel (+1 grab, -1 release, 0 nothing) for the sim's payload events.
+
+It is the module wrapper around the flight core, as PX4's mc_pos_control wraps
+PositionControl: time and the wall clock are arguments, it owns no socket, and ``status()``
+says what a user would believe of the vehicle (with the motors overridden: the thrust and
+torque actually commanded, not saturated, the setpoint on the ground).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+from contract.frames import VehicleState
+from fcu.core.trajectory import FlatOutput, Reference
+from fcu.flight import FCU_COLUMNS, FlightCore, FlightStatus
+
+Vec4 = tuple[float, float, float, float]
+
+_MOTOR_COLS = slice(FCU_COLUMNS.index("motor1_cmd_n"), FCU_COLUMNS.index("motor4_cmd_n") + 1)
+_U_COL = FCU_COLUMNS.index("u_n")
+_TAU_COLS = slice(FCU_COLUMNS.index("tau_p_nm"), FCU_COLUMNS.index("tau_r_nm") + 1)
+_Z_D_COL = FCU_COLUMNS.index("z_m_d")
+_SAT_COL = FCU_COLUMNS.index("saturated")
+
+
+@dataclass(frozen=True, slots=True)
+class ActuatorCommand:
+    """What goes to the plant from ``time_usec`` on: four motor thrusts (N, PX4 quad-X order)
+    and the gripper channel (+1 grab, -1 release, 0 nothing)."""
+
+    time_usec: int
+    motor_thrust_n: Vec4
+    gripper: float = 0.0
+
+
+class Autopilot:
+    """One vehicle: a FlightCore flown on a scripted ``reference`` or by a ``commander``
+    (fcu.vehicle.Commander: then it is the reference and has the last word on the motors
+    and the adaptation)."""
+
+    def __init__(self, core: FlightCore, reference: Reference | None = None, commander=None) -> None:
+        if reference is not None and commander is not None:
+            raise ValueError("an Autopilot flies either a scripted reference or a commander, not both")
+        self.core = core
+        self.commander = commander
+        self.reference = commander if commander is not None else reference
+        self._override: Vec4 | None = None
+        self._now_us = 0
+
+    @property
+    def config(self):
+        return self.core.config
+
+    @property
+    def last_state(self) -> VehicleState | None:
+        return self.core.last_state
+
+    def reset(self) -> None:
+        """A restarted sim: the core starts over (the Commander keeps its mode and mission)."""
+        self.core.reset()
+        self._override = None
+
+    def step(self, state: VehicleState, now_us: int, wall_s: float | None = None) -> ActuatorCommand:
+        """One control period at sim time ``now_us`` (us) on ``state``; ``wall_s`` is the
+        runner's wall clock (s, any origin) for the ground-link timeouts, None in process."""
+        self._now_us = now_us
+        c = self.commander
+        if c is None:
+            cmd = self.core.step(state, now_us, self.reference)
+            return ActuatorCommand(now_us, cmd.motor_thrust_n)
+        c.update(state, now_us * 1e-6, wall_s)
+        self.core.set_adaptation_frozen(c.adaptation_frozen)
+        cmd = self.core.step(state, now_us, c)
+        self._override = c.motor_override()
+        return ActuatorCommand(now_us, self._override or cmd.motor_thrust_n, c.gripper)
+
+    def row(self) -> tuple:
+        """The last step in FCU_COLUMNS order, with what was sent to the motors."""
+        row = self.core.row()
+        if self._override is None:
+            return row
+        return self._overridden_row(list(row))
+
+    def _overridden_row(self, row: list) -> tuple:
+        o = self._override
+        row[_MOTOR_COLS] = o
+        row[_U_COL] = float(sum(o))
+        row[_TAU_COLS] = (0.0, 0.0, 0.0)
+        row[_SAT_COL] = 0.0
+        row[_Z_D_COL] = max(row[_Z_D_COL], self.commander.ground_z_m)
+        return tuple(row)
+
+    def status(self) -> FlightStatus:
+        """The core's status; with the motors overridden (disarmed, idle on the ground), what
+        was commanded instead: their thrust, no torque, not saturated, and a setpoint not
+        below the ground (the landing target is pushed 0.3 m into it to touch down)."""
+        st = self.core.status()
+        o = self._override
+        if o is None or self.commander is None:
+            return st
+        ref = st.reference
+        if ref is not None and ref.pos_zup_m[2] < self.commander.ground_z_m:
+            x, y, _ = ref.pos_zup_m
+            ref = FlatOutput((x, y, self.commander.ground_z_m), yaw_zup_rad=ref.yaw_zup_rad)
+        return dataclasses.replace(st, reference=ref, thrust_n=float(sum(o)), torque_flu_nm=(0.0, 0.0, 0.0),
+                                   motor_thrust_n=o, saturated=False)

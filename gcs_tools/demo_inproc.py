@@ -1,0 +1,65 @@
+"""`quadsitl demo --in-process`: the demo mission in one process, on sim time, no sockets.
+
+The same demo.toml and demo.plan as `quadsitl demo`, flown by a scripted ground station
+(sim/scenarios/demo_script.toml: upload, arm, start) through the vehicle's ground-link
+protocol and the one vehicle tick; the same summary, summary.json, flight.csv and figures.
+Deterministic: run it twice, get the same numbers; run the script with `quadsitl fcu
+--script` in lockstep, get the same trajectory.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+
+def _shipped(name: str) -> str:
+    return str(resources.files("sim.scenarios").joinpath(name))
+
+
+def run_demo_inprocess(out: Path, *, scenario_path: str | None = None, script_path: str | None = None,
+                       plots: bool = True) -> int:
+    from contract.csvlog import write_rows
+    from fcu.script import ScriptError, load_script
+    from gcs_tools.demo import format_summary, plot_flight, summarise_flight
+    from gcs_tools.inproc import COLUMNS, run_ground_inproc
+    from gcs_tools.paper import _json_safe
+    from sim.scenario import load_scenario
+
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    scenario = load_scenario(scenario_path or _shipped("demo.toml"))
+    try:
+        steps = load_script(script_path or _shipped("demo_script.toml"))
+    except ScriptError as exc:
+        print(f"demo: {exc}", file=sys.stderr)
+        return 2
+    print(f"demo: in process on sim time, mission {Path(_shipped('demo.plan')).name} with a payload "
+          f"pickup and drop", flush=True)
+    texts: list[str] = []
+    run, record = run_ground_inproc(scenario, steps, log=texts.append)
+    refused = [(t, what, r) for t, what, r in record.results if not r.endswith("ACCEPTED")]
+    for t, what, r in refused:
+        print(f"demo: FAILED: script step {what} at t = {t:.2f} s: {r}", file=sys.stderr)
+    if run.diverged_at_s is not None:
+        print(f"demo: FAILED: the vehicle diverged at t = {run.diverged_at_s:.3f} s", file=sys.stderr)
+    cols = run.cols
+    summary = summarise_flight(cols, record)
+    summary["mode"] = "in-process"
+    summary["wall_s"] = time.perf_counter() - t0
+    (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2))
+    write_rows(str(out / "flight.csv"), COLUMNS, np.column_stack([cols[c] for c in COLUMNS]))
+    print(f"flew {cols['t_s'][-1]:.2f} s of sim time in {run.wall_s:.2f} s wall ({run.steps} steps)")
+    print(format_summary(summary))
+    if plots:
+        plot_flight(cols, out)
+    print(f"demo: wrote {out}: summary.json, flight.csv{', *.png' if plots else ''}")
+    events = summary["payload_events"]
+    ok = (not refused and run.diverged_at_s is None and len(events) == 2
+          and all(e["settle_2pct_s"] is not None for e in events) and summary["landed_disarmed_s"] is not None)
+    return 0 if ok else 1

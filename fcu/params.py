@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import struct
 from dataclasses import dataclass
 
 from fcu.config import ConfigError, FlightConfig
@@ -27,6 +28,9 @@ class ParamSpec:
     scale: float = 1.0  # wire value = config value * scale (e.g. rad -> deg)
     choices: tuple[str, ...] = ()  # an enum field: wire value is the index
     owner: str = "flight"  # whose field: "flight" (FlightConfig), "commander" (CommanderConfig), "link"
+    # the FlightCore attribute this parameter tunes ("lag_comp"): without it (None) the
+    # parameter would be accepted and do nothing, so the ground link refuses it
+    needs: str = ""
 
     def __post_init__(self) -> None:
         if len(self.id) > 16:
@@ -58,8 +62,8 @@ PARAMS: tuple[ParamSpec, ...] = (
     *_axes("QS_RATE_G1", "rate.gamma1", "", 0.0, 1e6),
     *_axes("QS_RATE_G2", "rate.gamma2", "", 0.0, 1e6),
     *_axes("QS_RATE_G3", "rate.gamma3", "", 0.0, 1e6),
-    _one("QS_LAG_TAU", "rate.lag_comp_tau_s", "s", 1e-4, 1.0),
-    _one("QS_LAG_BOOST", "rate.lag_comp_boost_max", "", 1.0, 100.0),
+    _one("QS_LAG_TAU", "rate.lag_comp_tau_s", "s", 1e-4, 1.0, needs="lag_comp"),
+    _one("QS_LAG_BOOST", "rate.lag_comp_boost_max", "", 1.0, 100.0, needs="lag_comp"),
     _one("QS_MASS_NOM", "vehicle.mass_nominal_kg", "kg", 0.01, 1000.0, live=False),
     *_axes("QS_INERTIA_NOM", "vehicle.inertia_nominal_kgm2", "kg m^2", 1e-5, 100.0, "XYZ", live=False),
     _one("QS_MOT_TMAX", "vehicle.motor_thrust_max_n", "N", 0.01, 1e4, live=False),
@@ -122,13 +126,23 @@ def value_of(config: FlightConfig, spec: ParamSpec) -> float:
     return float(v) * spec.scale
 
 
+def float32(x: float) -> float:
+    """``x`` rounded to the nearest float32, as PARAM_VALUE and PARAM_SET carry it."""
+    return struct.unpack("<f", struct.pack("<f", x))[0]
+
+
 def with_param(config: FlightConfig, spec: ParamSpec, wire_value: float) -> FlightConfig:
     """A new config with the parameter set; ConfigError (naming the id) if the value is
-    not finite, out of range, or makes the config invalid. The old config is untouched."""
+    not finite, out of range, or makes the config invalid. The old config is untouched.
+
+    The range is checked against the bounds rounded to float32: a ground station sends back
+    the advertised bound (0.01 becomes 0.009999999776), which must be accepted; a value in
+    range only by that rounding is stored as the bound itself."""
     if not math.isfinite(wire_value):
         raise ConfigError(f"{spec.id}: {wire_value!r} is not a finite number")
-    if not spec.lo <= wire_value <= spec.hi:
+    if not float32(spec.lo) <= wire_value <= float32(spec.hi):
         raise ConfigError(f"{spec.id}: {wire_value:g} out of range [{spec.lo:g}, {spec.hi:g}] {spec.unit}")
+    wire_value = min(max(wire_value, spec.lo), spec.hi)
     if spec.choices:
         if wire_value != int(wire_value):
             raise ConfigError(f"{spec.id}: {wire_value:g} is not one of 0..{len(spec.choices) - 1}")
@@ -172,13 +186,14 @@ def params_text(owners: dict, specs=PARAMS, system_id: int = 1, component_id: in
     return "\n".join(lines) + "\n"
 
 
-def apply_params_text(owners, text: str, source: str = "<params>", *,
-                      live_only: bool = False) -> tuple[object, list[str], list[str]]:
+def apply_params_text(owners, text: str, source: str = "<params>", *, live_only: bool = False,
+                      refuse=None) -> tuple[object, list[str], list[str]]:
     """Apply a parameter file: (new owners, ids applied, one error per bad line). ``owners``
     as in params_text (a bare FlightConfig in, a FlightConfig out). A bad line (unknown id,
     not a number, out of range; with live_only, a restart-only parameter) is reported and
     skipped; the others still apply. Values equal to the current one (to 7 digits) are left
-    alone and not counted; ids of an owner not given are refused."""
+    alone and not counted; ids of an owner not given are refused. ``refuse(spec)``, if
+    given, returns why a parameter may not be set here (or None)."""
     bare = not isinstance(owners, dict)
     owners = dict({"flight": owners} if bare else owners)
     applied, errors = [], []
@@ -208,6 +223,10 @@ def apply_params_text(owners, text: str, source: str = "<params>", *,
             continue  # as it is (the file keeps 9 significant digits)
         if live_only and not spec.live:
             errors.append(f"{source}:{n}: {pid} takes effect only with a restart; kept")
+            continue
+        why = refuse(spec) if refuse is not None else None
+        if why is not None:
+            errors.append(f"{source}:{n}: {why}; kept")
             continue
         try:
             owners[spec.owner] = with_param(obj, spec, wire)

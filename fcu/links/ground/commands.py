@@ -1,0 +1,205 @@
+"""The command protocol (DESIGN 5): COMMAND_LONG and COMMAND_INT, every one acknowledged.
+
+``CommandProtocol`` turns both messages into one ``Command`` and dispatches it to the first
+registered object with a ``handle_cmd_<mav_cmd_lower>(cmd) -> MAV_RESULT``; it sends the
+COMMAND_ACK. A repeat (COMMAND_LONG with confirmation > 0 within 2 s, the same COMMAND_INT
+within 0.5 s) is acknowledged again from the cache, not executed twice. ``VehicleCommands``
+holds the Commander's commands (arming, modes, takeoff, land, RTL, reposition, mission,
+gripper).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from contract.codec import mavlink
+from contract.frames import euler_ned_to_zup
+from fcu.vehicle import MAX_RANGE_M
+
+M = mavlink
+# The Commander answers with its result's string value (a StrEnum or a str): both compare so.
+RESULT = {"ACCEPTED": M.MAV_RESULT_ACCEPTED, "DENIED": M.MAV_RESULT_DENIED,
+          "TEMPORARILY_REJECTED": M.MAV_RESULT_TEMPORARILY_REJECTED, "FAILED": M.MAV_RESULT_FAILED}
+ACK_CACHE_MAX = 256
+REPEAT_LONG_US = 2_000_000
+REPEAT_INT_US = 500_000
+
+
+def mav_result(result) -> int:
+    """MAV_RESULT of a Commander result ("ACCEPTED", ... or the enum with those values)."""
+    return RESULT[str(getattr(result, "value", result))]
+
+
+@dataclass(frozen=True, slots=True)
+class Command:
+    """One command as the handlers see it.
+
+    command : MAV_CMD
+    params : param1..param7; for COMMAND_INT, params[4:6] are x, y as sent (degE7 for a
+        global frame) and params[6] is z
+    frame : MAV_FRAME of a COMMAND_INT; None for a COMMAND_LONG (whose frame is implied)
+    source : (sysid, compid) of the sender
+    """
+
+    command: int
+    params: tuple[float, ...]
+    frame: int | None
+    source: tuple[int, int]
+
+
+def _name(command: int) -> str:
+    entry = M.enums["MAV_CMD"].get(command)
+    return entry.name if entry is not None else str(command)
+
+
+class CommandProtocol:
+    """COMMAND_LONG / COMMAND_INT -> ``handle_cmd_<name>`` -> COMMAND_ACK."""
+
+    def __init__(self, link) -> None:
+        self.link = link
+        self.handlers: list = []  # objects with handle_cmd_* methods, searched in order
+        self._acks: dict[tuple, tuple[int, int]] = {}  # command key -> (result, time_us)
+
+    def register(self, obj) -> None:
+        self.handlers.append(obj)
+
+    def handler(self, command: int):
+        name = _name(command).lower()
+        if not name.startswith("mav_cmd_"):
+            return None
+        attr = f"handle_cmd_{name.removeprefix('mav_cmd_')}"
+        return next((getattr(h, attr) for h in self.handlers if hasattr(h, attr)), None)
+
+    def handle_command_long(self, msg, addr) -> list[bytes]:
+        # a retransmission carries confirmation > 0 (MAVLink command protocol)
+        params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
+        return self._command(msg, params, None, retransmission=msg.confirmation > 0)
+
+    def handle_command_int(self, msg, addr) -> list[bytes]:
+        # COMMAND_INT has no confirmation field: the same command again within 0.5 s is a repeat
+        params = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z)
+        return self._command(msg, params, msg.frame, retransmission=None)
+
+    def _command(self, msg, params: tuple, frame: int | None, retransmission: bool | None) -> list[bytes]:
+        link = self.link
+        if not link.for_us(msg):
+            return []
+        link.stats.commands += 1
+        now_us = link.now_us
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        key = (*src, msg.command, frame, tuple(p if math.isfinite(p) else repr(p) for p in params))
+        cached = self._acks.get(key)
+        window_us = REPEAT_LONG_US if retransmission else REPEAT_INT_US
+        repeat = cached is not None and now_us - cached[1] < window_us and retransmission is not False
+        if repeat:
+            link.stats.repeats += 1  # a retransmission: acknowledged again, not executed twice
+            result = cached[0]
+        else:
+            handler = self.handler(msg.command)
+            result = handler(Command(msg.command, params, frame, src)) if handler else M.MAV_RESULT_UNSUPPORTED
+            self._acks[key] = (result, now_us)
+            if len(self._acks) > ACK_CACHE_MAX:  # a flood of distinct commands: keep the newest half
+                recent = {k: v for k, v in self._acks.items() if now_us - v[1] < REPEAT_LONG_US}
+                self._acks = dict(sorted(recent.items(), key=lambda kv: kv[1][1])[-ACK_CACHE_MAX // 2:])
+        entry = M.enums["MAV_RESULT"].get(result)
+        link.log(f"fcu: command {_name(msg.command)}({', '.join(f'{v:g}' for v in params)}) from "
+                 f"{src[0]}/{src[1]}: {entry.name if entry else result}{' (repeat)' if repeat else ''}")
+        mav = link.codec.mav
+        return [mav.command_ack_encode(msg.command, result, 0, 0, *src).pack(mav)]
+
+
+def yaw_zup(yaw_ned_rad: float) -> float:
+    return euler_ned_to_zup((0.0, 0.0, yaw_ned_rad))[2]
+
+
+class VehicleCommands:
+    """The Commander's commands. ``frames`` converts global positions (mission.GlobalFrames)."""
+
+    def __init__(self, commander, frames) -> None:
+        self.commander, self.frames = commander, frames
+
+    def handle_cmd_component_arm_disarm(self, cmd) -> int:
+        p = cmd.params
+        return mav_result(self.commander.arm(p[0] >= 0.5, force=p[1] == 21196))
+
+    def handle_cmd_nav_takeoff(self, cmd) -> int:
+        """param7 is AMSL for PX4 and relative for ArduPilot (and MAVSDK with a generic
+        autopilot): a value that makes sense as AMSL above home is taken so, else as
+        relative; NaN is the default takeoff altitude."""
+        alt = None
+        z = cmd.params[6]
+        if math.isfinite(z):
+            home = self.frames.home_amsl_m()
+            alt = z - home if 0.5 <= z - home <= 120.0 else z
+        return mav_result(self.commander.takeoff(alt))
+
+    def handle_cmd_nav_land(self, cmd) -> int:
+        return mav_result(self.commander.land())
+
+    def handle_cmd_nav_return_to_launch(self, cmd) -> int:
+        return mav_result(self.commander.rtl())
+
+    def handle_cmd_mission_start(self, cmd) -> int:
+        p0 = cmd.params[0]
+        return mav_result(self.commander.start_mission(int(p0) if math.isfinite(p0) and p0 > 0 else None))
+
+    def handle_cmd_do_set_mission_current(self, cmd) -> int:
+        if not math.isfinite(cmd.params[0]):
+            return M.MAV_RESULT_DENIED
+        return M.MAV_RESULT_ACCEPTED if self.commander.set_current(int(cmd.params[0])) else M.MAV_RESULT_DENIED
+
+    def handle_cmd_do_gripper(self, cmd) -> int:
+        action = cmd.params[1]
+        if not math.isfinite(action) or action not in (0.0, 1.0):
+            return M.MAV_RESULT_DENIED
+        return mav_result(self.commander.set_gripper(grab=action == 1.0))
+
+    def handle_cmd_do_change_speed(self, cmd) -> int:
+        p = cmd.params
+        if not (math.isfinite(p[1]) and 0 < p[1] <= 15):
+            return M.MAV_RESULT_DENIED
+        self.commander.speed_mps = p[1]
+        return M.MAV_RESULT_ACCEPTED
+
+    def handle_cmd_do_reposition(self, cmd) -> int:
+        """param5/6 lat/lon (degrees; degE7 in a COMMAND_INT), param7 altitude in the
+        command's frame: AMSL for a COMMAND_LONG and MAV_FRAME_GLOBAL(_INT), above home for
+        MAV_FRAME_GLOBAL_RELATIVE_ALT(_INT); NaN keeps the current altitude."""
+        c, p = self.commander, cmd.params
+        if not (math.isfinite(p[4]) and math.isfinite(p[5])):
+            return M.MAV_RESULT_DENIED
+        if cmd.frame is None:
+            lat, lon = p[4], p[5]
+            if abs(lat) > 90 or abs(lon) > 180:  # degE7 in a COMMAND_LONG: tolerated as before
+                lat, lon = lat * 1e-7, lon * 1e-7
+            relative = False
+        else:
+            relative = self.frames.relative(cmd.frame)
+            if relative is None:
+                return M.MAV_RESULT_DENIED  # a local or unknown frame
+            lat, lon = p[4] * 1e-7, p[5] * 1e-7
+        if math.isfinite(p[6]):
+            target = self.frames.local_from_geodetic(lat, lon, p[6], relative)
+        else:
+            cur = c.state.pos_zup_m if c.state is not None else c.home_zup_m
+            target = self.frames.local_from_geodetic(lat, lon, cur[2] - c.home_zup_m[2], True)
+        h = c.home_zup_m
+        if math.hypot(target[0] - h[0], target[1] - h[1]) > MAX_RANGE_M:
+            return M.MAV_RESULT_DENIED
+        speed = p[0] if math.isfinite(p[0]) and p[0] > 0 else None
+        yaw = yaw_zup(math.radians(p[3])) if math.isfinite(p[3]) else None
+        return mav_result(c.goto(target, yaw, speed))
+
+    def handle_cmd_do_set_mode(self, cmd) -> int:
+        c, p = self.commander, cmd.params
+        if not (math.isfinite(p[0]) and int(p[0]) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED):
+            return M.MAV_RESULT_UNSUPPORTED
+        main, sub = int(p[1]) if math.isfinite(p[1]) else -1, int(p[2]) if math.isfinite(p[2]) else 0
+        actions = {(4, 3): c.hold, (4, 4): c.start_mission, (4, 5): c.rtl, (4, 6): c.land,
+                   (4, 2): c.takeoff, (6, 0): c.start_offboard}
+        action = actions.get((main, sub if main == 4 else 0))
+        if action is None:
+            return M.MAV_RESULT_UNSUPPORTED
+        return mav_result(action())
+

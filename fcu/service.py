@@ -30,8 +30,9 @@ def _log(msg: str) -> None:
 class SimProtocol(asyncio.DatagramProtocol):
     """Hands each datagram to the lockstep client and sends its reply to the sender."""
 
-    def __init__(self, client: LockstepClient) -> None:
+    def __init__(self, client: LockstepClient, sim_addr: tuple[str, int] | None = None) -> None:
         self.client = client
+        self.sim_addr = sim_addr  # the sim's address when known (--sim-peer): no other is taken
         self.transport: asyncio.DatagramTransport | None = None
         self.last_rx = time.monotonic()
         self.errors = 0
@@ -48,7 +49,8 @@ class SimProtocol(asyncio.DatagramProtocol):
         # keep the watchdog from seeing a silent sim.
         # An address becomes the sim's only with a usable ODOMETRY (garbage from elsewhere
         # cannot take the link), and only usable traffic feeds the watchdog.
-        if self.peer is not None and addr != self.peer and not self.client.link_lost:
+        if (self.sim_addr is not None and addr[:2] != self.sim_addr) or (
+                self.peer is not None and addr != self.peer and not self.client.link_lost):
             self.foreign += 1
             return
         c = self.client
@@ -60,6 +62,10 @@ class SimProtocol(asyncio.DatagramProtocol):
             _log(f"fcu: error handling a datagram from {addr}: {exc!r}")
             return
         if (c.stats.steps, c.stats.duplicates, c.stats.stale, c.last_time_usec) != before:
+            if addr != self.peer:
+                _log(f"fcu: flying the sim at udp:{addr[0]}:{addr[1]}"
+                     + ("" if self.sim_addr is not None else " (the first address with a usable ODOMETRY; "
+                        "--sim-peer fixes it)"))
             self.peer = addr
             self.last_rx = time.monotonic()
         for reply in replies:
@@ -87,6 +93,7 @@ class ServiceOptions:
     signing: object = None  # fcu.links.signing.Signing for the ground link, or None
     stats_json: str | None = None  # where the stop statistics go as JSON (None: only the stop line)
     script_path: str | None = None  # a scripted ground station on sim time (fcu.script), or None
+    sim_peer: tuple[str, int] | None = None  # the sim's own address, if known: ODOMETRY from no other
 
 
 class GroundProtocol(asyncio.DatagramProtocol):
@@ -220,7 +227,7 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
                             record=opts.log_path is not None,
                             step_on_receive=opts.clock == "lockstep", monitor=hooks, pre_step=pre_step)
     transport, proto = await loop.create_datagram_endpoint(
-        lambda: SimProtocol(client), local_addr=(opts.host, opts.port))
+        lambda: SimProtocol(client, opts.sim_peer), local_addr=(opts.host, opts.port))
     host, port = transport.get_extra_info("sockname")[:2]
     gc.freeze()  # the start-up heap is permanent: keep it out of the collector's scans
     announce(host, port)

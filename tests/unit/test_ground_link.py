@@ -280,3 +280,29 @@ def test_params_path_is_a_file_store(tmp_path, ground):
     assert "QS_POS_KP_X" in path.read_text()
     assert not (tmp_path / "p.params.tmp").exists()
     assert gcs.command(M.MAV_CMD_PREFLIGHT_STORAGE, 0) == M.MAV_RESULT_ACCEPTED
+
+
+def test_do_change_speed_follows_its_definition_and_storage_reset_clears_it():
+    from fcu.vehicle import CommanderConfig
+
+    # GIVEN a vehicle link; MPC_XY_CRUISE (the commander's speed_mps) is the default
+    link, commander = _vehicle()
+    gcs = Gcs(link)
+    cruise = commander.cfg.speed_mps
+    # WHEN a ground speed of 1e-12 m/s is asked: refused (below the floor), nothing sticks
+    assert gcs.command(M.MAV_CMD_DO_CHANGE_SPEED, 1, 1e-12) == M.MAV_RESULT_DENIED
+    assert commander.speed_mps == cruise
+    # a climb speed never sets the horizontal one
+    assert gcs.command(M.MAV_CMD_DO_CHANGE_SPEED, 2, 0.5) == M.MAV_RESULT_ACCEPTED
+    assert commander.speed_mps == cruise
+    # -1: no change; a ground speed sticks; -2: back to the default
+    assert gcs.command(M.MAV_CMD_DO_CHANGE_SPEED, 1, 3.0) == M.MAV_RESULT_ACCEPTED
+    assert gcs.command(M.MAV_CMD_DO_CHANGE_SPEED, 1, -1) == M.MAV_RESULT_ACCEPTED
+    assert commander.speed_mps == 3.0
+    assert gcs.command(M.MAV_CMD_DO_CHANGE_SPEED, 1, -2) == M.MAV_RESULT_ACCEPTED
+    assert commander.speed_mps == cruise
+    # THEN MPC_XY_CRUISE stays live, and PREFLIGHT_STORAGE 2 clears an override
+    assert gcs.command(M.MAV_CMD_DO_CHANGE_SPEED, 1, 4.0) == M.MAV_RESULT_ACCEPTED
+    assert gcs.command(M.MAV_CMD_PREFLIGHT_STORAGE, 2) == M.MAV_RESULT_ACCEPTED
+    assert commander.speed_mps == cruise
+    assert isinstance(commander.cfg, CommanderConfig)

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from fcu.config import flight_config_from_table
 from contract.frames import state_from_odometry
+from fcu.config import flight_config_from_table
 from fcu.flight import FlightCore
 from fcu.vehicle import (
     HOLD,
@@ -53,11 +53,11 @@ def test_segment_from_rest_is_the_degree_9_smoothstep():
 def test_replanning_mid_segment_continues_every_derivative():
     c = Commander()
     c.armed, c.mode, c.t_s = True, HOLD, 0.0
-    c._go((3.0, 0.0, 2.0), yaw=0.5)
+    c.fly_to((3.0, 0.0, 2.0), yaw=0.5)
     for t, target in ((0.8, (0.0, 3.0, 2.5)), (1.3, (-1.0, -1.0, 1.0))):
         before = _derivs(c.segment.sample(t))
         c.t_s = t
-        c._go(target, yaw=-0.3)
+        c.fly_to(target, yaw=-0.3)
         np.testing.assert_allclose(_derivs(c.segment.sample(t)), before, atol=1e-9)
     c.t_s = 2.0
     before = _derivs(c.segment.sample(2.0))
@@ -130,7 +130,7 @@ def test_takeoff_land_and_auto_disarm():
 def test_a_long_leg_cruises_at_the_speed_limit_and_stays_smooth():
     c = Commander()
     c.armed, c.mode, c.t_s = True, HOLD, 5.0
-    c._go((10.0, 0.0, 3.0), yaw=1.0, speed=3.0)
+    c.fly_to((10.0, 0.0, 3.0), yaw=1.0, speed=3.0)
     path = c.segment
     assert isinstance(path, Path)
     t = np.arange(5.0, 5.0 + path.duration_s + 0.5, 1e-3)
@@ -220,3 +220,41 @@ def test_datalink_loss_at_speed_does_not_trip_while_heartbeats_flow():
     for k in range(40, 80):
         c.update(hover, k * 0.4, k * 0.1)
     assert c.failsafe == "ground link lost"
+
+
+def test_modes_compare_as_their_names_and_map_to_px4_custom_modes():
+    from fcu.vehicle import PX4_MODE, Mode, mode_from_px4, px4_custom_mode, px4_main_sub
+
+    assert Mode.HOLD == "HOLD" and f"{Mode.OFFBOARD}" == "OFFBOARD" and PX4_MODE["MISSION"] == (4, 4)
+    for mode in Mode:
+        main, sub = PX4_MODE[mode]
+        assert px4_main_sub(px4_custom_mode(mode)) == (main, sub)
+    # every mode a ground station can select comes back as itself; AUTO.LOITER is HOLD
+    for mode in (Mode.HOLD, Mode.TAKEOFF, Mode.MISSION, Mode.RTL, Mode.LAND, Mode.OFFBOARD):
+        assert mode_from_px4(*PX4_MODE[mode]) == mode
+    assert mode_from_px4(6, 7) == Mode.OFFBOARD and mode_from_px4(4, 9) is None and mode_from_px4(1, 0) is None
+
+
+def test_a_mission_change_speed_item_overrides_the_speed_as_the_command_does():
+    from fcu.vehicle import DO_CHANGE_SPEED, NAV_WAYPOINT, MissionItem
+
+    c = Commander()
+    c.armed, c.mode, c.t_s = True, HOLD, 0.0
+    c.mission = [MissionItem(0, DO_CHANGE_SPEED, None, (1.0, 3.0, -1.0, 0.0)),
+                 MissionItem(1, DO_CHANGE_SPEED, None, (2.0, 0.5, -1.0, 0.0)),
+                 MissionItem(2, NAV_WAYPOINT, (20.0, 0.0, 0.0), (0.0, 0.0, 0.0, math.nan))]
+    assert c.start_mission() == "ACCEPTED"
+    assert (c.speed_mps, c.climb_mps, c.current) == (3.0, 0.5, 2)
+    assert isinstance(c.segment, Path)
+    assert c.segment.peaks()[0] == pytest.approx(3.0, rel=1e-6)  # the leg cruises at the new speed
+
+
+def test_the_land_detector_waits_for_a_climbing_takeoff():
+    from fcu.vehicle import CommanderConfig, LandDetector
+
+    d = LandDetector(CommanderConfig(land_alt_max_m=0.08, land_vz_max_mps=0.2))
+    assert d.update(0.0, 0.02, 0.0, 0.0)  # low and still: landed
+    assert d.update(0.5, 0.05, 0.1, 0.0) and d.landed_for_s(0.5) == 0.5
+    assert not d.update(0.6, 0.05, 0.1, 0.0, climb_to_z_m=2.0)  # taking off
+    assert not d.update(0.7, 0.5, 0.0, 0.0)  # in the air
+    assert not d.update(0.8, 0.02, -0.5, 0.0)  # low but still descending

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from contract.codec import mavlink
 from contract.frames import euler_ned_to_zup
 from fcu.vehicle import MAX_RANGE_M
+from fcu.vehicle.modes import Mode, mode_from_px4
 
 M = mavlink
 # The Commander answers with its result's string value (a StrEnum or a str): both compare so.
@@ -156,11 +157,11 @@ class VehicleCommands:
         return mav_result(self.commander.set_gripper(grab=action == 1.0))
 
     def handle_cmd_do_change_speed(self, cmd) -> int:
+        """MAV_CMD_DO_CHANGE_SPEED by its definition (param1 speed type, param2 m/s, -1 no
+        change, -2 default): the Commander's overrides, MPC_XY_CRUISE stays the live default."""
         p = cmd.params
-        if not (math.isfinite(p[1]) and 0 < p[1] <= 15):
-            return M.MAV_RESULT_DENIED
-        self.commander.speed_mps = p[1]
-        return M.MAV_RESULT_ACCEPTED
+        kind = int(p[0]) if math.isfinite(p[0]) else 1
+        return mav_result(self.commander.change_speed(kind, p[1]))
 
     def handle_cmd_do_reposition(self, cmd) -> int:
         """param5/6 lat/lon (degrees; degE7 in a COMMAND_INT), param7 altitude in the
@@ -196,9 +197,9 @@ class VehicleCommands:
         if not (math.isfinite(p[0]) and int(p[0]) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED):
             return M.MAV_RESULT_UNSUPPORTED
         main, sub = int(p[1]) if math.isfinite(p[1]) else -1, int(p[2]) if math.isfinite(p[2]) else 0
-        actions = {(4, 3): c.hold, (4, 4): c.start_mission, (4, 5): c.rtl, (4, 6): c.land,
-                   (4, 2): c.takeoff, (6, 0): c.start_offboard}
-        action = actions.get((main, sub if main == 4 else 0))
+        actions = {Mode.HOLD: c.hold, Mode.MISSION: c.start_mission, Mode.RTL: c.rtl, Mode.LAND: c.land,
+                   Mode.TAKEOFF: c.takeoff, Mode.OFFBOARD: c.start_offboard}
+        action = actions.get(mode_from_px4(main, sub))
         if action is None:
             return M.MAV_RESULT_UNSUPPORTED
         return mav_result(action())

@@ -117,6 +117,9 @@ class ParamProtocol:
         link, action = self.link, cmd.params[0]
         if action == 2:
             self._load(self.defaults, "defaults")
+            commander = getattr(link, "commander", None)
+            if commander is not None:
+                commander.reset_overrides()  # a DO_CHANGE_SPEED too: back to MPC_XY_CRUISE
             link.statustext(M.MAV_SEVERITY_INFO, "parameters reset to the start-up values")
             return M.MAV_RESULT_ACCEPTED
         if action not in (0, 1):

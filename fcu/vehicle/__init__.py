@@ -1,0 +1,52 @@
+"""The vehicle flown from the ground (sans I/O, on sim time), as PX4 splits it.
+
+- ``modes``: Mode and THE PX4 custom-mode table (PX4_MODE, px4_custom_mode, mode_from_px4)
+- ``results``: Result, what every command returns
+- ``config``: CommanderConfig (frozen, checked)
+- ``setpoints``: Segment, Path, VelocityFollower and the leg planning
+- ``mission``: MissionItem, the mission commands, MissionRunner
+- ``failsafe``: LinkTimer and the pure Failsafe (Action by precedence)
+- ``land_detector``: LandDetector
+- ``geofence``: the target limits (MAX_RANGE_M, ALT_RANGE_M) and the fence
+- ``commander``: Commander, composing them
+"""
+
+from fcu.core.trajectory import FlatOutput
+from fcu.vehicle.commander import Commander
+from fcu.vehicle.config import DL_ACTIONS, FENCE_ACTIONS, CommanderConfig
+from fcu.vehicle.failsafe import Action, Failsafe, FailsafeFlags, FailsafeReason, LinkTimer
+from fcu.vehicle.geofence import ALT_RANGE_M, MAX_RANGE_M, reachable
+from fcu.vehicle.land_detector import LandDetector
+from fcu.vehicle.mission import (
+    DO_CHANGE_SPEED,
+    DO_GRIPPER,
+    MISSION_COMMANDS,
+    NAV_LAND,
+    NAV_LOITER_TIME,
+    NAV_RETURN_TO_LAUNCH,
+    NAV_TAKEOFF,
+    NAV_WAYPOINT,
+    MissionItem,
+    MissionRunner,
+)
+from fcu.vehicle.modes import PX4_MODE, Mode, mode_from_px4, px4_custom_mode, px4_main_sub
+from fcu.vehicle.results import Result
+from fcu.vehicle.setpoints import PEAK_ACC, PEAK_JERK, PEAK_VEL, RAMP_ACC, RAMP_JERK, Path, Segment, VelocityFollower
+from fcu.vehicle.speeds import SPEED_MAX_MPS, SPEED_MIN_MPS
+
+Vec3 = tuple[float, float, float]
+
+# the modes by name, as before they were an enum
+DISARMED, IDLE, TAKEOFF, HOLD, MISSION, OFFBOARD, RTL, LAND, LANDED = (
+    Mode.DISARMED, Mode.IDLE, Mode.TAKEOFF, Mode.HOLD, Mode.MISSION, Mode.OFFBOARD, Mode.RTL, Mode.LAND,
+    Mode.LANDED)
+
+__all__ = [
+    "ALT_RANGE_M", "DISARMED", "DL_ACTIONS", "DO_CHANGE_SPEED", "DO_GRIPPER", "FENCE_ACTIONS", "HOLD", "IDLE",
+    "LAND", "LANDED", "MAX_RANGE_M", "MISSION", "MISSION_COMMANDS", "NAV_LAND", "NAV_LOITER_TIME",
+    "NAV_RETURN_TO_LAUNCH", "NAV_TAKEOFF", "NAV_WAYPOINT", "OFFBOARD", "PEAK_ACC", "PEAK_JERK", "PEAK_VEL",
+    "PX4_MODE", "RAMP_ACC", "RAMP_JERK", "RTL", "SPEED_MAX_MPS", "SPEED_MIN_MPS", "TAKEOFF", "Action",
+    "Commander", "CommanderConfig", "Failsafe", "FailsafeFlags", "FailsafeReason", "FlatOutput", "LandDetector",
+    "LinkTimer", "MissionItem", "MissionRunner", "Mode", "Path", "Result", "Segment", "Vec3", "VelocityFollower",
+    "mode_from_px4", "px4_custom_mode", "px4_main_sub", "reachable",
+]

@@ -1,0 +1,80 @@
+"""The Commander's settings: one frozen config, checked when built.
+
+A PARAM_SET builds a new one with ``dataclasses.replace`` (fcu/params.py ``with_param``),
+which runs ``__post_init__`` again, so an invalid value is refused and the old config stays.
+Most fields are PX4 parameters (named in the comments); times are on sim time.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+from fcu.config import ConfigError
+
+DL_ACTIONS = ("off", "hold", "rtl", "land")  # NAV_DLL_ACT
+FENCE_ACTIONS = ("none", "warn", "hold", "rtl", "terminate", "land")  # GF_ACTION
+
+# fields that must be finite and > 0, and those that must be finite and >= 0
+_POSITIVE = ("takeoff_alt_m", "speed_mps", "accel_mps2", "jerk_mps3", "climb_mps", "land_mps", "acceptance_m",
+             "rtl_alt_m", "offboard_timeout_s", "dl_loss_s", "land_alt_max_m", "land_vz_max_mps")
+_NON_NEGATIVE = ("idle_thrust_n", "disarm_after_land_s", "disarm_idle_s", "failsafe_act_s", "fence_radius_m",
+                 "fence_alt_m", "land_rise_m", "land_confirm_s")
+
+
+@dataclass(frozen=True, slots=True)
+class CommanderConfig:
+    """The Commander's limits, timeouts and failsafe actions.
+
+    Raises
+    ------
+    fcu.config.ConfigError
+        (a ValueError) naming the field, for a speed, acceleration, distance or time that
+        is not finite and positive (or non-negative where 0 means "at once" or "off"), or
+        an action not among DL_ACTIONS / FENCE_ACTIONS.
+    """
+
+    takeoff_alt_m: float = 2.5  # MIS_TAKEOFF_ALT, above the ground
+    speed_mps: float = 2.0  # MPC_XY_CRUISE: the default horizontal speed (DO_CHANGE_SPEED overrides)
+    accel_mps2: float = 2.0  # MPC_ACC_HOR: peak acceleration of a segment (about 12 degrees of tilt)
+    jerk_mps3: float = 8.0  # MPC_JERK_AUTO: peak jerk of a segment
+    climb_mps: float = 1.0  # MPC_Z_VEL_MAX_UP: vertical speed limit, up and down
+    land_mps: float = 0.6  # MPC_LAND_SPEED
+    acceptance_m: float = 0.3  # NAV_ACC_RAD
+    rtl_alt_m: float = 3.0  # RTL_RETURN_ALT, above the ground
+    idle_thrust_n: float = 0.5  # per motor, armed on the ground
+    disarm_after_land_s: float = 1.0  # COM_DISARM_LAND
+    disarm_idle_s: float = 10.0  # armed on the ground without a takeoff
+    offboard_timeout_s: float = 0.5  # COM_OF_LOSS_T: offboard setpoints lost -> hold
+    # failsafes (PX4's parameters, on sim time)
+    dl_loss_s: float = 10.0  # COM_DL_LOSS_T: no ground heartbeat for this long -> hold ...
+    dl_action: str = "rtl"  # NAV_DLL_ACT: ... then, after failsafe_act_s: off | hold | rtl | land
+    failsafe_act_s: float = 5.0  # COM_FAIL_ACT_T
+    fence_action: str = "hold"  # GF_ACTION: none | warn | hold (at the fence) | rtl | terminate | land
+    fence_radius_m: float = 0.0  # GF_MAX_HOR_DIST from home; 0: no limit
+    fence_alt_m: float = 0.0  # GF_MAX_VER_DIST above home; 0: no limit
+    # the land detector: on the ground below this height above it and vertical speed ...
+    land_alt_max_m: float = 0.08
+    land_vz_max_mps: float = 0.2
+    land_rise_m: float = 0.1  # ... unless taking off to at least this much above it
+    land_confirm_s: float = 0.3  # LAND -> LANDED once on the ground this long
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            name, v = f.name, getattr(self, f.name)
+            if name in ("dl_action", "fence_action"):
+                continue
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                raise ConfigError(f"{name} must be a number, got {v!r}")
+        for name in _POSITIVE:
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"{name} must be finite and > 0, got {v!r}")
+        for name in _NON_NEGATIVE:
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ConfigError(f"{name} must be finite and >= 0, got {v!r}")
+        if self.dl_action not in DL_ACTIONS:
+            raise ConfigError(f"dl_action must be one of {DL_ACTIONS}, got {self.dl_action!r}")
+        if self.fence_action not in FENCE_ACTIONS:
+            raise ConfigError(f"fence_action must be one of {FENCE_ACTIONS}, got {self.fence_action!r}")

@@ -1,0 +1,164 @@
+"""The mission: its items and the runner that flies them (as PX4's navigator/mission.h).
+
+The runner walks the items from ``current``: DO items (speed, gripper) act at once, a NAV
+item becomes a leg the vehicle flies; the Commander calls ``on_tick`` in MISSION mode and
+the runner moves on once the leg is done and the vehicle is inside the acceptance radius
+(after the item's hold time). It drives the vehicle through the small ``MissionVehicle``
+interface, which the Commander implements.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+from fcu.vehicle.modes import Mode
+from fcu.vehicle.results import Result
+
+Vec3 = tuple[float, float, float]
+
+# Mission item commands we fly (MAV_CMD values)
+NAV_WAYPOINT, NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF = 16, 19, 20, 21, 22
+DO_CHANGE_SPEED, DO_GRIPPER = 178, 211
+MISSION_COMMANDS = (NAV_WAYPOINT, NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF,
+                    DO_CHANGE_SPEED, DO_GRIPPER)
+LAND_BELOW_M = 0.3  # a landing aims this far below the ground: it ends on the ground, not above it
+
+
+@dataclass(frozen=True, slots=True)
+class MissionItem:
+    """One mission item with its position already in local zup (m); ``raw`` keeps the wire
+    fields for download.
+
+    Attributes
+    ----------
+    seq : int
+        Its index in the mission.
+    command : int
+        MAV_CMD (one of MISSION_COMMANDS).
+    pos_zup_m : Vec3 or None
+        The item's position (zup, m); None for items without one.
+    params : tuple of 4 float
+        param1..param4 as on the wire (NaN: unset).
+    raw : tuple
+        The MISSION_ITEM_INT fields, for a download.
+    """
+
+    seq: int
+    command: int
+    pos_zup_m: Vec3 | None
+    params: tuple[float, float, float, float]
+    raw: tuple = ()
+
+
+class MissionVehicle(Protocol):
+    """What the mission runner needs of the vehicle (the Commander)."""
+
+    events: list
+    mode: Mode
+    ground_z_m: float
+
+    @property
+    def landed(self) -> bool: ...
+
+    @property
+    def climb_mps(self) -> float: ...
+
+    def setpoint_now(self) -> tuple[Vec3, float]: ...
+
+    def fly_to(self, target: Vec3, yaw: float | None = None, speed: float | None = None) -> None: ...
+
+    def rtl(self) -> Result: ...
+
+    def set_mode(self, mode: Mode) -> None: ...
+
+    def set_gripper(self, grab: bool) -> Result: ...
+
+    def change_speed(self, speed_type: int, speed_mps: float) -> Result: ...
+
+    def text(self, text: str) -> None: ...
+
+
+def _speed_type(p1: float) -> int:
+    """DO_CHANGE_SPEED's param1 in a mission item; a missing or unknown one (NaN, as some
+    planners write) means ground speed, as before speed types were read."""
+    return int(p1) if math.isfinite(p1) and p1 in (0.0, 1.0, 2.0, 3.0) else 1
+
+
+class MissionRunner:
+    """The mission's items, the current one and its hold time."""
+
+    def __init__(self) -> None:
+        self.items: list[MissionItem] = []
+        self.current = 0
+        self.hold_until_s: float | None = None  # end of the current item's hold (NAV_LOITER_TIME, param1)
+
+    def start_item(self, nav: MissionVehicle) -> None:
+        """Fly the current item: DO items act and are passed; the first NAV item starts its
+        leg. Past the last item: "mission complete", hold."""
+        while self.current < len(self.items):
+            it = self.items[self.current]
+            nav.events.append(("current", self.current))
+            self.hold_until_s = None
+            if it.command == DO_CHANGE_SPEED:
+                nav.change_speed(_speed_type(it.params[0]), it.params[1])
+                self.advance(nav, reached=False)
+                continue
+            if it.command == DO_GRIPPER:
+                nav.set_gripper(grab=it.params[1] >= 0.5)
+                self.advance(nav, reached=False)
+                continue
+            if it.command == NAV_TAKEOFF:
+                if nav.landed or nav.mode == Mode.IDLE:
+                    p, _ = nav.setpoint_now()
+                    nav.fly_to((p[0], p[1], it.pos_zup_m[2]), speed=nav.climb_mps)
+                else:
+                    nav.fly_to(it.pos_zup_m)
+            elif it.command in (NAV_WAYPOINT, NAV_LOITER_TIME):
+                nav.fly_to(it.pos_zup_m, it.params[3])
+            elif it.command == NAV_RETURN_TO_LAUNCH:
+                nav.rtl()
+            elif it.command == NAV_LAND:
+                p = it.pos_zup_m if it.pos_zup_m is not None else nav.setpoint_now()[0]
+                nav.fly_to((p[0], p[1], nav.ground_z_m - LAND_BELOW_M), speed=None)
+                nav.set_mode(Mode.LAND)
+            return
+        nav.text("mission complete")
+        nav.set_mode(Mode.HOLD)
+
+    def advance(self, nav: MissionVehicle, reached: bool = True) -> None:
+        """Past the current item (reported as reached unless it is a DO item)."""
+        if reached:
+            nav.events.append(("reached", self.current))
+        self.current += 1
+
+    def on_tick(self, nav: MissionVehicle, t_s: float, arrived: bool) -> None:
+        """In MISSION mode, each tick: on to the next item once the leg is done and the
+        vehicle inside the acceptance radius (``arrived``) and the item's hold (param1, s,
+        of a loiter or a waypoint) is over."""
+        if self.current >= len(self.items) or not arrived:
+            return
+        it = self.items[self.current]
+        if it.command == NAV_LOITER_TIME or (it.command == NAV_WAYPOINT and it.params[0] > 0):
+            if self.hold_until_s is None:
+                self.hold_until_s = t_s + max(0.0, it.params[0])
+            if t_s < self.hold_until_s:
+                return
+        self.advance(nav)
+        self.start_item(nav)
+
+    def on_landed(self, nav: MissionVehicle) -> None:
+        """Touched down in LAND: a NAV_LAND item is reached."""
+        if self.current < len(self.items) and self.items[self.current].command == NAV_LAND:
+            self.advance(nav)
+
+    def set_current(self, nav: MissionVehicle, seq: int) -> bool:
+        """Make item seq current (and fly it, in MISSION mode); False if out of range."""
+        if not 0 <= seq < max(len(self.items), 1):
+            return False
+        self.current = seq
+        nav.events.append(("current", seq))
+        if nav.mode == Mode.MISSION:
+            self.start_item(nav)
+        return True

@@ -1,0 +1,94 @@
+"""The vehicle's modes and THE one table of their PX4 custom modes.
+
+The heartbeat reports, and DO_SET_MODE selects, a mode as PX4's (main, sub) custom mode
+(``px4_custom_mode.h``): ground stations and MAVSDK read these numbers, so every module
+that encodes or decodes a mode imports this table rather than writing its own.
+"""
+
+from __future__ import annotations
+
+from enum import StrEnum
+
+
+class Mode(StrEnum):
+    """The Commander's modes. Values are the names, so ``mode == "HOLD"`` keeps working."""
+
+    DISARMED = "DISARMED"
+    IDLE = "IDLE"  # armed on the ground, motors at idle
+    TAKEOFF = "TAKEOFF"
+    HOLD = "HOLD"
+    MISSION = "MISSION"
+    OFFBOARD = "OFFBOARD"
+    RTL = "RTL"
+    LAND = "LAND"
+    LANDED = "LANDED"  # touched down, motors at idle until the auto-disarm
+
+
+# px4_custom_mode.h
+PX4_CUSTOM_MAIN_MODE_AUTO = 4
+PX4_CUSTOM_MAIN_MODE_OFFBOARD = 6
+PX4_CUSTOM_SUB_MODE_AUTO_TAKEOFF = 2
+PX4_CUSTOM_SUB_MODE_AUTO_LOITER = 3
+PX4_CUSTOM_SUB_MODE_AUTO_MISSION = 4
+PX4_CUSTOM_SUB_MODE_AUTO_RTL = 5
+PX4_CUSTOM_SUB_MODE_AUTO_LAND = 6
+
+_AUTO, _OFFBOARD = PX4_CUSTOM_MAIN_MODE_AUTO, PX4_CUSTOM_MAIN_MODE_OFFBOARD
+_LOITER = (_AUTO, PX4_CUSTOM_SUB_MODE_AUTO_LOITER)
+
+PX4_MODE: dict[Mode, tuple[int, int]] = {
+    Mode.DISARMED: _LOITER,
+    Mode.IDLE: _LOITER,
+    Mode.LANDED: _LOITER,
+    Mode.HOLD: _LOITER,
+    Mode.TAKEOFF: (_AUTO, PX4_CUSTOM_SUB_MODE_AUTO_TAKEOFF),
+    Mode.MISSION: (_AUTO, PX4_CUSTOM_SUB_MODE_AUTO_MISSION),
+    Mode.RTL: (_AUTO, PX4_CUSTOM_SUB_MODE_AUTO_RTL),
+    Mode.LAND: (_AUTO, PX4_CUSTOM_SUB_MODE_AUTO_LAND),
+    Mode.OFFBOARD: (_OFFBOARD, 0),
+}
+"""(main, sub) of each mode; several report AUTO.LOITER, as PX4 does on the ground."""
+
+# the reverse: the mode a ground station selects with each (main, sub); AUTO.LOITER is HOLD
+_FROM_PX4: dict[tuple[int, int], Mode] = {
+    v: m for m, v in PX4_MODE.items() if m not in (Mode.DISARMED, Mode.IDLE, Mode.LANDED)}
+
+
+def px4_custom_mode(mode: Mode | str) -> int:
+    """The heartbeat's ``custom_mode`` of a mode: ``main << 16 | sub << 24``.
+
+    Parameters
+    ----------
+    mode : Mode or str
+        A mode (or its name).
+
+    Returns
+    -------
+    int
+        PX4's custom_mode, as HEARTBEAT carries it.
+    """
+    main, sub = PX4_MODE[Mode(mode)]
+    return main << 16 | sub << 24
+
+
+def px4_main_sub(custom_mode: int) -> tuple[int, int]:
+    """(main, sub) of a heartbeat's ``custom_mode`` (the inverse of px4_custom_mode's packing)."""
+    return (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
+
+
+def mode_from_px4(main: int, sub: int) -> Mode | None:
+    """The mode a DO_SET_MODE (main, sub) selects, or None if we do not fly it.
+
+    Only AUTO has sub modes: for other main modes ``sub`` is ignored. AUTO.LOITER selects
+    HOLD.
+
+    Parameters
+    ----------
+    main, sub : int
+        PX4 custom main and sub mode (DO_SET_MODE param2, param3).
+
+    Returns
+    -------
+    Mode or None
+    """
+    return _FROM_PX4.get((main, sub if main == _AUTO else 0))

@@ -1,0 +1,135 @@
+"""The Commander's setpoint side (as PX4's navigator to its commander): the vehicle's
+state others read, the speed limits in effect, the reference it flies, and planning legs
+to a target or to rest. The Commander adds the modes, the commands and the failsafes.
+Positions are zup (m) relative to the origin of the sim; yaw zup (rad).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from fcu.core.trajectory import FlatOutput
+from fcu.vehicle.config import CommanderConfig
+from fcu.vehicle.modes import Mode
+from fcu.vehicle.results import Result
+from fcu.vehicle.setpoints import Setpoint, SetpointLimits, plan_leg, stop_segment
+from fcu.vehicle.speeds import SpeedOverrides
+
+Vec3 = tuple[float, float, float]
+
+
+class Navigator:
+    """The setpoint the vehicle flies and how it gets to the next one.
+
+    Parameters
+    ----------
+    cfg : CommanderConfig, optional
+        Limits, timeouts and failsafe actions; a plain attribute, replaced whole (never
+        mutated) when a parameter changes.
+    ground_z_m : float
+        Height of the ground (zup, m).
+    log : callable, optional
+        Called with each text the vehicle reports ("fcu: ...").
+    """
+
+    def __init__(self, cfg: CommanderConfig | None = None, ground_z_m: float = 0.0,
+                 log: Callable[[str], None] | None = None) -> None:
+        self.cfg = cfg if cfg is not None else CommanderConfig()
+        self.ground_z_m = ground_z_m
+        self.log = log or (lambda msg: None)
+        self.mode = Mode.DISARMED
+        self.armed = False
+        self.home_zup_m: Vec3 = (0.0, 0.0, ground_z_m)
+        self.gripper = 0.0  # +1 grab, -1 release, 0 nothing
+        self.events: list[tuple[str, object]] = []  # ("reached", seq), ("text", str), ("current", seq)
+        self.t_s = 0.0
+        self.wall_s: float | None = None  # the wall clock at the last update (None: in process)
+        self.state = None
+        self.segment: Setpoint | None = None
+        self._pending: tuple | None = None  # (target, yaw, speed) to go to once braked to rest
+        self._mode_since_s = 0.0
+        self._speeds = SpeedOverrides()  # DO_CHANGE_SPEED's
+
+    @property
+    def speed_mps(self) -> float:
+        """The horizontal speed limit in effect (m/s): DO_CHANGE_SPEED's, else MPC_XY_CRUISE."""
+        return self._speeds.speed_mps(self.cfg)
+
+    @property
+    def climb_mps(self) -> float:
+        """The vertical speed limit in effect (m/s)."""
+        return self._speeds.climb_limit_mps(self.cfg)
+
+    @property
+    def land_mps(self) -> float:
+        """The landing speed in effect (m/s)."""
+        return self._speeds.land_mps(self.cfg)
+
+    # -- the Reference FlightCore flies ----------------------------------------------
+    def sample(self, t_s: float) -> FlatOutput:
+        if self.segment is None:
+            p = self.state.pos_zup_m if self.state is not None else self.home_zup_m
+            return FlatOutput((p[0], p[1], p[2]), yaw_zup_rad=self._yaw())
+        return self.segment.sample(t_s)
+
+    def _yaw(self) -> float:
+        return self.state.euler_zup_rad[2] if self.state is not None else 0.0
+
+    # -- helpers (what the mission runner drives: mission.MissionVehicle) ---------------------------
+    def text(self, text: str) -> None:
+        """Report a text (to the log and, as an event, to the ground)."""
+        self.log(f"fcu: {text}")
+        self.events.append(("text", text))
+
+    def set_mode(self, mode: Mode) -> None:
+        if mode != self.mode:
+            self.text(f"mode {self.mode} -> {mode}")
+            self.mode = mode
+            self._mode_since_s = self.t_s
+
+    def _disarm(self) -> None:
+        self.armed = False
+        self.set_mode(Mode.DISARMED)
+
+    def setpoint_now(self) -> tuple[Vec3, float]:
+        """The setpoint's position (zup, m) and yaw (zup, rad) now."""
+        f = self.setpoint_state()
+        return f.pos_zup_m, f.yaw_zup_rad
+
+    def setpoint_state(self) -> FlatOutput:
+        if self.segment is not None:
+            return self.segment.sample(self.t_s)
+        p = self.state.pos_zup_m if self.state is not None else self.home_zup_m
+        return FlatOutput((p[0], p[1], p[2]), yaw_zup_rad=self._yaw())
+
+    def _limits(self) -> SetpointLimits:
+        return SetpointLimits(self.climb_mps, self.cfg.accel_mps2, self.cfg.jerk_mps3)
+
+    def fly_to(self, target: Vec3, yaw: float | None = None, speed: float | None = None) -> None:
+        """A leg from the current setpoint to target (zup, m), at speed (m/s; None: the
+        speed in effect); braking to rest first if the setpoint moves away from it."""
+        target = tuple(target)
+        leg = plan_leg(self.setpoint_state(), target, yaw, self.t_s, speed or self.speed_mps, self._limits())
+        if leg is None:
+            self.hold_here()
+            self._pending = (target, yaw, speed)
+            return
+        self._pending = None
+        self.segment = leg
+
+    def hold_here(self) -> None:
+        """Come to rest where the setpoint is (smoothly, if it is moving)."""
+        self._pending = None
+        self.segment = stop_segment(self.setpoint_state(), self.t_s, self._limits())
+
+    def change_speed(self, speed_type: int, speed_mps: float) -> Result:
+        """MAV_CMD_DO_CHANGE_SPEED (see fcu.vehicle.speeds): param1 0/1 horizontal, 2 climb,
+        3 descent; param2 m/s, -1 no change, -2 the parameter's."""
+        result, text = self._speeds.change(speed_type, speed_mps)
+        if text is not None:
+            self.text(text)
+        return result
+
+    def reset_overrides(self) -> None:
+        """Forget DO_CHANGE_SPEED's overrides: the parameters' speeds apply again."""
+        self._speeds.reset()

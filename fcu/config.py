@@ -326,12 +326,15 @@ def preset(name: str) -> FlightConfig:
     raise ConfigError(f"unknown preset {name!r}; expected one of {PRESETS}")
 
 
-def override(config: Any, values: dict[str, Any], where: str = "") -> Any:
+def override(config: Any, values: dict[str, Any], where: str = "", *, _root: str | None = None) -> Any:
     """A copy of a (nested) frozen config with fields from a mapping such as a TOML table.
 
-    Unknown keys and bad values raise ConfigError naming the full field path; lists become
-    tuples so a TOML array fills a Vec3.
+    Unknown keys and bad values raise ConfigError naming the full field path once; lists
+    become tuples so a TOML array fills a Vec3.
     """
+    # __post_init__ messages already name their field from the top config down
+    # ("thrust.ka_n_per_m"): only the top level's own prefix ("fcu.") goes in front of them.
+    root = where if _root is None else _root
     known = {f.name: f for f in fields(config)}
     changes: dict[str, Any] = {}
     for key, value in values.items():
@@ -342,7 +345,7 @@ def override(config: Any, values: dict[str, Any], where: str = "") -> Any:
         if is_dataclass(current):
             if not isinstance(value, dict):
                 raise ConfigError(f"{path} must be a table, got {value!r}")
-            changes[key] = override(current, value, f"{path}.")
+            changes[key] = override(current, value, f"{path}.", _root=root)
             continue
         if isinstance(value, list):
             value = tuple(float(v) if isinstance(v, int | float) and not isinstance(v, bool) else v for v in value)
@@ -354,7 +357,7 @@ def override(config: Any, values: dict[str, Any], where: str = "") -> Any:
     try:
         return replace(config, **changes)
     except ConfigError as exc:
-        raise ConfigError(f"{where}{exc}" if where and not str(exc).startswith(where) else str(exc)) from None
+        raise ConfigError(f"{root}{exc}" if root and not str(exc).startswith(root) else str(exc)) from None
     except TypeError as exc:
         raise ConfigError(f"{where.rstrip('.') or 'config'}: {exc}") from None
 

@@ -9,7 +9,6 @@ ground link, readable by mavlogdump.py), zenoh.jsonl, summary.json and the figur
 from __future__ import annotations
 
 import json
-import re
 import sys
 from importlib import resources
 from pathlib import Path
@@ -17,10 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from contract.csvlog import read_array
-from gcs_tools.up import Child, cli_argv, zenoh_endpoint
-
-_SIM_PORT = re.compile(r"fcu: listening for the sim on udp:[\d.]+:(\d+)")
-_GCS_PORT = re.compile(r"ground link on udp:[\d.]+:(\d+)")
+from gcs_tools.stack import Stack, StackError, zenoh_endpoint
 
 
 def _shipped(name: str) -> str:
@@ -162,49 +158,47 @@ def run_demo(out: Path, *, speed: float = 0.0, progress: bool = True, timeout_s:
     ep = zenoh_endpoint()
     print(f"demo: sim and fcu in lockstep (--speed {speed:g}), mission {Path(plan).name} with a payload "
           f"pickup and drop; watch it live: quadsitl watch --zenoh-connect {ep}", flush=True)
-    children = []
-    try:
-        rec = Child("record", cli_argv("record", "--out", str(out / "zenoh.jsonl"), "--until-gone",
-                                       "--duration", str(timeout_s), "--zenoh-connect", ep), echo=False)
-        children.append(rec)
-        fcu = Child("fcu", cli_argv("fcu", "--scenario", scenario, "--reference", "ground", "--sim",
-                                    "udp:127.0.0.1:0", "--gcs-bind", "udp:127.0.0.1:0", "--zenoh-listen", ep,
-                                    "--log", str(out / "fcu_log.csv")), echo=False)
-        children.append(fcu)
-        m_sim, m_gcs = fcu.wait_line(_SIM_PORT, 30.0), fcu.wait_line(_GCS_PORT, 30.0)
-        if m_sim is None or m_gcs is None:
-            raise MissionError("the fcu did not start: " + " | ".join(fcu.lines[-4:]))
-        sim = Child("sim", cli_argv("sim", "--scenario", scenario, "--fcu", f"udp:127.0.0.1:{m_sim.group(1)}",
-                                    "--speed", repr(speed), "--zenoh-connect", ep,
-                                    "--log", str(out / "sim_log.csv")), echo=False)
-        children.append(sim)
-        conn = connect(f"udpout:127.0.0.1:{m_gcs.group(1)}")
-        tlog = Tlog(conn, out / "ground.tlog")
-        items = load_plan(plan)
-        bar = None
-        if progress:
-            from tqdm import tqdm
-
-            bar = tqdm(total=len(items), unit="item", desc="demo mission", file=sys.stderr)
+    with Stack(echo=False) as st:
+        rec = fcu = sim = None
+        failed = False
         try:
-            flight = fly(conn, items, timeout_s=timeout_s,
-                         progress=(lambda t, seq, n: bar.update(seq + 1 - bar.n)) if bar else None)
+            rec = st.start_cli("record", "record", "--out", str(out / "zenoh.jsonl"), "--until-gone",
+                               "--duration", str(timeout_s), "--zenoh-connect", ep)
+            fcu, sim_port, gcs_port = st.start_fcu(
+                scenario, ["--reference", "ground", "--gcs-bind", "udp:127.0.0.1:0", "--zenoh-listen", ep,
+                           "--log", str(out / "fcu_log.csv")])
+            if gcs_port is None:
+                raise StackError("the fcu has no ground link: " + " | ".join(fcu.lines[-4:]))
+            sim = st.start_sim(scenario, sim_port, speed, ["--zenoh-connect", ep, "--log", str(out / "sim_log.csv")])
+            conn = connect(f"udpout:127.0.0.1:{gcs_port}")
+            tlog = Tlog(conn, out / "ground.tlog")
+            items = load_plan(plan)
+            bar = None
+            if progress:
+                from tqdm import tqdm
+
+                bar = tqdm(total=len(items), unit="item", desc="demo mission", file=sys.stderr)
+            try:
+                flight = fly(conn, items, timeout_s=timeout_s,
+                             progress=(lambda t, seq, n: bar.update(seq + 1 - bar.n)) if bar else None)
+            finally:
+                if bar is not None:
+                    bar.close()
+                tlog.close()
+                conn.close()
+        except (MissionError, StackError) as exc:
+            print(f"demo: FAILED: {exc}", file=sys.stderr)
+            failed = True
         finally:
-            if bar is not None:
-                bar.close()
-            tlog.close()
-            conn.close()
-    except MissionError as exc:
-        print(f"demo: FAILED: {exc}", file=sys.stderr)
-        for c in children[::-1]:
-            c.stop()
+            # the sim and the fcu by PID; the recorder ends by itself when the fcu's
+            # liveliness token goes (what it still has queued is written), else by PID
+            for c in (sim, fcu):
+                if c is not None:
+                    st.stop(c)
+            if rec is not None and not failed:
+                st.wait(rec, 10.0)
+    if failed:
         return 1
-    finally:
-        for c in children[::-1]:
-            if c is not rec:
-                c.stop()
-        _wait_quietly(rec, 10.0)
-        rec.stop()
     print(format_flight(flight, items))
     cols = join_logs(out)
     # flight.csv (2.6 M floats, each by repr: seconds) is written by a forked child while
@@ -233,12 +227,3 @@ def run_demo(out: Path, *, speed: float = 0.0, progress: bool = True, timeout_s:
     print(f"demo: wrote {out}: summary.json, flight.csv, ground.tlog, zenoh.jsonl, *.png")
     ok = all(e["settle_2pct_s"] is not None for e in summary["payload_events"]) and len(summary["payload_events"]) == 2
     return 0 if ok else 1
-
-
-def _wait_quietly(child, timeout_s: float) -> None:
-    import subprocess
-
-    try:
-        child.proc.wait(timeout_s)
-    except subprocess.TimeoutExpired:
-        pass  # stopped by PID next

@@ -27,11 +27,14 @@ class Feed:
         self.q: queue.Queue = queue.Queue(maxsize=maxsize)
         self.dropped = 0
         self.session = open_session(opts)
-        self._subs = [
-            self.session.declare_subscriber(f"{ROOT}/{sysid}/**", self._on_sample),
-            self.session.liveliness().declare_subscriber(f"{ROOT}/{sysid}/fcu/alive", self._on_alive,
-                                                         history=True),
-        ]
+        self._subs = []
+        try:
+            self._subs.append(self.session.declare_subscriber(f"{ROOT}/{sysid}/**", self._on_sample))
+            self._subs.append(self.session.liveliness().declare_subscriber(
+                f"{ROOT}/{sysid}/fcu/alive", self._on_alive, history=True))
+        except BaseException:
+            self.close()  # an open session with a subscriber hangs interpreter exit
+            raise
 
     def _push(self, item) -> None:
         try:
@@ -85,14 +88,27 @@ def kind_of(key: str) -> str:
 def record(opts, out: Path, *, sysid: str = "*", duration_s: float | None = None,
            until_gone: bool = False, fmt: str | None = None) -> dict:
     """Write every sample to JSONL (one object per line, with its key) or, for a .csv
-    name, one CSV per key (<stem>-<kind>.csv). Returns counts."""
+    name, one CSV per key (<stem>-<kind>.csv). Returns counts. OSError if ``out`` cannot
+    be written, raised before the Zenoh session is opened."""
     fmt = fmt or ("csv" if out.suffix == ".csv" else "jsonl")
     counts: dict[str, int] = {}
     seen_alive = False
-    stop = _stopper(duration_s)
-    feed = Feed(opts, sysid)
     files, writers = {}, {}
-    jsonl = out.open("w") if fmt == "jsonl" else None
+    # the output first: a path that cannot be written fails here, before any Zenoh session
+    # (whose subscriber threads would keep the process alive past the exception)
+    if fmt == "jsonl":
+        jsonl = out.open("w")
+    else:
+        jsonl = None
+        if not out.parent.is_dir():
+            raise FileNotFoundError(2, "No such directory", str(out.parent))
+    try:
+        stop = _stopper(duration_s)
+        feed = Feed(opts, sysid)
+    except BaseException:
+        if jsonl is not None:
+            jsonl.close()
+        raise
 
     def write(key: str, payload: dict) -> None:
         counts[key] = counts.get(key, 0) + 1
@@ -281,3 +297,40 @@ def plot(path: Path, out_dir: Path) -> list[Path]:
         fig.savefig(paths[-1], dpi=110)
         plt.close(fig)
     return paths
+
+
+# --- the commands ------------------------------------------------------------------------
+def cmd_watch(args) -> int:
+    """`quadsitl watch`."""
+    from gcs_tools.options import zenoh_options
+
+    return watch(zenoh_options(args), sysid=str(args.sysid) if args.sysid else "*",
+                 duration_s=args.duration, plain=args.plain or not sys.stdout.isatty())
+
+
+def cmd_record(args) -> int:
+    """`quadsitl record`: a one-line error (exit 2) if --out cannot be written."""
+    from fcu.config import ConfigError
+    from gcs_tools.options import zenoh_options
+
+    try:
+        r = record(zenoh_options(args), Path(args.out), sysid=str(args.sysid) if args.sysid else "*",
+                   duration_s=args.duration, until_gone=args.until_gone)
+    except OSError as exc:
+        raise ConfigError(f"record: cannot write --out {args.out}: {exc.strerror or exc}") from None
+    total = sum(r["samples"].values())
+    print(f"record: {total} samples to {args.out} ({', '.join(f'{k}: {n}' for k, n in sorted(r['samples'].items())) or 'none'}), "
+          f"{r['dropped']} dropped")
+    return 0
+
+
+def cmd_plot(args) -> int:
+    """`quadsitl plot`."""
+    from fcu.config import ConfigError
+
+    try:
+        paths = plot(Path(args.file), Path(args.out or Path(args.file).with_suffix("")))
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"plot: {exc}") from None
+    print("plot: wrote " + ", ".join(str(p) for p in paths))
+    return 0

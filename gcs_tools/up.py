@@ -3,115 +3,36 @@
 The fcu binds an ephemeral port and prints it; the sim is pointed at it. Ctrl-C is
 forwarded to both; both are stopped by PID at the end; the exit code is non-zero if either
 failed. With ``--out DIR`` the sim's state/truth log and the fcu's log are joined on
-time_usec into the same summary.json and CSV as `quadsitl paper`.
+time_usec into the same summary.json and CSV as `quadsitl paper`. The launching is
+gcs_tools.stack's; Child, cli_argv and zenoh_endpoint are re-exported from there.
 """
 
 from __future__ import annotations
 
 import json
-import os
-import re
-import signal
-import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
 from contract.csvlog import read_rows
+from gcs_tools.stack import Child, Stack, StackError, cli_argv, fcu_stats, zenoh_endpoint
 
-_PORT_LINE = re.compile(r"fcu: listening for the sim on udp:([\d.]+):(\d+)")
-
-
-class Child:
-    """A child process whose stdout is echoed with a prefix and scanned for a line."""
-
-    def __init__(self, name: str, argv: list[str], *, echo: bool = True, cpu: int | None = None,
-                 stdin: bool = False, cwd: str | None = None) -> None:
-        self.name = name
-        preexec = (lambda: os.sched_setaffinity(0, {cpu})) if cpu is not None else None
-        self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                     stdin=subprocess.PIPE if stdin else subprocess.DEVNULL, text=True, bufsize=1,
-                                     preexec_fn=preexec, cwd=cwd)
-        self.lines: list[str] = []
-        self._cv = threading.Condition()
-        self._echo = echo
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-
-    def _read(self) -> None:
-        for line in self.proc.stdout:
-            line = line.rstrip("\n")
-            with self._cv:
-                self.lines.append(line)
-                self._cv.notify_all()
-            if self._echo:
-                print(f"[{self.name}] {line}", file=sys.stderr, flush=True)
-
-    def send(self, line: str) -> int:
-        """Write one line to its stdin (started with stdin=True); returns how many lines it
-        has printed so far (to wait for what comes after)."""
-        with self._cv:
-            seen = len(self.lines)
-        self.proc.stdin.write(line + "\n")
-        self.proc.stdin.flush()
-        return seen
-
-    def wait_line(self, pattern: re.Pattern, timeout_s: float, since: int = 0) -> re.Match | None:
-        """The first line from line ``since`` on that matches, waiting up to timeout_s."""
-        deadline = time.monotonic() + timeout_s
-        with self._cv:
-            while True:
-                for line in self.lines[since:]:
-                    m = pattern.search(line)
-                    if m:
-                        return m
-                left = deadline - time.monotonic()
-                if left <= 0 or self.proc.poll() is not None and not self._reader.is_alive():
-                    return None
-                self._cv.wait(min(left, 0.1))
-
-    def stop(self, timeout_s: float = 10.0) -> int:
-        """SIGTERM by PID, then SIGKILL if it does not go; returns the exit code."""
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(timeout_s)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(timeout_s)
-        self._reader.join(timeout_s)
-        return self.proc.returncode
-
-
-def cli_argv(*args: str) -> list[str]:
-    return [sys.executable, "-m", "gcs_tools.cli", *args]
-
-
-def zenoh_endpoint() -> str:
-    """tcp/127.0.0.1:7447 if it is free (so `quadsitl watch` finds it by default), else a
-    free port."""
-    import socket
-
-    for port in (7447, 0):
-        with socket.socket() as s:
-            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as a listener would
-            try:
-                s.bind(("127.0.0.1", port))
-            except OSError:
-                continue
-            return f"tcp/127.0.0.1:{s.getsockname()[1]}"
-    raise RuntimeError("no free TCP port for zenoh")
+__all__ = ["Child", "cli_argv", "run_up", "summarise_logs", "zenoh_endpoint"]
 
 
 def run_up(scenario_path: str, *, speed: float, out: Path | None, echo: bool = True,
            extra_fcu: list[str] = (), extra_sim: list[str] = (), pin_cpu: int | None = None,
            max_wall_s: float = 3600.0, zenoh: bool = True, zenoh_ep: str | None = None) -> dict:
-    """Start, wire, wait, stop. Returns {"sim_rc", "fcu_rc", "port", "wall_s", "summary"?}.
-    With ``zenoh`` the fcu listens on a Zenoh endpoint (printed) that the sim connects to."""
-    logs = out if out is not None else None
-    if logs is not None:
-        logs.mkdir(parents=True, exist_ok=True)
+    """Start, wire, wait, stop.
+
+    Returns {"sim_rc", "fcu_rc", "port", "wall_s", "interrupted", "sim_lines", "fcu_lines",
+    "sim_stats", "fcu_stats", "summary"?}: the stats are each process's stop statistics
+    (--stats-json; the fcu's from its stop line if it wrote none), None if it never got
+    that far. With ``zenoh`` the fcu listens on a Zenoh endpoint (printed) that the sim
+    connects to. Raises StackError if the fcu does not start.
+    """
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
     zargs_fcu, zargs_sim = ["--no-zenoh"], ["--no-zenoh"]
     if zenoh:
         ep = zenoh_ep or zenoh_endpoint()
@@ -119,52 +40,33 @@ def run_up(scenario_path: str, *, speed: float, out: Path | None, echo: bool = T
         if echo:
             print(f"up: zenoh on {ep} (watch it: quadsitl watch --zenoh-connect {ep})",
                   file=sys.stderr, flush=True)
-    fcu_argv = cli_argv("fcu", "--scenario", scenario_path, "--sim", "udp:127.0.0.1:0", *zargs_fcu,
-                        *extra_fcu)
-    if logs is not None:
-        fcu_argv += ["--log", str(logs / "fcu_log.csv")]
-    fcu = Child("fcu", fcu_argv, echo=echo, cpu=pin_cpu)
-    sim = None
-    interrupted = {"flag": False}
-
-    def forward(signum, frame):
-        interrupted["flag"] = True
-        for c in (fcu, sim):
-            if c is not None and c.proc.poll() is None:
-                c.proc.send_signal(signal.SIGINT)
-
-    old = signal.signal(signal.SIGINT, forward)
+    fcu_extra = [*zargs_fcu, *extra_fcu] + (["--log", str(out / "fcu_log.csv")] if out is not None else [])
+    sim_extra = [*zargs_sim, *extra_sim] + (["--log", str(out / "sim_log.csv")] if out is not None else [])
     t0 = time.monotonic()
     result: dict = {}
-    try:
-        m = fcu.wait_line(_PORT_LINE, 30.0)
-        if m is None:
-            raise RuntimeError("the fcu did not start: " + " | ".join(fcu.lines[-5:]))
-        port = int(m.group(2))
-        result["port"] = port
-        if echo:
-            print(f"up: fcu on udp:127.0.0.1:{port} (pid {fcu.proc.pid})", file=sys.stderr, flush=True)
-        sim_argv = cli_argv("sim", "--scenario", scenario_path, "--fcu", f"udp:127.0.0.1:{port}",
-                            "--speed", repr(speed), *zargs_sim, *extra_sim)
-        if logs is not None:
-            sim_argv += ["--log", str(logs / "sim_log.csv")]
-        sim = Child("sim", sim_argv, echo=echo, cpu=pin_cpu)
-        if echo:
-            print(f"up: sim pid {sim.proc.pid}", file=sys.stderr, flush=True)
+    fcu = sim = None
+    # Ctrl-C goes to both children; the sim then stops the run, and both are stopped by PID
+    with Stack(echo=echo, cpu=pin_cpu, interrupt=False) as st:
         try:
-            sim.proc.wait(max_wall_s)
-        except subprocess.TimeoutExpired:
-            pass
-    finally:
-        signal.signal(signal.SIGINT, old)
-        result["sim_rc"] = sim.stop() if sim is not None else None
-        result["fcu_rc"] = fcu.stop()
-        result["wall_s"] = time.monotonic() - t0
-        result["interrupted"] = interrupted["flag"]
-        result["sim_lines"] = sim.lines if sim is not None else []
-        result["fcu_lines"] = fcu.lines
-    if logs is not None and result["sim_rc"] == 0:
-        result["summary"] = summarise_logs(scenario_path, logs, extra_fcu)
+            fcu, port, _ = st.start_fcu(scenario_path, fcu_extra, stats=True)
+            result["port"] = port
+            if echo:
+                print(f"up: fcu on udp:127.0.0.1:{port} (pid {fcu.proc.pid})", file=sys.stderr, flush=True)
+            sim = st.start_sim(scenario_path, port, speed, sim_extra, stats=True)
+            if echo:
+                print(f"up: sim pid {sim.proc.pid}", file=sys.stderr, flush=True)
+            st.wait(sim, max_wall_s)
+        finally:
+            result["sim_rc"] = st.stop(sim) if sim is not None else None
+            result["fcu_rc"] = st.stop(fcu) if fcu is not None else None
+            result["wall_s"] = time.monotonic() - t0
+            result["interrupted"] = st.interrupted is not None
+            result["sim_lines"] = sim.lines if sim is not None else []
+            result["fcu_lines"] = fcu.lines if fcu is not None else []
+            result["sim_stats"] = sim.stats if sim is not None else None
+            result["fcu_stats"] = fcu_stats(fcu) if fcu is not None else None
+    if out is not None and result["sim_rc"] == 0:
+        result["summary"] = summarise_logs(scenario_path, out, extra_fcu)
     return result
 
 
@@ -192,3 +94,34 @@ def summarise_logs(scenario_path: str, out: Path, extra_fcu=()) -> dict:
     (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2))
     write_csv(out / f"{res.name}.csv", cols)
     return summary
+
+
+def cmd_up(args) -> int:
+    """`quadsitl up`: run_up on the options, then its exit codes and (with --out) the
+    summary tables; 130 if interrupted, 1 if either process failed."""
+    from fcu.config import ConfigError
+    from gcs_tools.paper import format_tables
+
+    if args.speed < 0:
+        raise ConfigError("--speed must be >= 0")
+    extra = ["--controller", args.controller] if args.controller else []
+    out = Path(args.out) if args.out else None
+    try:
+        r = run_up(args.scenario, speed=args.speed, out=out, extra_fcu=extra, zenoh=not args.no_zenoh)
+    except StackError as exc:
+        print(f"up: FAILED: {exc}", file=sys.stderr)
+        return 1
+    line = f"up: sim exit {r['sim_rc']}, fcu exit {r['fcu_rc']}, {r['wall_s']:.2f} s wall"
+    ss, fs = r["sim_stats"], r["fcu_stats"]
+    if ss is not None:
+        line += (f"; sim {ss['exit']}: {ss['steps']} steps to t = {ss['t_end_s']:.3f} s "
+                 f"({ss['steps_per_s']:.0f} steps/s), {ss['resends']} resends")
+    if fs is not None:
+        line += f"; fcu {fs['steps']} steps, {fs['duplicates']} duplicates, {fs['stale']} stale"
+    print(line)
+    if "summary" in r:
+        print(format_tables(r["summary"]))
+        print(f"\nwrote {out}/summary.json and {r['summary']['runs'][0]['run']}.csv")
+    if r["interrupted"]:
+        return 130
+    return 0 if r["sim_rc"] == 0 and r["fcu_rc"] == 0 else 1

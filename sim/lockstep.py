@@ -17,6 +17,7 @@ A handler error is counted (``stats.errors``), never raised out of the shell.
 from __future__ import annotations
 
 import gc
+import json
 import math
 import os
 import signal
@@ -280,6 +281,33 @@ def serve(server: LockstepServer, fcu_addr: tuple[str, int], bind_host: str = "1
     return stop["signal"] or 0
 
 
+def stop_stats(server: LockstepServer, sim_s: float, wall_s: float, sig: int = 0) -> dict:
+    """What the stop line says, as numbers: the --stats-json content.
+
+    ``exit`` is "done", "signal" (``signal`` names it) or "failed" (``failure`` says why);
+    times in s; ``rejected`` includes what the codec refused."""
+    st = server.stats
+    return {
+        "exit": "signal" if sig else "failed" if server.failure else "done",
+        "signal": signal.Signals(sig).name if sig else None,
+        "failure": server.failure,
+        "steps": st.steps, "t_end_s": sim_s, "wall_s": wall_s,
+        "steps_per_s": st.steps / max(wall_s, 1e-9), "realtime_factor": sim_s / max(wall_s, 1e-9),
+        "resends": st.resends, "replies_dropped": st.replies_dropped,
+        "rejected": st.rejected + server.codec.rejected, "foreign": st.foreign,
+        "handler_errors": st.errors, "longest_silence_s": st.longest_silence_s,
+        "reset_counter": server.reset_counter,
+    }
+
+
+def write_stats_json(path: str, stats: dict) -> None:
+    """Write the file whole or not at all (a reader never sees half of it)."""
+    tmp = f"{path}.tmp"
+    with open(tmp, "w") as f:
+        json.dump(stats, f, indent=2)
+    os.replace(tmp, path)
+
+
 def run_sim_process(args) -> int:
     """`quadsitl sim`: parse options, serve, log, print the one-line summary."""
     from sim.scenario import load_scenario
@@ -326,6 +354,8 @@ def run_sim_process(args) -> int:
         end = f"FAILED: {server.failure}"
     else:
         end = "done"
+    if getattr(args, "stats_json", None):
+        write_stats_json(args.stats_json, stop_stats(server, sim_s, wall, sig))
     print(f"sim: {end}: {st.steps} steps, {sim_s:.3f} s sim time in {wall:.2f} s wall "
           f"({st.steps / max(wall, 1e-9):.0f} steps/s, x{sim_s / max(wall, 1e-9):.2f} real time), "
           f"{st.resends} resends, {st.replies_dropped} replies dropped, "

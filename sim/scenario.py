@@ -241,3 +241,54 @@ def loads_scenario(text: str, source: str = "<string>") -> Scenario:
         return parse_scenario(data, source)
     except ScenarioError as exc:
         raise ScenarioError(f"{source}: {exc}") from None
+
+
+_DELETE = None  # a change to None removes the key (the field's default applies)
+
+
+def scenario_variant(name_or_path: str | Path, **changes: Any) -> str:
+    """The TOML text of a scenario with ``changes`` applied, checked by loading it back.
+
+    Parameters
+    ----------
+    name_or_path : a scenario file, or a shipped scenario by name ("practical").
+    **changes : dotted keys into the scenario's tables and their new values, in the file's
+        units (``duration_s=5.0``; through a dict for dotted keys:
+        ``**{"metrics.fitness_window_s": [0.0, 5.0], "sim.physics_dt_s": 1e-3,
+        "fcu.inner_rate_hz": 500.0}``). A whole array of tables is replaced by a list of
+        dicts (``payload=[{...}]``); ``None`` removes the key so its default applies.
+
+    Returns
+    -------
+    The TOML text (the shipped file's comments are not kept).
+
+    Raises
+    ------
+    ScenarioError naming the field, if a change does not fit the scenario's tables or makes
+    a field invalid (``duration_s`` shorter than ``metrics.fitness_window_s``, say).
+    """
+    import tomli_w
+
+    source = str(name_or_path)
+    try:
+        data = tomllib.loads(scenario_text(name_or_path))
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{source}: not valid TOML: {exc}") from None
+    for dotted, value in changes.items():
+        *tables, key = dotted.split(".")
+        node = data
+        for i, name in enumerate(tables):
+            node = node.setdefault(name, {})
+            if not isinstance(node, dict):
+                raise ScenarioError(f"{source}: field {'.'.join(tables[:i + 1])!r} is not a table; "
+                                    f"cannot set {dotted!r}")
+        if value is _DELETE:
+            node.pop(key, None)
+        else:
+            node[key] = list(value) if isinstance(value, tuple) else value
+    try:
+        text = tomli_w.dumps(data)
+    except TypeError as exc:
+        raise ScenarioError(f"{source}: a change cannot be written as TOML: {exc}") from None
+    loads_scenario(text, f"{source} (variant)")
+    return text

@@ -3,54 +3,52 @@
 from __future__ import annotations
 
 import random
-import re
 import socket
 import threading
 from pathlib import Path
 
 import pytest
 
-from gcs_tools.up import Child, cli_argv
-from sim.scenario import scenario_text
+from contract.urls import SIM_PORT_LINE
+from gcs_tools.stack import Child, Stack
+from sim.scenario import scenario_variant
 
-PORT_LINE = re.compile(r"fcu: listening for the sim on udp:([\d.]+):(\d+)")
+PORT_LINE = SIM_PORT_LINE  # group 1 host, group 2 port
 
 
 def scenario_file(tmp_path: Path, name: str = "practical", duration_s: float | None = None) -> str:
-    text = scenario_text(name)
-    if duration_s is not None:
-        text = re.sub(r"(?m)^duration_s = .*$", f"duration_s = {duration_s}", text)
-        text = re.sub(r"(?m)^fitness_window_s = .*$", f"fitness_window_s = [0.0, {duration_s}]", text)
-    path = tmp_path / f"{name}-{duration_s}.toml"
-    path.write_text(text)
+    """A shipped scenario (or a file) written to tmp_path, shortened to ``duration_s`` (s)
+    with the fitness window over all of it."""
+    changes = {} if duration_s is None else {"duration_s": duration_s,
+                                             "metrics.fitness_window_s": [0.0, duration_s]}
+    path = tmp_path / f"{Path(name).stem}-{duration_s}.toml"
+    path.write_text(scenario_variant(name, **changes))
     return str(path)
 
 
 @pytest.fixture
 def procs():
-    """Start children through this; every one is stopped by PID at teardown."""
-    started: list[Child] = []
+    """Start `quadsitl` children through this (``procs(name, *cli_args)``); every one is
+    stopped by PID at teardown, last started first. ``procs.stack`` is the Stack."""
+    # pytest handles Ctrl-C itself; the stack only stops the children at teardown
+    with Stack(echo=False, interrupt=True) as stack:
 
-    def start(name: str, *args: str) -> Child:
-        child = Child(name, cli_argv(*args), echo=False)
-        started.append(child)
-        return child
+        def start(name: str, *args: str) -> Child:
+            return stack.start_cli(name, *args)
 
-    yield start
-    for c in started:
-        c.stop(timeout_s=10.0)
+        start.stack = stack
+        yield start
 
 
 def start_fcu(procs, scenario: str, *extra: str) -> tuple[Child, int]:
-    """An fcu on a free port; without Zenoh unless ``extra`` asks for it (tests run many)."""
+    """An fcu on a free port; without Zenoh unless ``extra`` asks for it (tests run many),
+    with a ground link on a free port unless ``extra`` sets one."""
     if not any(a.startswith("--zenoh") for a in extra):
         extra = (*extra, "--no-zenoh")
     if not any(a.startswith("--gcs") for a in extra):
         extra = (*extra, "--gcs-bind", "udp:127.0.0.1:0", "--gcs", "udp:127.0.0.1:9")
-    fcu = procs("fcu", "fcu", "--scenario", scenario, "--sim", "udp:127.0.0.1:0", *extra)
-    m = fcu.wait_line(PORT_LINE, 30.0)
-    assert m is not None, fcu.lines
-    return fcu, int(m.group(2))
+    fcu, sim_port, _ = procs.stack.start_fcu(scenario, extra)
+    return fcu, sim_port
 
 
 class LossyRelay:

@@ -175,12 +175,10 @@ def test_an_estimate_pinned_at_its_bound_is_reported(tmp_path, procs):
 def test_a_payload_too_heavy_to_carry_is_reported(tmp_path, procs):
     """The practical airframe (T/W 2.5) picks up 2.7 times its mass: hover would need 108 %
     of the maximum thrust; the ground is told, and it is on Zenoh's fcu/health too."""
-    from sim.scenario import scenario_text
+    from sim.scenario import scenario_variant
 
-    text = scenario_text("practical").replace(
-        "[[payload]]\nt_s = 4.0\nmass_kg = 3.495\ninertia_kgm2 = [0.24, 0.24, 0.48]\n",
-        "[[payload]]\nt_s = 1.0\nmass_kg = 6.291\ninertia_kgm2 = [0.432, 0.432, 0.864]\n")
-    text = re.sub(r"(?m)^duration_s = .*$", "duration_s = 600.0", text)
+    text = scenario_variant("practical", duration_s=600.0,
+                            payload=[{"t_s": 1.0, "mass_kg": 6.291, "inertia_kgm2": [0.432, 0.432, 0.864]}])
     path = tmp_path / "overload.toml"
     path.write_text(text)
     fcu, port = start_fcu(procs, str(path), "--gcs-bind", "udp:127.0.0.1:0", "--gcs", "udp:127.0.0.1:9")

@@ -164,3 +164,26 @@ def test_px4_plant_mode_flies_a_simulator_written_for_px4(tmp_path, procs, trans
     ref = [PaperTrajectory().sample(t).pos_zup_m for t in arr[:, 0]]
     err = np.abs(arr[:, 1:4] - np.array(ref)).max(axis=0)
     assert len(arr) == 2001 and np.all(err < 0.03), err  # tracked to cm despite 1e-7 deg GPS steps
+
+
+def test_wall_clock_fcu_flies_a_ground_scenario_and_logs_its_rows(tmp_path, procs):
+    # GIVEN a ground scenario (demo: the Commander decides) flown with --clock wall; before the
+    # one vehicle tick this loop never called the Commander and died on its first period
+    path = scenario_file(tmp_path, "demo", 2.0)
+    fcu_log = tmp_path / "fcu_wall.csv"
+    fcu, port = start_fcu(procs, path, "--clock", "wall", "--log", str(fcu_log))
+    sim = procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--no-lockstep",
+                "--speed", "1", "--no-zenoh")
+    # WHEN the sim has run its 2 s and the fcu is stopped
+    assert sim.proc.wait(30) == 0, sim.lines[-3:]
+    assert fcu.stop() == 0, fcu.lines[-5:]
+    # THEN the loop ran to the end (no task died) and --log has its rows: disarmed on the
+    # ground, zero motors, nothing saturated, the setpoint on the ground
+    assert any("wall clock:" in ln for ln in fcu.lines), fcu.lines[-5:]
+    header, rows = read_rows(str(fcu_log))
+    arr = np.array(rows)
+    assert len(arr) > 1000
+    assert np.all(arr[:, header.index("motor1_cmd_n")] == 0.0)
+    assert np.all(arr[:, header.index("saturated")] == 0.0)
+    assert np.all(arr[:, header.index("u_n")] == 0.0)
+    assert arr[:, header.index("z_m_d")].min() >= 0.0

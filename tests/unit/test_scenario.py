@@ -1,3 +1,4 @@
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -6,7 +7,7 @@ import pytest
 
 from fcu.config import ConfigError, flight_config_from_table
 from gcs_tools.inproc import scenario_config
-from sim.scenario import ScenarioError, load_scenario, loads_scenario
+from sim.scenario import ScenarioError, load_scenario, loads_scenario, scenario_variant
 
 PAPER = Path(__file__).resolve().parents[2] / "sim" / "scenarios" / "paper.toml"
 
@@ -70,3 +71,35 @@ def test_cli_reports_a_broken_scenario_without_traceback(tmp_path):
                            "--no-progress", "--no-plots"], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert "vehicle.mass_kg" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_a_variant_applies_dotted_changes_and_loads_back():
+    # GIVEN the practical scenario, shortened, coarser physics and another inner rate
+
+    text = scenario_variant("practical", duration_s=5.0, **{
+        "metrics.fitness_window_s": [0.0, 5.0], "sim.physics_dt_s": 1e-3, "fcu.inner_rate_hz": 500.0})
+    # THEN it is TOML of the same scenario with exactly those fields changed
+    s, base = loads_scenario(text), load_scenario("practical")
+    assert (s.duration_s, s.fitness_window_s, s.physics_dt_s) == (5.0, (0.0, 5.0), 1e-3)
+    assert s.fcu_table == {**base.fcu_table, "inner_rate_hz": 500.0}
+    assert (s.mass_kg, s.payload, s.disturbance, s.actuators) == (base.mass_kg, base.payload, base.disturbance,
+                                                                  base.actuators)
+
+
+def test_a_variant_replaces_an_array_of_tables():
+
+    text = scenario_variant("practical", payload=[{"t_s": 1.0, "mass_kg": 6.291, "inertia_kgm2": [0.4, 0.4, 0.8]}])
+    (event,) = loads_scenario(text).payload
+    assert (event.t_s, event.mass_kg) == (1.0, 6.291)
+
+
+@pytest.mark.parametrize("changes, field", [
+    ({"duration_s": 1.0}, "metrics.fitness_window_s"),  # the window no longer fits
+    ({"sim.physics_dt_s": -1e-3}, "sim.physics_dt_s"),
+    ({"vehicle.mass_kilograms": 2.0}, "vehicle.mass_kilograms"),
+    ({"duration_s.x": 1.0}, "duration_s"),
+])
+def test_a_bad_variant_is_refused_naming_the_field(changes, field):
+
+    with pytest.raises(ScenarioError, match=re.escape(repr(field))):
+        scenario_variant("practical", **changes)

@@ -1,0 +1,32 @@
+"""`quadsitl bench`: speed and memory benchmarks, not tests.
+
+inproc (one process, no sockets), lockstep (the floor of two processes doing nothing, the
+sim and the fcu in lockstep, Zenoh's cost, the wall clock's jitter) and soak (an hour of
+sim time flown from the ground, RSS, threads and file descriptors watched).
+"""
+
+from gcs_tools.bench.inproc import bench_inproc, format_inproc
+from gcs_tools.bench.lockstep import bench_floor, bench_lockstep, bench_wall_clock, format_lockstep
+from gcs_tools.bench.soak import format_soak, run_soak
+
+__all__ = ["bench_floor", "bench_inproc", "cmd_bench", "bench_lockstep", "bench_wall_clock", "format_inproc",
+           "format_lockstep", "format_soak", "run_soak"]
+
+
+def cmd_bench(args) -> int:
+    """`quadsitl bench inproc|lockstep|soak`: run one, print it, --json writes the figures."""
+    import json
+    from pathlib import Path
+
+    if args.what == "lockstep":
+        r = bench_lockstep(args.duration or 6.0)
+        print(format_lockstep(r))
+    elif args.what == "inproc":
+        r = bench_inproc(args.scenario or "paper", args.duration, profile=args.profile)
+        print(format_inproc(r))
+    else:
+        r = run_soak(args.sim_seconds, inner_rate_hz=args.rate_hz)
+        print(format_soak(r))
+    if args.json:
+        Path(args.json).write_text(json.dumps({k: v for k, v in r.items() if k != "profile"}, indent=2))
+    return 0 if r.get("ok", True) else 1

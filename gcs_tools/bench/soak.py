@@ -1,0 +1,311 @@
+"""`quadsitl bench soak`: the sim and the fcu in lockstep at full speed for an hour of sim
+time (or any), flown from the ground link throughout, memory, threads and file descriptors
+of both watched from /proc, and the checks that nothing was lost or leaked.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+
+def _proc_sample(pid: int) -> dict | None:
+    """RSS (kB), threads and open file descriptors of a live process, from /proc."""
+    import os
+
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            status = dict(line.split(":", 1) for line in f if ":" in line)
+        fds = len(os.listdir(f"/proc/{pid}/fd"))
+    except (OSError, ValueError):
+        return None  # gone
+    if "VmRSS" not in status:
+        return None  # exited, not yet reaped
+    return {"rss_kb": int(status["VmRSS"].split()[0]), "threads": int(status["Threads"]), "fds": fds}
+
+
+class _Ground:
+    """The soak's ground station: a pymavlink connection and what the vehicle last said
+    (armed, PX4 mode, sim time from time_boot_ms). Every wait is bounded in wall time."""
+
+    def __init__(self, conn, sim_alive) -> None:
+        self.conn = conn
+        self.sim_alive = sim_alive
+        self.armed = False
+        self.mode = (0, 0)
+        self.alt_m = 0.0  # above the origin, from LOCAL_POSITION_NED
+        self.t_s = 0.0
+        self.texts: list[str] = []
+        self.counts: dict[str, int] = {}
+        self._beat = 0.0
+
+    def count(self, what: str) -> None:
+        self.counts[what] = self.counts.get(what, 0) + 1
+
+    def pump(self, wall_s: float) -> None:
+        from gcs_tools.mission import M
+
+        end = time.monotonic() + wall_s
+        for _ in range(100_000):
+            now = time.monotonic()
+            if now >= end:
+                return
+            if now - self._beat > 0.5:  # a GCS heartbeat twice a second: the datalink failsafe
+                self._beat = now
+                self.conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            m = self.conn.recv_match(blocking=True, timeout=min(0.1, max(end - now, 0.001)))
+            if m is None or m.get_srcSystem() != self.conn.target_system:
+                continue
+            self._seen(m)
+
+    def _seen(self, m) -> None:
+        from gcs_tools.mission import M
+
+        kind = m.get_type()
+        if hasattr(m, "time_boot_ms"):
+            self.t_s = max(self.t_s, m.time_boot_ms * 1e-3)
+        if kind == "HEARTBEAT":
+            self.armed = bool(m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+            self.mode = ((m.custom_mode >> 16) & 0xFF, (m.custom_mode >> 24) & 0xFF)
+        elif kind == "LOCAL_POSITION_NED":
+            self.alt_m = -m.z
+        elif kind == "STATUSTEXT" and len(self.texts) < 10_000:
+            self.texts.append(m.text)
+
+    def wait(self, cond, sim_s: float, wall_s: float) -> bool:
+        """Until cond() holds, at most sim_s of sim time and wall_s of wall time."""
+        t0, end = self.t_s, time.monotonic() + wall_s
+        while time.monotonic() < end and self.sim_alive():
+            if cond():
+                return True
+            if self.t_s - t0 > sim_s:
+                return False
+            self.pump(0.05)
+        return cond()
+
+    def command(self, name: str, cmd: int, *params: float) -> int | None:
+        from gcs_tools.mission import M, MissionError, command
+
+        try:
+            result = command(self.conn, cmd, *params, timeout_s=3.0)
+        except MissionError:
+            self.count(f"{name}: no ack")
+            return None
+        self.count(f"{name}: {M.enums['MAV_RESULT'][result].name.removeprefix('MAV_RESULT_')}")
+        return result
+
+    def param_set(self, pid: str, value: float) -> None:
+        from gcs_tools.mission import M
+
+        self.conn.mav.param_set_send(self.conn.target_system, self.conn.target_component, pid.encode(), value,
+                                     M.MAV_PARAM_TYPE_REAL32)
+        self.count("param set")
+        self.conn.mav.param_request_read_send(self.conn.target_system, self.conn.target_component,
+                                              pid.encode(), -1)
+
+    def chatter(self, k: int) -> None:
+        """What a ground station does in flight besides commanding: tune, read, rates."""
+        from gcs_tools.mission import M
+
+        self.param_set("QS_TILT_MAX", 30.0 if k % 2 else 35.0)
+        rate_us = 20_000 if k % 2 else 50_000
+        self.command("message interval", M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, rate_us)
+        if k % 3 == 0:
+            self.conn.mav.mission_request_list_send(self.conn.target_system, self.conn.target_component,
+                                                    M.MAV_MISSION_TYPE_MISSION)
+            self.count("mission request list")
+
+
+def _fly_cycle(g: _Ground, k: int, items, home) -> None:
+    """One flight: even cycles upload the mission and fly it; odd ones take off, reposition,
+    return. Both end landed and disarmed (or at the end of the sim time)."""
+    from gcs_tools.mission import M, MissionError, upload
+
+    if k % 2 == 0:
+        try:
+            upload(g.conn, items, timeout_s=10.0)
+            g.count("mission upload")
+        except MissionError:
+            g.count("mission upload failed")
+    g.wait(lambda: not g.armed, 30.0, 30.0)
+    if g.command("arm", M.MAV_CMD_COMPONENT_ARM_DISARM, 1) != M.MAV_RESULT_ACCEPTED:
+        return
+    g.wait(lambda: g.armed, 5.0, 30.0)  # the heartbeat says so (1 Hz of sim time)
+    if k % 2 == 0:
+        g.command("mission start", M.MAV_CMD_MISSION_START, 0, 0)
+    else:
+        g.command("takeoff", M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
+        g.wait(lambda: g.alt_m > 2.3 and g.mode == (4, 3), 20.0, 60.0)  # up, AUTO.LOITER
+        lat, lon, alt = home
+        g.command("reposition", M.MAV_CMD_DO_REPOSITION, -1, 0, 0, math.nan, lat + 4.0 / 111_320, lon, alt + 3.0)
+        g.wait(lambda: False, 8.0, 60.0)
+        g.param_set("QS_TILT_MAX", 30.0)
+        g.command("rtl", M.MAV_CMD_NAV_RETURN_TO_LAUNCH)
+    for j in range(1000):  # chatter every 3 s of sim time until landed and disarmed
+        if g.wait(lambda: not g.armed, 3.0, 60.0) or not g.sim_alive():
+            break
+        g.chatter(j)
+        if j == 60:  # 3 minutes and still flying: bring it down
+            g.command("land", M.MAV_CMD_NAV_LAND)
+    g.count("cycle")
+
+
+def run_soak(sim_seconds: float = 3600.0, *, inner_rate_hz: float | None = None,
+             physics_dt_s: float | None = None, warmup_s: float | None = None, sample_s: float = 1.0,
+             echo: bool = False, max_wall_s: float | None = None) -> dict:
+    """`quadsitl bench soak`: the sim and the fcu in lockstep at full speed for ``sim_seconds``
+    of sim time, flown from the ground link throughout (missions, arm, takeoff, reposition,
+    RTL, parameter sets, stream rates, mission downloads), RSS, threads and file descriptors
+    of both sampled from /proc every ``sample_s`` of wall time.
+
+    Returns the figures and the checks: no lost steps (the sim ran exactly sim_seconds / dt
+    steps, the fcu answered each once: its steps are the sim's plus the last state, to the
+    sim's end time, none stale, no restart, no handler error), RSS growth under 20 MB from
+    the sample at ``warmup_s`` of sim time (default a fifth of the run, at most 60 s) to the
+    end, threads and file descriptors no more at the end than then. ``inner_rate_hz`` (with
+    the outer loop at half of it) and ``physics_dt_s`` coarsen the demo scenario for a
+    bounded run."""
+    import tempfile
+    import threading
+    from importlib import resources
+    from pathlib import Path
+
+    from gcs_tools.mission import MissionError, connect, load_plan
+    from gcs_tools.stack import Stack, StackError, fcu_stats
+    from sim.scenario import scenario_variant
+
+    changes = {"duration_s": sim_seconds, "metrics.fitness_window_s": [0.0, sim_seconds]}
+    if inner_rate_hz is not None:
+        changes |= {"fcu.inner_rate_hz": inner_rate_hz, "fcu.outer_rate_hz": inner_rate_hz / 2}
+    if physics_dt_s is not None:
+        changes["sim.physics_dt_s"] = physics_dt_s
+    text = scenario_variant("demo", **changes)
+    items = load_plan(resources.files("sim.scenarios").joinpath("demo.plan"))
+    warmup_s = min(60.0, sim_seconds / 5) if warmup_s is None else warmup_s
+    max_wall_s = max_wall_s if max_wall_s is not None else 600.0 + 20.0 * sim_seconds
+    out: dict = {"sim_seconds": sim_seconds, "scenario": "demo", "warmup_s": warmup_s}
+    samples: list[dict] = []
+    stop = threading.Event()
+    fcu = sim = None
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "soak.toml"
+        path.write_text(text)
+        with Stack(echo=echo) as st:
+            try:
+                fcu, sim_port, gcs_port = st.start_fcu(
+                    str(path), ["--reference", "ground", "--gcs-bind", "udp:127.0.0.1:0", "--gcs",
+                                "udp:127.0.0.1:9", "--no-zenoh"], stats=True)
+                if gcs_port is None:
+                    raise StackError("the fcu has no ground link: " + " | ".join(fcu.lines[-5:]))
+                sim = st.start_sim(str(path), sim_port, 0.0, ["--no-zenoh"], stats=True)
+                conn = connect(f"udpout:127.0.0.1:{gcs_port}", timeout_s=30.0)
+                g = _Ground(conn, lambda: sim.proc.poll() is None)
+                t0 = time.monotonic()
+
+                def sample() -> None:
+                    for _ in range(int(max_wall_s / sample_s) + 1):
+                        fs, ss = _proc_sample(fcu.proc.pid), _proc_sample(sim.proc.pid)
+                        if fs is None or ss is None:
+                            return
+                        samples.append({"wall_s": time.monotonic() - t0, "sim_s": g.t_s, "fcu": fs, "sim": ss})
+                        if stop.wait(sample_s):
+                            return
+
+                sampler = threading.Thread(target=sample, name="soak-sampler", daemon=True)
+                sampler.start()
+                try:
+                    home = (items[0].lat_e7 * 1e-7, items[0].lon_e7 * 1e-7, 488.0)
+                    for k in range(100_000):
+                        if sim.proc.poll() is not None or time.monotonic() - t0 > max_wall_s:
+                            break
+                        _fly_cycle(g, k, items, home)
+                    if st.wait(sim, max(1.0, max_wall_s - (time.monotonic() - t0))) is None:
+                        out["error"] = f"the sim did not finish within {max_wall_s:.0f} s of wall time"
+                finally:
+                    stop.set()
+                    sampler.join(5.0)
+                    conn.close()
+                out["wall_s"] = time.monotonic() - t0
+                out["ground"] = dict(sorted(g.counts.items()))
+            except (MissionError, StackError) as exc:
+                out["error"] = str(exc)
+    # stopped by PID (sim first) when the stack closed; their --stats-json files were read then
+    out["sim_stats"] = sim.stats if sim is not None else None
+    out["fcu_stats"] = fcu_stats(fcu) if fcu is not None else None
+    out["sim_line"] = sim.lines[-1] if sim is not None and sim.lines else ""
+    out["fcu_line"] = fcu.lines[-1] if fcu is not None and fcu.lines else ""
+    out["samples"] = samples
+    return _soak_checks(out, sim_seconds, inner_rate_hz)
+
+
+def _soak_checks(out: dict, sim_seconds: float, inner_rate_hz: float | None) -> dict:
+    from fcu.config import flight_config_from_table
+    from sim.scenario import load_scenario
+
+    step_us = flight_config_from_table(load_scenario("demo").fcu_table).inner_period_us
+    if inner_rate_hz is not None:
+        step_us = round(1e6 / inner_rate_hz)
+    expected = round(sim_seconds * 1e6 / step_us)
+    checks: dict[str, bool] = {}
+    ss, fs = out.get("sim_stats"), out.get("fcu_stats")
+    if ss and fs:
+        sim_steps, sim_s, wall = ss["steps"], ss["t_end_s"], ss["wall_s"]
+        fcu_steps, fcu_t = fs["steps"], fs["t_end_s"]
+        stale, restarts, errors = fs["stale"], fs["restarts"], fs["handler_errors"]
+        out.update(step_us=step_us, expected_steps=expected, sim_steps=sim_steps, fcu_steps=fcu_steps,
+                   fcu_last_t_s=fcu_t, duplicates=fs["duplicates"], stale=stale, rejected=fs["rejected"],
+                   restarts=restarts, handler_errors=errors, steps_per_s=sim_steps / max(wall, 1e-9),
+                   realtime_factor=sim_s / max(wall, 1e-9))
+        checks["sim done"] = ss["exit"] == "done"
+        checks["no lost steps"] = (sim_steps == expected and fcu_steps == sim_steps + 1
+                                   and abs(fcu_t - sim_s) < 1e-6 and stale == restarts == errors == 0)
+    else:
+        checks["stop statistics"] = False
+    samples = out["samples"]
+    base = next((s for s in samples if s["sim_s"] >= out["warmup_s"]), None)
+    if base is None or len(samples) < 3 or base is samples[-1]:
+        checks["samples"] = False
+    else:
+        end = samples[-1]
+        for proc in ("fcu", "sim"):
+            series = [s[proc] for s in samples]
+            r = {"rss_start_mb": series[0]["rss_kb"] / 1024, "rss_base_mb": base[proc]["rss_kb"] / 1024,
+                 "rss_end_mb": end[proc]["rss_kb"] / 1024, "rss_max_mb": max(x["rss_kb"] for x in series) / 1024,
+                 "threads_base": base[proc]["threads"], "threads_end": end[proc]["threads"],
+                 "threads_max": max(x["threads"] for x in series), "fds_base": base[proc]["fds"],
+                 "fds_end": end[proc]["fds"], "fds_max": max(x["fds"] for x in series)}
+            r["rss_growth_mb"] = r["rss_end_mb"] - r["rss_base_mb"]
+            out[proc] = r
+            checks[f"{proc} RSS growth < 20 MB"] = r["rss_growth_mb"] < 20.0
+            checks[f"{proc} threads not growing"] = r["threads_end"] <= r["threads_base"]
+            checks[f"{proc} fds not growing"] = r["fds_end"] <= r["fds_base"]
+        out["samples_n"] = len(samples)
+    checks["ground script ran"] = out.get("ground", {}).get("cycle", 0) >= 1 and "error" not in out
+    out["checks"] = checks
+    out["ok"] = all(checks.values())
+    return out
+
+
+def format_soak(r: dict) -> str:
+    lines = [f"soak: {r['sim_seconds']:.0f} s of sim time, demo scenario flown from the ground, lockstep at "
+             f"full speed, {r.get('wall_s', 0.0):.0f} s wall"]
+    if "sim_steps" in r:
+        lines.append(f"  steps     sim {r['sim_steps']} (expected {r['expected_steps']} of {r['step_us']} us), "
+                     f"fcu {r['fcu_steps']} to t = {r['fcu_last_t_s']:.3f} s; {r['duplicates']} duplicates, "
+                     f"{r['stale']} stale, {r['restarts']} restarts, {r['handler_errors']} handler errors, "
+                     f"{r['rejected']} rejected")
+        lines.append(f"  speed     {r['steps_per_s']:.0f} steps/s (x{r['realtime_factor']:.2f} real time)")
+    for proc in ("fcu", "sim"):
+        if proc in r:
+            p = r[proc]
+            lines.append(f"  {proc:<4} RSS {p['rss_start_mb']:.1f} MB at start, {p['rss_base_mb']:.1f} MB after "
+                         f"warm-up ({r['warmup_s']:.0f} s sim), {p['rss_end_mb']:.1f} MB at the end "
+                         f"(growth {p['rss_growth_mb']:+.2f} MB, max {p['rss_max_mb']:.1f}); threads "
+                         f"{p['threads_base']} -> {p['threads_end']} (max {p['threads_max']}); fds "
+                         f"{p['fds_base']} -> {p['fds_end']} (max {p['fds_max']})")
+    if r.get("ground"):
+        lines.append("  ground    " + ", ".join(f"{k} {n}" for k, n in r["ground"].items()))
+    if "error" in r:
+        lines.append(f"  error     {r['error']}")
+    lines.append("  checks    " + ", ".join(f"{k}: {'ok' if v else 'FAILED'}" for k, v in r["checks"].items()))
+    return "\n".join(lines)

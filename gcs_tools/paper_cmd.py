@@ -1,0 +1,60 @@
+"""`quadsitl paper` and `quadsitl demo`: the two reports, each from its options."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime as _dt
+from pathlib import Path
+
+from fcu.config import CONTROLLERS, ConfigError
+from gcs_tools.options import scenario_for
+
+
+def cmd_paper(args: argparse.Namespace) -> int:
+    """The paper's Section 4 comparison in one process; exit 1 if ours diverged."""
+    from gcs_tools.paper import format_tables, run_paper
+
+    controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    bad = [c for c in controllers if c not in CONTROLLERS]
+    if bad or not controllers:
+        raise ConfigError(f"--controllers: unknown {bad}; choose from {','.join(CONTROLLERS)}")
+    scenario = scenario_for(args)
+    if args.duration is not None:
+        if not args.duration > 0:
+            raise ConfigError("--duration must be > 0")
+        w0, w1 = scenario.fitness_window_s
+        scenario = dataclasses.replace(scenario, duration_s=args.duration,
+                                       fitness_window_s=(min(w0, args.duration / 2), min(w1, args.duration)))
+    out = Path(args.out) if args.out else None
+    summary = run_paper(scenario, args.preset, controllers, out, plots=not args.no_plots,
+                        progress=not args.no_progress)
+    print(format_tables(summary))
+    if out is not None:
+        print(f"\nwrote {out}/summary.json, one CSV per run" + ("" if args.no_plots else " and figures"))
+    return 0 if all(r["diverged_at_s"] is None for r in summary["runs"] if r["controller"] == "ours") else 1
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """The main job: a mission with a payload pickup and drop, flown in lockstep from the
+    ground link (gcs_tools/demo.py) or, with --in-process, in one process
+    (gcs_tools/demo_inproc.py); --compare adds the in-process comparison with the
+    baselines on the practical scenario."""
+    out = Path(args.out) if args.out else Path("runs") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    if args.in_process:
+        from gcs_tools.demo_inproc import run_demo_inprocess
+
+        rc = run_demo_inprocess(out)
+    else:
+        from gcs_tools.demo import run_demo
+
+        rc = run_demo(out, speed=args.speed, progress=not args.no_progress)
+    if args.compare:
+        from gcs_tools.paper import format_tables, run_paper
+        from sim.scenario import load_scenario
+
+        print("\ndemo: the practical scenario in process, against the baselines (CLATC, ASMC, PD)")
+        summary = run_paper(load_scenario("practical"), None, ["ours", "clatc", "asmc", "pd"],
+                            out / "comparison", progress=not args.no_progress)
+        print(format_tables(summary))
+    return rc

@@ -1,0 +1,196 @@
+"""`quadsitl fcu`: the flight controller's configuration assembled from its options, then
+the service (fcu.service) run on it: the quadsitl lockstep plant, or a simulator written
+for PX4 SITL (--plant px4)."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import tomllib
+from pathlib import Path
+
+from fcu.config import ConfigError
+from gcs_tools.options import zenoh_options
+
+
+def _log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def fcu_config(args: argparse.Namespace):
+    """The fcu's config and reference from --scenario (its [fcu] and [reference] tables
+    only: the fcu never reads the truth) or from --preset; --controller on top."""
+    from fcu.config import flight_config_from_table, preset
+    from fcu.core.trajectory import PaperTrajectory, reference_from_table
+    from sim.scenario import ScenarioError, scenario_text
+
+    if args.scenario:
+        try:
+            data = tomllib.loads(scenario_text(args.scenario))
+        except tomllib.TOMLDecodeError as exc:
+            raise ScenarioError(f"{args.scenario}: not valid TOML: {exc}") from None
+        table = dict(data.get("fcu", {}))
+        if args.preset:
+            table["preset"] = args.preset
+        config = flight_config_from_table(table)
+        reference = reference_from_table(data.get("reference", {}))
+    else:
+        config, reference = preset(args.preset or "practical"), PaperTrajectory()
+    if args.controller:
+        config = dataclasses.replace(config, controller=args.controller)
+    return config, reference
+
+
+def load_params_file(owners: dict, path: str) -> dict:
+    """--params FILE at start-up: every valid line applies (restart-only ones too), a bad
+    line is reported and skipped, a missing file is created by the first save."""
+    from fcu.params import apply_params_text
+
+    try:
+        text = Path(path).read_text()
+    except FileNotFoundError:
+        _log(f"fcu: parameter file {path} does not exist yet: defaults; "
+             "MAV_CMD_PREFLIGHT_STORAGE (param1 = 1) writes it")
+        return owners
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"--params {path}: {exc}") from None
+    owners, applied, errors = apply_params_text(owners, text, path)
+    for e in errors:
+        _log(f"fcu: WARNING: {e}")
+    _log(f"fcu: parameters from {path}: {len(applied)} set ({', '.join(applied) or 'none'}), "
+         f"{len(errors)} refused")
+    return owners
+
+
+def _ground_link(args):
+    """(gcs_bind, outputs) from --gcs-bind/--gcs, or (None, ()) with --no-gcs."""
+    from contract.urls import parse_udp_url
+
+    if args.no_gcs:
+        return None, ()
+    try:
+        bind = parse_udp_url(args.gcs_bind)
+        outputs = tuple(parse_udp_url(u) for u in (args.gcs if args.gcs is not None else
+                                                    ["udp:127.0.0.1:14550", "udp:127.0.0.1:14540"]))
+    except ValueError as exc:
+        raise ConfigError(f"--gcs/--gcs-bind: {exc}") from None
+    return bind, outputs
+
+
+def _home(text: str | None):
+    if not text:
+        return None
+    try:
+        home = tuple(float(v) for v in text.split(","))
+        if len(home) != 3 or not (-90 <= home[0] <= 90 and -180 <= home[1] <= 180):
+            raise ValueError
+    except ValueError:
+        raise ConfigError(f"--home: expected LAT,LON,ALT in degrees and metres, got {text!r}") from None
+    return home
+
+
+def _signing(args):
+    if not args.signing_key:
+        if args.signing_trusted:
+            raise ConfigError("--signing-trusted needs --signing-key")
+        return None
+    from fcu.links.signing import Signing, SigningError, load_key
+
+    try:
+        signing = Signing(load_key(args.signing_key), trusted=args.signing_trusted)
+    except SigningError as exc:
+        raise ConfigError(str(exc)) from None
+    _log(f"fcu: ground link signed ({signing!r}){', SETUP_SIGNING accepted' if signing.trusted else ''}")
+    return signing
+
+
+def cmd_fcu(args: argparse.Namespace) -> int:
+    """`quadsitl fcu`: serve the sim (or a PX4 simulator) until SIGINT/SIGTERM."""
+    import asyncio
+
+    from contract.urls import parse_udp_url
+    from fcu.flight import FlightCore
+    from fcu.links.ground import LinkConfig
+    from fcu.service import ServiceOptions, run_service
+
+    if args.plant == "px4":
+        return cmd_fcu_px4(args)
+    try:
+        host, port = parse_udp_url(args.sim)
+    except ValueError as exc:
+        raise ConfigError(f"--sim: {exc}") from None
+    sim_peer = None
+    if args.sim_peer:
+        try:
+            sim_peer = parse_udp_url(args.sim_peer)
+        except ValueError as exc:
+            raise ConfigError(f"--sim-peer: {exc}") from None
+    config, reference = fcu_config(args)
+    commander = None
+    if args.reference == "ground" or reference is None:
+        from fcu.vehicle import Commander
+
+        commander = Commander(log=_log)
+    link_cfg = LinkConfig()
+    if args.params:
+        owners = {"flight": config, "link": link_cfg}
+        if commander is not None:
+            owners["commander"] = commander.cfg
+        owners = load_params_file(owners, args.params)
+        config, link_cfg = owners["flight"], owners["link"]
+        if commander is not None:
+            commander.cfg = owners["commander"]
+    gcs_bind, outputs = _ground_link(args)
+    opts = ServiceOptions(host, port, sim_timeout_s=args.sim_timeout, log_path=args.log, sysid=args.sysid,
+                          clock=args.clock, zenoh=zenoh_options(args), gcs_bind=gcs_bind,
+                          gcs_outputs=outputs, home=_home(args.home), commander=commander,
+                          params_path=args.params, link_cfg=link_cfg, signing=_signing(args),
+                          stats_json=args.stats_json, script_path=args.script, sim_peer=sim_peer)
+    return asyncio.run(run_service(FlightCore(config), reference, opts))
+
+
+def cmd_fcu_px4(args: argparse.Namespace) -> int:
+    """--plant px4 --sim tcp:HOST:PORT|udp:HOST:PORT --vehicle FILE."""
+    import asyncio
+
+    from contract.codec import Codec
+    from contract.urls import parse_endpoint
+    from fcu.autopilot import Autopilot
+    from fcu.config import flight_config_from_table
+    from fcu.core.trajectory import reference_from_table
+    from fcu.flight import FlightCore
+    from fcu.links.px4_plant import Px4Motors, Px4PlantClient
+    from fcu.service import run_px4_service
+
+    try:
+        parse_endpoint(args.sim, ("tcp", "udp"))
+    except ValueError as exc:
+        raise ConfigError(f"--sim: {exc}") from None
+    if not args.vehicle:
+        raise ConfigError("--plant px4 needs --vehicle FILE (the vehicle TOML: [fcu], [px4])")
+    try:
+        data = tomllib.loads(Path(args.vehicle).read_text())
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError(f"--vehicle {args.vehicle}: {exc}") from None
+    table = dict(data.get("fcu", {}))
+    if args.preset:
+        table["preset"] = args.preset
+    config = flight_config_from_table(table)
+    if args.controller:
+        config = dataclasses.replace(config, controller=args.controller)
+    reference = reference_from_table(data.get("reference", {}))
+    px4 = dict(data.get("px4", {}))
+    try:
+        motors = Px4Motors(
+            thrust_max_n=float(px4.pop("thrust_max_n", config.vehicle.motor_thrust_max_n or 0.0)),
+            thrust_model_factor=float(px4.pop("thrust_model_factor", 0.0)),
+            channels=tuple(int(c) for c in px4.pop("channels", (0, 1, 2, 3))),
+        )
+        if px4:
+            raise ValueError(f"unknown field px4.{sorted(px4)[0]}")
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"--vehicle {args.vehicle}: {exc}") from None
+    client = Px4PlantClient(Autopilot(FlightCore(config), reference=reference), Codec(args.sysid, 1), motors,
+                            log=_log, record=args.log is not None)
+    return asyncio.run(run_px4_service(client, args.sim, args.log))

@@ -73,7 +73,6 @@ class LockstepServer:
         self._last_heard = None
         self._reported_lost = False
         self._latest_cmd = tuple(sim.actuators.motor_thrust_n)  # free-run: hold the start
-        self._gripper_state: str | None = None
 
     @property
     def waiting_for_reply(self) -> bool:
@@ -165,12 +164,11 @@ class LockstepServer:
             self._advance(motors)
 
     def _gripper(self, channel: float) -> None:
-        """controls[4]: > 0.5 grab, < -0.5 release; each change applies the scenario's next
-        payload event of that kind (the fcu is never told the new mass)."""
-        action = "grab" if channel > 0.5 else "release" if channel < -0.5 else None
-        if action is not None and action != self._gripper_state:
-            self._gripper_state = action
-            applied = self.sim.gripper(action)
+        """controls[4], the gripper channel: Simulation applies a payload event on each change
+        (the fcu is never told the new mass)."""
+        change = self.sim.apply_gripper_channel(channel)
+        if change is not None:
+            action, applied = change
             self.log(f"sim: gripper {action} at t = {self.sim.time_usec * 1e-6:.3f} s"
                      + ("" if applied else " (no payload event for it)"))
 

@@ -20,11 +20,10 @@ torque actually commanded, not saturated, the setpoint on the ground).
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
 
 from contract.frames import VehicleState
 from fcu.core.trajectory import FlatOutput, Reference
-from fcu.flight import FCU_COLUMNS, FlightCore, FlightStatus
+from fcu.flight import FCU_COLUMNS, ActuatorCommand, FlightCore, FlightStatus
 
 Vec4 = tuple[float, float, float, float]
 
@@ -33,16 +32,6 @@ _U_COL = FCU_COLUMNS.index("u_n")
 _TAU_COLS = slice(FCU_COLUMNS.index("tau_p_nm"), FCU_COLUMNS.index("tau_r_nm") + 1)
 _Z_D_COL = FCU_COLUMNS.index("z_m_d")
 _SAT_COL = FCU_COLUMNS.index("saturated")
-
-
-@dataclass(frozen=True, slots=True)
-class ActuatorCommand:
-    """What goes to the plant from ``time_usec`` on: four motor thrusts (N, PX4 quad-X order)
-    and the gripper channel (+1 grab, -1 release, 0 nothing)."""
-
-    time_usec: int
-    motor_thrust_n: Vec4
-    gripper: float = 0.0
 
 
 class Autopilot:
@@ -78,8 +67,7 @@ class Autopilot:
         self._now_us = now_us
         c = self.commander
         if c is None:
-            cmd = self.core.step(state, now_us, self.reference)
-            return ActuatorCommand(now_us, cmd.motor_thrust_n)
+            return self.core.step(state, now_us, self.reference)
         c.update(state, now_us * 1e-6, wall_s)
         self.core.set_adaptation_frozen(c.adaptation_frozen)
         cmd = self.core.step(state, now_us, c)

@@ -23,10 +23,10 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
+from contract.frames import VehicleState, mat_vec, rotation_from_euler
 from fcu.config import FlightConfig
 from fcu.core.attitude import AngleLoop, RateStatus, zeta_eq37, zeta_none
 from fcu.core.baselines import build_laws
-from contract.frames import VehicleState, mat_vec, rotation_from_euler
 from fcu.core.mixer import UNSATURATED, LagCompensator, QuadXMixer, Saturation
 from fcu.core.position import AttitudeTarget, PositionLoop
 from fcu.core.thrust import ThrustStatus
@@ -64,10 +64,13 @@ FCU_COLUMNS = (
 
 @dataclass(frozen=True, slots=True)
 class ActuatorCommand:
-    """Four motor thrusts (N, PX4 quad-X order) to apply from ``time_usec`` on."""
+    """What goes to the plant from ``time_usec`` on: four motor thrusts (N, PX4 quad-X
+    order) and the gripper channel (+1 grab, -1 release, 0 nothing; set by the vehicle tick,
+    fcu.autopilot)."""
 
     time_usec: int
     motor_thrust_n: Vec4
+    gripper: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)

@@ -15,11 +15,11 @@ import sys
 import time
 from dataclasses import dataclass
 
-from fcu.autopilot import Autopilot
-from fcu.flight import FCU_COLUMNS, FlightCore
 from contract.codec import Codec
 from contract.csvlog import write_rows
 from contract.urls import gcs_port_line, parse_endpoint, px4_port_line, sim_port_line
+from fcu.autopilot import Autopilot
+from fcu.flight import FCU_COLUMNS, FlightCore
 from fcu.links.lockstep import LockstepClient
 
 
@@ -157,6 +157,15 @@ async def run_service(core: FlightCore, reference, opts: ServiceOptions, announc
     """Serve until SIGINT/SIGTERM. ``announce(host, port)`` is told the bound address (the
     default prints the line `quadsitl up` waits for). The Zenoh session, if any, is always
     closed on the way out."""
+    steps = None
+    if opts.script_path is not None:
+        from fcu.script import ScriptError, load_script
+
+        try:
+            steps = load_script(opts.script_path)
+        except ScriptError as exc:
+            _log(f"fcu: ERROR: --script {exc}")
+            return 2
     session = monitor = None
     if opts.zenoh is not None and opts.zenoh.enabled:
         from contract.monitoring import open_session
@@ -175,7 +184,7 @@ async def run_service(core: FlightCore, reference, opts: ServiceOptions, announc
             _log(f"fcu: ERROR: no zenoh session on {ep} ({exc}); flying without the monitoring plane "
                  "(choose another --zenoh-listen, or --no-zenoh)")
     try:
-        return await _serve(core, reference, opts, announce, monitor)
+        return await _serve(core, reference, opts, announce, monitor, steps)
     finally:
         if monitor is not None:
             monitor.close()
@@ -183,7 +192,7 @@ async def run_service(core: FlightCore, reference, opts: ServiceOptions, announc
             session.close()
 
 
-async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, monitor) -> int:
+async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, monitor, steps=None) -> int:
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
     for s in (signal.SIGINT, signal.SIGTERM):
@@ -212,12 +221,12 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
             _log(f"{gcs_port_line(gh, gp)}, telemetry to {outs} and to every peer")
     hooks = _Hooks([monitor, _GroundTelemetry(ground, gproto) if ground is not None else None])
     pre_step = None
-    if opts.script_path is not None:
-        from fcu.script import ScriptedGround, load_script
+    if steps is not None:
+        from fcu.script import ScriptedGround
 
         if ground is None or opts.commander is None:
             raise ValueError("--script needs a vehicle flown from the ground (a ground link and --reference ground)")
-        script = ScriptedGround(load_script(opts.script_path), system_id=opts.sysid, log=_log)
+        script = ScriptedGround(steps, system_id=opts.sysid, log=_log)
         _log(f"fcu: script {opts.script_path}: {len(script.steps)} steps on sim time")
 
         def pre_step(t_us: int) -> None:  # on sim time only: wall_s None keeps it deterministic
@@ -306,7 +315,7 @@ def _write_stats(path: str, client, proto, ground, gproto, monitor, wall_s: floa
 
 def _health(client, proto, ground, commander) -> dict:
     """The fcu's counters and states for Zenoh (fcu/health)."""
-    st = client.core.status()
+    st = client.autopilot.status()
     out = {"thrust_margin": st.thrust_margin, "cannot_carry": st.cannot_carry, "saturated": st.saturated,
            "sim_rejected_packets": client.stats.rejected + client.codec.rejected,
            "sim_foreign_packets": proto.foreign,

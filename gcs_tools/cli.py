@@ -93,7 +93,9 @@ def _fcu(sub) -> None:
                         "and fly what the ground link commands (a scenario with [reference] kind = "
                         "\"ground\" implies it) (default: scenario)")
     p.add_argument("--script", metavar="FILE",
-                   help="a script of timed commands the fcu runs on its own (default: none)")
+                   help="a script of ground-station steps (fcu.script: upload, arm, takeoff, mission_start, "
+                        "gripper, mode...) fed to the ground link on sim time; needs --reference ground "
+                        "(default: none)")
     p.add_argument("--sim-peer", metavar="URL",
                    help="the sim's own address, udp:HOST:PORT: ODOMETRY from no other is flown "
                         "(default: the first address with a usable ODOMETRY)")

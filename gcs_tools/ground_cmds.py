@@ -7,6 +7,7 @@ import contextlib
 import sys
 
 from fcu.config import ConfigError
+from fcu.vehicle.modes import mode_from_px4, px4_main_sub
 
 
 @contextlib.contextmanager
@@ -91,7 +92,6 @@ def cmd_telemetry(args) -> int:
 
     from gcs_tools.mission import M
 
-    modes = {(4, 3): "HOLD", (4, 2): "TAKEOFF", (4, 4): "MISSION", (4, 5): "RTL", (4, 6): "LAND", (6, 0): "OFFBOARD"}
     last = {}
     end = time.monotonic() + (args.duration or 1e12)
     next_print = time.monotonic()
@@ -104,7 +104,7 @@ def cmd_telemetry(args) -> int:
                 if time.monotonic() >= next_print:
                     next_print += 1.0
                     hb, p, a, mass = (last.get(k) for k in ("HEARTBEAT", "LOCAL_POSITION_NED", "ATTITUDE", "MASS_EST"))
-                    mode = modes.get(((hb.custom_mode >> 16) & 0xFF, (hb.custom_mode >> 24) & 0xFF), "?") if hb else "-"
+                    mode = str(mode_from_px4(*px4_main_sub(hb.custom_mode)) or "?") if hb else "-"
                     armed = "armed" if hb and hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED else "disarmed"
                     pos = f"NED {p.x:+7.2f} {p.y:+7.2f} {p.z:+7.2f} m" if p else "NED -"
                     att = (f"rpy {math.degrees(a.roll):+6.1f} {math.degrees(a.pitch):+6.1f} {math.degrees(a.yaw):+6.1f} deg"

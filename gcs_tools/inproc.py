@@ -14,10 +14,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fcu.config import ConfigError, FlightConfig, flight_config_from_table
 from contract.frames import f32, state_from_odometry
-from fcu.core.trajectory import Reference, reference_from_table
 from fcu.autopilot import Autopilot
+from fcu.config import ConfigError, FlightConfig, flight_config_from_table
+from fcu.core.trajectory import Reference, reference_from_table
 from fcu.flight import FCU_COLUMNS, FlightCore
 from sim.scenario import Scenario
 from sim.simulation import SIM_COLUMNS, Simulation
@@ -87,7 +87,18 @@ def run_inproc(scenario: Scenario, config: FlightConfig, reference: Reference, *
     ``quantise=True`` rounds the odometry and the motor commands to float32 as the wire
     does, so the run is bit-identical to a lockstep run of the same scenario."""
     sim = Simulation(scenario, config.inner_period_us)
-    autopilot = Autopilot(FlightCore(config), reference)
+    return _fly(sim, Autopilot(FlightCore(config), reference), config, scenario.name, quantise=quantise,
+                record=record, progress=progress)
+
+
+def _fly(sim: Simulation, autopilot: Autopilot, config: FlightConfig, name: str, *, quantise: bool,
+         record: bool = True, progress: Callable[[int], None] | None = None,
+         before: Callable[[int], None] | None = None, after: Callable[[int], None] | None = None,
+         stop: Callable[[], bool] | None = None) -> RunResult:
+    """The one in-process loop: each period the sim's odometry (float32 as on the wire with
+    ``quantise``), ``before(now_us)``, the vehicle tick, ``after(now_us)``, the rows, then
+    the gripper channel and the command to the sim; until the sim's end, ``stop()`` or a
+    divergence."""
     sim_rows: list[tuple] = []
     fcu_rows: list[tuple] = []
     diverged_at = None
@@ -97,12 +108,19 @@ def run_inproc(scenario: Scenario, config: FlightConfig, reference: Reference, *
         odo = sim.odometry()
         if quantise:
             odo = odo.quantised()
-        cmd = autopilot.step(state_from_odometry(odo), sim.time_usec)
+        now_us = sim.time_usec
+        if before is not None:
+            before(now_us)
+        cmd = autopilot.step(state_from_odometry(odo), now_us)
+        if after is not None:
+            after(now_us)
         if record:
             sim_rows.append(sim.row())
             fcu_rows.append(autopilot.row())
-        if sim.done:
+        if sim.done or (stop is not None and stop()):
             break
+        if cmd.gripper:
+            sim.apply_gripper_channel(cmd.gripper)
         motors = cmd.motor_thrust_n
         sim.advance(f32(motors) if quantise else motors)
         if sim.diverged():
@@ -112,7 +130,7 @@ def run_inproc(scenario: Scenario, config: FlightConfig, reference: Reference, *
             progress(every)
     wall = time.perf_counter() - t0
     cols = join_columns(sim_rows, fcu_rows) if record else {}
-    return RunResult(run_name(config), scenario.name, config, cols, sim.step_index, wall, diverged_at)
+    return RunResult(run_name(config), name, config, cols, sim.step_index, wall, diverged_at)
 
 
 def join_columns(sim_rows: list[tuple], fcu_rows: list[tuple]) -> dict[str, np.ndarray]:
@@ -148,31 +166,11 @@ def run_ground_inproc(scenario: Scenario, steps, *, config: FlightConfig | None 
     sim = Simulation(scenario, config.inner_period_us)
     core = FlightCore(config)
     commander = Commander(log=log)
-    autopilot = Autopilot(core, commander=commander)
     link = VehicleLink(core, Codec(1, 1), commander=commander, outputs=(ADDR,), home=home or DEFAULT_HOME,
                        log=log)
     ground = ScriptedGround(steps, log=log)
-    sim_rows: list[tuple] = []
-    fcu_rows: list[tuple] = []
-    diverged_at = None
-    t0 = time.perf_counter()
-    while True:
-        odo = sim.odometry()
-        if quantise:
-            odo = odo.quantised()
-        now_us = sim.time_usec
-        ground.before_step(link, now_us)
-        cmd = autopilot.step(state_from_odometry(odo), now_us)
-        ground.observe(link.poll(now_us), now_us)
-        sim_rows.append(sim.row())
-        fcu_rows.append(autopilot.row())
-        if sim.done or (stop_when_landed and ground.done and ground.record.landed_disarmed_s is not None):
-            break
-        sim.apply_gripper_channel(cmd.gripper)
-        sim.advance(f32(cmd.motor_thrust_n) if quantise else cmd.motor_thrust_n)
-        if sim.diverged():
-            diverged_at = sim.time_usec * 1e-6
-            break
-    wall = time.perf_counter() - t0
-    cols = join_columns(sim_rows, fcu_rows)
-    return RunResult(run_name(config), scenario.name, config, cols, sim.step_index, wall, diverged_at), ground.record
+    run = _fly(sim, Autopilot(core, commander=commander), config, scenario.name, quantise=quantise,
+               before=lambda now_us: ground.before_step(link, now_us),
+               after=lambda now_us: ground.observe(link.poll(now_us), now_us),
+               stop=lambda: stop_when_landed and ground.done and ground.record.landed_disarmed_s is not None)
+    return run, ground.record

@@ -8,11 +8,8 @@ MAVProxy write it; it is not uploaded.
 
 from __future__ import annotations
 
-import json
-import math
 import os
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 os.environ.setdefault("MAVLINK20", "1")

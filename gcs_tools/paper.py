@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
+from contract.csvlog import write_rows
 from fcu.config import FlightConfig
 from fcu.core.thrust import lyapunov_p
-from contract.csvlog import write_rows
 from gcs_tools.inproc import COLUMNS, RunResult, run_inproc, scenario_config
 from gcs_tools.metrics import FITNESS_STATES, effort_table, fitness_table, settle_time_s
 from sim.scenario import Scenario

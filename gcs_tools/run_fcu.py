@@ -142,6 +142,8 @@ def cmd_fcu(args: argparse.Namespace) -> int:
         if commander is not None:
             commander.cfg = owners["commander"]
     gcs_bind, outputs = _ground_link(args)
+    if args.script and (commander is None or gcs_bind is None):
+        raise ConfigError("--script needs a vehicle flown from the ground: --reference ground and a ground link")
     opts = ServiceOptions(host, port, sim_timeout_s=args.sim_timeout, log_path=args.log, sysid=args.sysid,
                           clock=args.clock, zenoh=zenoh_options(args), gcs_bind=gcs_bind,
                           gcs_outputs=outputs, home=_home(args.home), commander=commander,

@@ -18,8 +18,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from fcu.config import AngleGains, RateGains
 from contract.frames import wrap_pi
+from fcu.config import AngleGains, RateGains
 from fcu.core.position import AttitudeTarget
 
 Vec3 = tuple[float, float, float]

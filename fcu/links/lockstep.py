@@ -15,8 +15,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from contract.frames import state_from_odometry
 from contract.codec import SIM_COMPONENT_ID, Codec, from_peer, odometry_from_msg
+from contract.frames import state_from_odometry
 
 
 @dataclass
@@ -34,7 +34,6 @@ class LockstepClient:
     def __init__(self, autopilot, codec: Codec, *, log=None, record: bool = False,
                  step_on_receive: bool = True, monitor=None, pre_step=None) -> None:
         self.autopilot = autopilot
-        self.core = autopilot.core
         self.codec = codec
         self.log = log or (lambda msg: None)
         self.record = record

@@ -20,8 +20,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from contract.frames import FlatEarth, Odometry, state_from_odometry
 from contract.codec import Codec, mavlink
+from contract.frames import FlatEarth, Odometry, state_from_odometry
 
 
 @dataclass(frozen=True, slots=True)
@@ -71,7 +71,6 @@ class Px4PlantClient:
     def __init__(self, autopilot, codec: Codec, motors: Px4Motors, *, log=None,
                  record: bool = False) -> None:
         self.autopilot = autopilot  # fcu.autopilot.Autopilot: the vehicle tick
-        self.core = autopilot.core
         self.codec = codec
         self.motors = motors
         self.log = log or (lambda msg: None)
@@ -90,7 +89,7 @@ class Px4PlantClient:
         mav = self.codec.mav
         hb = mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_GENERIC,
                                   mavlink.MAV_MODE_FLAG_SAFETY_ARMED, 0, mavlink.MAV_STATE_ACTIVE)
-        interval_us = float(self.core.config.inner_period_us)
+        interval_us = float(self.autopilot.config.inner_period_us)
         req = mav.command_long_encode(0, 0, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
                                       float(mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION),
                                       interval_us, 0, 0, 0, 0, 0)

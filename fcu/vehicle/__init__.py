@@ -31,7 +31,16 @@ from fcu.vehicle.mission import (
 )
 from fcu.vehicle.modes import PX4_MODE, Mode, mode_from_px4, px4_custom_mode, px4_main_sub
 from fcu.vehicle.results import Result
-from fcu.vehicle.setpoints import PEAK_ACC, PEAK_JERK, PEAK_VEL, RAMP_ACC, RAMP_JERK, Path, Segment, VelocityFollower
+from fcu.vehicle.setpoints import (
+    PEAK_ACC,
+    PEAK_JERK,
+    PEAK_VEL,
+    RAMP_ACC,
+    RAMP_JERK,
+    Path,
+    Segment,
+    VelocityFollower,
+)
 from fcu.vehicle.speeds import SPEED_MAX_MPS, SPEED_MIN_MPS
 
 Vec3 = tuple[float, float, float]

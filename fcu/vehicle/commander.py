@@ -47,18 +47,8 @@ TAKEOFF_ALT_RANGE_M = (0.5, 120.0)
 
 
 class Commander(Navigator):
-    """The vehicle flown from the ground.
-
-    Parameters
-    ----------
-    cfg : CommanderConfig, optional
-        Limits, timeouts and failsafe actions; a plain attribute, replaced whole (never
-        mutated) when a parameter changes.
-    ground_z_m : float
-        Height of the ground (zup, m).
-    log : callable, optional
-        Called with each text the vehicle reports ("fcu: ...").
-    """
+    """The vehicle flown from the ground: modes, commands, mission, failsafes and landing on
+    top of the Navigator's setpoints (same parameters)."""
 
     def __init__(self, cfg: CommanderConfig | None = None, ground_z_m: float = 0.0,
                  log: Callable[[str], None] | None = None) -> None:

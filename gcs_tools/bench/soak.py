@@ -8,6 +8,8 @@ from __future__ import annotations
 import math
 import time
 
+from fcu.vehicle.modes import mode_from_px4, px4_main_sub
+
 
 def _proc_sample(pid: int) -> dict | None:
     """RSS (kB), threads and open file descriptors of a live process, from /proc."""
@@ -32,7 +34,7 @@ class _Ground:
         self.conn = conn
         self.sim_alive = sim_alive
         self.armed = False
-        self.mode = (0, 0)
+        self.mode = None  # the vehicle's Mode, from its heartbeat
         self.alt_m = 0.0  # above the origin, from LOCAL_POSITION_NED
         self.t_s = 0.0
         self.texts: list[str] = []
@@ -66,7 +68,7 @@ class _Ground:
             self.t_s = max(self.t_s, m.time_boot_ms * 1e-3)
         if kind == "HEARTBEAT":
             self.armed = bool(m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
-            self.mode = ((m.custom_mode >> 16) & 0xFF, (m.custom_mode >> 24) & 0xFF)
+            self.mode = mode_from_px4(*px4_main_sub(m.custom_mode))
         elif kind == "LOCAL_POSITION_NED":
             self.alt_m = -m.z
         elif kind == "STATUSTEXT" and len(self.texts) < 10_000:
@@ -135,7 +137,7 @@ def _fly_cycle(g: _Ground, k: int, items, home) -> None:
         g.command("mission start", M.MAV_CMD_MISSION_START, 0, 0)
     else:
         g.command("takeoff", M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
-        g.wait(lambda: g.alt_m > 2.3 and g.mode == (4, 3), 20.0, 60.0)  # up, AUTO.LOITER
+        g.wait(lambda: g.alt_m > 2.3 and g.mode == "HOLD", 20.0, 60.0)  # up, AUTO.LOITER
         lat, lon, alt = home
         g.command("reposition", M.MAV_CMD_DO_REPOSITION, -1, 0, 0, math.nan, lat + 4.0 / 111_320, lon, alt + 3.0)
         g.wait(lambda: False, 8.0, 60.0)

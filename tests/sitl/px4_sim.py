@@ -17,8 +17,8 @@ import sys
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
-from contract.frames import FlatEarth, quat_from_euler  # noqa: E402
 from contract.csvlog import write_rows  # noqa: E402
+from contract.frames import FlatEarth, quat_from_euler  # noqa: E402
 from sim.scenario import load_scenario  # noqa: E402
 from sim.simulation import SIM_COLUMNS, Simulation  # noqa: E402
 

@@ -23,18 +23,18 @@ import time
 import numpy as np
 
 os.environ.setdefault("MAVLINK20", "1")
-from contract.urls import GCS_PORT_LINE
 from hypothesis import HealthCheck, example, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 from hypothesis.strategies import SearchStrategy  # noqa: E402
 from pymavlink.dialects.v10 import common as mavlink1  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
-from contract.frames import VehicleState  # noqa: E402
-from fcu.autopilot import Autopilot  # noqa: E402
-from fcu.flight import FCU_COLUMNS, FlightCore  # noqa: E402
 from contract.codec import FCU_COMPONENT_ID, SIM_COMPONENT_ID, Codec  # noqa: E402
 from contract.csvlog import read_rows  # noqa: E402
+from contract.frames import VehicleState  # noqa: E402
+from contract.urls import GCS_PORT_LINE
+from fcu.autopilot import Autopilot  # noqa: E402
+from fcu.flight import FCU_COLUMNS, FlightCore  # noqa: E402
 from fcu.links.lockstep import LockstepClient  # noqa: E402
 from fcu.params import BY_ID  # noqa: E402
 from gcs_tools.inproc import run_inproc, scenario_config  # noqa: E402

@@ -11,9 +11,9 @@ import time
 import pytest
 
 os.environ.setdefault("MAVLINK20", "1")
-from contract.urls import GCS_PORT_LINE
 from pymavlink import mavutil  # noqa: E402
 
+from contract.urls import GCS_PORT_LINE
 from fcu.params import LINK_PARAMS, PARAMS  # noqa: E402
 
 from .conftest import scenario_file, start_fcu  # noqa: E402

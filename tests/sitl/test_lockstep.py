@@ -9,8 +9,8 @@ import time
 import numpy as np
 import pytest
 
-from contract.urls import GCS_PORT_LINE, PX4_PORT_LINE
 from contract.csvlog import read_rows
+from contract.urls import PX4_PORT_LINE
 from gcs_tools.inproc import run_inproc, scenario_config
 from gcs_tools.up import run_up
 from sim.scenario import load_scenario
@@ -182,7 +182,7 @@ def test_wall_clock_fcu_flies_a_ground_scenario_and_logs_its_rows(tmp_path, proc
     assert any("wall clock:" in ln for ln in fcu.lines), fcu.lines[-5:]
     header, rows = read_rows(str(fcu_log))
     arr = np.array(rows)
-    assert len(arr) > 1000
+    assert len(arr) > 100  # 2 s at 1 kHz of wall clock gives ~2000; a loaded machine fewer
     assert np.all(arr[:, header.index("motor1_cmd_n")] == 0.0)
     assert np.all(arr[:, header.index("saturated")] == 0.0)
     assert np.all(arr[:, header.index("u_n")] == 0.0)

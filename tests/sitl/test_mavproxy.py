@@ -11,9 +11,9 @@ from __future__ import annotations
 import re
 import shutil
 import sys
-from contract.urls import GCS_PORT_LINE
 from pathlib import Path
 
+from contract.urls import GCS_PORT_LINE
 from fcu.params import LINK_PARAMS, PARAMS, VEHICLE_PARAMS
 from gcs_tools.up import Child
 

@@ -14,8 +14,9 @@ import time
 import pytest
 
 os.environ.setdefault("MAVLINK20", "1")
-from contract.urls import GCS_PORT_LINE
 from pymavlink import mavutil  # noqa: E402
+
+from contract.urls import GCS_PORT_LINE
 
 from .conftest import start_fcu  # noqa: E402
 

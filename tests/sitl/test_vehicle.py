@@ -4,7 +4,6 @@ mission protocol with bad input, offboard, and the demo mission end to end."""
 from __future__ import annotations
 
 import math
-import re
 import time
 
 import pytest

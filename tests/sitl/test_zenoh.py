@@ -11,9 +11,9 @@ import time
 
 import numpy as np
 
-from contract.urls import GCS_PORT_LINE
 from contract.csvlog import read_rows
 from contract.monitoring import ZenohOptions, open_session
+from contract.urls import GCS_PORT_LINE
 from gcs_tools.up import run_up
 
 from .conftest import scenario_file, start_fcu

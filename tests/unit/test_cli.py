@@ -86,6 +86,10 @@ def test_the_fcu_takes_stats_json_and_script(tmp_path, monkeypatch):
     monkeypatch.setattr(fcu.service, "run_service", fake_service)
     stats, script = str(tmp_path / "s.json"), str(tmp_path / "script.toml")
     # WHEN the fcu starts with --stats-json and --script THEN the service is given both
-    assert main(["fcu", "--scenario", "practical", "--no-zenoh", "--no-gcs", "--stats-json", stats,
-                 "--script", script]) == 0
+    assert main(["fcu", "--scenario", "demo", "--no-zenoh", "--gcs-bind", "udp:127.0.0.1:0",
+                 "--stats-json", stats, "--script", script]) == 0
     assert (seen["opts"].stats_json, seen["opts"].script_path) == (stats, script)
+    # and a script without a vehicle flown from the ground is refused before anything starts
+    seen.clear()
+    assert main(["fcu", "--scenario", "practical", "--no-zenoh", "--no-gcs", "--script", script]) == 2
+    assert seen == {}

@@ -2,8 +2,8 @@ import dataclasses
 
 import numpy as np
 
-from fcu.config import practical_preset
 from contract.frames import VehicleState
+from fcu.config import practical_preset
 from fcu.core.trajectory import Hold, PaperTrajectory
 from fcu.flight import FlightCore
 

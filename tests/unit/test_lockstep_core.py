@@ -2,9 +2,9 @@
 
 import dataclasses
 
+from contract.codec import Codec
 from fcu.autopilot import Autopilot
 from fcu.flight import FlightCore
-from contract.codec import Codec
 from fcu.links.lockstep import LockstepClient
 from gcs_tools.inproc import scenario_config
 from sim.lockstep import LockstepServer

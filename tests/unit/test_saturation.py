@@ -12,8 +12,8 @@ import functools
 import numpy as np
 import pytest
 
-from fcu.config import InitialEstimates, paper_preset, practical_preset
 from contract.frames import VehicleState, state_from_odometry
+from fcu.config import InitialEstimates, paper_preset, practical_preset
 from fcu.core.mixer import LagCompensator, QuadXMixer
 from fcu.core.trajectory import Hold
 from fcu.flight import FlightCore

@@ -3,16 +3,16 @@
 import json
 import re
 
-from fcu.config import practical_preset
 from contract.frames import VehicleState
-from fcu.core.trajectory import PaperTrajectory
-from fcu.flight import FlightCore
 from contract.monitoring import (
     adaptation_payload,
     control_payload,
     params_payload,
     tracking_payload,
 )
+from fcu.config import practical_preset
+from fcu.core.trajectory import PaperTrajectory
+from fcu.flight import FlightCore
 
 UNIT = re.compile(r"_(m|mps|rad|radps|radps2|kg|kgm2|n|nm|s|usec)$")
 UNITLESS = re.compile(r"^(w1_hat_[pqr]|w3_at_bound_[pqr]|mass_at_bound|frozen|saturated|controller|mass_law)$")

@@ -15,7 +15,6 @@ from dataclasses import dataclass
 
 from contract.codec import mavlink
 from contract.frames import euler_ned_to_zup
-from fcu.vehicle import MAX_RANGE_M
 from fcu.vehicle.modes import Mode, mode_from_px4
 
 M = mavlink
@@ -185,9 +184,6 @@ class VehicleCommands:
         else:
             cur = c.state.pos_zup_m if c.state is not None else c.home_zup_m
             target = self.frames.local_from_geodetic(lat, lon, cur[2] - c.home_zup_m[2], True)
-        h = c.home_zup_m
-        if math.hypot(target[0] - h[0], target[1] - h[1]) > MAX_RANGE_M:
-            return M.MAV_RESULT_DENIED
         speed = p[0] if math.isfinite(p[0]) and p[0] > 0 else None
         yaw = yaw_zup(math.radians(p[3])) if math.isfinite(p[3]) else None
         return mav_result(c.goto(target, yaw, speed))

@@ -18,15 +18,14 @@ from dataclasses import dataclass, field
 from contract.codec import mavlink
 from contract.frames import pos_ned_to_zup
 from fcu.vehicle import (
-    ALT_RANGE_M,
     DO_CHANGE_SPEED,
     DO_GRIPPER,
-    MAX_RANGE_M,
     MISSION_COMMANDS,
     NAV_LAND,
     NAV_RETURN_TO_LAUNCH,
     MissionItem,
 )
+from fcu.vehicle.geofence import reachable
 
 M = mavlink
 # frame -> altitude above home (True) or AMSL (False)
@@ -69,9 +68,7 @@ class GlobalFrames:
     def in_range(self, pos_zup_m) -> bool:
         """Within the vehicle's reach: MAX_RANGE_M horizontally and ALT_RANGE_M vertically
         from home."""
-        h = self.commander.home_zup_m
-        return (math.hypot(pos_zup_m[0] - h[0], pos_zup_m[1] - h[1]) <= MAX_RANGE_M
-                and ALT_RANGE_M[0] <= pos_zup_m[2] - h[2] <= ALT_RANGE_M[1])
+        return reachable(self.commander.home_zup_m, pos_zup_m)
 
 
 class TransferState(enum.Enum):

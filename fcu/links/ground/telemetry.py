@@ -18,7 +18,8 @@ from contract.frames import (
     quat_from_euler,
     vel_zup_to_ned,
 )
-from fcu.vehicle import MISSION, PX4_MODE
+from fcu.vehicle import MISSION
+from fcu.vehicle.modes import px4_custom_mode
 
 M = mavlink
 CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
@@ -71,10 +72,9 @@ def encode_statustext(mav, severity: int, text: str, chunk_id: int) -> list:
     return [mav.statustext_encode(severity, c, chunk_id, seq) for seq, c in enumerate(chunks)]
 
 
-def encode_heartbeat(mav, custom_mode_main: int, custom_mode_sub: int, base_mode: int, state: int):
-    """HEARTBEAT with PX4's custom_mode encoding (px4_custom_mode.h: main << 16 | sub << 24)."""
-    return mav.heartbeat_encode(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_GENERIC, base_mode,
-                                custom_mode_main << 16 | custom_mode_sub << 24, state)
+def encode_heartbeat(mav, custom_mode: int, base_mode: int, state: int):
+    """HEARTBEAT with PX4's custom_mode (fcu.vehicle.modes.px4_custom_mode)."""
+    return mav.heartbeat_encode(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_GENERIC, base_mode, custom_mode, state)
 
 
 def encode_autopilot_version(mav, system_id: int):
@@ -192,14 +192,13 @@ class Telemetry:
     def _heartbeat(self):
         mav, c, lost = self.link.codec.mav, self.commander, self.link.sim_lost
         if c is None:  # flying the scenario's reference: AUTO.MISSION, armed
-            main, sub = PX4_MODE[MISSION]
             base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_SAFETY_ARMED | M.MAV_MODE_FLAG_AUTO_ENABLED
-            return encode_heartbeat(mav, main, sub, base, M.MAV_STATE_CRITICAL if lost else M.MAV_STATE_ACTIVE)
-        main, sub = PX4_MODE[c.mode]
+            return encode_heartbeat(mav, px4_custom_mode(MISSION), base,
+                                    M.MAV_STATE_CRITICAL if lost else M.MAV_STATE_ACTIVE)
         base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (M.MAV_MODE_FLAG_SAFETY_ARMED if c.armed else 0)
         state = (M.MAV_STATE_CRITICAL if lost or c.failsafe else
                  M.MAV_STATE_ACTIVE if c.armed else M.MAV_STATE_STANDBY)
-        return encode_heartbeat(mav, main, sub, base, state)
+        return encode_heartbeat(mav, px4_custom_mode(c.mode), base, state)
 
     def _sys_status(self):
         """The sim's sensors unhealthy while it is lost; the geofence bit with a fence."""

@@ -33,6 +33,9 @@ class _NullSimulation:
     def row(self) -> tuple:
         return ()
 
+    def apply_gripper_channel(self, channel: float) -> None:
+        return None  # no payload: the gripper changes nothing
+
     def advance(self, motors) -> None:
         self.step_index += 1
         self.time_usec = self.step_index * self.step_us
@@ -113,6 +116,8 @@ def bench_floor(n_steps: int, cpu: int | None) -> float:
         fcu.join(10)
         if fcu.is_alive():
             fcu.kill()
+    if steps == 0:
+        raise RuntimeError("the floor run made no step (the sim took no reply: see its handler errors)")
     return steps / wall
 
 

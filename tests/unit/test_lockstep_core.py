@@ -65,3 +65,14 @@ def test_new_reset_counter_resets_the_core():
     server2, _ = _pair(0.01, reset_counter=2)
     _pump(server2, client)
     assert client.stats.restarts == 1 and client.stats.steps == 22 and len(client.rows) == 11
+
+
+def test_the_lockstep_floor_bench_pair_steps():
+    # GIVEN the floor bench's stand-ins (no physics, no control) behind the real link ends
+    from gcs_tools.bench.lockstep import _NullCore, _NullSimulation
+
+    server = LockstepServer(_NullSimulation(20, 1000), Codec(1, 200), reset_counter=1, resend_s=0.01)
+    client = LockstepClient(Autopilot(_NullCore()), Codec(1, 1))
+    # WHEN they are pumped THEN every step is taken once: the stand-ins still fit the real ends
+    _pump(server, client)
+    assert (server.stats.steps, client.stats.steps, client.stats.duplicates) == (20, 21, 0)

@@ -304,11 +304,54 @@ def _bench(sub) -> None:
     p.set_defaults(func="gcs_tools.bench:cmd_bench")
 
 
+CAMPAIGN_EPILOG = """\
+examples:
+  quadsitl campaign sim/campaigns/payload_sweep.toml --out runs/sweep        a LocalCluster, 2 workers
+  quadsitl campaign SPEC.toml --out DIR --scheduler tcp://10.0.0.5:8786      an existing Dask scheduler
+  quadsitl campaign SPEC.toml --out DIR                                      again: resumes, skips what is done
+  quadsitl campaign replay DIR --sample 17                                   that sample's scenario file
+"""
+
+
+def _campaign(sub) -> None:
+    p = sub.add_parser("campaign", help="fly a SPEC of many in-process flights on Dask; metrics to Parquet "
+                                        "(`campaign replay DIR --sample K` writes one sample's scenario)",
+                       epilog=CAMPAIGN_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("spec", help="the campaign SPEC.toml (or a shipped name: payload_sweep); or the word "
+                                "replay, then the campaign's DIR")
+    p.add_argument("dir", nargs="?", help="replay: the campaign's output directory")
+    p.add_argument("--out", help="output directory: runs/ (Parquet parts), summary.json, figures; rerun "
+                                 "to resume (required, but for replay)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="a LocalCluster of N worker processes, one thread each (default: 2, the cores)")
+    p.add_argument("--scheduler", metavar="ADDR",
+                   help="an existing Dask scheduler, tcp://HOST:PORT, instead of a LocalCluster (default: none)")
+    p.add_argument("--limit", type=int, default=None, metavar="K",
+                   help="fly at most K of the samples still to do, then stop (default: all)")
+    p.add_argument("--sample", type=int, help="replay: the sample's index (required for replay)")
+    p.add_argument("--replay-out", metavar="FILE",
+                   help="replay: write the scenario here (default: DIR/replay/sample-K.toml)")
+    p.add_argument("--no-plots", action="store_true", help="no figures (default: figures in --out)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (default: shown)")
+    p.set_defaults(func="gcs_tools.campaign:cmd_campaign")
+
+
+def _zenoh_router(sub) -> None:
+    p = sub.add_parser("zenoh-router", help="a Zenoh router linking vehicles and watchers on other hosts")
+    p.add_argument("--listen", action="append", default=None, metavar="ENDPOINT",
+                   help="endpoint to listen on, tcp/ADDR:PORT, repeatable (default: tcp/0.0.0.0:7447)")
+    p.add_argument("--connect", action="append", default=None, metavar="ENDPOINT",
+                   help="another router to join, tcp/ADDR:PORT, repeatable (default: none)")
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="stop after this long (s of wall time; default: until Ctrl-C or SIGTERM)")
+    p.set_defaults(func="gcs_tools.zenoh_router:cmd_zenoh_router")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="quadsitl", description="MAVLink SITL flight controller and plant "
                                 "for a quadrotor with a changing payload")
     sub = p.add_subparsers(dest="command", required=True)
-    for add in (_paper, _demo, _sim, _fcu, _up, _monitoring, _ground, _bench):
+    for add in (_paper, _demo, _sim, _fcu, _up, _monitoring, _ground, _bench, _campaign, _zenoh_router):
         add(sub)
     return p
 

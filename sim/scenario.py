@@ -373,11 +373,15 @@ def scenario_variant(name_or_path: str | Path, **changes: Any) -> str:
     ScenarioError naming the field, if a change does not fit the scenario's tables or makes
     a field invalid (``duration_s`` shorter than ``metrics.fitness_window_s``, say).
     """
+    return scenario_text_variant(scenario_text(name_or_path), str(name_or_path), **changes)
+
+
+def scenario_text_variant(text: str, source: str, **changes: Any) -> str:
+    """scenario_variant of a scenario's TOML ``text`` (``source`` names it in errors)."""
     import tomli_w
 
-    source = str(name_or_path)
     try:
-        data = tomllib.loads(scenario_text(name_or_path))
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{source}: not valid TOML: {exc}") from None
     for dotted, value in changes.items():

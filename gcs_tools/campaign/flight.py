@@ -1,0 +1,148 @@
+"""One campaign sample flown in process: the task a Dask worker runs.
+
+``fly_sample(spec, k)`` builds sample k's scenario from the SPEC (gcs_tools.campaign.spec),
+flies it with the one vehicle tick (gcs_tools.inproc: ``run_inproc`` for a scripted reference,
+``run_ground_inproc`` with the SPEC's script for a mission flown from the ground), rounded to
+float32 as the wire does (``quantise=True``), so `quadsitl up --scenario` of the replayed
+sample flies the same trajectory in lockstep. It returns one flat row (ROW_FIELDS) and never
+raises: a run that raises or diverges is a row with its status, reason and error.
+
+The metrics are those of `quadsitl bench robustness` (gcs_tools.bench.robustness.run_metrics):
+
+* ``fitness_avg_pct``: eq. (38) over the scenario's fitness window, averaged over 8 states;
+* per payload event, the first grab (``grab_*``) and the first release (``release_*``):
+  ``z_dip_mm`` the extreme of z - z_d over the second after it, ``settle_s`` the time until
+  m_hat stays within 2 % of the true mass up to the next event (None: never),
+  ``mhat_err_pct``/``mhat_std_pct`` m_hat's mean error and spread from 1 s after it;
+* ``peak_tilt_deg``, ``saturated_s`` (time with a motor at its limit), ``effort_u``,
+  ``effort_tau`` (Table 3's integrals of u^2 and of the torques' squares);
+* ``status``: ``ok``; ``diverged`` (the plant left its envelope, or the run is lost: a
+  non-finite state, a flip, a position error beyond 5 m; ``crashed`` is true); ``error`` (it
+  raised: ``error`` holds the exception);
+* ``landed``: a mission flown from the ground landed and disarmed (None for a scripted
+  reference);
+* ``final_pos_err_m``: the largest position error over the run's last second;
+* ``mhat_settled``: m_hat (the mass equivalent of PX4's hover-thrust estimate for px4, the
+  fixed nominal mass for pd, clatc, asmc) settled within ±2 % after every payload event,
+  before the next;
+* ``success``: status ok, tracking recovered (``final_pos_err_m`` under SUCCESS_POS_ERR_M)
+  and, for a mission, landed. It does not ask for m_hat: the baselines have none to settle.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import time
+
+import numpy as np
+
+# (name, type) of every row; the SPEC's parameters follow as p_<name> (gcs_tools.campaign.store)
+ROW_FIELDS = (
+    ("sample", "int"), ("controller", "str"), ("grid_index", "int"), ("draw", "int"),
+    ("status", "str"), ("success", "bool"), ("crashed", "bool"), ("landed", "bool"),
+    ("reason", "str"), ("error", "str"), ("diverged_at_s", "float"),
+    ("fitness_avg_pct", "float"),
+    ("grab_t_s", "float"), ("grab_z_dip_mm", "float"), ("grab_settle_s", "float"),
+    ("grab_mhat_err_pct", "float"), ("grab_mhat_std_pct", "float"),
+    ("release_t_s", "float"), ("release_z_dip_mm", "float"), ("release_settle_s", "float"),
+    ("release_mhat_err_pct", "float"), ("release_mhat_std_pct", "float"),
+    ("final_pos_err_m", "float"), ("mhat_settled", "bool"), ("peak_tilt_deg", "float"), ("saturated_s", "float"), ("effort_u", "float"), ("effort_tau", "float"),
+    ("sim_t_end_s", "float"), ("steps", "int"), ("wall_s", "float"), ("worker", "str"),
+)
+SUCCESS_POS_ERR_M = 0.25  # m: a vehicle holding its reference, not one sinking or lost
+FINAL_WINDOW_S = 1.0
+EVENT_KEYS = ("t_s", "z_dip_mm", "settle_s", "mhat_err_pct", "mhat_std_pct")
+
+
+def _finite(v):
+    return None if v is None or not np.isfinite(v) else float(v)
+
+
+def fly_sample(spec, k: int) -> dict:
+    """Fly sample ``k`` of ``spec``; the row (ROW_FIELDS + the parameters). Never raises."""
+    from gcs_tools.campaign.spec import sample
+
+    t0 = time.perf_counter()
+    row = {name: None for name, _ in ROW_FIELDS}
+    row.update(sample=k, worker=f"{socket.gethostname()}:{os.getpid()}", crashed=False, success=False)
+    try:
+        s = sample(spec, k)
+        row.update(controller=s.controller, grid_index=s.grid_index, draw=s.draw)
+        row.update({f"p_{name}": v for name, v in s.values.items()})
+        _fly(spec, s, row)
+    except Exception as exc:  # a run that raises is a row, not a lost campaign
+        row.update(status="error", reason="raised", error=f"{type(exc).__name__}: {exc}", success=False)
+    row["wall_s"] = time.perf_counter() - t0
+    return row
+
+
+def _fly(spec, s, row: dict) -> None:
+    from gcs_tools.bench.robustness import lost, run_metrics
+    from gcs_tools.campaign.spec import variant_text
+    from gcs_tools.inproc import run_ground_inproc, run_inproc, scenario_config
+    from sim.scenario import loads_scenario
+
+    text = variant_text(spec, s)
+    scenario = loads_scenario(text, f"{spec.name} sample {s.index}")
+    if spec.steps:
+        run, record = run_ground_inproc(scenario, list(spec.steps), quantise=True)
+        row["landed"] = record.landed_disarmed_s is not None
+    else:
+        config, reference = scenario_config(scenario)
+        run = run_inproc(scenario, config, reference, quantise=True)
+    cols = run.cols
+    row["steps"] = run.steps
+    row["sim_t_end_s"] = float(cols["t_s"][-1]) if len(cols.get("t_s", ())) else 0.0
+    if run.diverged_at_s is not None:
+        row.update(status="diverged", crashed=True, diverged_at_s=float(run.diverged_at_s),
+                   reason="the plant left its envelope (sim.diverged)")
+        return
+    times = scenario.payload_step_times_s() if not spec.steps else event_times_s(cols)
+    m = run_metrics(cols, _Events(scenario.fitness_window_s, times), run.dt_s)
+    row["fitness_avg_pct"] = _finite(m["fitness_avg_pct"])
+    for kind in ("grab", "release"):
+        ev = next((e for e in m["events"] if e["kind"] == kind), None)
+        if ev is not None:
+            row.update({f"{kind}_{key}": _finite(ev[key]) for key in EVENT_KEYS})
+    row["peak_tilt_deg"] = _finite(m["peak_tilt_deg"])
+    row["effort_u"] = _finite(m["effort"]["u"])
+    row["effort_tau"] = _finite(m["effort"]["tau"])
+    row["saturated_s"] = float(np.count_nonzero(cols["saturated"][:-1]) * run.dt_s)
+    why = lost(cols)
+    if why is not None:
+        row.update(status="diverged", crashed=True, diverged_at_s=why[0], reason=why[1])
+        return
+    row["status"] = "ok"
+    row["mhat_settled"] = all(e["settle_s"] is not None for e in m["events"])
+    t = cols["t_s"]
+    last = t >= t[-1] - FINAL_WINDOW_S
+    err = np.linalg.norm(np.stack([cols[c][last] - cols[c + "_d"][last] for c in ("x_m", "y_m", "z_m")]), axis=0)
+    row["final_pos_err_m"] = float(err.max())
+    row["success"] = bool(row["final_pos_err_m"] < SUCCESS_POS_ERR_M and row["landed"] is not False)
+    if row["final_pos_err_m"] >= SUCCESS_POS_ERR_M:
+        row["reason"] = f"position error {row['final_pos_err_m']:.3f} m over the last second"
+    elif row["landed"] is False:
+        row["reason"] = "did not land and disarm"
+
+
+class _Events:
+    """What run_metrics reads of a scenario: the fitness window and the payload events' times."""
+
+    def __init__(self, window, times) -> None:
+        self.fitness_window_s = window
+        self._times = times
+
+    def payload_step_times_s(self) -> list[float]:
+        return self._times
+
+
+def event_times_s(cols: dict) -> list[float]:
+    """The times the true mass changed: payload events on time and the gripper's alike."""
+    m = cols["mass_true_kg"]
+    return [float(cols["t_s"][i]) for i in np.nonzero(np.diff(m) != 0.0)[0] + 1]
+
+
+def trivial(k: int) -> int:
+    """The per-task overhead's probe: a task that does nothing (bench)."""
+    return k

@@ -75,7 +75,10 @@ def add_zenoh_arguments(parser, *, listen_default: tuple[str, ...] = (),
 
 
 def options_from_args(args, sysid: int = 1) -> ZenohOptions:
-    listen = args.zenoh_listen if args.zenoh_listen is not None else list(args._zenoh_listen_default)
+    # a client listens on nothing unless asked: its default listen port would be the router's
+    # when both run on one host (a client session reaches its router, it takes no connections)
+    listen_default = () if args.zenoh_mode == "client" else args._zenoh_listen_default
+    listen = args.zenoh_listen if args.zenoh_listen is not None else list(listen_default)
     connect = args.zenoh_connect if args.zenoh_connect is not None else list(args._zenoh_connect_default)
     return ZenohOptions(enabled=not args.no_zenoh, mode=args.zenoh_mode, listen=tuple(listen),
                         connect=tuple(connect), multicast=args.zenoh_multicast,

@@ -173,19 +173,21 @@ async def run_service(core: FlightCore, reference, opts: ServiceOptions, announc
         from contract.monitoring import open_session
         from fcu.links.zenoh_link import FcuMonitor
 
-        ep = ", ".join(opts.zenoh.listen) or "no listen endpoint"
+        ep = "; ".join(part for part in (
+            "listening on " + ", ".join(opts.zenoh.listen) if opts.zenoh.listen else "",
+            "connecting to " + ", ".join(opts.zenoh.connect) if opts.zenoh.connect else "") if part) or "no endpoint"
         try:
             session = open_session(opts.zenoh)
             # lockstep: JSON and put() on a publisher thread, off the step's critical path;
             # --clock wall: right after the step (a thread would wake across the next deadline)
             monitor = FcuMonitor(session, opts.zenoh, core.config, threaded=opts.clock != "wall")
-            _log(f"fcu: zenoh {opts.zenoh.mode} session on {ep}, publishing quadsitl/{opts.zenoh.sysid}/fcu/* "
+            _log(f"fcu: zenoh {opts.zenoh.mode} session ({ep}), publishing quadsitl/{opts.zenoh.sysid}/fcu/* "
                  f"at {opts.zenoh.rate_hz:g} Hz of sim time")
         except Exception as exc:  # noqa: BLE001 - monitoring is optional; flying is not
             if session is not None:
                 session.close()
             session = monitor = None
-            _log(f"fcu: ERROR: no zenoh session on {ep} ({exc}); flying without the monitoring plane "
+            _log(f"fcu: ERROR: no zenoh session ({ep}): {exc}; flying without the monitoring plane "
                  "(choose another --zenoh-listen, or --no-zenoh)")
     try:
         return await _serve(core, reference, opts, announce, monitor, steps)

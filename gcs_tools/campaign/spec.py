@@ -281,7 +281,10 @@ def _number(v) -> bool:
 
 
 def _axis(name: str, raw, source: str) -> Axis:
-    where = f"{source}: field 'vary.{name}'"
+    def at(sub: str = "") -> str:
+        return f"{source}: field 'vary.{name}{sub}'"
+
+    where = at()
     if name not in PARAMETERS:
         raise SpecError(f"{where}: unknown parameter; expected one of {', '.join(PARAMETERS)}")
     par = PARAMETERS[name]
@@ -290,22 +293,22 @@ def _axis(name: str, raw, source: str) -> Axis:
             raise SpecError(f"{where}: give one of {', '.join(DISTRIBUTIONS)} (e.g. {{ grid = [...] }}), got {raw!r}")
         dist, args = next(iter(raw.items()))
         if not isinstance(args, list) or not args:
-            raise SpecError(f"{where}.{dist}: must be a non-empty list, got {args!r}")
+            raise SpecError(f"{at('.' + dist)}: must be a non-empty list, got {args!r}")
     else:
         dist, args = "fixed", [raw]
     if dist in ("uniform", "loguniform", "normal", "randint"):
         if len(args) != 2 or not all(_number(a) for a in args):
-            raise SpecError(f"{where}.{dist}: must be two numbers, got {args!r}")
+            raise SpecError(f"{at('.' + dist)}: must be two numbers, got {args!r}")
         if par.kind == "level":
             raise SpecError(f"{where}: {name} is a level ({', '.join(WIND_LEVELS)}); use grid or choice")
         if dist in ("uniform", "loguniform", "randint") and not args[0] <= args[1]:
-            raise SpecError(f"{where}.{dist}: needs lo <= hi, got {args!r}")
+            raise SpecError(f"{at('.' + dist)}: needs lo <= hi, got {args!r}")
         if dist == "loguniform" and args[0] <= 0:
-            raise SpecError(f"{where}.loguniform: needs lo > 0, got {args!r}")
+            raise SpecError(f"{at('.loguniform')}: needs lo > 0, got {args!r}")
         if dist == "normal" and args[1] < 0:
-            raise SpecError(f"{where}.normal: needs std >= 0, got {args!r}")
+            raise SpecError(f"{at('.normal')}: needs std >= 0, got {args!r}")
         if dist == "randint" and not all(float(a).is_integer() for a in args):
-            raise SpecError(f"{where}.randint: must be two integers, got {args!r}")
+            raise SpecError(f"{at('.randint')}: must be two integers, got {args!r}")
         if par.kind == "int" and dist != "randint":
             raise SpecError(f"{where}: {name} is an integer; use grid, choice or randint")
         values = args if dist != "normal" else []  # a normal's tails are checked per draw
@@ -314,7 +317,7 @@ def _axis(name: str, raw, source: str) -> Axis:
     for v in values:
         _check_value(par, v, where)
     if dist == "grid" and len(set(map(json.dumps, args))) != len(args):
-        raise SpecError(f"{where}.grid: a value is given twice: {args!r}")
+        raise SpecError(f"{at('.grid')}: a value is given twice: {args!r}")
     return Axis(name, dist, tuple(args))
 
 
@@ -343,6 +346,12 @@ def _check_on_scenario(spec: Spec, scenario) -> None:
         if not scenario.payload or scenario.payload[0].trigger != "time":
             raise SpecError(f"{where}.payload_t_s': scenario {scenario.name!r} has no payload event on time "
                             "(trigger = \"time\") first")
+        axis = next(a for a in spec.axes if a.name == "payload_t_s")
+        latest = axis.args[0] + 4 * axis.args[1] if axis.dist == "normal" else max(axis.args)
+        duration = spec.duration_s or scenario.duration_s
+        if latest >= duration:
+            raise SpecError(f"{where}.payload_t_s': up to {latest:g} s, not before the end of the flight "
+                            f"(duration_s = {duration:g} s)")
     if "thrust_to_weight" in names and scenario.actuators.kind != "quad_x":
         raise SpecError(f"{where}.thrust_to_weight': scenario {scenario.name!r} has ideal actuators (no "
                         "thrust limit); it needs [actuators] kind = \"quad_x\"")

@@ -219,3 +219,17 @@ def test_the_fcu_takes_stats_json_and_script(tmp_path, monkeypatch):
     seen.clear()
     assert main(["fcu", "--scenario", "practical", "--no-zenoh", "--no-gcs", "--script", script]) == 2
     assert seen == {}
+
+
+def test_a_zenoh_client_listens_on_nothing_unless_asked():
+    # a client's default listen port would be its router's on the same host
+    from contract.monitoring import options_from_args
+    from gcs_tools.cli import build_parser
+
+    peer = options_from_args(build_parser().parse_args(["fcu"]))
+    client = options_from_args(build_parser().parse_args(["fcu", "--zenoh-mode", "client",
+                                                          "--zenoh-connect", "tcp/10.0.0.5:7447"]))
+    asked = options_from_args(build_parser().parse_args(["fcu", "--zenoh-mode", "client",
+                                                         "--zenoh-listen", "tcp/127.0.0.1:0"]))
+    assert peer.listen and client.listen == () and client.connect == ("tcp/10.0.0.5:7447",)
+    assert asked.listen == ("tcp/127.0.0.1:0",)

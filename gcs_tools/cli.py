@@ -264,11 +264,12 @@ def _ground(sub) -> None:
 
 def _bench(sub) -> None:
     p = sub.add_parser("bench", help="benchmarks (speed and memory; not tests) and the robustness grid")
-    p.add_argument("what", choices=["inproc", "lockstep", "soak", "robustness", "all"],
+    p.add_argument("what", choices=["inproc", "lockstep", "soak", "robustness", "campaign", "all"],
                    help="which benchmark; robustness: controllers x sensor noise x wind on one scenario, in "
                         "process, a table of fitness, z dip, m_hat settling and error, tilt and effort; all: "
                         "every speed figure in one run (in process, lockstep against its floor, Zenoh's cost, "
-                        "the demo's wall time, cold start, RSS)")
+                        "the demo's wall time, cold start, RSS); campaign: runs/s of a campaign with 1 and 2 workers, Dask's "
+                        "per-task overhead and a cluster estimate")
     p.add_argument("--runs", type=int, default=5,
                    help="all: runs of each lockstep figure, their median reported (default: %(default)s)")
     p.add_argument("--sim-seconds", type=float, default=3600.0,
@@ -276,7 +277,9 @@ def _bench(sub) -> None:
     p.add_argument("--rate-hz", type=float,
                    help="soak: inner loop rate, the outer at half of it (Hz; default: the demo's, 1000)")
     p.add_argument("--scenario", help="inproc, robustness: scenario name or file (default: paper for inproc, "
-                                      "realistic for robustness)")
+                                      "realistic for robustness); campaign: the SPEC (default: payload_sweep)")
+    p.add_argument("--samples", type=int, default=40,
+                   help="campaign: samples flown per worker count (default: %(default)s)")
     p.add_argument("--duration", type=float,
                    help="inproc, lockstep, robustness: sim time to run (s; default: the scenario's for inproc "
                         "and robustness, 6 for lockstep)")

@@ -20,6 +20,14 @@ def cmd_bench(args) -> int:
     import sys
     from pathlib import Path
 
+    if args.what == "campaign":
+        from gcs_tools.bench.campaign import bench_campaign, format_campaign
+
+        r = bench_campaign(args.scenario or "payload_sweep", samples=args.samples)
+        print(format_campaign(r))
+        if args.json:
+            Path(args.json).write_text(json.dumps(r, indent=2))
+        return 0
     if args.what == "robustness":
         from gcs_tools.bench.robustness import cmd_robustness
 

@@ -202,6 +202,9 @@ def _up(sub) -> None:
                         "(default: udp:127.0.0.1:14550 and the vehicle's udp:127.0.0.1:14540+N)")
     p.add_argument("--controller", choices=CONTROLLERS,
                    help="the control law (default: the scenario's, ours)")
+    p.add_argument("--script", metavar="FILE",
+                   help="every fcu runs this script of ground-station steps on sim time (fcu --script), for "
+                        "a scenario flown from the ground (default: none)")
     p.add_argument("--out", help="write each side's log, and for one vehicle flying a scripted scenario "
                                  "summary.json and the joined CSV, to this directory (default: none)")
     p.add_argument("--no-zenoh", action="store_true", help="no monitoring plane (default: Zenoh on)")

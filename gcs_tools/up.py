@@ -274,6 +274,10 @@ def cmd_up(args) -> int:
     if args.duration is not None and not args.duration > 0:
         raise ConfigError("--duration must be > 0 (s of sim time)")
     extra = ["--controller", args.controller] if args.controller else []
+    if args.script:
+        if not Path(args.script).is_file():
+            raise ConfigError(f"--script {args.script}: no such file")
+        extra += ["--script", str(Path(args.script).resolve())]
     out = Path(args.out) if args.out else None
     try:
         r = run_up(args.scenario, speed=args.speed, out=out, extra_fcu=extra, zenoh=not args.no_zenoh,

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import shutil
 import signal
 import socket
 import subprocess
@@ -51,6 +52,8 @@ def hosts():
     """(Lab, Stack): namespaces removed after every process in them is stopped by PID."""
     if os.geteuid() != 0:
         pytest.skip("network namespaces (ip netns add) need root")
+    if shutil.which("ip") is None:
+        pytest.skip("network namespaces need iproute2's ip (.ci/run installs it)")
     with Lab() as lab, Stack(echo=False, interrupt=True, stop_timeout_s=10.0) as st:
         yield lab, st
 

@@ -49,3 +49,42 @@ def settle_time_s(t_s: np.ndarray, est: np.ndarray, true: np.ndarray, after_s: f
     if len(outside) == 0:
         return 0.0
     return float(tt[outside[-1] + 1] - after_s) if outside[-1] + 1 < len(tt) else None
+
+
+DIP_WINDOW_S = 1.0  # z dip: over [t_e, t_e + 1 s)
+SETTLED_AFTER_S = 1.0  # m_hat statistics: from t_e + 1 s to the next event
+SETTLE_TOL = 0.02
+
+
+def payload_event_metrics(cols: dict[str, np.ndarray], times_s) -> list[dict]:
+    """Per payload event at t_e (the next at t_n, or the run's end): ``kind`` (grab or
+    release), ``mass_true_kg`` after it, ``z_dip_mm`` (the extreme of z - z_d over
+    [t_e, t_e + 1 s) in the direction the event pushes: the minimum after a grab, the maximum
+    after a release), ``settle_s`` (until m_hat stays within 2 % up to t_n; None: not by
+    then), ``mhat_err_pct`` and ``mhat_std_pct`` (m_hat's mean error and spread over
+    [t_e + 1 s, t_n), % of the true mass). Events after the run's end are left out."""
+    t = cols["t_s"]
+    ez = cols["z_m"] - cols["z_m_d"]
+    m_hat, m_true = cols["mass_est_kg"], cols["mass_true_kg"]
+    times = [te for te in sorted(times_s) if te < t[-1]]  # within the run
+    events = []
+    for i, te in enumerate(times):
+        tn = times[i + 1] if i + 1 < len(times) else float(t[-1]) + 1e-9
+        before = m_true[max(0, np.searchsorted(t, te - 1e-9) - 1)]
+        k_after = min(len(t) - 1, int(np.searchsorted(t, te + 0.01)))
+        mt = float(m_true[k_after])
+        seg = (t >= te - 1e-9) & (t < te + DIP_WINDOW_S)
+        dip = None
+        if seg.any():
+            dip = float(ez[seg].min() if mt >= before else ez[seg].max()) * 1e3
+        cut = t < tn - 1e-9
+        settle = settle_time_s(t[cut], m_hat[cut], m_true[cut], te, SETTLE_TOL)
+        win = (t >= te + SETTLED_AFTER_S - 1e-9) & (t < tn - 1e-9)
+        err = std = None
+        if win.any():
+            m = m_hat[win]
+            err = float((m.mean() / mt - 1.0) * 100.0)
+            std = float(m.std() / mt * 100.0)
+        events.append({"t_s": te, "mass_true_kg": mt, "kind": "grab" if mt >= before else "release",
+                       "z_dip_mm": dip, "settle_s": settle, "mhat_err_pct": err, "mhat_std_pct": std})
+    return events

@@ -18,7 +18,13 @@ from contract.csvlog import write_rows
 from fcu.config import FlightConfig
 from fcu.core.thrust import lyapunov_p
 from gcs_tools.inproc import COLUMNS, RunResult, run_inproc, scenario_config
-from gcs_tools.metrics import FITNESS_STATES, effort_table, fitness_table, settle_time_s
+from gcs_tools.metrics import (
+    FITNESS_STATES,
+    effort_table,
+    fitness_table,
+    payload_event_metrics,
+    settle_time_s,
+)
 from sim.scenario import Scenario
 
 # Table 2 and Table 3 of the paper, as published (fitness in %).
@@ -86,6 +92,7 @@ def summarise(result: RunResult, scenario: Scenario) -> dict:
         "fitness_pct": fit,
         "effort": eff,
         "mass_settle_s": settle,
+        "payload_events": payload_event_metrics(c, steps) if ok else [],
         "mass_est_final_kg": float(c["mass_est_kg"][-1]),
         "mass_true_final_kg": float(c["mass_true_kg"][-1]),
         "z_offset_after_step_m": z_offset,
@@ -139,6 +146,13 @@ def format_tables(summary: dict) -> str:
             f"settles in {st:.3f} s" if st is not None else "does not settle")
         lines.append(f"  {r['run']:<14} m_hat {r['mass_est_final_kg']:.4f} kg (true "
                      f"{r['mass_true_final_kg']:.4f}), {state}{extra}")
+        events = r.get("payload_events") or []
+        for e in events if len(events) > 1 else ():  # one event: the line above says it all
+            st = f"within 2 % in {e['settle_s']:.3f} s" if e["settle_s"] is not None else "not within 2 % before the next"
+            stats = (f", then mean {e['mhat_err_pct']:+.2f} % std {e['mhat_std_pct']:.2f} %"
+                     if e["mhat_err_pct"] is not None else "")
+            lines.append(f"      {e['kind']} at {e['t_s']:.2f} s (true {e['mass_true_kg']:.3f} kg): {st}{stats}, "
+                         f"z dip {e['z_dip_mm']:+.1f} mm")
     return "\n".join(lines)
 
 

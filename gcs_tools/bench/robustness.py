@@ -59,9 +59,6 @@ DEFAULT_NOISE = (0.0, 1.0, 2.0, 4.0)
 DEFAULT_WIND = ("none", "light", "moderate")
 WIND_LEVELS = ("none", "light", "moderate", "severe")
 DEFAULT_WORKERS = 2
-DIP_WINDOW_S = 1.0    # z dip: over [t_e, t_e + 1 s)
-SETTLED_AFTER_S = 1.0  # m_hat statistics: from t_e + 1 s to the next event
-SETTLE_TOL = 0.02
 LOST_POS_ERR_M = 5.0  # a run the sim did not stop but this far from its reference is lost
 
 # [sensors] fields scaled by the noise factor: (table, field) -> the parsed config's attribute.
@@ -146,35 +143,12 @@ def _none_if_nan(v):
 
 def run_metrics(cols: dict, scenario, dt_s: float) -> dict:
     """The per-run metrics (module docstring) from the run's columns."""
-    from gcs_tools.metrics import effort_table, fitness_table, settle_time_s
+    from gcs_tools.metrics import effort_table, fitness_table, payload_event_metrics
 
-    t = cols["t_s"]
     fit = fitness_table(cols, scenario.fitness_window_s)
     eff = effort_table(cols, dt_s)
     eff["tau"] = eff["tau_p"] + eff["tau_q"] + eff["tau_r"]
-    ez = cols["z_m"] - cols["z_m_d"]
-    m_hat, m_true = cols["mass_est_kg"], cols["mass_true_kg"]
-    times = [te for te in sorted(scenario.payload_step_times_s()) if te < t[-1]]  # within the run
-    events = []
-    for i, te in enumerate(times):
-        tn = times[i + 1] if i + 1 < len(times) else float(t[-1]) + 1e-9
-        before = m_true[max(0, np.searchsorted(t, te - 1e-9) - 1)]
-        k_after = min(len(t) - 1, int(np.searchsorted(t, te + 0.01)))
-        mt = float(m_true[k_after])
-        seg = (t >= te - 1e-9) & (t < te + DIP_WINDOW_S)
-        dip = None
-        if seg.any():
-            dip = float(ez[seg].min() if mt >= before else ez[seg].max()) * 1e3
-        cut = t < tn - 1e-9
-        settle = settle_time_s(t[cut], m_hat[cut], m_true[cut], te, SETTLE_TOL)
-        win = (t >= te + SETTLED_AFTER_S - 1e-9) & (t < tn - 1e-9)
-        err = std = None
-        if win.any():
-            m = m_hat[win]
-            err = float((m.mean() / mt - 1.0) * 100.0)
-            std = float(m.std() / mt * 100.0)
-        events.append({"t_s": te, "mass_true_kg": mt, "kind": "grab" if mt >= before else "release",
-                       "z_dip_mm": dip, "settle_s": settle, "mhat_err_pct": err, "mhat_std_pct": std})
+    events = payload_event_metrics(cols, scenario.payload_step_times_s())
     tilt = np.degrees(np.arccos(np.clip(np.cos(cols["phi_rad"]) * np.cos(cols["theta_rad"]), -1.0, 1.0)))
     return {"fitness_avg_pct": _none_if_nan(fit["avg"]),
             "fitness_pct": {k: _none_if_nan(v) for k, v in fit.items()},

@@ -278,6 +278,34 @@ def control_payload(status) -> dict:
     }
 
 
+def estimator_payload(est, time_usec: int) -> dict:
+    """The fcu's state estimator (sensor mode): its status (fcu.estimator.EstimatorStatus),
+    NED/FRD as the filter keeps them; variances are the error covariance's diagonal."""
+    since = est.time_since_fix_s
+    return {
+        "time_usec": time_usec, "t_s": time_usec * 1e-6,
+        "initialised": bool(est.initialised), "healthy": bool(est.healthy),
+        "delay_s": (est.time_usec - est.delayed_time_usec) * 1e-6,
+        **_names_values("pos_var", "ned_m2", est.pos_var_ned_m2, "ned"),
+        **_names_values("vel_var", "ned_m2ps2", est.vel_var_ned_m2ps2, "ned"),
+        **_names_values("att_var", "frd_rad2", est.att_var_frd_rad2, "xyz"),
+        **_names_values("accel_bias", "frd_mps2", est.accel_bias_frd_mps2, "xyz"),
+        **_names_values("gyro_bias", "frd_radps", est.gyro_bias_frd_radps, "xyz"),
+        **_names_values("innov_pos", "ned_m", est.innov_pos_ned_m, "ned"),
+        **_names_values("innov_vel", "ned_mps", est.innov_vel_ned_mps, "ned"),
+        **_names_values("innov_att", "frd_rad", est.innov_att_frd_rad, "xyz"),
+        "innov_baro_m": float(est.innov_baro_m), "test_ratio_pos": float(est.test_ratio_pos),
+        "time_since_fix_s": None if since == float("inf") else float(since),
+        "fixes_fused": int(est.fixes_fused), "fixes_rejected": int(est.fixes_rejected),
+        "fixes_late": int(est.fixes_late), "position_resets": int(est.position_resets),
+        "accel_clipped_samples": int(est.accel_clipped_samples),
+    }
+
+
+def _names_values(prefix: str, unit: str, v, axes: str) -> dict:
+    return dict(zip((f"{prefix}_{a}_{unit}" for a in axes), map(float, v), strict=True))
+
+
 def params_payload(config) -> dict:
     return json.loads(json.dumps(dataclasses.asdict(config)))
 

@@ -257,6 +257,7 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
         ground.sim_rejected = lambda: client.stats.rejected + client.codec.rejected + proto.foreign
     if monitor is not None:
         monitor.health = lambda: _health(client, proto, ground, opts.commander)
+        monitor.estimator = lambda: client.autopilot.estimator_status()
     jitter: list[float] = []
     try:
         # Supervision: a task that dies takes the group down with its traceback, and the

@@ -16,6 +16,7 @@ from contract.monitoring import (
     ZenohOptions,
     adaptation_payload,
     control_payload,
+    estimator_payload,
     key,
     params_payload,
     tracking_payload,
@@ -32,6 +33,7 @@ class FcuMonitor(QueuedPublishing):
     config: object
     published: int = 0
     health: object = None  # () -> dict of counters and states (the service's), published at 1 Hz
+    estimator: object = None  # () -> EstimatorStatus or None (sensor mode only), published with the rest
     queue_len: int = 256  # samples (one per publication) waiting for the publisher thread at most
     threaded: bool = True  # False: publish right after the step (a loop on wall-clock deadlines)
     _next_us: int = 0
@@ -44,7 +46,7 @@ class FcuMonitor(QueuedPublishing):
         s, sid = self.session, self.opts.sysid
         kw = {"encoding": zenoh.Encoding.APPLICATION_JSON, "congestion_control": zenoh.CongestionControl.DROP}
         self._pubs = {name: s.declare_publisher(key(sid, "fcu", name), **kw)
-                      for name in ("adaptation", "tracking", "control", "health")}
+                      for name in ("adaptation", "tracking", "control", "health", "estimator")}
         self._token = s.liveliness().declare_token(key(sid, "fcu", "alive"))
         self._period_us = round(1e6 / self.opts.rate_hz)
         self._snapshot = {"params": params_payload(self.config), "latest": {}}
@@ -77,6 +79,9 @@ class FcuMonitor(QueuedPublishing):
             "tracking": tracking_payload(st, core.last_state),
             "control": control_payload(st),
         }
+        est = self.estimator() if self.estimator is not None else None
+        if est is not None:
+            msgs["estimator"] = estimator_payload(est, time_usec)
         self._bg.submit([(self._pubs[name], payload) for name, payload in msgs.items()])
         self._snapshot = {"params": self._snapshot["params"], "latest": msgs}
         self.published += 1

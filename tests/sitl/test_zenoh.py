@@ -204,3 +204,41 @@ def test_an_unusable_zenoh_endpoint_is_reported_and_the_fcu_flies_on(tmp_path, p
         sim = procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--no-zenoh")
         sim.proc.wait(60)
     assert sim.proc.returncode == 0 and "done: 500 steps" in sim.lines[-1]
+
+
+def test_on_sensors_the_estimator_is_published_and_its_health_counted(tmp_path, procs):
+    # GIVEN the realistic scenario (IMU + 100 Hz mocap, 10 ms late), 2 s of it
+    path = scenario_file(tmp_path, "realistic", 2.0)
+    ep = _free_endpoint()
+    fcu, port = start_fcu(procs, path, "--zenoh-listen", ep)
+    rec = procs("record", "record", "--out", str(tmp_path / "rec.jsonl"), "--until-gone",
+                "--duration", "60", "--zenoh-connect", ep)
+    assert rec.wait_line(re.compile("fcu/alive is alive"), 20.0), rec.lines
+    sim = procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--no-zenoh")
+    sim.proc.wait(60)
+    assert sim.proc.returncode == 0
+    time.sleep(0.3)
+    fcu.proc.send_signal(signal.SIGTERM)
+    fcu.proc.wait(15)
+    rec.proc.wait(30)
+    assert rec.proc.returncode == 0, rec.lines
+    samples: dict[str, list[dict]] = {}
+    for line in (tmp_path / "rec.jsonl").read_text().splitlines():
+        d = json.loads(line)
+        samples.setdefault(d.pop("key"), []).append(d)
+    # THEN quadsitl/1/fcu/estimator comes with the other keys, at every 20 ms of sim time
+    est = samples["quadsitl/1/fcu/estimator"]
+    assert [s["time_usec"] for s in est] == [s["time_usec"] for s in samples["quadsitl/1/fcu/adaptation"]]
+    last = est[-1]
+    # ... initialised from the first mocap fix, healthy, fusing 100 fixes a second, none rejected
+    assert last["initialised"] and last["healthy"]
+    assert 150 <= last["fixes_fused"] <= 200 and last["fixes_rejected"] == 0
+    assert [s["fixes_fused"] for s in est] == sorted(s["fixes_fused"] for s in est)
+    # ... its position std within a few mm, innovations at the mocap's mm, its delay the fusion delay
+    assert max(last[f"pos_var_{a}_ned_m2"] for a in "ned") ** 0.5 < 0.005
+    assert max(abs(last[f"innov_pos_{a}_ned_m"]) for a in "ned") < 0.01
+    assert abs(last["delay_s"] - 0.02) < 0.0021 and last["time_since_fix_s"] < 0.05
+    # ... and the 1 Hz health carries its summary
+    health = samples["quadsitl/1/fcu/health"][-1]
+    assert health["estimator_initialised"] and health["estimator_healthy"]
+    assert health["estimator_fixes_fused"] > 0 and health["estimator_fixes_rejected"] == 0

@@ -129,6 +129,29 @@ def test_wall_clock_fcu_flies_a_free_running_sim(tmp_path):
     assert np.abs(z - z_d).max() < 0.05  # flown, not fallen: the loop closed over the wall clock
 
 
+def test_wall_clock_fcu_flies_on_sensors_through_its_estimator(tmp_path):
+    # GIVEN the realistic scenario (IMU + mocap, wind) free-running at real time, 2 s of it,
+    # and an fcu on wall-clock deadlines: the IMU arrives when it arrives, not on its step
+    path = scenario_file(tmp_path, "realistic", 2.0)
+    log = tmp_path / "wall_sim.csv"
+    stats = tmp_path / "fcu_stats.json"
+    r = run_up(path, speed=1.0, out=None, echo=False, ground_bind=FREE_GROUND,
+               extra_fcu=["--clock", "wall", "--stats-json", str(stats)],
+               extra_sim=["--no-lockstep", "--log", str(log)])
+    assert r["sim_rc"] == 0 and r["fcu_rc"] == 0, r["sim_lines"][-3:] + r["fcu_lines"][-3:]
+    assert any("wall clock:" in ln for ln in r["fcu_lines"]), r["fcu_lines"][-3:]
+    # THEN it flew the reference on its estimate (the true state): the climb-out error of the
+    # same run in process (8 cm at 0.95 s, while m_hat and the integrator settle), then mm
+    header, rows = read_rows(str(log))
+    arr = np.array(rows)
+    t, z = arr[:, header.index("t_s")], arr[:, header.index("z_m")]
+    from fcu.core.trajectory import PaperTrajectory
+
+    z_d = np.array([PaperTrajectory().sample(ti).pos_zup_m[2] for ti in t])
+    err = np.abs(z - z_d)
+    assert t[-1] > 1.9 and err.max() < 0.15 and err[t >= 1.5].max() < 0.02, (err.max(), err[t >= 1.5].max())
+
+
 @pytest.mark.parametrize("transport", ["tcp", "udp"])
 def test_px4_plant_mode_flies_a_simulator_written_for_px4(tmp_path, procs, transport):
     import sys

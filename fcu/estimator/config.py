@@ -46,9 +46,14 @@ class EstimatorConfig:
     gyro_cutoff_hz: float = 40.0
 
     # timing
-    # the delayed horizon: covers fixes up to this latency (mocap 10 ms; set >= 0.13 s for
-    # the sim's GPS, whose latency is 0.12 s; a later fix is fused at the horizon, counted late)
-    fusion_delay_s: float = 0.02
+    # the delayed horizon: the filter lives this far behind the newest IMU sample, so fixes up
+    # to this latency are fused when they were taken (a later one is fused at the horizon and
+    # counted late). None: from the first fix's source, as EKF2's EKF2_EV_DELAY and
+    # EKF2_GPS_DELAY: mocap_delay_s for ODOMETRY (the sim's mocap: 10 ms late), gps_delay_s
+    # for HIL_GPS (the sim's GPS: 120 ms late)
+    fusion_delay_s: float | None = None
+    mocap_delay_s: float = 0.02
+    gps_delay_s: float = 0.13
     predict_period_s: float = 0.01    # covariance prediction interval (nominal: every sample)
     compensate_latency: bool = True   # False: a fix is fused as if taken when it arrived
     max_imu_dt_s: float = 0.02        # a longer IMU gap is integrated as this long
@@ -102,13 +107,27 @@ class EstimatorConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0.0:
                 raise EstimatorConfigError(f"estimator.{name} must be positive and finite, got {v!r}")
-        for name in ("gyro_cutoff_hz", "fusion_delay_s"):
+        for name in ("gyro_cutoff_hz", "fusion_delay_s", "mocap_delay_s", "gps_delay_s"):
             v = getattr(self, name)
+            if v is None and name == "fusion_delay_s":
+                continue
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0.0:
                 raise EstimatorConfigError(f"estimator.{name} must be >= 0 and finite, got {v!r}")
-        if self.fusion_delay_s > 0.5:
-            raise EstimatorConfigError(
-                f"estimator.fusion_delay_s must be <= 0.5 s (the IMU buffer), got {self.fusion_delay_s!r}")
+            if name != "gyro_cutoff_hz" and v > 0.5:
+                raise EstimatorConfigError(f"estimator.{name} must be <= 0.5 s (the IMU buffer), got {v!r}")
+
+    def delay_for(self, source) -> float:
+        """The delayed horizon (s) for a filter initialised from a fix of ``source``."""
+        if self.fusion_delay_s is not None:
+            return float(self.fusion_delay_s)
+        return float(self.gps_delay_s if getattr(source, "value", source) == "gps" else self.mocap_delay_s)
+
+    @property
+    def max_delay_s(self) -> float:
+        """The longest horizon any source may get (the IMU kept before initialisation)."""
+        if self.fusion_delay_s is not None:
+            return float(self.fusion_delay_s)
+        return float(max(self.mocap_delay_s, self.gps_delay_s))
         for name in ("compensate_latency", "fuse_baro", "accel_clip_handling"):
             if not isinstance(getattr(self, name), bool):
                 raise EstimatorConfigError(f"estimator.{name} must be a bool, got {getattr(self, name)!r}")

@@ -37,7 +37,8 @@ sinks through the ground.
 
 Latency, and why this layout (cost): the 1 kHz loop runs in Python. Rewinding to each fix's
 time and re-propagating the covariance through the buffered samples would cost ~10 covariance
-steps per 100 Hz fix. Instead the filter lives ``fusion_delay_s`` behind the newest IMU
+steps per 100 Hz fix. Instead the filter lives ``fusion_delay_s`` (by default the first fix's
+source's: ``mocap_delay_s`` or ``gps_delay_s``, as EKF2's EV and GPS delays) behind the newest IMU
 sample (EKF2's delayed horizon): buffered IMU samples reach it in order, a fix waits in a
 queue until the horizon passes its ``time_usec`` and is fused against the nominal state of
 the sample nearest to it, so it is fused at its own time and the covariance is only ever
@@ -246,6 +247,7 @@ class Estimator:
     def reset(self) -> None:
         """Forget everything: uninitialised, empty buffers, zero biases."""
         self._initialised = False
+        self._delay_us = int(round(self.config.delay_for("mocap") * 1e6))  # set again at initialisation
         self._delayed = _Nav()
         self._out = _Nav()
         self._ba = [0.0, 0.0, 0.0]
@@ -359,13 +361,13 @@ class Estimator:
         if not self._initialised:
             self._level(s)
             self._imu.append(s)
-            horizon = s.time_usec - int(cfg.fusion_delay_s * 1e6)
+            horizon = s.time_usec - int(cfg.max_delay_s * 1e6)
             while len(self._imu) > 1 and self._imu[0].time_usec < horizon:
                 self._imu.popleft()
             return
         self._imu.append(s)
         self._out.step(s, self._ba, self._bg, cfg.gravity_mps2, cfg.max_imu_dt_s)
-        horizon = s.time_usec - int(round(cfg.fusion_delay_s * 1e6))
+        horizon = s.time_usec - self._delay_us
         imu = self._imu
         while imu and imu[0].time_usec <= horizon:
             self._delayed_step(imu.popleft())
@@ -673,6 +675,7 @@ class Estimator:
             cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
             q = [cr * cp, sr * cp, cr * sp, -sr * sp]  # yaw 0
             att_var = (cfg.init_tilt_std_rad ** 2, cfg.init_tilt_std_rad ** 2, cfg.init_yaw_std_rad ** 2)
+        self._delay_us = int(round(cfg.delay_for(fix.source) * 1e6))
         nav = self._delayed
         nav.t_usec = fix.time_usec
         nav.p[:] = fix.pos_ned_m

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from contract.frames import euler_zup_to_ned, pos_zup_to_ned, quat_from_euler, vel_zup_to_ned
-from contract.sensors import ImuSample, Measurements, PositionFix
+from contract.sensors import ImuSample, Measurements, PositionFix, PositionSource
 from fcu.estimator import Estimator, EstimatorConfig, EstimatorConfigError
 
 G_MPS2 = 9.8
@@ -83,7 +83,7 @@ def truth(duration_s: float) -> Truth:
 
 def run(seed: int, duration_s: float = 12.0, latency_s: float = 0.010, compensate: bool = True,
         dropout_s: tuple[float, float] | None = None, with_attitude: bool = True,
-        config: EstimatorConfig | None = None):
+        config: EstimatorConfig | None = None, source: PositionSource = PositionSource.MOCAP):
     """Fly the estimator through the trajectory; returns truth, estimates (NED) and statuses."""
     cfg = config if config is not None else EstimatorConfig(gravity_mps2=G_MPS2)
     cfg = replace(cfg, compensate_latency=compensate)
@@ -113,7 +113,8 @@ def run(seed: int, duration_s: float = 12.0, latency_s: float = 0.010, compensat
             dq = att_noise[k]
             q = _qmul(qt, (1.0, 0.5 * dq[0], 0.5 * dq[1], 0.5 * dq[2]))
         return PositionFix(int(t_us[k]), tuple(tr.pos_ned_m[k] + pos_noise[k]), (pos_std_m,) * 3,
-                           q_wxyz_ned_frd=q, att_std_rad=att_std_rad if with_attitude else None)
+                           q_wxyz_ned_frd=q, att_std_rad=att_std_rad if with_attitude else None,
+                           source=source)
 
     est = Estimator(cfg)
     out = np.full((n, 9), np.nan)
@@ -192,6 +193,26 @@ def test_latency_compensation_beats_fusing_late_fixes_as_current():
     late = errors(*run(seed=2, compensate=False)[:2], sl)
     assert comp[0] < 0.5 * late[0]   # position
     assert comp[2] < late[2]         # attitude
+
+
+def test_the_horizon_follows_the_source_so_gps_latency_is_compensated_by_default():
+    # GIVEN fixes 120 ms late from a GPS (the sim's GPS latency), the default configuration
+    sl = slice(4 * IMU_HZ, None)
+    tr, out, _, _, st = run(seed=6, latency_s=0.12, source=PositionSource.GPS)
+    # THEN the filter lives gps_delay_s (0.13 s) behind: no fix is late, errors stay the sensors'
+    last = st[max(st)]
+    assert last.fixes_late == 0 and last.fixes_fused > 1000
+    assert (last.time_usec - last.delayed_time_usec) == 130_000
+    pos_rms = errors(tr, out, sl)[0]
+    assert pos_rms < 3e-3
+    # ... while mocap's 20 ms horizon would fuse every GPS fix late, at the horizon, and worse
+    tr, out2, _, _, st2 = run(seed=6, latency_s=0.12, source=PositionSource.GPS,
+                              config=EstimatorConfig(gravity_mps2=G_MPS2, fusion_delay_s=0.02))
+    assert st2[max(st2)].fixes_late > 1000
+    assert errors(tr, out2, sl)[0] > 3 * pos_rms
+    # ... and mocap keeps its own 20 ms
+    *_, st3 = run(seed=6)
+    assert st3[max(st3)].time_usec - st3[max(st3)].delayed_time_usec == 20_000
 
 
 def test_dropout_stays_bounded_and_recovers():

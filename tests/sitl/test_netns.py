@@ -114,7 +114,10 @@ def fcus_seen(st: Stack, ns: str, router_ep: str, sysids: list[int]) -> dict:
     probe = st.start("fcus", netns_argv(ns, [sys.executable, HELPER, "fcus", router_ep, "--sysids",
                                              ",".join(map(str, sysids)), "--timeout", "15"]))
     assert wait_exit(probe, START_S) == 0, _fail(probe, "did not see the fcus")
-    return json.loads(probe.lines[-1])
+    # the process has exited; its last line may still be on the way through the reader thread
+    m = probe.wait_line(re.compile(r"^\{.*\}$"), 5.0)
+    assert m is not None, _fail(probe, "printed no JSON line")
+    return json.loads(m.group(0))
 
 
 def read_record(path: Path) -> dict[str, list[dict]]:

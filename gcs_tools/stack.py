@@ -85,6 +85,13 @@ class Child:
                     return None
                 self._cv.wait(min(left, 0.1))
 
+    def wait(self, timeout_s: float) -> int:
+        """Wait up to timeout_s (s) for the process to exit (subprocess.TimeoutExpired if it
+        does not), then for its output to be read to the end: ``lines`` is complete."""
+        rc = self.proc.wait(timeout_s)
+        self._reader.join(timeout_s)
+        return rc
+
     def stop(self, timeout_s: float = 10.0) -> int:
         """SIGTERM by PID, then SIGKILL if it does not go within timeout_s (s); returns the
         exit code. Reads its --stats-json file, if any, into ``stats``."""
@@ -212,7 +219,7 @@ class Stack:
     def wait(self, child: Child, timeout_s: float) -> int | None:
         """Wait up to timeout_s (s) for a child to exit by itself; its exit code, or None."""
         try:
-            return child.proc.wait(timeout_s)
+            return child.wait(timeout_s)
         except subprocess.TimeoutExpired:
             return None
 

@@ -595,7 +595,7 @@ def test_fuzzing_every_port_of_a_flying_pair_changes_nothing(tmp_path, procs):
     time.sleep(1.0)  # a stretch undisturbed
     assert alive(), (fcu.lines[-5:], sim.lines[-5:])
     sim.proc.send_signal(signal.SIGINT)
-    sim.proc.wait(30)
+    sim.wait(30)
     fcu.stop()
     # THEN both stopped cleanly, no handler broke, the refusals were counted ...
     assert sim.proc.returncode == 0, sim.lines[-5:]
@@ -670,7 +670,7 @@ def test_the_sim_hears_only_the_fcu_and_only_its_valid_replies(tmp_path, procs):
         fake_fcu.sendto(valid_reply(0), sim_addr)
         assert 1000 in _odometry_times(fake_fcu, 0.3)
     sim.proc.send_signal(signal.SIGINT)
-    sim.proc.wait(30)
+    sim.wait(30)
     sm = SIM_STOP.search(sim.lines[-1])
     assert sm, sim.lines[-3:]
     assert int(sm.group(2)) == 1

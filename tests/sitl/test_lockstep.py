@@ -47,7 +47,7 @@ def test_lockstep_run_is_bit_identical_to_the_quantised_inprocess_run(tmp_path):
 def _sim_log(procs, scenario, port, log, *extra):
     sim = procs("sim", "sim", "--scenario", scenario, "--fcu", f"udp:127.0.0.1:{port}", "--log", str(log),
                 "--no-zenoh", *extra)
-    sim.proc.wait(120)
+    sim.wait(120)
     assert sim.proc.returncode == 0, sim.lines
     return np.array(read_rows(str(log))[1]), sim
 
@@ -76,7 +76,7 @@ def test_sim_killed_then_restarted_is_detected_and_flown_again(tmp_path, procs):
     assert fcu.wait_line(re.compile("sim connected"), 20.0)
     time.sleep(0.5)
     sim.proc.send_signal(signal.SIGKILL)
-    sim.proc.wait(10)
+    sim.wait(10)
     assert fcu.wait_line(re.compile("sim link lost"), 10.0), fcu.lines
     assert fcu.proc.poll() is None  # the fcu keeps running
     log, sim2 = _sim_log(procs, path, port, tmp_path / "again.csv", "--reset-counter", "11")
@@ -92,8 +92,8 @@ def test_fcu_killed_sim_waits_reports_and_exits_cleanly(tmp_path, procs):
                 "--fcu-timeout", "1.5")
     assert fcu.wait_line(re.compile("sim connected"), 20.0)
     fcu.proc.send_signal(signal.SIGKILL)
-    fcu.proc.wait(10)
-    sim.proc.wait(15)
+    fcu.wait(10)
+    sim.wait(15)
     assert sim.proc.returncode == 3
     assert sim.wait_line(re.compile("no reply from the fcu for 1.0 s"), 1.0)
     assert re.search(r"sim: FAILED: no reply from the fcu .* giving up", sim.lines[-1])
@@ -175,7 +175,7 @@ def test_px4_plant_mode_flies_a_simulator_written_for_px4(tmp_path, procs, trans
         assert m, fcu.lines
         plant = Child("px4_sim", [sys.executable, plant_py, path, "udp", m.group(2), str(log)], echo=False)
     try:
-        plant.proc.wait(120)
+        plant.wait(120)
     finally:
         plant.stop()
     assert plant.proc.returncode == 0, plant.lines + fcu.lines[-5:]
@@ -198,7 +198,7 @@ def test_wall_clock_fcu_flies_a_ground_scenario_and_logs_its_rows(tmp_path, proc
     sim = procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--no-lockstep",
                 "--speed", "1", "--no-zenoh")
     # WHEN the sim has run its 2 s and the fcu is stopped
-    assert sim.proc.wait(30) == 0, sim.lines[-3:]
+    assert sim.wait(30) == 0, sim.lines[-3:]
     assert fcu.stop() == 0, fcu.lines[-5:]
     # THEN the loop ran to the end (no task died) and --log has its rows: disarmed on the
     # ground, zero motors, nothing saturated, the setpoint on the ground

@@ -256,7 +256,7 @@ def test_three_vehicles_flown_at_once_by_three_scripts(procs):
         # WHEN Ctrl-C THEN up stops them all and exits 0 within a bounded time
         t_int = time.monotonic()
         up.proc.send_signal(signal.SIGINT)
-        rc = up.proc.wait(30.0)
+        rc = up.wait(30.0)
         t_stop = time.monotonic() - t_int
         up.stop()
         assert rc == 0, "\n".join(up.lines[-20:])

@@ -97,7 +97,7 @@ def start_sim(st: Stack, ns: str, scenario: str, sysid: int, fcu_port: int, rout
 
 def wait_exit(child: Child, timeout_s: float) -> int:
     try:
-        return child.proc.wait(timeout_s)
+        return child.wait(timeout_s)
     except subprocess.TimeoutExpired:
         pytest.fail(_fail(child, f"still running after {timeout_s:g} s"))
 

@@ -43,7 +43,7 @@ def _plant(tmp_path: Path, name: str, mode: str, duration_s: float, *extra: str)
 
 def _done(plant: Child, timeout_s: float = 120.0) -> None:
     try:
-        plant.proc.wait(timeout_s)
+        plant.wait(timeout_s)
     finally:
         plant.stop()
     assert plant.proc.returncode == 0, plant.lines[-5:]

@@ -39,7 +39,7 @@ def test_scripted_mission_in_process_and_in_lockstep_fly_the_same_trajectory(pro
     fcu, port = start_fcu(procs, path, "--reference", "ground", "--script", SCRIPT, "--log", str(tmp_path / "fcu.csv"))
     sim = procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--no-zenoh",
                 "--log", str(tmp_path / "sim.csv"))
-    assert sim.proc.wait(120) == 0, sim.lines[-5:]
+    assert sim.wait(120) == 0, sim.lines[-5:]
     assert fcu.stop() == 0, fcu.lines[-5:]
     lock = _lockstep_cols(tmp_path)
     # THEN every period both ran is the same, bit for bit

@@ -46,7 +46,7 @@ def test_sensor_mode_in_process_and_in_lockstep_fly_the_same_trajectory(procs, t
     fcu, port = start_fcu(procs, path, "--log", str(tmp_path / "fcu.csv"))
     sim = procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--no-zenoh",
                 "--log", str(tmp_path / "sim.csv"))
-    assert sim.proc.wait(120) == 0, sim.lines[-5:]
+    assert sim.wait(120) == 0, sim.lines[-5:]
     assert fcu.stop() == 0, fcu.lines[-5:]
     assert any("sensor mode" in line for line in fcu.lines), fcu.lines[-5:]
     # THEN every period both ran is the same, bit for bit
@@ -56,7 +56,7 @@ def test_sensor_mode_in_process_and_in_lockstep_fly_the_same_trajectory(procs, t
     with LossyRelay(port2, drop=0.05, dup=0.02, reorder=0.03) as relay:
         sim2 = procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{relay.port}", "--no-zenoh",
                      "--log", str(tmp_path / "sim2.csv"), "--resend-ms", "5")
-        assert sim2.proc.wait(180) == 0, sim2.lines[-5:]
+        assert sim2.wait(180) == 0, sim2.lines[-5:]
     assert fcu2.stop() == 0, fcu2.lines[-5:]
     # ... and loss, duplication and reordering change nothing (a resend is not stepped twice)
     _assert_same(inproc.cols, _lockstep_cols(tmp_path / "sim2.csv", tmp_path / "fcu2.csv"))

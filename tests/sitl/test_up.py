@@ -69,7 +69,7 @@ def _heartbeat_from(port: int, sysid: int, timeout_s: float = 20.0):
 
 def _interrupt(up, timeout_s: float = 30.0) -> int:
     up.proc.send_signal(signal.SIGINT)
-    return up.proc.wait(timeout_s)
+    return up.wait(timeout_s)
 
 
 def test_up_without_a_scenario_stays_up_answers_and_stops_on_ctrl_c(procs):
@@ -98,7 +98,7 @@ def test_duration_bounds_a_ground_run_and_the_scenarios_does_not(procs, tmp_path
     n = _free_instance(1, 30)
     up = _start_up(procs, "--scenario", path, "--instance", str(n), "--no-zenoh", "--duration", "1.5")
     # THEN it ends by itself at t = 1.5 s of sim time (not the scenario's 0.5 s), exit 0
-    assert up.proc.wait(60.0) == 0, "\n".join(up.lines[-20:])
+    assert up.wait(60.0) == 0, "\n".join(up.lines[-20:])
     up.stop()
     assert any("sim done" in line and "to t = 1.500 s" in line for line in up.lines), up.lines[-10:]
 

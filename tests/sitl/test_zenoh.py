@@ -37,13 +37,13 @@ def test_a_subscriber_in_another_process_gets_every_key_equal_to_the_fcu_log(tmp
     assert rec.wait_line(re.compile("fcu/alive is alive"), 20.0), rec.lines  # subscribed before the run
     sim = procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--zenoh-connect", ep,
                 "--log", str(tmp_path / "run" / "sim_log.csv"))
-    sim.proc.wait(60)
+    sim.wait(60)
     assert sim.proc.returncode == 0
     time.sleep(0.3)  # the last samples on their way
     fcu.proc.send_signal(signal.SIGTERM)
-    fcu.proc.wait(15)
+    fcu.wait(15)
     assert fcu.proc.returncode == 0
-    rec.proc.wait(30)
+    rec.wait(30)
     assert rec.proc.returncode == 0, rec.lines
     samples: dict[str, list[dict]] = {}
     for line in (tmp_path / "rec.jsonl").read_text().splitlines():
@@ -96,10 +96,10 @@ def test_rejected_packets_are_counted_on_zenoh(tmp_path, procs):
         for i in range(20):  # garbage, and a MAVLink 2 start byte with nothing valid after it
             raw.sendto(b"\xfd" + bytes([i]) * 30, ("127.0.0.1", int(m.group(2))))
             raw.sendto(b"not mavlink at all", ("127.0.0.1", port))
-    sim.proc.wait(60)
+    sim.wait(60)
     fcu.proc.send_signal(signal.SIGTERM)
-    fcu.proc.wait(15)
-    rec.proc.wait(30)
+    fcu.wait(15)
+    rec.wait(30)
     health = [json.loads(line) for line in (tmp_path / "rec.jsonl").read_text().splitlines()]
     health = [h for h in health if h["key"] == "quadsitl/1/fcu/health"]
     last = health[-1]
@@ -136,7 +136,7 @@ def test_liveliness_and_queryable_follow_the_fcu_and_it_exits_cleanly(tmp_path, 
         assert body["params"]["thrust"]["mass_law"] == "lyapunov"
         assert body["params"]["inner_rate_hz"] == 1000.0 and "latest" in body
         fcu.proc.send_signal(signal.SIGTERM)
-        fcu.proc.wait(15)  # a session left open with a callback would hang here
+        fcu.wait(15)  # a session left open with a callback would hang here
         assert fcu.proc.returncode == 0
         for _ in range(100):
             if "DELETE" in events:
@@ -162,12 +162,12 @@ def test_the_flight_is_the_same_with_zenoh_on_off_and_without_a_peer(tmp_path, p
                           _free_endpoint())
     sim = procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--no-zenoh",
                 "--log", str(tmp_path / "alone.csv"))
-    sim.proc.wait(60)
+    sim.wait(60)
     assert sim.proc.returncode == 0
     logs["alone"] = np.array(read_rows(str(tmp_path / "alone.csv"))[1])
     assert np.array_equal(logs["on"], logs["off"]) and np.array_equal(logs["on"], logs["alone"])
     fcu.proc.send_signal(signal.SIGTERM)
-    fcu.proc.wait(15)
+    fcu.wait(15)
     assert fcu.proc.returncode == 0
     assert re.search(r"\d+ zenoh samples", fcu.lines[-1])
 
@@ -202,7 +202,7 @@ def test_an_unusable_zenoh_endpoint_is_reported_and_the_fcu_flies_on(tmp_path, p
         fcu, port = start_fcu(procs, path, "--zenoh-listen", ep)
         assert fcu.wait_line(re.compile("ERROR: no zenoh session"), 10.0), fcu.lines
         sim = procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--no-zenoh")
-        sim.proc.wait(60)
+        sim.wait(60)
     assert sim.proc.returncode == 0 and "done: 500 steps" in sim.lines[-1]
 
 
@@ -215,12 +215,12 @@ def test_on_sensors_the_estimator_is_published_and_its_health_counted(tmp_path, 
                 "--duration", "60", "--zenoh-connect", ep)
     assert rec.wait_line(re.compile("fcu/alive is alive"), 20.0), rec.lines
     sim = procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--no-zenoh")
-    sim.proc.wait(60)
+    sim.wait(60)
     assert sim.proc.returncode == 0
     time.sleep(0.3)
     fcu.proc.send_signal(signal.SIGTERM)
-    fcu.proc.wait(15)
-    rec.proc.wait(30)
+    fcu.wait(15)
+    rec.wait(30)
     assert rec.proc.returncode == 0, rec.lines
     samples: dict[str, list[dict]] = {}
     for line in (tmp_path / "rec.jsonl").read_text().splitlines():

@@ -208,6 +208,12 @@ def _up(sub) -> None:
     p.add_argument("--out", help="write each side's log, and for one vehicle flying a scripted scenario "
                                  "summary.json and the joined CSV, to this directory (default: none)")
     p.add_argument("--no-zenoh", action="store_true", help="no monitoring plane (default: Zenoh on)")
+    p.add_argument("--zenoh-router", metavar="ENDPOINT",
+                   help="every fcu and sim is a Zenoh client of this router, tcp/ADDR:PORT (quadsitl zenoh-router, "
+                        "here or on another host) (default: the first fcu's own session on 7447 or a free port)")
+    p.add_argument("--ground-host", metavar="ADDR",
+                   help="bind each ground link on this address, port 18570+N, e.g. 0.0.0.0 for ground stations "
+                        "on other hosts (default: 127.0.0.1)")
     p.set_defaults(func="gcs_tools.up:cmd_up")
 
 

@@ -75,12 +75,12 @@ def vehicle_ports(instance: int, vehicles: int) -> list[InstancePorts]:
     return [InstancePorts.for_instance(i) for i in range(instance, instance + vehicles)]
 
 
-def check_ground_ports(ports: list[InstancePorts]) -> None:
+def check_ground_ports(ports: list[InstancePorts], host: str = "127.0.0.1") -> None:
     """PortTaken naming every ground-link port that is already bound, and the option that
     moves them; nothing is started before this passes."""
-    taken = [p for p in ports if not port_free(p.gcs_port)]
+    taken = [p for p in ports if not port_free(p.gcs_port, host=host)]
     if taken:
-        names = ", ".join(f"udp:127.0.0.1:{p.gcs_port} (ground link of instance {p.instance}, sysid {p.sysid})"
+        names = ", ".join(f"udp:{host}:{p.gcs_port} (ground link of instance {p.instance}, sysid {p.sysid})"
                           for p in taken)
         first = max(p.instance for p in taken) + 1
         raise PortTaken(f"port taken: {names}; nothing started. Stop what holds it, or choose other "
@@ -91,7 +91,8 @@ def run_up(scenario_path: str | None = None, *, speed: float | None = None, out:
            echo: bool = True, extra_fcu: list[str] = (), extra_sim: list[str] = (), pin_cpu: int | None = None,
            max_wall_s: float | None = 3600.0, zenoh: bool = True, zenoh_ep: str | None = None,
            vehicles: int = 1, instance: int = 0, duration_s: float | None = None, gcs: list[str] | None = None,
-           autopilot: str | None = None, check_ports: bool = False, ground_bind: str | None = None) -> dict:
+           autopilot: str | None = None, check_ports: bool = False, ground_bind: str | None = None,
+           zenoh_router: str | None = None, ground_host: str | None = None) -> dict:
     """Start, wire, wait, stop.
 
     Parameters
@@ -104,6 +105,10 @@ def run_up(scenario_path: str | None = None, *, speed: float | None = None, out:
     gcs : the fcus' --gcs outputs (None: 14550 and the instance's 14540+N).
     ground_bind : the fcu's ground-link socket instead of PX4's 18570+N, e.g.
         "udp:127.0.0.1:0" for a free port (benches and tests: never a user's port).
+    ground_host : bind each fcu's ground link on this address, PX4's port 18570+N (e.g.
+        "0.0.0.0", so ground stations on other hosts reach it; default 127.0.0.1).
+    zenoh_router : every fcu and sim is a Zenoh client of the router at this endpoint
+        (`quadsitl zenoh-router`, on this host or another) instead of the first fcu's session.
     check_ports : raise PortTaken before starting anything if a ground port is bound
         (without it an fcu whose port is taken flies without its ground link, as before).
     max_wall_s : stop after this much wall time (s; None: no limit).
@@ -126,14 +131,21 @@ def run_up(scenario_path: str | None = None, *, speed: float | None = None, out:
     except ValueError as exc:
         raise StackError(str(exc)) from None
     own_gcs = not any(a in ("--gcs-bind", "--no-gcs") for a in extra_fcu)
+    if ground_host is not None and ground_bind is not None:
+        raise StackError("ground_host and ground_bind: give one")
     if check_ports and own_gcs:
-        check_ground_ports(ports)
+        check_ground_ports(ports, ground_host or "127.0.0.1")
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
     many = vehicles > 1
     fleet = [_Vehicle(p, free_port(), f"{{}}{p.sysid}" if many else "{}") for p in ports]
     ep = None
-    if zenoh:
+    if zenoh and zenoh_router is not None:
+        ep = zenoh_router
+        if echo:
+            print(f"up: zenoh clients of the router at {ep} (watch it: quadsitl watch --zenoh-mode client "
+                  f"--zenoh-connect {ep})", file=sys.stderr, flush=True)
+    elif zenoh:
         ep = zenoh_ep or zenoh_endpoint()
         if echo:
             print(f"up: zenoh on {ep} (watch it: quadsitl watch --zenoh-connect {ep})",
@@ -142,6 +154,8 @@ def run_up(scenario_path: str | None = None, *, speed: float | None = None, out:
         tag = v.name.format("")
         if not zenoh:
             zf, zs = ["--no-zenoh"], ["--no-zenoh"]
+        elif zenoh_router is not None:
+            zf = zs = ["--zenoh-mode", "client", "--zenoh-connect", ep]
         elif k == 0:
             zf, zs = (["--zenoh-mode", "router"] if many else []) + ["--zenoh-listen", ep], ["--zenoh-connect", ep]
         else:
@@ -152,6 +166,8 @@ def run_up(scenario_path: str | None = None, *, speed: float | None = None, out:
             fcu_args += ["--autopilot", autopilot]
         if ground_bind is not None:
             fcu_args += ["--gcs-bind", ground_bind]
+        elif ground_host is not None:
+            fcu_args += ["--gcs-bind", f"udp:{ground_host}:{v.ports.gcs_port}"]
         for url in gcs or ():
             fcu_args += ["--gcs", url]
         sim_args = [*zs, "--sysid", str(v.ports.sysid), "--bind", f"udp:127.0.0.1:{v.sim_bind_port}"]
@@ -175,8 +191,9 @@ def run_up(scenario_path: str | None = None, *, speed: float | None = None, out:
                 if echo:
                     outs = (", ".join(gcs) if gcs else
                             f"udp:127.0.0.1:{QGC_PORT} and udp:127.0.0.1:{v.ports.api_port}")
-                    link = (f"ground link udp:127.0.0.1:{v.gcs_port} (mavproxy.py --master "
-                            f"udpout:127.0.0.1:{v.gcs_port}), telemetry to {outs}"
+                    host = ground_host or "127.0.0.1"
+                    link = (f"ground link udp:{host}:{v.gcs_port} (mavproxy.py --master "
+                            f"udpout:{'127.0.0.1' if host == '0.0.0.0' else host}:{v.gcs_port}), telemetry to {outs}"
                             if v.gcs_port is not None else "no ground link")
                     print(f"up: vehicle sysid {v.ports.sysid} (instance {v.ports.instance}): {link}; "
                           f"fcu pid {v.fcu.proc.pid}, sim pid {v.sim.proc.pid} on "
@@ -282,7 +299,8 @@ def cmd_up(args) -> int:
     try:
         r = run_up(args.scenario, speed=args.speed, out=out, extra_fcu=extra, zenoh=not args.no_zenoh,
                    vehicles=args.vehicles, instance=args.instance, duration_s=args.duration, gcs=args.gcs,
-                   autopilot=args.autopilot, check_ports=True, max_wall_s=None)
+                   autopilot=args.autopilot, check_ports=True, max_wall_s=None,
+                   zenoh_router=args.zenoh_router, ground_host=args.ground_host)
     except PortTaken as exc:
         print(f"up: error: {exc}", file=sys.stderr)
         return 2

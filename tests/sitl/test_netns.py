@@ -303,3 +303,43 @@ def test_one_router_and_one_record_see_three_vehicles_on_three_hosts(tmp_path, h
     for sysid in sysids:
         check_rates(samples, sysid)
         check_mass_matches(samples, mass_est, sysid)
+
+
+# --- `quadsitl up` on another host -----------------------------------------------------------
+def test_up_brings_two_vehicles_on_another_host_to_the_router_and_the_ground(tmp_path, hosts):
+    # GIVEN a router and a watcher in one namespace, `quadsitl up --vehicles 2` in another,
+    # its fcus and sims Zenoh clients of the router, ground links on the vehicle host's address
+    lab, st = hosts
+    wat, veh = lab.netns("watcher"), lab.netns("vehicle")
+    wat_ip, veh_ip = lab.link(wat, veh)
+    scenario = scenario_file(tmp_path, "practical")
+    ep = f"tcp/{wat_ip}:{ROUTER_PORT}"
+    start_router(st, wat, [ep])
+    rec = st.start("record", netns_argv(wat, cli_argv(
+        "record", "--zenoh-mode", "client", "--zenoh-connect", ep, "--out", str(tmp_path / "rec.jsonl"),
+        "--duration", str(RUN_S + START_S))))
+    lis = start_listener(st, wat, f"udpin:{wat_ip}:{QGC_PORT}", tmp_path / "mass.jsonl")
+    up = st.start("up", netns_argv(veh, cli_argv(
+        "up", "--scenario", scenario, "--vehicles", "2", "--speed", "0", "--zenoh-router", ep,
+        "--ground-host", veh_ip, "--gcs", f"udp:{wat_ip}:{QGC_PORT}")))
+    # WHEN the two flights end by themselves
+    assert wait_exit(up, RUN_S + START_S) == 0, _fail(up, "failed")
+    assert up.wait_line(re.compile(rf"ground link udp:{re.escape(veh_ip)}:{GROUND_PORT}"), 1.0), up.lines
+    assert stop(rec, signal.SIGINT) == 0, _fail(rec, "bad exit")
+    assert stop(lis, signal.SIGINT) == 0, _fail(lis, "bad exit")
+    # THEN the watcher saw both vehicles' keys through the router, each at its rate (from
+    # when the record's subscription reached the router: `up` does not wait for watchers)
+    samples = read_record(tmp_path / "rec.jsonl")
+    assert {k.split("/")[1] for k in samples} == {"1", "2"}, sorted(samples)
+    mass_est = read_mass_est(tmp_path / "mass.jsonl")
+    for sysid in (1, 2):
+        for name in ("fcu/adaptation", "fcu/tracking", "fcu/control", "sim/truth"):
+            t_us = [s["time_usec"] for s in samples[f"quadsitl/{sysid}/{name}"]]
+            assert t_us[-1] >= (DURATION_S - 0.1) * 1e6 and len(t_us) >= 0.5 * DURATION_S * ZENOH_RATE_HZ, name
+            assert all(b - a == 1_000_000 // ZENOH_RATE_HZ for a, b in zip(t_us, t_us[1:], strict=False)), name
+        # ... and MASS_EST from each ground link equals m_hat on Zenoh at the same sim time
+        zenoh = {s["time_usec"]: s["mass_est_kg"] for s in samples[f"quadsitl/{sysid}/fcu/adaptation"]}
+        both = [(m["mass_est_kg"], zenoh[m["time_boot_ms"] * 1000]) for m in mass_est
+                if m["sysid"] == sysid and m["time_boot_ms"] * 1000 in zenoh]
+        assert len(both) >= 30 and all(abs(a - b) <= 2.0**-23 * abs(b) for a, b in both), (sysid, len(both))
+        assert abs(both[-1][1] - MASS_AFTER_KG) < 0.02 * MASS_AFTER_KG

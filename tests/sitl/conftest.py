@@ -26,6 +26,17 @@ def scenario_file(tmp_path: Path, name: str = "practical", duration_s: float | N
     return str(path)
 
 
+def read_record(path: Path) -> dict[str, list[dict]]:
+    """A `quadsitl record` JSONL file: quadsitl/<sysid>/<key> -> its samples in arrival order."""
+    import json
+
+    out: dict[str, list[dict]] = {}
+    for line in Path(path).read_text().splitlines():
+        d = json.loads(line)
+        out.setdefault(d.pop("key"), []).append(d)
+    return out
+
+
 @pytest.fixture
 def procs():
     """Start `quadsitl` children through this (``procs(name, *cli_args)``); every one is

@@ -28,7 +28,7 @@ from contract.urls import SIM_PORT_LINE
 from gcs_tools.stack import Child, Stack, cli_argv
 from gcs_tools.zenoh_router import READY_LINE
 
-from .conftest import scenario_file
+from .conftest import read_record, scenario_file
 from .netns import LISTENER_LINE, Lab, netns_argv
 
 HELPER = str(Path(__file__).with_name("netns.py"))
@@ -67,6 +67,13 @@ def start_router(st: Stack, ns: str, endpoints: list[str]) -> Child:
     router = st.start("router", netns_argv(ns, argv))
     assert router.wait_line(re.compile(re.escape(READY_LINE)), START_S), _fail(router, "not listening")
     return router
+
+
+def start_record(st: Stack, ns: str, router_ep: str, out: Path, *extra: str) -> Child:
+    """`quadsitl record` in ``ns``, a Zenoh client of the router, to ``out`` (JSONL)."""
+    return st.start("record", netns_argv(ns, cli_argv(
+        "record", "--zenoh-mode", "client", "--zenoh-connect", router_ep, "--out", str(out),
+        *extra, "--duration", str(RUN_S + START_S))))
 
 
 def start_listener(st: Stack, ns: str, url: str, out: Path) -> Child:
@@ -118,15 +125,6 @@ def fcus_seen(st: Stack, ns: str, router_ep: str, sysids: list[int]) -> dict:
     m = probe.wait_line(re.compile(r"^\{.*\}$"), 5.0)
     assert m is not None, _fail(probe, "printed no JSON line")
     return json.loads(m.group(0))
-
-
-def read_record(path: Path) -> dict[str, list[dict]]:
-    """quadsitl/<sysid>/<key> -> the samples in arrival order."""
-    out: dict[str, list[dict]] = {}
-    for line in path.read_text().splitlines():
-        d = json.loads(line)
-        out.setdefault(d.pop("key"), []).append(d)
-    return out
 
 
 def check_rates(samples: dict[str, list[dict]], sysid: int) -> None:
@@ -246,9 +244,7 @@ def test_a_vehicle_on_another_host_reaches_the_watcher_on_zenoh_and_mavlink(tmp_
     scenario = scenario_file(tmp_path, "practical")
     ep = f"tcp/{wat_ip}:{ROUTER_PORT}"
     router = start_router(st, wat, [ep])
-    rec = st.start("record", netns_argv(wat, cli_argv(
-        "record", "--zenoh-mode", "client", "--zenoh-connect", ep, "--out", str(tmp_path / "rec.jsonl"),
-        "--until-gone", "--duration", str(RUN_S + START_S))))
+    rec = start_record(st, wat, ep, tmp_path / "rec.jsonl", "--until-gone")
     lis = start_listener(st, wat, f"udpin:{wat_ip}:{QGC_PORT}", tmp_path / "mass.jsonl")
     fcu, fcu_port = start_fcu(st, veh, scenario, 1, veh_ip, wat_ip, ep)
     # the record is subscribed (it sees the fcu's token) before the flight starts
@@ -281,9 +277,7 @@ def test_one_router_and_one_record_see_three_vehicles_on_three_hosts(tmp_path, h
     scenario = scenario_file(tmp_path, "practical")
     start_router(st, wat, [v[3] for v in vehicles.values()])
     ep = vehicles[1][3]
-    rec = st.start("record", netns_argv(wat, cli_argv(
-        "record", "--zenoh-mode", "client", "--zenoh-connect", ep, "--out", str(tmp_path / "rec.jsonl"),
-        "--duration", str(RUN_S + START_S))))
+    rec = start_record(st, wat, ep, tmp_path / "rec.jsonl")
     lis = start_listener(st, wat, f"udpin:0.0.0.0:{QGC_PORT}", tmp_path / "mass.jsonl")
     fcus = {s: start_fcu(st, ns, scenario, s, veh_ip, wat_ip, rep) for s, (ns, wat_ip, veh_ip, rep) in vehicles.items()}
     assert rec.wait_line(re.compile(r"fcu/alive is alive"), START_S), _fail(rec, "no fcu")
@@ -315,9 +309,7 @@ def test_up_brings_two_vehicles_on_another_host_to_the_router_and_the_ground(tmp
     scenario = scenario_file(tmp_path, "practical")
     ep = f"tcp/{wat_ip}:{ROUTER_PORT}"
     start_router(st, wat, [ep])
-    rec = st.start("record", netns_argv(wat, cli_argv(
-        "record", "--zenoh-mode", "client", "--zenoh-connect", ep, "--out", str(tmp_path / "rec.jsonl"),
-        "--duration", str(RUN_S + START_S))))
+    rec = start_record(st, wat, ep, tmp_path / "rec.jsonl")
     lis = start_listener(st, wat, f"udpin:{wat_ip}:{QGC_PORT}", tmp_path / "mass.jsonl")
     up = st.start("up", netns_argv(veh, cli_argv(
         "up", "--scenario", scenario, "--vehicles", "2", "--speed", "0", "--zenoh-router", ep,

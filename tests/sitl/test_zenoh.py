@@ -16,7 +16,7 @@ from contract.monitoring import ZenohOptions, open_session
 from contract.urls import GCS_PORT_LINE
 from gcs_tools.up import run_up
 
-from .conftest import scenario_file, start_fcu
+from .conftest import read_record, scenario_file, start_fcu
 
 
 def _free_endpoint() -> str:
@@ -45,10 +45,7 @@ def test_a_subscriber_in_another_process_gets_every_key_equal_to_the_fcu_log(tmp
     assert fcu.proc.returncode == 0
     rec.wait(30)
     assert rec.proc.returncode == 0, rec.lines
-    samples: dict[str, list[dict]] = {}
-    for line in (tmp_path / "rec.jsonl").read_text().splitlines():
-        d = json.loads(line)
-        samples.setdefault(d.pop("key"), []).append(d)
+    samples = read_record(tmp_path / "rec.jsonl")
     fcu_keys = {f"quadsitl/1/fcu/{k}" for k in ("adaptation", "tracking", "control")}
     assert fcu_keys | {"quadsitl/1/sim/truth"} <= set(samples)
     for k in fcu_keys:
@@ -222,10 +219,7 @@ def test_on_sensors_the_estimator_is_published_and_its_health_counted(tmp_path, 
     fcu.wait(15)
     rec.wait(30)
     assert rec.proc.returncode == 0, rec.lines
-    samples: dict[str, list[dict]] = {}
-    for line in (tmp_path / "rec.jsonl").read_text().splitlines():
-        d = json.loads(line)
-        samples.setdefault(d.pop("key"), []).append(d)
+    samples = read_record(tmp_path / "rec.jsonl")
     # THEN quadsitl/1/fcu/estimator comes with the other keys, at every 20 ms of sim time
     est = samples["quadsitl/1/fcu/estimator"]
     assert [s["time_usec"] for s in est] == [s["time_usec"] for s in samples["quadsitl/1/fcu/adaptation"]]

@@ -174,3 +174,21 @@ def test_the_store_keeps_each_sample_once_and_resumes(tmp_path):
     # ... and another SPEC in the same directory is refused
     with pytest.raises(SpecError, match="another SPEC"):
         RunStore(tmp_path, spec_of(BASE.replace("seed = 7", "seed = 9")))
+
+
+def test_a_mission_sample_is_flown_by_its_script_and_lands():
+    # GIVEN the demo mission (pickup and drop by the gripper) with a heavier payload
+    spec = spec_of("""\
+name = "m"
+scenario = "demo"
+script = "demo_script.toml"
+controllers = ["ours"]
+[vary]
+payload_fraction = 0.5
+""")
+    row = fly_sample(spec, 0)
+    # THEN it flew the mission to the end, landed and disarmed; both gripper events are measured
+    assert row["status"] == "ok" and row["landed"] is True and row["success"], row
+    assert row["grab_t_s"] is not None and row["release_t_s"] > row["grab_t_s"]
+    assert row["grab_settle_s"] < 1.0 and row["release_settle_s"] < 1.0 and row["mhat_settled"]
+    assert row["grab_z_dip_mm"] < 0.0 < row["release_z_dip_mm"]

@@ -175,6 +175,8 @@ def odometry_from_msg(msg) -> Odometry:
 # capture (time_usec = when it was taken), HIL_GPS for a GPS.
 
 HIL_SENSOR_IMU_BITS = 0x3F  # XACC..ZGYRO
+HIL_SENSOR_MAG_BITS = (mavlink.HIL_SENSOR_UPDATED_XMAG | mavlink.HIL_SENSOR_UPDATED_YMAG
+                       | mavlink.HIL_SENSOR_UPDATED_ZMAG)
 HIL_SENSOR_BARO_BITS = (mavlink.HIL_SENSOR_UPDATED_ABS_PRESSURE | mavlink.HIL_SENSOR_UPDATED_PRESSURE_ALT
                         | mavlink.HIL_SENSOR_UPDATED_TEMPERATURE)
 # pose_covariance: the upper triangle of the 6x6 (x, y, z, roll, pitch, yaw) row by row;
@@ -197,22 +199,41 @@ def encode_hil_sensor_msg(mav, imu, baro=None):
     return mav.hil_sensor_encode(*hil_sensor_args(imu, baro))
 
 
-def hil_sensor_args(imu, baro=None) -> tuple:
-    """ImuSample (+ BaroSample, if one arrives at this step) -> HIL_SENSOR.
+def hil_sensor_args(imu, baro=None, mag=None) -> tuple:
+    """ImuSample (+ BaroSample and MagSample, if they arrive at this step) -> HIL_SENSOR.
 
-    Accel (specific force) and gyro in body FRD, m/s^2 and rad/s; abs_pressure in hPa,
-    pressure_alt in m above the flat-earth origin (positive up), temperature the ISA's at it
-    (degC); no magnetometer, no differential pressure. fields_updated: bits 0-5 (IMU) always,
-    bits 9, 11, 12 (abs pressure, pressure alt, temperature) only with a baro sample; id 0."""
+    Accel (specific force) and gyro in body FRD, m/s^2 and rad/s; the magnetic field in body
+    FRD, gauss; abs_pressure in hPa, pressure_alt in m above the flat-earth origin (positive
+    up), temperature the ISA's at it (degC); no differential pressure. fields_updated: bits
+    0-5 (IMU) always, bits 6-8 (mag) only with a mag sample, bits 9, 11, 12 (abs pressure,
+    pressure alt, temperature) only with a baro sample; id 0."""
     ax, ay, az = imu.accel_frd_mps2
     gx, gy, gz = imu.gyro_frd_radps
     bits = HIL_SENSOR_IMU_BITS
     p_hpa = alt = temp = 0.0
+    mx = my = mz = 0.0
     if baro is not None:
         bits |= HIL_SENSOR_BARO_BITS
         p_hpa, alt = baro.pressure_hpa, baro.alt_m
         temp = _ISA_T0_C - _ISA_LAPSE_KPM * alt
-    return (imu.time_usec, ax, ay, az, gx, gy, gz, 0.0, 0.0, 0.0, p_hpa, 0.0, alt, temp, bits, 0)
+    if mag is not None:
+        bits |= HIL_SENSOR_MAG_BITS
+        mx, my, mz = mag.field_frd_gauss
+    return (imu.time_usec, ax, ay, az, gx, gy, gz, mx, my, mz, p_hpa, 0.0, alt, temp, bits, 0)
+
+
+def mag_from_hil_sensor(msg):
+    """HIL_SENSOR -> MagSample if its mag bits are set, else None; ValueError if the field
+    is not finite or beyond 16 gauss (no magnetometer reads more)."""
+    from contract.sensors import MagSample
+
+    if msg.fields_updated & HIL_SENSOR_MAG_BITS != HIL_SENSOR_MAG_BITS:
+        return None
+    field = (msg.xmag, msg.ymag, msg.zmag)
+    _finite_or_raise("HIL_SENSOR mag", field)
+    if max(abs(v) for v in field) > 16.0:
+        raise ValueError("HIL_SENSOR mag values out of range")
+    return MagSample(int(msg.time_usec), field)
 
 
 def imu_baro_from_hil_sensor(msg):
@@ -351,7 +372,7 @@ def position_fix_from_hil_gps(msg, origin, vel_std_mps: float | None = None):
 
 def encode_measurements(codec: Codec, meas, reset_counter: int, origin) -> bytes:
     """One step's Measurements -> one datagram: HIL_SENSOR (its time_usec = meas.time_usec,
-    the lockstep trigger; the step's last IMU sample and its baro sample if any), then one
+    the lockstep trigger; the step's last IMU sample and its baro and mag samples if any), then one
     ODOMETRY (mocap) or HIL_GPS (GPS) per arriving fix, oldest first."""
     from contract.sensors import ImuSample, PositionSource
 
@@ -361,7 +382,7 @@ def encode_measurements(codec: Codec, meas, reset_counter: int, origin) -> bytes
         raise ValueError("a sensor-mode step needs its own IMU sample (the lockstep trigger)")
     imu = ImuSample(meas.time_usec, imu.accel_frd_mps2, imu.gyro_frd_radps)
     fast = codec.fast_out()
-    args = hil_sensor_args(imu, meas.baro[-1] if meas.baro else None)
+    args = hil_sensor_args(imu, meas.baro[-1] if meas.baro else None, meas.mag[-1] if meas.mag else None)
     out = [fastcodec.pack_hil_sensor(mav, *args) if fast else codec.pack(mav.hil_sensor_encode(*args))]
     for fix in meas.position:
         if fix.source is PositionSource.GPS:  # rare (a few Hz): pymavlink
@@ -378,7 +399,7 @@ def measurements_from_msgs(msgs, origin, vel_std_mps: float | None = None):
     and other types are ignored; a malformed fix raises."""
     from contract.sensors import Measurements
 
-    imu = baro = None
+    imu = baro = mag = None
     fixes = []
     for msg in msgs:
         kind = msg.get_type()
@@ -386,10 +407,12 @@ def measurements_from_msgs(msgs, origin, vel_std_mps: float | None = None):
             if imu is not None:
                 raise ValueError("two HIL_SENSOR in one datagram")
             imu, baro = imu_baro_from_hil_sensor(msg)
+            mag = mag_from_hil_sensor(msg)
         elif kind == "ODOMETRY" and is_position_odometry(msg):
             fixes.append(position_fix_from_odometry(msg))
         elif kind == "HIL_GPS":
             fixes.append(position_fix_from_hil_gps(msg, origin, vel_std_mps))
     if imu is None:
         raise ValueError("no HIL_SENSOR in the datagram")
-    return Measurements(imu.time_usec, (imu,), () if baro is None else (baro,), tuple(fixes))
+    return Measurements(imu.time_usec, (imu,), () if baro is None else (baro,), tuple(fixes),
+                        () if mag is None else (mag,))

@@ -299,6 +299,7 @@ def estimator_payload(est, time_usec: int) -> dict:
         "fixes_fused": int(est.fixes_fused), "fixes_rejected": int(est.fixes_rejected),
         "fixes_late": int(est.fixes_late), "position_resets": int(est.position_resets),
         "accel_clipped_samples": int(est.accel_clipped_samples),
+        "innov_mag_heading_rad": float(est.innov_mag_heading_rad), "mag_fused": int(est.mag_fused),
     }
 
 

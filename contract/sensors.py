@@ -42,6 +42,14 @@ class BaroSample:
     pressure_hpa: float
 
 
+@dataclass(frozen=True, slots=True)
+class MagSample:
+    """The magnetic field the magnetometer reads, in body FRD, gauss (HIL_SENSOR xmag..zmag)."""
+
+    time_usec: int
+    field_frd_gauss: Vec3
+
+
 class PositionSource(Enum):
     """Where a PositionFix comes from: it travels as ODOMETRY (MOCAP) or HIL_GPS (GPS)."""
 
@@ -75,10 +83,12 @@ class PositionFix:
 @dataclass(frozen=True, slots=True)
 class Measurements:
     """Everything that arrived for one control step: the IMU samples taken since the last
-    step (oldest first; one per step at the control rate), and the baro samples and position
-    fixes that arrived during it (each with its own, earlier, ``time_usec`` when delayed)."""
+    step (oldest first; one per step at the control rate), and the baro samples, position
+    fixes and magnetometer samples that arrived during it (each with its own, earlier,
+    ``time_usec`` when delayed)."""
 
     time_usec: int
     imu: tuple[ImuSample, ...] = ()
     baro: tuple[BaroSample, ...] = ()
     position: tuple[PositionFix, ...] = ()
+    mag: tuple[MagSample, ...] = ()

@@ -19,7 +19,7 @@ from sim.actuators import ActuatorSpec
 from sim.disturbance import ZETA_SHAPES, Disturbance
 from sim.payload import TRIGGERS, PayloadEvent
 from sim.plant import Drag
-from sim.sensors import BaroConfig, GpsConfig, ImuConfig, MocapConfig, SensorConfig
+from sim.sensors import BaroConfig, GpsConfig, ImuConfig, MagConfig, MocapConfig, SensorConfig
 from sim.wind import TURBULENCE, Gust, WindConfig
 
 Vec3 = tuple[float, float, float]
@@ -262,10 +262,18 @@ def _parse_sensors(t: _Table) -> SensorConfig:
         gps = GpsConfig(**{f: gps_t.number(f, getattr(GpsConfig(), f)) for f in GpsConfig.__slots__
                            if f != "outages_s"}, outages_s=_outages(gps_t, "outages_s"))
         gps_t.check_unknown()
+        mag = None
+        if "mag" in t.data:
+            mag_t = t.table("mag")
+            dm = MagConfig()
+            mag = MagConfig(**{f: mag_t.number(f, getattr(dm, f)) for f in MagConfig.__slots__
+                               if f != "field_ned_gauss"},
+                            field_ned_gauss=tuple(mag_t.vec("field_ned_gauss", list(dm.field_ned_gauss))))
+            mag_t.check_unknown()
         t.check_unknown()
         return SensorConfig(truth=truth, seed=seed, position=position, imu=imu,
                             baro=baro if baro_on else None, mocap=mocap, gps=gps,
-                            origin_lat_lon_alt=origin)
+                            origin_lat_lon_alt=origin, mag=mag)
     except ScenarioError:
         raise
     except ValueError as exc:  # the configs' own checks name the field

@@ -43,12 +43,20 @@ import numpy as np
 from contract.frames import (
     FlatEarth,
     euler_zup_to_ned,
+    flip_yz,
     flu_to_frd,
     quat_from_euler,
     quat_mul,
     rotation_from_euler,
 )
-from contract.sensors import BaroSample, ImuSample, Measurements, PositionFix, PositionSource
+from contract.sensors import (
+    BaroSample,
+    ImuSample,
+    MagSample,
+    Measurements,
+    PositionFix,
+    PositionSource,
+)
 
 Vec3 = tuple[float, float, float]
 
@@ -73,6 +81,14 @@ PX4_BARO_RATE_HZ = 20.0
 # PX4's Gazebo-classic GPS plugin (gazebo_gps_plugin): kDefaultUpdateRate 5 Hz, kGpsDelay 0.12 s.
 PX4_GPS_RATE_HZ = 5.0
 PX4_GPS_DELAY_S = 0.12
+# PX4's Gazebo-classic magnetometer plugin (gazebo_magnetometer_plugin): noise density
+# 0.4e-3 gauss/sqrt(Hz), bias random walk 6.4e-6 gauss/s/sqrt(Hz), 100 Hz. The earth's field
+# at PX4's home (WMM, Zurich): about 0.48 gauss, inclination 63.5 deg; declination 0 here
+# (the estimator's mag_declination_rad must match what the scenario sets).
+PX4_MAG_NOISE_DENSITY = 0.4e-3
+PX4_MAG_RANDOM_WALK = 6.4e-6
+PX4_MAG_RATE_HZ = 100.0
+EARTH_FIELD_NED_GAUSS = (0.214, 0.0, 0.430)
 # PX4's default home (gazebo_gps_plugin / SITL: Zurich Irchel park), the flat-earth origin.
 PX4_HOME = (47.397742, 8.545594, 488.0)
 
@@ -207,6 +223,29 @@ class GpsConfig:
 
 
 @dataclass(frozen=True, slots=True)
+class MagConfig:
+    """Magnetometer: the earth's field (NED, gauss) rotated into body FRD, white noise of
+    ``noise_density`` (gauss/sqrt(Hz)) and a bias random walk (gauss/s/sqrt(Hz)) from a
+    turn-on bias of ``turn_on_bias_sigma_gauss``; PX4 SITL's plugin defaults."""
+
+    rate_hz: float = PX4_MAG_RATE_HZ
+    noise_density_gauss_rthz: float = PX4_MAG_NOISE_DENSITY
+    random_walk_gauss_ps_rthz: float = PX4_MAG_RANDOM_WALK
+    turn_on_bias_sigma_gauss: float = 0.0
+    field_ned_gauss: Vec3 = EARTH_FIELD_NED_GAUSS
+
+    def __post_init__(self) -> None:
+        _check_rate("sensors.mag.rate_hz", self.rate_hz)
+        for f in ("noise_density_gauss_rthz", "random_walk_gauss_ps_rthz", "turn_on_bias_sigma_gauss"):
+            _check(f"sensors.mag.{f}", getattr(self, f), non_negative=True)
+        if len(self.field_ned_gauss) != 3 or not all(math.isfinite(v) for v in self.field_ned_gauss):
+            raise ValueError(f"field 'sensors.mag.field_ned_gauss' must be 3 finite numbers, got {self.field_ned_gauss!r}")
+        if not 0.05 <= math.hypot(self.field_ned_gauss[0], self.field_ned_gauss[1]) <= 2.0:
+            raise ValueError("field 'sensors.mag.field_ned_gauss' needs a horizontal part of 0.05-2 gauss "
+                             f"(the earth's is 0.1-0.4), got {self.field_ned_gauss!r}")
+
+
+@dataclass(frozen=True, slots=True)
 class SensorConfig:
     """The scenario's ``[sensors]`` table. ``truth = True`` (the default): no sensors, the
     exact state goes out as ODOMETRY as before. Otherwise an IMU always, a barometer if
@@ -220,6 +259,7 @@ class SensorConfig:
     mocap: MocapConfig = field(default_factory=MocapConfig)
     gps: GpsConfig = field(default_factory=GpsConfig)
     origin_lat_lon_alt: tuple[float, float, float] = PX4_HOME
+    mag: MagConfig | None = None  # None: no magnetometer (a [sensors.mag] table turns it on)
 
     def __post_init__(self) -> None:
         if self.position not in ("mocap", "gps", "none"):
@@ -296,8 +336,8 @@ class SensorSuite:
         self.dt_s = step_us * 1e-6
         self.g = gravity_mps2
         # One independent stream per sensor: turning the GPS on does not change the IMU's noise.
-        seqs = np.random.SeedSequence(config.seed).spawn(4)
-        imu_rng, baro_rng, mocap_rng, gps_rng = (np.random.default_rng(s) for s in seqs)
+        seqs = np.random.SeedSequence(config.seed).spawn(5)
+        imu_rng, baro_rng, mocap_rng, gps_rng, mag_rng = (np.random.default_rng(s) for s in seqs)
         imu = config.imu
         self._imu_n = _Normals(imu_rng, 12)
         turn_on = imu_rng.standard_normal(6)
@@ -323,6 +363,15 @@ class SensorSuite:
         else:
             self._pos_every = 0
             self._latency_us = 0
+        mag = config.mag
+        self._mag_every = _period_steps("sensors.mag.rate_hz", mag.rate_hz, step_us) if mag is not None else 0
+        if mag is not None:
+            self._mag_rng = mag_rng
+            self.mag_bias_gauss = mag_rng.standard_normal(3) * mag.turn_on_bias_sigma_gauss
+            dt_mag = self._mag_every * self.dt_s
+            self._mag_scale = np.array([mag.noise_density_gauss_rthz / math.sqrt(dt_mag)] * 3
+                                       + [mag.random_walk_gauss_ps_rthz * math.sqrt(dt_mag)] * 3)
+            self._field_zup = np.array(flip_yz(mag.field_ned_gauss))
         self._in_flight: deque[tuple[int, PositionFix]] = deque()  # (arrival time_usec, fix)
         self._step = 0
         self.dropped = 0  # position samples lost to dropouts and outages
@@ -353,6 +402,14 @@ class SensorSuite:
         gyro = np.clip(gyro, -imu.gyro_range_radps, imu.gyro_range_radps)
         accel = np.clip(accel, -imu.accel_range_mps2, imu.accel_range_mps2)
         return ImuSample(kin.time_usec, tuple(accel.tolist()), tuple(gyro.tolist()))
+
+    # -- magnetometer ------------------------------------------------------------------
+    def _mag(self, kin: Kinematics) -> MagSample:
+        n = self._mag_rng.standard_normal(6) * self._mag_scale
+        self.mag_bias_gauss = self.mag_bias_gauss + n[3:6]
+        R = np.array(rotation_from_euler(kin.euler_zup_rad))
+        m = np.array(flu_to_frd(tuple((R.T @ self._field_zup).tolist()))) + self.mag_bias_gauss + n[0:3]
+        return MagSample(kin.time_usec, tuple(m.tolist()))
 
     # -- barometer ---------------------------------------------------------------------
     def _baro(self, kin: Kinematics) -> BaroSample:
@@ -412,7 +469,8 @@ class SensorSuite:
                 self.dropped += 1
             else:
                 self._in_flight.append((kin.time_usec + self._latency_us, fix))
+        mag = (self._mag(kin),) if self._mag_every and k % self._mag_every == 0 else ()
         arrived = []
         while self._in_flight and self._in_flight[0][0] <= kin.time_usec:
             arrived.append(self._in_flight.popleft()[1])
-        return Measurements(kin.time_usec, (imu,), baro, tuple(arrived))
+        return Measurements(kin.time_usec, (imu,), baro, tuple(arrived), mag)

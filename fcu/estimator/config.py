@@ -65,6 +65,13 @@ class EstimatorConfig:
     att_std_default_rad: float = 0.05 * _DEG  # when a fix has attitude without att_std_rad
     fuse_baro: bool = False
     baro_alt_std_m: float = 0.5
+    # magnetometer (EKF2's 3-D fusion, EKF2_MAG_TYPE): fused while the position fixes bring no
+    # attitude of their own (a mocap's attitude is better); it gives the initial yaw too. The
+    # earth's field the fcu assumes (EKF2 looks it up in the WMM): PX4's home, declination 0,
+    # as the sim's default
+    fuse_mag: bool = True
+    mag_std_gauss: float = 0.01  # per axis; EKF2_MAG_NOISE is 0.05, sized for real interference
+    mag_field_ned_gauss: tuple[float, float, float] = (0.214, 0.0, 0.430)
 
     # accelerometer clipping (EKF2's delta_vel_clipping / bad_acc_clipping): a sample with an
     # axis at the range's limit hides an unknown part of the specific force, so the velocity
@@ -100,7 +107,7 @@ class EstimatorConfig:
             "accel_bias_random_walk_mps3_rthz", "accel_bias_init_std_mps2", "gravity_mps2",
             "predict_period_s", "max_imu_dt_s", "pos_std_floor_m", "vel_std_floor_mps",
             "att_std_floor_rad", "att_std_default_rad", "baro_alt_std_m",
-            "innovation_gate_sigma", "reset_after_s", "accel_range_mps2",
+            "innovation_gate_sigma", "reset_after_s", "accel_range_mps2", "mag_std_gauss",
             "accel_clip_noise_mps2", "reset_vel_window_s", "level_time_s", "init_vel_std_mps",
             "init_tilt_std_rad", "init_yaw_std_rad", "fix_timeout_s", "healthy_pos_std_m",
         ):
@@ -115,6 +122,13 @@ class EstimatorConfig:
                 raise EstimatorConfigError(f"estimator.{name} must be >= 0 and finite, got {v!r}")
             if name != "gyro_cutoff_hz" and v > 0.5:
                 raise EstimatorConfigError(f"estimator.{name} must be <= 0.5 s (the IMU buffer), got {v!r}")
+
+        f = self.mag_field_ned_gauss
+        if (not isinstance(f, tuple | list) or len(f) != 3 or not all(isinstance(v, int | float) and
+                                                                     math.isfinite(v) for v in f)
+                or math.hypot(f[0], f[1]) < 0.05):
+            raise EstimatorConfigError("estimator.mag_field_ned_gauss must be 3 finite numbers with a horizontal "
+                                       f"part of at least 0.05 gauss, got {f!r}")
 
     def delay_for(self, source) -> float:
         """The delayed horizon (s) for a filter initialised from a fix of ``source``."""

@@ -77,7 +77,7 @@ from contract.frames import (
     quat_mul,
     vel_ned_to_zup,
 )
-from contract.sensors import BaroSample, ImuSample, Measurements, PositionFix
+from contract.sensors import BaroSample, ImuSample, MagSample, Measurements, PositionFix
 
 from .config import EstimatorConfig
 
@@ -218,6 +218,8 @@ class EstimatorStatus:
     fixes_late: int
     position_resets: int
     accel_clipped_samples: int = 0  # IMU samples with an axis at the accelerometer's range
+    innov_mag_heading_rad: float = 0.0  # the last magnetometer heading innovation
+    mag_fused: int = 0  # magnetometer heading samples fused (not rejected, not skipped)
 
 
 _Z3 = (0.0, 0.0, 0.0)
@@ -256,6 +258,13 @@ class Estimator:
         self._imu: deque[ImuSample] = deque()  # samples newer than the delayed state
         self._fixes: deque[PositionFix] = deque()
         self._baro: deque[BaroSample] = deque()
+        self._mag: deque[MagSample] = deque()
+        f = self.config.mag_field_ned_gauss
+        self._mag_declination = math.atan2(f[1], f[0])
+        self._last_mag: MagSample | None = None
+        self._fix_has_att = False
+        self._innov_mag = 0.0
+        self._n_mag = 0
         self._last_imu: ImuSample | None = None
         self._gyro_lp: list[float] | None = None
         self._lvl_sum = [0.0, 0.0, 0.0]
@@ -290,6 +299,12 @@ class Estimator:
         The VehicleState in zup/FLU at the newest IMU sample, or None before initialisation.
         """
         cfg = self.config
+        if cfg.fuse_mag and meas.mag:
+            self._last_mag = meas.mag[-1]  # before the fixes: an initialisation takes its heading
+            if self._initialised:
+                self._mag.extend(meas.mag)
+                while len(self._mag) > _MAX_PENDING:
+                    self._mag.popleft()
         for fix in meas.position:
             if fix.quality == 0:
                 continue
@@ -333,6 +348,7 @@ class Estimator:
             fixes_fused=self._n_fused, fixes_rejected=self._n_rejected,
             fixes_late=self._n_late, position_resets=self._n_resets,
             accel_clipped_samples=self._n_clipped,
+            innov_mag_heading_rad=self._innov_mag, mag_fused=self._n_mag,
         )
 
     # ------------------------------------------------------------------ IMU path
@@ -460,8 +476,9 @@ class Estimator:
         if self._imu:
             half = (self._imu[0].time_usec - nav.t_usec) // 2
         due = nav.t_usec + half
-        fixes, baro = self._fixes, self._baro
-        if not ((fixes and fixes[0].time_usec <= due) or (baro and baro[0].time_usec <= due)):
+        fixes, baro, mag = self._fixes, self._baro, self._mag
+        if not ((fixes and fixes[0].time_usec <= due) or (baro and baro[0].time_usec <= due)
+                or (mag and mag[0].time_usec <= due)):
             return
         before = (nav.p[:], nav.v[:], nav.q[:], self._ba[:], self._bg[:])
         corrected = False
@@ -474,6 +491,11 @@ class Estimator:
         while baro and baro[0].time_usec <= due:
             self._predict_covariance()
             corrected |= self._fuse_baro(baro.popleft())
+        while mag and mag[0].time_usec <= due:
+            m = mag.popleft()
+            if not self._fix_has_att:  # a fix's own attitude makes the heading redundant
+                self._predict_covariance()
+                corrected |= self._fuse_mag(m)
         if not corrected:
             return
         self._n_updates += 1
@@ -537,6 +559,7 @@ class Estimator:
             yv = [fix.vel_ned_mps[i] - nav.v[i] for i in range(3)]
             self._innov_vel = (yv[0], yv[1], yv[2])
             self._fuse_block(3, yv, sv)
+        self._fix_has_att = fix.q_wxyz_ned_frd is not None
         if fix.q_wxyz_ned_frd is not None:
             ya = _att_innovation(nav.q, fix.q_wxyz_ned_frd)
             self._innov_att = ya
@@ -561,6 +584,32 @@ class Estimator:
         K = ph / s
         self._inject((K * y).tolist())
         self._P = P - np.outer(K, ph)
+        return True
+
+    def _fuse_mag(self, m: MagSample) -> bool:
+        """EKF2's 3-D magnetometer fusion with a known earth field F (NED): the measurement
+        is R(q)^T F in body FRD. With q_true = q (x) exp(dtheta), R_true^T F = m0 + [m0]x
+        dtheta (m0 = R^T F), so H = [m0]x on the attitude error: the field's vertical part
+        gives the tilt an absolute reference the accelerometer's bias cannot shift, its
+        horizontal part the heading. Gated per axis; the heading innovation is reported."""
+        cfg = self.config
+        q = self._delayed.q
+        r = _rot(q)
+        m0 = _mtv(r, cfg.mag_field_ned_gauss)
+        y = [m.field_frd_gauss[i] - m0[i] for i in range(3)]
+        psi = _field_heading(q, m.field_frd_gauss)
+        self._innov_mag = _wrap(self._mag_declination - psi) if psi is not None else 0.0
+        H = np.array(((0.0, -m0[2], m0[1]), (m0[2], 0.0, -m0[0]), (-m0[1], m0[0], 0.0)))
+        P = self._P
+        PHt = P[:, 6:9] @ H.T
+        S = H @ PHt[6:9] + np.eye(3) * cfg.mag_std_gauss ** 2
+        gate = cfg.innovation_gate_sigma
+        if any(y[i] * y[i] > gate * gate * S[i, i] for i in range(3)):
+            return False
+        K = PHt @ np.linalg.inv(S)
+        self._inject((K @ np.array(y)).tolist())
+        self._P = P - K @ PHt.T
+        self._n_mag += 1
         return True
 
     def _fuse_block(self, i: int, y: list[float], std: list[float]) -> tuple[bool, float]:
@@ -675,6 +724,14 @@ class Estimator:
             cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
             q = [cr * cp, sr * cp, cr * sp, -sr * sp]  # yaw 0
             att_var = (cfg.init_tilt_std_rad ** 2, cfg.init_tilt_std_rad ** 2, cfg.init_yaw_std_rad ** 2)
+            psi0 = _field_heading(q, self._last_mag.field_frd_gauss) if self._last_mag is not None else None
+            if psi0 is not None:  # the heading from the magnetometer: R = Rz(psi) R(roll, pitch)
+                psi = _wrap(self._mag_declination - psi0)
+                cz, sz = math.cos(0.5 * psi), math.sin(0.5 * psi)
+                w, x, y, z = q
+                q = [cz * w - sz * z, cz * x - sz * y, cz * y + sz * x, cz * z + sz * w]
+                sh = cfg.mag_std_gauss / math.hypot(cfg.mag_field_ned_gauss[0], cfg.mag_field_ned_gauss[1])
+                att_var = (att_var[0], att_var[1], max(sh, 2.0 * cfg.init_tilt_std_rad) ** 2)
         self._delay_us = int(round(cfg.delay_for(fix.source) * 1e6))
         nav = self._delayed
         nav.t_usec = fix.time_usec
@@ -736,6 +793,19 @@ def _att_innovation(q: list[float], qm: tuple[float, float, float, float]) -> Ve
     if ew < 0.0:
         ew, ex, ey, ez = -ew, -ex, -ey, -ez
     return (2.0 * ex, 2.0 * ey, 2.0 * ez)
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _field_heading(q: list[float], field_frd) -> float | None:
+    """The angle from north of the field's horizontal part, rotated into NED by q (rad);
+    None if that part is too small to say (under 0.02 gauss)."""
+    n = _mv(_rot(q), field_frd)
+    if math.hypot(n[0], n[1]) < 0.02:
+        return None
+    return math.atan2(n[1], n[0])
 
 
 def _restamped(fix: PositionFix, time_usec: int) -> PositionFix:

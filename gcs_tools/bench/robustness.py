@@ -114,6 +114,9 @@ def noise_changes(scenario, scale: float) -> dict:
     out = {f"sensors.imu.{f}": getattr(s.imu, f) * scale for f in _IMU_NOISE}
     if s.baro is not None:
         out["sensors.baro.noise_std_pa"] = s.baro.noise_std_pa * scale
+    if s.mag is not None:
+        out.update({f"sensors.mag.{f}": getattr(s.mag, f) * scale
+                    for f in ("noise_density_gauss_rthz", "random_walk_gauss_ps_rthz", "turn_on_bias_sigma_gauss")})
     if s.position == "mocap":
         out.update({f"sensors.mocap.{f}": getattr(s.mocap, f) * scale for f in _MOCAP_NOISE})
     elif s.position == "gps":

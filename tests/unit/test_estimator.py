@@ -15,13 +15,14 @@ import numpy as np
 import pytest
 
 from contract.frames import euler_zup_to_ned, pos_zup_to_ned, quat_from_euler, vel_zup_to_ned
-from contract.sensors import ImuSample, Measurements, PositionFix, PositionSource
+from contract.sensors import ImuSample, MagSample, Measurements, PositionFix, PositionSource
 from fcu.estimator import Estimator, EstimatorConfig, EstimatorConfigError
 
 G_MPS2 = 9.8
 IMU_HZ = 1000
 MOCAP_EVERY = 10  # 100 Hz
 GYRO_BIAS_FRD_RADPS = np.array([0.006, -0.004, 0.003])
+FIELD_NED_GAUSS = (0.214, 0.0, 0.430)  # sim.sensors' default earth field
 ACCEL_BIAS_FRD_MPS2 = np.array([0.08, -0.06, 0.05])
 
 # position NED: amplitude, rad/s, phase per axis (a sum of one sine per axis, plus offset)
@@ -83,7 +84,8 @@ def truth(duration_s: float) -> Truth:
 
 def run(seed: int, duration_s: float = 12.0, latency_s: float = 0.010, compensate: bool = True,
         dropout_s: tuple[float, float] | None = None, with_attitude: bool = True,
-        config: EstimatorConfig | None = None, source: PositionSource = PositionSource.MOCAP):
+        config: EstimatorConfig | None = None, source: PositionSource = PositionSource.MOCAP,
+        mag_std_gauss: float | None = None):
     """Fly the estimator through the trajectory; returns truth, estimates (NED) and statuses."""
     cfg = config if config is not None else EstimatorConfig(gravity_mps2=G_MPS2)
     cfg = replace(cfg, compensate_latency=compensate)
@@ -116,6 +118,10 @@ def run(seed: int, duration_s: float = 12.0, latency_s: float = 0.010, compensat
                            q_wxyz_ned_frd=q, att_std_rad=att_std_rad if with_attitude else None,
                            source=source)
 
+    mags = None
+    if mag_std_gauss is not None:  # a magnetometer at the mocap's rate: the field in FRD + noise
+        R = _rot_zyx(*tr.euler_ned_rad.T)
+        mags = np.einsum("nji,j->ni", R, np.array(FIELD_NED_GAUSS)) + rng.normal(0.0, mag_std_gauss, (n, 3))
     est = Estimator(cfg)
     out = np.full((n, 9), np.nan)
     gb = np.full((n, 3), np.nan)
@@ -127,7 +133,8 @@ def run(seed: int, duration_s: float = 12.0, latency_s: float = 0.010, compensat
                 dropout_s is not None and dropout_s[0] <= tr.t_s[j] < dropout_s[1]):
             fixes = (fix_at(j),)
         imu = ImuSample(int(t_us[k]), tuple(accel[k]), tuple(gyro[k]))
-        st = est.update(Measurements(int(t_us[k]), (imu,), (), fixes))
+        mag = (MagSample(int(t_us[k]), tuple(mags[k])),) if mags is not None and k % MOCAP_EVERY == 0 else ()
+        st = est.update(Measurements(int(t_us[k]), (imu,), (), fixes, mag))
         if st is not None:
             out[k, 0:3] = pos_zup_to_ned(st.pos_zup_m)
             out[k, 3:6] = vel_zup_to_ned(st.vel_zup_mps)
@@ -213,6 +220,32 @@ def test_the_horizon_follows_the_source_so_gps_latency_is_compensated_by_default
     # ... and mocap keeps its own 20 ms
     *_, st3 = run(seed=6)
     assert st3[max(st3)].time_usec - st3[max(st3)].delayed_time_usec == 20_000
+
+
+def yaw_error_rad(tr, out, sl) -> np.ndarray:
+    return np.abs((out[sl, 8] - tr.euler_ned_rad[sl, 2] + np.pi) % (2 * np.pi) - np.pi)
+
+
+def test_the_magnetometer_gives_the_heading_a_position_only_mocap_cannot():
+    # GIVEN a mocap without attitude (markers giving position only): yaw starts at 0, the
+    # truth's at 9 deg, and only the accelerations tell it apart
+    sl = slice(4 * IMU_HZ, None)
+    tr, out, gb, gyro_bias, st = run(seed=7, with_attitude=False)
+    no_mag = yaw_error_rad(tr, out, sl)
+    # WHEN a magnetometer (100 Hz, 4 mgauss, PX4 SITL's class) is fused for the heading
+    tr, out2, gb2, gyro_bias2, st2 = run(seed=7, with_attitude=False, mag_std_gauss=0.004)
+    with_mag = yaw_error_rad(tr, out2, sl)
+    # THEN the heading is held to a fraction of a degree, and the gyro's z bias converges
+    assert st2[max(st2)].mag_fused > 1000
+    assert math.degrees(with_mag.max()) < 1.0 and math.degrees(np.sqrt(np.mean(with_mag ** 2))) < 0.3
+    assert np.sqrt(np.mean(with_mag ** 2)) < 0.5 * np.sqrt(np.mean(no_mag ** 2))
+    assert abs(gb2[-1][2] - gyro_bias2[-1][2]) < 1e-3
+    # ... its first estimate already has the heading (initialised from the field, not 0)
+    first = np.argmax(np.isfinite(out2[:, 8]))
+    assert math.degrees(yaw_error_rad(tr, out2, slice(first, first + 1))[0]) < 2.0
+    # ... and a mocap with attitude does not fuse it (its attitude is better)
+    *_, st3 = run(seed=7, mag_std_gauss=0.004)
+    assert st3[max(st3)].mag_fused == 0
 
 
 def test_dropout_stays_bounded_and_recovers():

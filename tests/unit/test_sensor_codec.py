@@ -14,7 +14,14 @@ from contract.codec import (
     measurements_from_msgs,
 )
 from contract.frames import FlatEarth, Odometry, f32
-from contract.sensors import BaroSample, ImuSample, Measurements, PositionFix, PositionSource
+from contract.sensors import (
+    BaroSample,
+    ImuSample,
+    MagSample,
+    Measurements,
+    PositionFix,
+    PositionSource,
+)
 from sim.sensors import PX4_HOME
 
 ORIGIN = FlatEarth(*PX4_HOME)
@@ -42,6 +49,19 @@ def test_hil_sensor_without_baro_has_only_the_imu_bits():
     msgs, out = roundtrip(Measurements(5_000, (imu,)))
     assert msgs[0].fields_updated == 0x3F
     assert out.baro == () and out.position == ()
+
+
+def test_hil_sensor_carries_the_magnetometer_with_its_bits():
+    imu = ImuSample(9_000, (0.0, 0.0, -9.8), (0.0, 0.0, 0.0))
+    mag = MagSample(9_000, (0.2140123, -0.0123456, 0.4301234))
+    msgs, out = roundtrip(Measurements(9_000, (imu,), (), (), (mag,)))
+    assert msgs[0].fields_updated == 0x3F | 64 | 128 | 256
+    assert out.mag == (MagSample(9_000, f32(mag.field_frd_gauss)),)
+    # a step without a mag sample sends none, and a field no magnetometer reads is refused
+    _, out = roundtrip(Measurements(9_000, (imu,)))
+    assert out.mag == ()
+    with pytest.raises(ValueError, match="mag values out of range"):
+        roundtrip(Measurements(9_000, (imu,), (), (), (MagSample(9_000, (20.0, 0.0, 0.0)),)))
 
 
 def test_mocap_odometry_roundtrip_with_covariance_and_taken_time():

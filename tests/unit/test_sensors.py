@@ -7,7 +7,15 @@ import numpy as np
 import pytest
 
 from sim.scenario import ScenarioError, loads_scenario, scenario_text
-from sim.sensors import GpsConfig, ImuConfig, Kinematics, MocapConfig, SensorConfig, SensorSuite
+from sim.sensors import (
+    GpsConfig,
+    ImuConfig,
+    Kinematics,
+    MagConfig,
+    MocapConfig,
+    SensorConfig,
+    SensorSuite,
+)
 from sim.simulation import Simulation
 
 STEP_US = 1000
@@ -137,6 +145,30 @@ def test_same_seed_same_samples_other_seed_other():
     assert a != c
 
 
+def test_magnetometer_reads_the_field_in_the_body_with_its_noise_and_rate():
+    # GIVEN a magnetometer at 100 Hz (PX4 SITL's density, no bias walk), the vehicle yawed 0.3
+    # rad to the east (NED; zup yaw -0.3) and level; WHEN 300 s at 1 kHz steps
+    mag = MagConfig(random_walk_gauss_ps_rthz=0.0)
+
+    def yawed(k):
+        return Kinematics(k * STEP_US, (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), (0.0, 0.0, -0.3), (0.0, 0.0, 0.0))
+
+    meas, _ = run(SensorConfig(truth=False, seed=4, baro=None, position="none", mag=mag), 300_000, yawed)
+    samples = [m.mag[0] for m in meas if m.mag]
+    # THEN one sample every 10 steps, the field rotated into FRD: (h cos psi, -h sin psi, down)
+    assert len(samples) == 30_000 and samples[1].time_usec - samples[0].time_usec == 10_000
+    f = np.array([s.field_frd_gauss for s in samples])
+    h, down = mag.field_ned_gauss[0], mag.field_ned_gauss[2]
+    assert f.mean(axis=0) == pytest.approx([h * math.cos(0.3), -h * math.sin(0.3), down], abs=1e-4)
+    # ... with the white noise of its density: sigma = N sqrt(100 Hz), by Welch at 100 Hz
+    for axis in range(3):
+        assert welch_density(f[:, axis], 100.0) == pytest.approx(mag.noise_density_gauss_rthz, rel=0.1)
+    # ... and no magnetometer unless the scenario asks for one
+    assert SensorConfig().mag is None
+    sc = loads_scenario(scenario_text("realistic") + "\n[sensors.mag]\nrate_hz = 50.0\n")
+    assert sc.sensors.mag == MagConfig(rate_hz=50.0)
+
+
 def test_truth_is_the_default():
     sc = loads_scenario(scenario_text("practical"))
     assert sc.sensors.truth
@@ -155,6 +187,9 @@ def test_truth_is_the_default():
     ("[sensors.baro]\nnoise_std_pa = -1.0\n", "sensors.baro.noise_std_pa"),
     ("[sensors]\nposition = 'lidar'\n", "sensors.position"),
     ("[sensors]\nseed = -1\n", "sensors.seed"),
+    ("[sensors.mag]\nnoise_density_gauss_rthz = -1.0\n", "sensors.mag.noise_density_gauss_rthz"),
+    ("[sensors.mag]\nfield_ned_gauss = [0.0, 0.0, 0.5]\n", "sensors.mag.field_ned_gauss"),
+    ("[sensors.mag]\ngain = 2.0\n", "sensors.mag.gain"),
 ])
 def test_bad_sensor_tables_refused_with_the_field_named(table, field):
     with pytest.raises(ScenarioError, match=field.replace("[", r"\[").replace("]", r"\]")):

@@ -61,6 +61,10 @@ class EstimatorConfig:
     # measurement noise floors (a fix's own std is used when larger)
     pos_std_floor_m: float = 0.0005
     vel_std_floor_mps: float = 0.005
+    # a fix's velocity without its own std (HIL_GPS carries none): the sim's GPS (EKF2's
+    # EKF2_GPS_V_NOISE default, 0.3, is sized for real receivers; the floor below trusted it
+    # at 5 mm/s, and the position loop flew the noise)
+    vel_std_default_mps: float = 0.1
     att_std_floor_rad: float = 0.001
     att_std_default_rad: float = 0.05 * _DEG  # when a fix has attitude without att_std_rad
     fuse_baro: bool = False
@@ -105,7 +109,7 @@ class EstimatorConfig:
             "gyro_noise_density_radps_rthz", "gyro_bias_random_walk_radps2_rthz",
             "gyro_bias_init_std_radps", "accel_noise_density_mps2_rthz",
             "accel_bias_random_walk_mps3_rthz", "accel_bias_init_std_mps2", "gravity_mps2",
-            "predict_period_s", "max_imu_dt_s", "pos_std_floor_m", "vel_std_floor_mps",
+            "predict_period_s", "max_imu_dt_s", "pos_std_floor_m", "vel_std_floor_mps", "vel_std_default_mps",
             "att_std_floor_rad", "att_std_default_rad", "baro_alt_std_m",
             "innovation_gate_sigma", "reset_after_s", "accel_range_mps2", "mag_std_gauss",
             "accel_clip_noise_mps2", "reset_vel_window_s", "level_time_s", "init_vel_std_mps",

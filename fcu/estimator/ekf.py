@@ -554,7 +554,7 @@ class Estimator:
             return True
         rf.append((fix.time_usec, fix.pos_ned_m, sp))
         if fix.vel_ned_mps is not None:
-            sv = (cfg.vel_std_floor_mps,) * 3 if fix.vel_std_mps is None else fix.vel_std_mps
+            sv = (cfg.vel_std_default_mps,) * 3 if fix.vel_std_mps is None else fix.vel_std_mps
             sv = [max(float(x), cfg.vel_std_floor_mps) for x in sv]
             yv = [fix.vel_ned_mps[i] - nav.v[i] for i in range(3)]
             self._innov_vel = (yv[0], yv[1], yv[2])

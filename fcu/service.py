@@ -11,6 +11,7 @@ from __future__ import annotations
 import asyncio
 import gc
 import signal
+import socket
 import sys
 import time
 from dataclasses import dataclass
@@ -25,6 +26,50 @@ from fcu.links.lockstep import LockstepClient
 
 def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
+
+
+class _SpinTransport:
+    """--spin: the sim's socket read by busy-polling (non-blocking recvfrom, then yield to the
+    loop with sleep(0) when it is empty) instead of an epoll wake-up per datagram; the other
+    tasks (ground link, watchdog, Zenoh) still run between polls. For a core of its own."""
+
+    def __init__(self, host: str, port: int) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self.sock.bind((host, port))
+        except OSError:
+            self.sock.close()
+            raise
+        self.sock.setblocking(False)
+        self.closed = False
+
+    def get_extra_info(self, name: str):
+        return self.sock.getsockname() if name == "sockname" else None
+
+    def sendto(self, data: bytes, addr) -> None:
+        try:
+            self.sock.sendto(data, addr)
+        except OSError as exc:  # as a datagram transport would: logged, the link heals by resend
+            _log(f"fcu: send to the sim failed: {exc}")
+
+    def close(self) -> None:
+        if not self.closed:
+            self.closed = True
+            self.sock.close()
+
+    async def spin(self, proto, stop: asyncio.Event) -> None:
+        recv = self.sock.recvfrom
+        while not stop.is_set() and not self.closed:
+            try:
+                data, addr = recv(65535)
+            except (BlockingIOError, InterruptedError):
+                await asyncio.sleep(0)
+                continue
+            except OSError as exc:
+                _log(f"fcu: receive from the sim failed: {exc}")
+                await asyncio.sleep(0.01)
+                continue
+            proto.datagram_received(data, addr)
 
 
 class SimProtocol(asyncio.DatagramProtocol):
@@ -83,6 +128,7 @@ class ServiceOptions:
     log_path: str | None = None
     sysid: int = 1
     clock: str = "lockstep"  # or "wall": loops on wall-clock deadlines, sim free-running
+    spin: bool = False  # busy-poll the sim's socket instead of waiting in epoll (a core of its own)
     zenoh: object = None  # ZenohOptions, or None for no monitoring plane
     gcs_bind: tuple[str, int] | None = None  # the ground link's socket; None: no ground link
     gcs_outputs: tuple = ()  # where telemetry goes before anyone talks (14550, 14540)
@@ -247,8 +293,13 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
                             record=opts.log_path is not None,
                             step_on_receive=opts.clock == "lockstep", monitor=hooks, pre_step=pre_step,
                             home=opts.home)
-    transport, proto = await loop.create_datagram_endpoint(
-        lambda: SimProtocol(client, opts.sim_peer), local_addr=(opts.host, opts.port))
+    if opts.spin:
+        proto = SimProtocol(client, opts.sim_peer)
+        transport = _SpinTransport(opts.host, opts.port)
+        proto.connection_made(transport)
+    else:
+        transport, proto = await loop.create_datagram_endpoint(
+            lambda: SimProtocol(client, opts.sim_peer), local_addr=(opts.host, opts.port))
     host, port = transport.get_extra_info("sockname")[:2]
     gc.freeze()  # the start-up heap is permanent: keep it out of the collector's scans
     announce(host, port)
@@ -267,6 +318,8 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
             if opts.clock == "wall":
                 tg.create_task(_wall_clock_loop(autopilot, client, proto, jitter, stop, hooks))
             tg.create_task(_until(stop))
+            if opts.spin:
+                tg.create_task(transport.spin(proto, stop))
     except* _Stopped:
         pass
     finally:

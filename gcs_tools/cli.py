@@ -62,6 +62,9 @@ def _sim(sub) -> None:
                    help="x real time; 0 = as fast as the fcu answers (default: %(default)s)")
     p.add_argument("--no-lockstep", action="store_true",
                    help="free-run at --speed, the latest command held (default: lockstep)")
+    p.add_argument("--spin", action="store_true",
+                   help="busy-poll the socket for the fcu's reply instead of sleeping in the kernel: faster "
+                        "steps when this process has a core of its own, a core burnt (default: off)")
     p.add_argument("--step-us", type=int, default=0,
                    help="control period (us; default 0: the scenario's inner loop period)")
     p.add_argument("--resend-ms", type=float, default=20.0,
@@ -96,6 +99,9 @@ def _fcu(sub) -> None:
     p.add_argument("--preset", choices=PRESETS,
                    help="the gains preset (default: the scenario's, else practical)")
     p.add_argument("--controller", choices=CONTROLLERS, help="the control law (default: the config's, ours)")
+    p.add_argument("--spin", action="store_true",
+                   help="busy-poll the sim's socket instead of waiting in epoll: faster lockstep steps when "
+                        "this process has a core of its own, a core burnt (default: off)")
     p.add_argument("--clock", choices=["lockstep", "wall"], default="lockstep",
                    help="lockstep: step on each sim state; wall: loops on wall-clock deadlines "
                         "(default: %(default)s)")
@@ -208,6 +214,9 @@ def _up(sub) -> None:
     p.add_argument("--out", help="write each side's log, and for one vehicle flying a scripted scenario "
                                  "summary.json and the joined CSV, to this directory (default: none)")
     p.add_argument("--no-zenoh", action="store_true", help="no monitoring plane (default: Zenoh on)")
+    p.add_argument("--spin", action="store_true",
+                   help="every sim and fcu busy-polls its lockstep socket (sim --spin, fcu --spin): for "
+                        "machines with a core free per process (default: off)")
     p.add_argument("--zenoh-router", metavar="ENDPOINT",
                    help="every fcu and sim is a Zenoh client of this router, tcp/ADDR:PORT (quadsitl zenoh-router, "
                         "here or on another host) (default: the first fcu's own session on 7447 or a free port)")

@@ -173,7 +173,7 @@ def cmd_fcu(args: argparse.Namespace) -> int:
     if args.script and (commander is None or gcs_bind is None):
         raise ConfigError("--script needs a vehicle flown from the ground: --reference ground and a ground link")
     opts = ServiceOptions(host, port, sim_timeout_s=args.sim_timeout, log_path=args.log, sysid=args.sysid,
-                          clock=args.clock, zenoh=zenoh_options(args), gcs_bind=gcs_bind,
+                          clock=args.clock, spin=args.spin, zenoh=zenoh_options(args), gcs_bind=gcs_bind,
                           gcs_outputs=outputs, home=_home(args.home), commander=commander,
                           params_path=args.params, link_cfg=link_cfg, signing=_signing(args),
                           stats_json=args.stats_json, script_path=args.script, sim_peer=sim_peer,

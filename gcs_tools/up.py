@@ -291,13 +291,17 @@ def cmd_up(args) -> int:
     if args.duration is not None and not args.duration > 0:
         raise ConfigError("--duration must be > 0 (s of sim time)")
     extra = ["--controller", args.controller] if args.controller else []
+    extra_sim = ["--spin"] if args.spin else []
+    if args.spin:
+        extra.append("--spin")
     if args.script:
         if not Path(args.script).is_file():
             raise ConfigError(f"--script {args.script}: no such file")
         extra += ["--script", str(Path(args.script).resolve())]
     out = Path(args.out) if args.out else None
     try:
-        r = run_up(args.scenario, speed=args.speed, out=out, extra_fcu=extra, zenoh=not args.no_zenoh,
+        r = run_up(args.scenario, speed=args.speed, out=out, extra_fcu=extra, extra_sim=extra_sim,
+                   zenoh=not args.no_zenoh,
                    vehicles=args.vehicles, instance=args.instance, duration_s=args.duration, gcs=args.gcs,
                    autopilot=args.autopilot, check_ports=True, max_wall_s=None,
                    zenoh_router=args.zenoh_router, ground_host=args.ground_host)

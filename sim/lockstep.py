@@ -238,10 +238,11 @@ def _drain(sock: socket.socket, server: LockstepServer, peer: tuple[str | None, 
 
 
 def serve(server: LockstepServer, fcu_addr: tuple[str, int], bind_host: str = "127.0.0.1",
-          max_wall_s: float | None = None, bind_port: int = 0) -> int:
+          max_wall_s: float | None = None, bind_port: int = 0, spin: bool = False) -> int:
     """The UDP shell: one socket on (bind_host, bind_port) (port 0: any free one; a known
     port lets the fcu take states from this address only, --sim-peer), blocking waits
-    bounded by the server's next wake-up. OSError if the port cannot be bound."""
+    bounded by the server's next wake-up (``spin``: busy-polled instead, for a core of its
+    own). OSError if the port cannot be bound."""
     stop = {"signal": None}
 
     def on_signal(signum, frame):
@@ -285,6 +286,12 @@ def serve(server: LockstepServer, fcu_addr: tuple[str, int], bind_host: str = "1
                     else:
                         time.sleep(min(wait, 0.5))
                 _drain(sock, server, peer)
+                continue
+            if spin:  # no wake-up to pay: poll until the reply is there or the wait is over
+                sock.setblocking(False)
+                end = time.monotonic() + min(max(wait, 0.0), 0.5)
+                while not _receive_one(sock, server, peer) and time.monotonic() < end:
+                    pass
                 continue
             sock.settimeout(min(max(wait, 0.0), 0.5) or 1e-6)
             _receive_one(sock, server, peer)
@@ -362,7 +369,7 @@ def run_sim_process(args) -> int:
         fcu_addr = parse_udp_url(args.fcu)
         t0 = time.monotonic()
         try:
-            sig = serve(server, fcu_addr, bind_host, bind_port=bind_port)
+            sig = serve(server, fcu_addr, bind_host, bind_port=bind_port, spin=args.spin)
         except OSError as exc:
             log(f"sim: ERROR: cannot bind udp:{bind_host}:{bind_port} ({exc}); choose another --bind")
             return 2

@@ -68,39 +68,39 @@ def _pin(cpu: int | None) -> None:
         os.sched_setaffinity(0, {cpu})
 
 
-def _floor_fcu(port_q, cpu) -> None:
+def _floor_fcu(port_q, cpu, spin: bool = False) -> None:
     import asyncio
 
     from fcu.service import ServiceOptions, run_service
 
     _pin(cpu)
-    asyncio.run(run_service(_NullCore(), None, ServiceOptions("127.0.0.1", 0, sim_timeout_s=5.0),
+    asyncio.run(run_service(_NullCore(), None, ServiceOptions("127.0.0.1", 0, sim_timeout_s=5.0, spin=spin),
                             announce=lambda host, port: port_q.put(port)))
 
 
-def _floor_sim(port: int, n_steps: int, cpu, out_q) -> None:
+def _floor_sim(port: int, n_steps: int, cpu, out_q, spin: bool = False) -> None:
     from contract.codec import Codec
     from sim.lockstep import LockstepServer, serve
 
     _pin(cpu)
     server = LockstepServer(_NullSimulation(n_steps, 1000), Codec(1, 200), reset_counter=1)
     t0 = time.perf_counter()
-    serve(server, ("127.0.0.1", port), max_wall_s=120.0)
+    serve(server, ("127.0.0.1", port), max_wall_s=120.0, spin=spin)
     out_q.put((server.stats.steps, time.perf_counter() - t0))
 
 
-def bench_floor(n_steps: int, cpu: int | None) -> float:
+def bench_floor(n_steps: int, cpu: int | None, spin: bool = False) -> float:
     import multiprocessing as mp
     import os
     import signal
 
     ctx = mp.get_context("spawn")
     port_q, out_q = ctx.Queue(), ctx.Queue()
-    fcu = ctx.Process(target=_floor_fcu, args=(port_q, cpu))
+    fcu = ctx.Process(target=_floor_fcu, args=(port_q, cpu, spin))
     fcu.start()
     try:
         port = port_q.get(timeout=30)
-        sim = ctx.Process(target=_floor_sim, args=(port, n_steps, cpu, out_q))
+        sim = ctx.Process(target=_floor_sim, args=(port, n_steps, cpu, out_q, spin))
         sim.start()
         for _ in range(1800):  # bounded: 180 s, failing fast if the child dies
             try:
@@ -140,8 +140,10 @@ def bench_lockstep(duration_s: float = 6.0, floor_steps: int = 20000) -> dict:
         path = Path(tmp) / "practical.toml"
         path.write_text(text)
 
-        def lockstep_rate(cpu, zenoh: bool) -> float:
-            r = run_up(str(path), speed=0.0, out=None, echo=False, ground_bind=FREE_GROUND, pin_cpu=cpu, zenoh=zenoh)
+        def lockstep_rate(cpu, zenoh: bool, spin: bool = False) -> float:
+            flag = ["--spin"] if spin else []
+            r = run_up(str(path), speed=0.0, out=None, echo=False, ground_bind=FREE_GROUND, pin_cpu=cpu, zenoh=zenoh,
+                       extra_fcu=flag, extra_sim=flag)
             st = r["sim_stats"]
             if st is None or st["exit"] != "done":
                 raise RuntimeError("the lockstep run failed: " + " | ".join(r["sim_lines"][-2:] + r["fcu_lines"][-2:]))
@@ -151,6 +153,10 @@ def bench_lockstep(duration_s: float = 6.0, floor_steps: int = 20000) -> dict:
             out[f"floor_{label}_steps_per_s"] = bench_floor(floor_steps, cpu)
             out[f"lockstep_{label}_steps_per_s"] = lockstep_rate(cpu, zenoh=False)
             out[f"ratio_{label}"] = out[f"lockstep_{label}_steps_per_s"] / out[f"floor_{label}_steps_per_s"]
+        # --spin (both processes busy-poll; free only: two spinners on one core starve each other)
+        out["floor_spin_steps_per_s"] = bench_floor(floor_steps, None, spin=True)
+        out["lockstep_spin_steps_per_s"] = lockstep_rate(None, zenoh=False, spin=True)
+        out["ratio_spin"] = out["lockstep_spin_steps_per_s"] / out["floor_spin_steps_per_s"]
         # Zenoh's cost, measured in this run: alternate off/on, best of three each.
         offs, ons = [], []
         for _ in range(3):
@@ -171,6 +177,10 @@ def format_lockstep(r: dict) -> str:
         lines.append(
             f"  {label:<6}  floor {r[f'floor_{label}_steps_per_s']:8.0f} steps/s   "
             f"sim+fcu {r[f'lockstep_{label}_steps_per_s']:8.0f} steps/s   ratio {r[f'ratio_{label}']:.2f}")
+    if "ratio_spin" in r:
+        lines.append(f"  --spin  floor {r['floor_spin_steps_per_s']:8.0f} steps/s   sim+fcu "
+                     f"{r['lockstep_spin_steps_per_s']:8.0f} steps/s   ratio {r['ratio_spin']:.2f}   "
+                     f"(x{r['lockstep_spin_steps_per_s'] / r['lockstep_free_steps_per_s']:.2f} the default, free)")
     lines.append(f"  in-process (one process, no sockets) {r['inproc_steps_per_s']:8.0f} steps/s")
     lines.append(f"  Zenoh (fcu publishing at 50 Hz of sim time, sim truth, free): off "
                  f"{r['zenoh_off_steps_per_s']:.0f} steps/s, on {r['zenoh_on_steps_per_s']:.0f} steps/s "

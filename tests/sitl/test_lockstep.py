@@ -52,6 +52,24 @@ def _sim_log(procs, scenario, port, log, *extra):
     return np.array(read_rows(str(log))[1]), sim
 
 
+def test_spinning_sim_and_fcu_fly_the_same_trajectory(tmp_path):
+    # GIVEN both processes busy-polling their sockets (--spin) instead of sleeping in the kernel
+    path = scenario_file(tmp_path, "practical", 1.0)
+    r = run_up(path, speed=0.0, out=tmp_path / "out", echo=False, ground_bind=FREE_GROUND,
+               extra_fcu=["--spin"], extra_sim=["--spin"], zenoh=False)
+    assert r["sim_rc"] == 0 and r["fcu_rc"] == 0, r["sim_lines"][-3:] + r["fcu_lines"][-3:]
+    # THEN the flight is the quantised in-process one, bit for bit: only the waiting changed
+    header, rows = read_rows(str(tmp_path / "out" / "ours-lyapunov.csv"))
+    sc = load_scenario(path)
+    cfg, ref = scenario_config(sc)
+    inproc = run_inproc(sc, cfg, ref, quantise=True)
+    arr = np.array(rows)
+    assert len(arr) == 1001
+    for i, name in enumerate(header):
+        assert np.array_equal(arr[:, i], inproc.cols[name]), name
+    assert r["sim_stats"]["resends"] == 0 and r["fcu_stats"]["steps"] == 1001
+
+
 def test_lossy_link_changes_wall_time_never_the_trajectory(tmp_path, procs):
     path = scenario_file(tmp_path, "practical", 1.0)
     fcu, port = start_fcu(procs, path)

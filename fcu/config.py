@@ -89,7 +89,7 @@ class ThrustGains:
     mass_law: Literal["lyapunov", "paper"] = "lyapunov"
     q_diag: tuple[float, float] = (1.0, 1.0)  # Q of P_m A_m + A_m^T P_m = -Q (lyapunov law)
     mass_bounds_kg: tuple[float, float] | None = None  # projection of m_hat; None: none
-    # Rotor-drag feedforward (fcu/core/thrust.py, drag_force_zup_n): the airframe's identified
+    # Rotor-drag feedforward (fcu/core/kernel.py, drag_force_z): the airframe's identified
     # lumped rotor drag, in-plane k_d and axial k_z at the nominal weight, N/(m/s). The thrust
     # law adds back the vertical drag it predicts, so m_hat does not absorb it. None: off.
     drag_kd_n_per_mps: float | None = None

@@ -20,24 +20,20 @@ ORed in.
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass
 
-from contract.frames import (
-    VehicleState,
-    euler_from_quat,
-    mat_vec,
-    quat_from_euler,
-    rotation_from_euler,
-)
+import numpy as np
+
+from contract.frames import VehicleState, euler_from_quat, quat_from_euler
 from fcu.config import FlightConfig
-from fcu.core.attitude import AngleLoop, RateStatus, zeta_eq37, zeta_none
+from fcu.core.attitude import AngleLoop, RateStatus
 from fcu.core.baselines import build_laws
+from fcu.core.kernel import RAISE_HOVER_FRACTION
 from fcu.core.mixer import UNSATURATED, LagCompensator, QuadXMixer, Saturation
-from fcu.core.position import AttitudeTarget, PositionLoop, extrapolate
+from fcu.core.position import AttitudeTarget, PositionLoop
 from fcu.core.px4 import Px4AttitudeControl, Px4PositionControl, _lpf_alpha, thrust_to_attitude
-from fcu.core.thrust import ThrustStatus, drag_force_zup_n
-from fcu.core.trajectory import FlatOutput, Reference
+from fcu.core.thrust import ThrustStatus
+from fcu.core.trajectory import FlatOutput, PaperTrajectory, Reference, flat_output_from_array
 
 Vec3 = tuple[float, float, float]
 Vec4 = tuple[float, float, float, float]
@@ -47,14 +43,13 @@ Vec4 = tuple[float, float, float, float]
 # all there is to tilt at constant altitude (acos 0.9 = 26 deg, under the practical 35 deg
 # limit). +100 % on the practical airframe (T/W 2.5) hovers at 80 %.
 HOVER_FRACTION_MAX = 0.9
-# With the collective held at the top this long while the vertical speed did not grow, the
-# weight exceeds the motors' total thrust, whatever m_hat says (it is frozen meanwhile).
-OVERLOAD_HOLD_S = 0.25
-# To lift motors off zero for roll/pitch the mixer may raise the collective up to this
-# fraction of the hover thrust m_hat g, no further: the vehicle still brakes at g / 2 (level)
-# when the z loop asks for less (PX4 without airmode never raises it; raising it to 4 T_max
-# climbed away 2.6 m after an overload was dropped).
-RAISE_HOVER_FRACTION = 0.5
+# With the collective held at the top OVERLOAD_HOLD_S while the vertical speed did not grow,
+# the weight exceeds the motors' total thrust, whatever m_hat says (it is frozen meanwhile).
+OVERLOAD_HOLD_S = 0.25  # fcu.core.kernel.OVERLOAD_HOLD_US is this, in us
+# To lift motors off zero for roll/pitch the mixer may raise the collective up to
+# RAISE_HOVER_FRACTION (fcu.core.kernel, 0.5) of the hover thrust m_hat g, no further: the
+# vehicle still brakes at g / 2 (level) when the z loop asks for less (PX4 without airmode
+# never raises it; raising it to 4 T_max climbed away 2.6 m after an overload was dropped).
 
 
 # One row per control period of what the fcu knows and commands (zup, SI); `t_s` is the
@@ -100,7 +95,17 @@ class FlightStatus:
 
 
 class FlightCore:
+    """The cascade. Its arithmetic is fcu.core.kernel's: each law object keeps its state and
+    gains in small float64 arrays, which the core binds to views of one state buffer ``_x``,
+    one integer buffer ``_i`` (the loops' clocks) and one parameter buffer ``_p``, so a whole
+    control period is one compiled call (kernel.core_step) on the laws' own state. PX4's
+    position and attitude control (fcu/core/px4.py) run in Python around the same clock,
+    mixer, lag compensator and overload watch (kernel.tick_*, post_mix, delay_push)."""
+
     def __init__(self, config: FlightConfig) -> None:
+        from fcu.core import kernel as K
+
+        self._K = K
         self.config = config
         v = config.vehicle
         self.position = PositionLoop(config.position, v.gravity_mps2)
@@ -113,7 +118,6 @@ class FlightCore:
             if config.rate.lag_comp_tau_s is not None and config.controller not in ("asmc", "px4")
             else None
         )
-        self.zeta = zeta_eq37 if config.zeta == "eq37" else zeta_none
         # controller "px4": PX4's position and attitude control in place of eq. 9/19, the
         # thrust law and the angle loop (fcu/core/px4.py; the laws' slots hold its hover-
         # thrust estimator and rate PID). None for every other controller.
@@ -122,54 +126,69 @@ class FlightCore:
         if config.controller == "px4":
             self._px4_pos = Px4PositionControl(config.px4, v.gravity_mps2, self.thrust_law.hover_thrust)
             self._px4_att = Px4AttitudeControl(config.px4)
-        self._shell_frozen = False
+        self._x = np.zeros(K.N_X0 + 4 * (config.delay_steps + 1))
+        self._i = np.zeros(K.N_I, dtype=np.int64)
+        self._p = np.zeros(K.N_P)
+        self._bind()
+        self._row_idx = np.array([*range(K.C_REF, K.C_REF + 3), *range(K.C_ITGT, K.C_ITGT + 3),
+                                  *range(K.C_RATE_D, K.C_RATE_D + 3), K.C_THRUST,
+                                  *range(K.C_TORQUE, K.C_TORQUE + 3), K.X_T, *range(K.X_R, K.X_R + 9),
+                                  *range(K.C_OUT, K.C_OUT + 4), K.C_SATURATED])  # FCU_COLUMNS[1:]
+        self._ref_src = None  # the reference object last flown
+        self._ref_obj: FlatOutput | None = None  # its last sample, when sampled in Python
         self._cache_config()
         self.reset()
 
+    def _bind(self) -> None:
+        """The laws' state and gains become views of the core's buffers (values kept)."""
+        K, x, p = self._K, self._x, self._p
+        laws = [(self.position, K.X_P, K.N_XP, K.P_P, K.N_PP), (self.angle, K.X_A, K.N_XA, K.P_A, K.N_PA)]
+        if self._px4_pos is None:
+            laws += [(self.thrust_law, K.X_T, K.N_XT, K.P_T, K.N_PT), (self.rate_law, K.X_R, K.N_XR, K.P_R, K.N_PR)]
+        if self.lag_comp is not None:
+            laws.append((self.lag_comp, K.X_L, K.N_XL, K.P_L, K.N_PL))
+        for law, xo, xn, po, pn in laws:
+            x[xo:xo + xn] = law._s
+            p[po:po + pn] = law._p
+            law._s, law._p = x[xo:xo + xn], p[po:po + pn]
+
     def _cache_config(self) -> None:
-        # What step() asks of the config every period, looked up once per config.
-        cfg = self.config
+        # What step() asks of the config, in the parameter buffer (kernel.P_* layout).
+        K, p, cfg = self._K, self._p, self.config
         v = cfg.vehicle
-        self._inner_period_us = cfg.inner_period_us
-        self._outer_period_us = cfg.outer_period_us
-        self._delay_steps = cfg.delay_steps
+        self._i[K.I_INNER_PERIOD] = cfg.inner_period_us
+        self._i[K.I_OUTER_PERIOD] = cfg.outer_period_us
+        self._i[K.I_DELAY_STEPS] = cfg.delay_steps
         self._g = v.gravity_mps2
         self._max_n = v.motor_thrust_max_n
-        self._mass_floor_kg = 0.1 * v.mass_nominal_kg
-        self._weight_nominal_n = v.mass_nominal_kg * v.gravity_mps2
-        self._drag = getattr(cfg.thrust, "drag_kd_n_per_mps", None) is not None
-        self._extrapolate = cfg.angle.target_hold == "extrapolate"
+        p[K.P_D], p[K.P_C] = self.mixer.d, self.mixer.c
+        p[K.P_G] = v.gravity_mps2
+        p[K.P_MAX_ON], p[K.P_MAX_N] = (0.0, 0.0) if self._max_n is None else (1.0, self._max_n)
+        p[K.P_MASS_FLOOR] = 0.1 * v.mass_nominal_kg
+        p[K.P_WEIGHT_NOM] = v.mass_nominal_kg * v.gravity_mps2
+        kd = getattr(cfg.thrust, "drag_kd_n_per_mps", None)
+        p[K.P_DRAG_ON] = 0.0 if kd is None else 1.0
+        p[K.P_DRAG_KD], p[K.P_DRAG_KZ] = (0.0, 0.0) if kd is None else (kd, cfg.thrust.drag_kz_n_per_mps)
+        p[K.P_EXTRAPOLATE] = 1.0 if cfg.angle.target_hold == "extrapolate" else 0.0
+        p[K.P_ZETA] = 1.0 if cfg.zeta == "eq37" else 0.0
+        p[K.P_LAG_ON] = 0.0 if self.lag_comp is None else 1.0
+        p[K.P_HALF] = 0.5
 
     def reset(self) -> None:
         self.thrust_law.reset()
         self.rate_law.reset()
         self.angle.reset()
         self.position.reset()
-        self._accel_fb_h = (0.0, 0.0)  # U_h - a_d,h of the last outer update (drag model)
         if self.lag_comp is not None:
             self.lag_comp.reset()
-        self._next_outer_us: int | None = None
-        self._next_inner_us: int | None = None
-        self._last_outer_us: int | None = None
-        self._last_inner_us: int | None = None
-        self._ref: FlatOutput | None = None
-        # The attitude target as (eta2_d, eta2_d', eta2_d'', U): of the last outer update,
-        # and as the inner loop saw it (extrapolated); an AttitudeTarget only for status().
-        self._target: tuple | None = None
-        self._inner_target: tuple | None = None
-        self._thrust_n = 0.0
-        self._torque = (0.0, 0.0, 0.0)
-        self._rate_d = (0.0, 0.0, 0.0)
-        self._motors: Vec4 = (0.0, 0.0, 0.0, 0.0)
-        self._saturated = False
-        self._saturation = UNSATURATED
-        self._top_since_us: int | None = None  # collective held at the top since
-        self._top_vz0_mps = 0.0  # vertical speed (zup) when it got there
-        self._overloaded = False
+        K, x, ti = self._K, self._x, self._i
+        x[K.C_REF:] = 0.0
+        x[K.C_SAT:K.C_SAT + 4] = (1.0, 0.0, 1.0, 0.0)  # UNSATURATED
+        periods = ti[K.I_INNER_PERIOD:K.I_DELAY_STEPS + 1].copy()
+        ti[:] = 0
+        ti[K.I_INNER_PERIOD:K.I_DELAY_STEPS + 1] = periods
+        self._ref_obj = None
         self._apply_freeze()
-        self._delay: deque[Vec4] = deque()
-        self._out: Vec4 = (0.0, 0.0, 0.0, 0.0)
-        self._now_us = 0
         self.last_state: VehicleState | None = None
         if self._px4_pos is not None:
             self._px4_pos.reset()
@@ -202,89 +221,66 @@ class FlightCore:
 
     def set_adaptation_frozen(self, frozen: bool) -> None:
         """The shell freezes adaptation while disarmed or landed; the core adds saturation."""
-        self._shell_frozen = frozen
+        self._x[self._K.C_SHELL_FROZEN] = 1.0 if frozen else 0.0
         self._apply_freeze()
 
     def _apply_freeze(self) -> None:
-        sat = self._saturation
-        # Saturation's roll_pitch_limited, thrust_limited and yaw_limited, without the calls
-        rp = sat.roll_pitch_scale < 1.0
-        self.thrust_law.frozen = self._shell_frozen or sat.thrust_shift_n != 0.0 or rp
-        self.rate_law.frozen = self._shell_frozen or sat.yaw_scale < 1.0 or rp
+        K = self._K
+        K.apply_freeze(self._x)
+        if self._px4_pos is not None:  # PX4's laws keep their own flags
+            self.thrust_law.frozen = bool(self._x[K.X_T + 2])
+            self.rate_law.frozen = bool(self._x[K.X_R + 12])
 
-    def _dt(self, last_us: int | None, now_us: int, period_us: int) -> float:
-        # The loop's own dt; bounded so a stalled clock can not kick the integrators.
-        if last_us is None:
-            return period_us * 1e-6
-        return min(max(now_us - last_us, period_us // 2), 2 * period_us) * 1e-6
+    def _set_reference(self, reference: Reference) -> None:
+        K = self._K
+        self._ref_src = reference
+        if isinstance(reference, PaperTrajectory) and self._px4_pos is None:
+            self._p[K.P_REF_KIND] = K.REF_PAPER
+            self._p[K.P_TRAJ:K.P_TRAJ + K.N_PTRAJ] = reference.kernel_params()
+        else:
+            self._p[K.P_REF_KIND] = K.REF_PYTHON
 
     def step(self, state: VehicleState, now_us: int, reference: Reference) -> ActuatorCommand:
-        self._now_us = now_us
         self.last_state = state
-        if self._next_outer_us is None:
-            self._next_outer_us = self._next_inner_us = now_us
-        t_s = now_us * 1e-6
-        if now_us >= self._next_outer_us:
-            period = self._outer_period_us
-            dt = self._dt(self._last_outer_us, now_us, period)
-            self._last_outer_us = now_us
-            self._next_outer_us += period * max(1, -(-(now_us + 1 - self._next_outer_us) // period))
-            self._outer(state, reference.sample(t_s), dt)
-        if now_us >= self._next_inner_us:
-            period = self._inner_period_us
-            dt = self._dt(self._last_inner_us, now_us, period)
-            self._last_inner_us = now_us
-            self._next_inner_us += period * max(1, -(-(now_us + 1 - self._next_inner_us) // period))
-            self._inner(state, t_s, dt)
-            delay = self._delay
-            delay.append(self._motors)
-            if len(delay) > self._delay_steps:
-                self._out = delay.popleft()
-            elif len(delay) == 1:
-                self._out = self._motors  # before the line fills: the first command, held
-        return ActuatorCommand(now_us, self._out)
-
-    def _outer(self, state: VehicleState, ref: FlatOutput, dt_s: float) -> None:
-        self._ref = ref
+        if reference is not self._ref_src:
+            self._set_reference(reference)
         if self._px4_pos is not None:
-            self._outer_px4(state, ref, dt_s)
-            return
-        thrust_law = self.thrust_law
-        euler = state.euler_zup_rad
-        pos, vel = state.pos_zup_m, state.vel_zup_mps
-        ph, th, ps = euler
-        m_hat = thrust_law.mass_est_kg  # before this period's update
-        drag_z = 0.0
-        if self._drag:
-            drag_z = drag_force_zup_n(self.config.thrust, rotation_from_euler(euler), vel,
-                                      self._accel_fb_h, m_hat, self._thrust_n,
-                                      self._weight_nominal_n)[2]
-        ref_pos, ref_vel, ref_acc = ref.pos_zup_m, ref.vel_zup_mps, ref.acc_zup_mps2
-        tilt_cos = math.cos(ph) * math.cos(th)
-        if drag_z != 0.0:
-            u = thrust_law.update(pos[2] - ref_pos[2], vel[2] - ref_vel[2], ref_acc[2], tilt_cos,
-                                  dt_s, drag_z)
+            return self._step_px4(state, now_us, reference)
+        K = self._K
+        if self._p[K.P_REF_KIND] == K.REF_PYTHON:
+            if K.outer_due(self._i, now_us):
+                self._write_ref(reference.sample(now_us * 1e-6))
         else:
-            u = thrust_law.update(pos[2] - ref_pos[2], vel[2] - ref_vel[2], ref_acc[2], tilt_cos, dt_s)
-        self._thrust_n = u
-        # Predicted acceleration and jerk for the chain-rule derivatives (position.py), from
-        # the collective the motors can give: a demand beyond it (a large z error) would
-        # predict accelerations that never come and kick the attitude target's derivatives.
-        max_n = self._max_n
-        u_fly = u if max_n is None else min(max(u, 0.0), 4.0 * max_n)
-        R = rotation_from_euler(euler)
-        k = u_fly / max(m_hat, self._mass_floor_kg)
-        p, q, _ = state.rate_flu_radps
-        R0, R1, R2 = R
-        acc = (R0[2] * k, R1[2] * k, R2[2] * k - self._g)
-        jerk = mat_vec(R, (q * k, -p * k, 0.0))  # R (nu2 x z_e) u / m_hat
-        self._target = target = self.position.update_parts(pos, vel, acc, jerk, ref, dt_s,
-                                                           not thrust_law.frozen)
-        U = target[3]
-        self._accel_fb_h = (U[0] - ref_acc[0], U[1] - ref_acc[1])
+            self._ref_obj = None
+        return ActuatorCommand(now_us, K.core_step(self._x, self._i, self._p, state.pos_zup_m,
+                                                   state.vel_zup_mps, state.euler_zup_rad,
+                                                   state.rate_flu_radps, now_us))
+
+    def _write_ref(self, ref: FlatOutput) -> None:
+        self._ref_obj = ref
+        K = self._K
+        self._x[K.C_REF:K.C_REF + K.N_REF] = (*ref.pos_zup_m, *ref.vel_zup_mps, *ref.acc_zup_mps2,
+                                             *ref.jerk_zup_mps3, *ref.snap_zup_mps4, ref.yaw_zup_rad,
+                                             ref.yaw_rate_zup_radps, ref.yaw_acc_zup_radps2)
+
+    def _step_px4(self, state: VehicleState, now_us: int, reference: Reference) -> ActuatorCommand:
+        K, x, ti = self._K, self._x, self._i
+        t_s = now_us * 1e-6
+        due, dt = K.tick_outer(ti, now_us)
+        if due:
+            ref = reference.sample(t_s)
+            self._write_ref(ref)
+            ti[K.I_HAS_REF] = 1
+            self._outer_px4(state, ref, dt)
+        due, dt = K.tick_inner(ti, now_us)
+        if due:
+            self._inner_px4(state, dt)
+            K.delay_push(x, ti)
+        return ActuatorCommand(now_us, tuple(x[K.C_OUT:K.C_OUT + 4].tolist()))
 
     def _outer_px4(self, state: VehicleState, ref: FlatOutput, dt_s: float) -> None:
         """PX4's mc_hover_thrust_estimator then mc_pos_control (fcu/core/px4.py)."""
+        K, x = self._K, self._x
         gk = self.config.px4
         vel = state.vel_zup_mps
         # The state carries no acceleration: the measured one is the finite difference of the
@@ -296,10 +292,11 @@ class FlightCore:
                                   for i in range(3))
         self._px4_vel_prev = vel
         hte = self.thrust_law
-        if gk.use_hte and prev is not None and any(self._motors):
+        motors = x[K.C_MOTORS:K.C_MOTORS + 4].tolist()
+        if gk.use_hte and prev is not None and any(motors):
             # The collective the mixer allocated, its vertical part on the measured attitude.
             r33 = math.cos(state.euler_zup_rad[0]) * math.cos(state.euler_zup_rad[1])
-            thrust_up = sum(self._motors) / hte.airframe.thrust_total_max_n * r33
+            thrust_up = sum(motors) / hte.airframe.thrust_total_max_n * r33
             hte.update(self._px4_acc[2], thrust_up, vel, dt_s)
             if hte.hover_thrust != self._px4_pos.hover_thrust:
                 self._px4_pos.update_hover_thrust(hte.hover_thrust)
@@ -307,51 +304,37 @@ class FlightCore:
                                    ref.vel_zup_mps, ref.acc_zup_mps2, dt_s)
         qd = thrust_to_attitude(thr, ref.yaw_zup_rad)
         self._px4_qd, self._px4_yawspeed = qd, ref.yaw_rate_zup_radps
-        self._thrust_n = math.sqrt(thr[0] ** 2 + thr[1] ** 2 + thr[2] ** 2) * hte.airframe.thrust_total_max_n
-        self._target = (euler_from_quat(qd), (0.0, 0.0, ref.yaw_rate_zup_radps),
-                        (0.0, 0.0, 0.0), self._px4_pos.acc_sp)
+        x[K.C_THRUST] = math.sqrt(thr[0] ** 2 + thr[1] ** 2 + thr[2] ** 2) * hte.airframe.thrust_total_max_n
+        x[K.C_TGT:K.C_TGT + 12] = (*euler_from_quat(qd), 0.0, 0.0, ref.yaw_rate_zup_radps, 0.0, 0.0, 0.0,
+                                   *self._px4_pos.acc_sp)
 
-    def _inner(self, state: VehicleState, t_s: float, dt_s: float) -> None:
-        if self._px4_att is not None:
-            # PX4's mc_att_control then mc_rate_control (fcu/core/px4.py)
-            self._inner_target = self._target
-            q = quat_from_euler(state.euler_zup_rad)
-            self._rate_d = self._px4_att.update(q, self._px4_qd, self._px4_yawspeed)
-            self._torque = self.rate_law.update(state.rate_flu_radps, self._rate_d, dt_s)
-        else:
-            target = self._target
-            if self._extrapolate:
-                dt_hold = (self._now_us - self._last_outer_us) * 1e-6
-                if dt_hold != 0.0:  # AttitudeTarget.extrapolated
-                    e, d, dd, U = target
-                    target = (*extrapolate(e, d, dd, dt_hold), dd, U)
-            self._inner_target = target
-            rate_d, rate_dot_d = self.angle.update_parts(state.euler_zup_rad, state.rate_flu_radps,
-                                                         target[0], target[1], target[2], dt_s)
-            self._rate_d = rate_d
-            self._torque = self.rate_law.update(state.rate_flu_radps, rate_d, rate_dot_d,
-                                                self.zeta(t_s), dt_s)
+    def _inner_px4(self, state: VehicleState, dt_s: float) -> None:
+        """PX4's mc_att_control then mc_rate_control (fcu/core/px4.py), then the mixer."""
+        K, x = self._K, self._x
+        x[K.C_ITGT:K.C_ITGT + 12] = x[K.C_TGT:K.C_TGT + 12]
+        self._i[K.I_HAS_ITGT] = 1
+        q = quat_from_euler(state.euler_zup_rad)
+        rate_d = self._px4_att.update(q, self._px4_qd, self._px4_yawspeed)
+        x[K.C_RATE_D:K.C_RATE_D + 3] = rate_d
+        x[K.C_TORQUE:K.C_TORQUE + 3] = self.rate_law.update(state.rate_flu_radps, rate_d, dt_s)
         raise_max = RAISE_HOVER_FRACTION * self.thrust_law.mass_est_kg * self._g
-        motors, sat = self.mixer.mix(self._thrust_n, self._torque, self._max_n, raise_max)
-        saturated = sat.saturated
-        if self.lag_comp is not None:
-            motors = self.lag_comp.update(motors, dt_s, raise_max)
-            saturated = saturated or self.lag_comp.saturation.saturated
-        self._motors, self._saturated, self._saturation = motors, saturated, sat
-        if self._px4_att is not None:
-            rp = sat.roll_pitch_limited
-            self.rate_law.limited = (rp, rp, sat.yaw_limited)
-        self._watch_overload(sat, state.vel_zup_mps[2])
-        self._apply_freeze()  # for the next updates of the laws
+        K.post_mix(x, self._i, self._p, raise_max, float(state.vel_zup_mps[2]), dt_s)
+        sat = self.saturation
+        rp = sat.roll_pitch_limited
+        self.rate_law.limited = (rp, rp, sat.yaw_limited)
+        self.thrust_law.frozen = bool(x[K.X_T + 2])
+        self.rate_law.frozen = bool(x[K.X_R + 12])
+        # what a row reports of PX4's laws
+        rl = self.rate_law
+        x[K.X_T] = self.thrust_law.mass_est_kg
+        x[K.X_R:K.X_R + 9] = (*rl.w1, *rl.w2, *rl.w3)
 
-    def _watch_overload(self, sat: Saturation, vz_zup_mps: float) -> None:
-        if sat.thrust_shift_n >= 0.0:
-            if self._top_since_us is not None or self._overloaded:
-                self._top_since_us, self._overloaded = None, False
-        elif self._top_since_us is None:
-            self._top_since_us, self._top_vz0_mps = self._now_us, vz_zup_mps
-        elif self._now_us - self._top_since_us >= OVERLOAD_HOLD_S * 1e6:
-            self._overloaded = vz_zup_mps <= self._top_vz0_mps
+    @property
+    def saturation(self) -> Saturation:
+        """What of the law's wrench gave in the last inner update (mixer), in priority order."""
+        K = self._K
+        k, shift, scale, saturated = self._x[K.C_SAT:K.C_SAT + 4].tolist()
+        return UNSATURATED if not saturated else Saturation(k, shift, scale, True)
 
     def thrust_margin(self) -> float | None:
         """1 - m_hat g / (4 T_max): the fraction of the total thrust left over at hover."""
@@ -363,29 +346,36 @@ class FlightCore:
 
     def row(self) -> tuple:
         """The last step in FCU_COLUMNS order."""
-        rl = self.rate_law  # its estimates as status() reports them, without building it
-        return (
-            self._now_us * 1e-6, *self._ref.pos_zup_m, *self._inner_target[0], *self._rate_d,
-            self._thrust_n, *self._torque, self.thrust_law.mass_est_kg,
-            *rl.w1, *rl.w2, *rl.w3,
-            *self._out, float(self._saturated),
-        )
+        K = self._K
+        return (int(self._i[K.I_NOW]) * 1e-6, *self._x.take(self._row_idx).tolist())
+
+    def _reference(self) -> FlatOutput | None:
+        K = self._K
+        if not self._i[K.I_HAS_REF]:
+            return None
+        if self._ref_obj is None:
+            self._ref_obj = flat_output_from_array(self._x[K.C_REF:K.C_REF + K.N_REF])
+        return self._ref_obj
 
     def status(self) -> FlightStatus:
+        K, x = self._K, self._x
         margin = self.thrust_margin()
-        tgt = self._inner_target
+        tgt = None
+        if self._i[K.I_HAS_ITGT]:
+            t = x[K.C_ITGT:K.C_ITGT + 12].tolist()
+            tgt = AttitudeTarget((t[0], t[1], t[2]), (t[3], t[4], t[5]), (t[6], t[7], t[8]), (t[9], t[10], t[11]))
         return FlightStatus(
-            time_usec=self._now_us,
-            reference=self._ref,
-            attitude_target=None if tgt is None else AttitudeTarget(*tgt),
-            rate_d_flu_radps=self._rate_d,
-            thrust_n=self._thrust_n,
-            torque_flu_nm=self._torque,
-            motor_thrust_n=self._out,
-            saturated=self._saturated,
+            time_usec=int(self._i[K.I_NOW]),
+            reference=self._reference(),
+            attitude_target=tgt,
+            rate_d_flu_radps=tuple(x[K.C_RATE_D:K.C_RATE_D + 3].tolist()),
+            thrust_n=float(x[K.C_THRUST]),
+            torque_flu_nm=tuple(x[K.C_TORQUE:K.C_TORQUE + 3].tolist()),
+            motor_thrust_n=tuple(x[K.C_OUT:K.C_OUT + 4].tolist()),
+            saturated=bool(x[K.C_SATURATED]),
             thrust_law=self.thrust_law.status(),
             rate_law=self.rate_law.status(),
-            saturation=self._saturation,
+            saturation=self.saturation,
             thrust_margin=margin,
-            cannot_carry=self._overloaded or (margin is not None and margin < 1.0 - HOVER_FRACTION_MAX),
+            cannot_carry=bool(x[K.C_OVERLOADED]) or (margin is not None and margin < 1.0 - HOVER_FRACTION_MAX),
         )

@@ -23,10 +23,10 @@ w3_hat estimates the inertia I_M itself (w3_tilde = w3_hat - w3^-1), f = (qr, pr
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
-from contract.frames import wrap_pi
+import numpy as np
+
 from fcu.config import AngleGains, RateGains
 from fcu.core.position import AttitudeTarget
 
@@ -34,9 +34,9 @@ Vec3 = tuple[float, float, float]
 
 
 def zeta_eq37(t_s: float) -> Vec3:
-    """The known disturbance shape of eq. (37): (sin t, sin t, cos t)."""
-    s = math.sin(t_s)
-    return (s, s, math.cos(t_s))
+    """The known disturbance shape of eq. (37): (sin t, sin t, cos t)
+    (fcu.core.kernel.zeta_eq37)."""
+    return _kernel().zeta_eq37(float(t_s))
 
 
 def zeta_none(t_s: float) -> Vec3:
@@ -49,14 +49,25 @@ def gyro_f(rate_flu_radps: Vec3) -> Vec3:
     return (q * r, p * r, p * q)
 
 
+def _kernel():
+    from fcu.core import kernel
+
+    return kernel
+
+
 class AngleLoop:
-    """eta2 -> desired body rates nu2_d and their derivative nu2_d'."""
+    """eta2 -> desired body rates nu2_d and their derivative nu2_d' (fcu.core.kernel.
+    angle_update; its state, the previous targets and the filter, in ``_s``)."""
 
     def __init__(self, gains: AngleGains, *, target_derivative: str | None = None) -> None:
         """target_derivative: "analytic" or "difference"; None follows
         ``gains.target_derivative`` where the config has it, else "analytic"."""
         if target_derivative not in (None, "analytic", "difference"):
             raise ValueError(f"target_derivative must be 'analytic' or 'difference', got {target_derivative!r}")
+        K = _kernel()
+        self._K = K
+        self._s = np.zeros(K.N_XA)
+        self._p = np.zeros(K.N_PA)
         self._target_derivative = target_derivative
         self.gains = gains
         self.reset()
@@ -71,6 +82,8 @@ class AngleLoop:
         self._gains = gains
         self._difference = self.target_derivative == "difference"
         self._filtered = gains.derivative == "filtered"
+        self._p[:] = (*gains.k_eta_per_s, 1.0 if self._difference else 0.0, 1.0 if self._filtered else 0.0,
+                      gains.derivative_filter_hz)
 
     @property
     def target_derivative(self) -> str:
@@ -79,27 +92,7 @@ class AngleLoop:
         return getattr(self.gains, "target_derivative", "analytic")
 
     def reset(self) -> None:
-        self._prev_rate_d = None
-        self._rate_dot_filt = (0.0, 0.0, 0.0)
-        self._prev_euler_d: Vec3 | None = None
-        self._prev_euler_rate_d: Vec3 | None = None
-
-    def _differenced(self, ed: Vec3, target_rate: Vec3, target_acc: Vec3, dt_s: float) -> tuple[Vec3, Vec3]:
-        """(eta2_d', eta2_d'') by backward differences of eta2_d; the target's own
-        derivatives stand in until there are two (one) differences to take."""
-        prev, prev_rate = self._prev_euler_d, self._prev_euler_rate_d
-        if prev is None:
-            ded, dded = target_rate, target_acc
-        else:
-            ded = ((ed[0] - prev[0]) / dt_s, (ed[1] - prev[1]) / dt_s, wrap_pi(ed[2] - prev[2]) / dt_s)
-            if prev_rate is None:
-                dded = target_acc
-            else:
-                dded = ((ded[0] - prev_rate[0]) / dt_s, (ded[1] - prev_rate[1]) / dt_s,
-                        (ded[2] - prev_rate[2]) / dt_s)
-            self._prev_euler_rate_d = ded
-        self._prev_euler_d = ed
-        return ded, dded
+        self._s[:] = 0.0
 
     def update(self, euler_zup_rad: Vec3, rate_flu_radps: Vec3, target: AttitudeTarget,
                dt_s: float) -> tuple[Vec3, Vec3]:
@@ -110,56 +103,10 @@ class AngleLoop:
     def update_parts(self, euler_zup_rad: Vec3, rate_flu_radps: Vec3, target_euler_zup_rad: Vec3,
                      target_rate_zup_radps: Vec3, target_acc_zup_radps2: Vec3,
                      dt_s: float) -> tuple[Vec3, Vec3]:
-        """``update`` on the target's parts (eta2_d, eta2_d', eta2_d''): the flight core's hot
-        path, which holds no AttitudeTarget per period."""
-        k = self._gains.k_eta_per_s
-        ph, th, ps = euler_zup_rad
-        cph, sph, cth, sth = math.cos(ph), math.sin(ph), math.cos(th), math.sin(th)
-        ed = target_euler_zup_rad
-        e0, e1, e2 = ph - ed[0], th - ed[1], wrap_pi(ps - ed[2])
-        if self._difference:
-            ded, dded = self._differenced(ed, target_rate_zup_radps, target_acc_zup_radps2, dt_s)
-        else:
-            ded, dded = target_rate_zup_radps, target_acc_zup_radps2
-        k0, k1, k2 = k
-        h0, h1, h2 = ded[0] - k0 * e0, ded[1] - k1 * e1, ded[2] - k2 * e2
-        # W = J2^-1: nu = W eta'
-        rate_d = (
-            h0 - sth * h2,
-            cph * h1 + sph * cth * h2,
-            -sph * h1 + cph * cth * h2,
-        )
-        if self._filtered:
-            return rate_d, self._filtered_derivative(rate_d, dt_s)
-        p, q, r = rate_flu_radps
-        tth = sth / cth
-        # eta2' = J2 nu2 (eq. 4)
-        dph = p + sph * tth * q + cph * tth * r
-        dth = cph * q - sph * r
-        dps = (sph * q + cph * r) / cth
-        hd0 = dded[0] - k0 * (dph - ded[0])
-        hd1 = dded[1] - k1 * (dth - ded[1])
-        hd2 = dded[2] - k2 * (dps - ded[2])
-        rate_dot_d = (
-            -cth * dth * h2 + hd0 - sth * hd2,
-            -sph * dph * h1 + (cph * dph * cth - sph * sth * dth) * h2
-            + cph * hd1 + sph * cth * hd2,
-            -cph * dph * h1 + (-sph * dph * cth - cph * sth * dth) * h2
-            - sph * hd1 + cph * cth * hd2,
-        )
-        return rate_d, rate_dot_d
-
-    def _filtered_derivative(self, rate_d: Vec3, dt_s: float) -> Vec3:
-        prev = self._prev_rate_d
-        self._prev_rate_d = rate_d
-        if prev is None:
-            return self._rate_dot_filt
-        alpha = dt_s / (dt_s + 1.0 / (2.0 * math.pi * self.gains.derivative_filter_hz))
-        f = self._rate_dot_filt
-        self._rate_dot_filt = tuple(
-            f[i] + alpha * ((rate_d[i] - prev[i]) / dt_s - f[i]) for i in range(3)
-        )
-        return self._rate_dot_filt
+        """``update`` on the target's parts (eta2_d, eta2_d', eta2_d'')."""
+        r = self._K.angle_update(self._s, self._p, *map(float, (*euler_zup_rad, *rate_flu_radps,
+                                 *target_euler_zup_rad, *target_rate_zup_radps, *target_acc_zup_radps2, dt_s)))
+        return (r[0], r[1], r[2]), (r[3], r[4], r[5])
 
 
 @dataclass(frozen=True, slots=True)
@@ -177,11 +124,17 @@ class AdaptiveRateLaw:
     """Theorem 2 with the practical options (projection of w3_hat, freeze).
 
     ``use_disturbance = False`` drops w2_hat (the CLATC baseline of ref. [34]);
-    ``adaptive = False`` holds every estimate (the fixed-gain PD baseline).
+    ``adaptive = False`` holds every estimate (the fixed-gain PD baseline). The arithmetic
+    is fcu.core.kernel.rate_update; the estimates, bound flags and freeze live in ``_s``
+    (kernel.X_R layout: w1, w2, w3 are views of it), the gains in ``_p``.
     """
 
     def __init__(self, gains: RateGains, inertia_nominal_kgm2: Vec3, w1_0: Vec3, w2_0: Vec3,
                  w3_0: Vec3, *, use_disturbance: bool = True, adaptive: bool = True) -> None:
+        K = _kernel()
+        self._K = K
+        self._s = np.zeros(K.N_XR)
+        self._p = np.zeros(K.N_PR)
         self.use_disturbance = use_disturbance
         self.adaptive = adaptive
         self._inertia_nominal = tuple(inertia_nominal_kgm2)
@@ -189,6 +142,13 @@ class AdaptiveRateLaw:
         self.set_gains(gains)
         self.frozen = False
         self.reset()
+
+    w1 = property(lambda self: self._s[0:3], doc="w1_hat (a view of the state)")
+    w2 = property(lambda self: self._s[3:6], doc="w2_hat, rad/s^2 (a view of the state)")
+    w3 = property(lambda self: self._s[6:9], doc="w3_hat, kg m^2 (a view of the state)")
+    w3_at_bound = property(lambda self: [bool(b) for b in self._s[9:12]])
+    frozen = property(lambda self: bool(self._s[12]),
+                      lambda self, v: self._s.__setitem__(12, 1.0 if v else 0.0))
 
     def set_gains(self, gains: RateGains) -> None:
         """New gains (a parameter change); the estimates are kept."""
@@ -199,50 +159,29 @@ class AdaptiveRateLaw:
             self._w3_hi = tuple(hi * i for i in self._inertia_nominal)
         else:
             self._w3_lo = self._w3_hi = None
+        self._p[:] = (self._K.RATE_ADAPTIVE, *gains.k_per_s, *gains.gamma1, *gains.gamma2, *gains.gamma3,
+                      1.0 if self.adaptive else 0.0, 1.0 if self.use_disturbance else 0.0,
+                      0.0 if self._w3_lo is None else 1.0, *(self._w3_lo or (0.0,) * 3),
+                      *(self._w3_hi or (0.0,) * 3), 0.0, 0.0)
 
     def reset(self) -> None:
-        self.w1, self.w2, self.w3 = (list(v) for v in self._init)
+        w1, w2, w3 = (list(v) for v in self._init)
         if self._w3_lo is not None:
-            self.w3 = [min(max(self.w3[i], self._w3_lo[i]), self._w3_hi[i]) for i in range(3)]
-        self.w3_at_bound = [False, False, False]
+            w3 = [min(max(w3[i], self._w3_lo[i]), self._w3_hi[i]) for i in range(3)]
+        self._s[0:12] = (*w1, *w2, *w3, 0.0, 0.0, 0.0)
 
     def update(self, rate_flu_radps: Vec3, rate_d_flu_radps: Vec3, rate_dot_d_flu_radps2: Vec3,
                zeta: Vec3, dt_s: float) -> Vec3:
         """eq. (32) with the current estimates, then an Euler step of eq. (33).
 
         Returns the body torque tau (FLU, N m)."""
-        gains = self.gains
-        k = gains.k_per_s
-        p, q, r = rate_flu_radps
-        f = (q * r, p * r, p * q)  # gyro_f
-        w1, w2, w3 = self.w1, self.w2, self.w3
-        nd, ndd = rate_d_flu_radps, rate_dot_d_flu_radps2
-        e = (p - nd[0], q - nd[1], r - nd[2])
-        v = (k[0] * e[0] + w1[0] * f[0] + w2[0] * zeta[0] - ndd[0],
-             k[1] * e[1] + w1[1] * f[1] + w2[1] * zeta[1] - ndd[1],
-             k[2] * e[2] + w1[2] * f[2] + w2[2] * zeta[2] - ndd[2])
-        tau = (-w3[0] * v[0], -w3[1] * v[1], -w3[2] * v[2])
-        if self.adaptive and not self.frozen:
-            g1, g2, g3 = gains.gamma1, gains.gamma2, gains.gamma3
-            lo, hi = self._w3_lo, self._w3_hi
-            for i in range(3):
-                w1[i] += g1[i] * f[i] * e[i] * dt_s
-                if self.use_disturbance:
-                    w2[i] += g2[i] * zeta[i] * e[i] * dt_s
-                w = w3[i] + g3[i] * e[i] * v[i] * dt_s
-                bound = False
-                if lo is not None:
-                    if w < lo[i]:
-                        w, bound = lo[i], True
-                    elif w > hi[i]:
-                        w, bound = hi[i], True
-                w3[i] = w
-                self.w3_at_bound[i] = bound
-        return tau
+        return self._K.rate_update(self._s, self._p, *map(float, (*rate_flu_radps, *rate_d_flu_radps,
+                                   *rate_dot_d_flu_radps2, *zeta, dt_s)))
 
     def status(self) -> RateStatus:
-        return RateStatus(tuple(self.w1), tuple(self.w2), tuple(self.w3),
-                          tuple(self.w3_at_bound), self.frozen)
+        s = self._s.tolist()
+        return RateStatus((s[0], s[1], s[2]), (s[3], s[4], s[5]), (s[6], s[7], s[8]),
+                          (bool(s[9]), bool(s[10]), bool(s[11])), bool(s[12]))
 
     def lyapunov_v(self, e: Vec3, w1_true: Vec3, w2_true: Vec3, inertia_true: Vec3) -> float:
         """V of eq. (35) for given truth: 1/2 e^T e + sum 1/2 Gamma^-1 (w~)^2 (w3 weighted by

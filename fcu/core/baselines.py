@@ -11,20 +11,14 @@
 
 from __future__ import annotations
 
-import math
+import numpy as np
 
 from fcu.config import AsmcGains, FlightConfig
-from fcu.core.attitude import AdaptiveRateLaw, RateStatus, gyro_f
+from fcu.core.attitude import AdaptiveRateLaw, RateStatus
 from fcu.core.px4 import Px4Airframe, Px4HoverThrust, Px4RateControl
 from fcu.core.thrust import AdaptiveThrust, FixedMassThrust, ThrustStatus
 
 Vec3 = tuple[float, float, float]
-
-
-def _switch(s: float, width: float) -> float:
-    if width > 0.0:
-        return max(-1.0, min(1.0, s / width))
-    return math.copysign(1.0, s) if s != 0.0 else 0.0
 
 
 def nominal_w1(inertia_kgm2: Vec3) -> Vec3:
@@ -32,32 +26,45 @@ def nominal_w1(inertia_kgm2: Vec3) -> Vec3:
     return ((iy - iz) / ix, (iz - ix) / iy, (ix - iy) / iz)
 
 
+def _kernel():
+    from fcu.core import kernel
+
+    return kernel
+
+
 class SlidingModeThrust:
     """ASMC altitude: s = e2 + lambda e1,
-    u = m0 / (cos phi cos theta) (g + z_d'' - lambda e2 - k s - k_hat sw(s)), k_hat' = gamma |s|."""
+    u = m0 / (cos phi cos theta) (g + z_d'' - lambda e2 - k s - k_hat sw(s)), k_hat' = gamma |s|
+    (sw: the sign function, or sat(s / boundary_layer); fcu.core.kernel.thrust_update)."""
 
     adaptive = True
 
     def __init__(self, gains: AsmcGains, mass_nominal_kg: float, gravity_mps2: float) -> None:
+        K = _kernel()
+        self._K = K
+        self._s = np.zeros(K.N_XT)  # the law's mass (the nominal one, fixed), k_hat, frozen
+        self._p = np.zeros(K.N_PT)
         self.gains = gains
         self.m0 = mass_nominal_kg
-        self.mass_est_kg = mass_nominal_kg  # the law's mass: the nominal one, fixed
+        self._s[0] = mass_nominal_kg
         self.g = gravity_mps2
+        self._p[:8] = (K.THRUST_ASMC, gravity_mps2, gains.lambda_z_per_s, gains.k_z_per_s,
+                       gains.k_switch_z0_mps2, gains.gamma_z, gains.boundary_layer, mass_nominal_kg)
         self.frozen = False
         self.reset()
+
+    mass_est_kg = property(lambda self: float(self._s[0]))
+    k_hat = property(lambda self: float(self._s[1]), lambda self, v: self._s.__setitem__(1, v))
+    frozen = property(lambda self: bool(self._s[2]),
+                      lambda self, v: self._s.__setitem__(2, 1.0 if v else 0.0))
 
     def reset(self) -> None:
         self.k_hat = self.gains.k_switch_z0_mps2
 
     def update(self, e_z_m: float, e_vz_mps: float, acc_d_z_mps2: float, tilt_cos: float,
                dt_s: float) -> float:
-        gk = self.gains
-        s = e_vz_mps + gk.lambda_z_per_s * e_z_m
-        a = self.g + acc_d_z_mps2 - gk.lambda_z_per_s * e_vz_mps - gk.k_z_per_s * s
-        a -= self.k_hat * _switch(s, gk.boundary_layer)
-        if not self.frozen:
-            self.k_hat += gk.gamma_z * abs(s) * dt_s
-        return self.m0 * a / max(tilt_cos, 0.2)
+        return self._K.thrust_update(self._s, self._p, float(e_z_m), float(e_vz_mps), float(acc_d_z_mps2),
+                                     float(tilt_cos), float(dt_s), 0.0)
 
     def status(self) -> ThrustStatus:
         return ThrustStatus(self.m0, False, self.frozen)
@@ -65,38 +72,45 @@ class SlidingModeThrust:
 
 class SlidingModeRateLaw:
     """ASMC attitude on s = nu2 - nu2_d:
-    tau = I0 (-w1_0 f + nu2_d' - K s - k_hat sw(s)), k_hat' = gamma |s| per axis."""
+    tau = I0 (-w1_0 f + nu2_d' - K s - k_hat sw(s)), k_hat' = gamma |s| per axis
+    (fcu.core.kernel.rate_update)."""
 
     adaptive = True
 
     def __init__(self, gains: AsmcGains, inertia_nominal_kgm2: Vec3) -> None:
+        K = _kernel()
+        self._K = K
+        # what a log row reports as w1_hat, w2_hat, w3_hat (status()): the nominal w1, none,
+        # the nominal inertia; then k_hat and the freeze (kernel.X_R layout)
+        self._s = np.zeros(K.N_XR)
+        self._p = np.zeros(K.N_PR)
         self.gains = gains
         self.inertia = inertia_nominal_kgm2
-        self.w1 = nominal_w1(inertia_nominal_kgm2)
-        # what a log row reports as w2_hat, w3_hat (status()): none, the nominal inertia
-        self.w2, self.w3 = (0.0, 0.0, 0.0), tuple(inertia_nominal_kgm2)
+        w1 = nominal_w1(inertia_nominal_kgm2)
+        self._s[0:9] = (*w1, 0.0, 0.0, 0.0, *inertia_nominal_kgm2)
+        self._p[:14] = (K.RATE_ASMC, *gains.k_rate_per_s, *gains.gamma_rate, gains.boundary_layer,
+                        *inertia_nominal_kgm2, *w1)
         self.frozen = False
         self.reset()
 
+    w1 = property(lambda self: self._s[0:3])
+    w2 = property(lambda self: self._s[3:6])
+    w3 = property(lambda self: self._s[6:9])
+    k_hat = property(lambda self: self._s[9:12])
+    frozen = property(lambda self: bool(self._s[12]),
+                      lambda self, v: self._s.__setitem__(12, 1.0 if v else 0.0))
+
     def reset(self) -> None:
-        self.k_hat = list(self.gains.k_switch0_radps2)
+        self._s[9:12] = self.gains.k_switch0_radps2
 
     def update(self, rate_flu_radps: Vec3, rate_d_flu_radps: Vec3, rate_dot_d_flu_radps2: Vec3,
                zeta: Vec3, dt_s: float) -> Vec3:
-        gk = self.gains
-        f = gyro_f(rate_flu_radps)
-        tau = []
-        for i in range(3):
-            s = rate_flu_radps[i] - rate_d_flu_radps[i]
-            acc = -self.w1[i] * f[i] + rate_dot_d_flu_radps2[i] - gk.k_rate_per_s[i] * s
-            acc -= self.k_hat[i] * _switch(s, gk.boundary_layer)
-            if not self.frozen:
-                self.k_hat[i] += gk.gamma_rate[i] * abs(s) * dt_s
-            tau.append(self.inertia[i] * acc)
-        return tuple(tau)
+        return self._K.rate_update(self._s, self._p, *map(float, (*rate_flu_radps, *rate_d_flu_radps,
+                                   *rate_dot_d_flu_radps2, *zeta, dt_s)))
 
     def status(self) -> RateStatus:
-        return RateStatus(self.w1, (0.0, 0.0, 0.0), tuple(self.inertia), (False,) * 3, self.frozen)
+        return RateStatus(nominal_w1(self.inertia), (0.0, 0.0, 0.0), tuple(self.inertia), (False,) * 3,
+                          self.frozen)
 
 
 def build_laws(config: FlightConfig):

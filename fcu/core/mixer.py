@@ -11,13 +11,15 @@ with c the yaw moment per newton of thrust (m).
 
 Within the motor limits [0, T_max] a wrench that does not fit is desaturated in priority
 order (``QuadXMixer.mix``): yaw first, then the collective, then roll/pitch together.
-Pure Python floats: it runs in the 1 kHz inner loop.
+The arithmetic is fcu.core.kernel's (mix, limit_motors, lag_update).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+import numpy as np
 
 Vec4 = tuple[float, float, float, float]
 Vec3 = tuple[float, float, float]
@@ -59,33 +61,15 @@ class Saturation:
 UNSATURATED = Saturation()
 
 
-def _fits(thrust_n: Vec4, max_n: float) -> bool:
-    t1, t2, t3, t4 = thrust_n
-    return 0.0 <= t1 <= max_n and 0.0 <= t2 <= max_n and 0.0 <= t3 <= max_n and 0.0 <= t4 <= max_n
+def _kernel():
+    from fcu.core import kernel
+
+    return kernel
 
 
-def _yaw_fraction(base: Vec4, br: float, max_n: float) -> float:
-    """The largest k in [0, 1] that keeps base + k yaw in [0, max_n], given base inside.
-
-    Yaw moves motors 1, 2 (CCW) by -br and 3, 4 (CW) by +br: one pair rises while the other
-    falls, so k is bounded by the highest rising and the lowest falling motor."""
-    if br == 0.0:
-        return 1.0
-    if br > 0.0:
-        up, down, m = max(base[2], base[3]), min(base[0], base[1]), br
-    else:
-        up, down, m = max(base[0], base[1]), min(base[2], base[3]), -br
-    return max(0.0, min(1.0, (max_n - up) / m, down / m))
-
-
-def _with_yaw(a: float, s: float, t: float, yaw: float, max_n: float) -> Vec4:
-    # Every part fits by construction; the clip only removes rounding.
-    return (
-        min(max(a - s - yaw, 0.0), max_n),
-        min(max(a + s - yaw, 0.0), max_n),
-        min(max(a + t + yaw, 0.0), max_n),
-        min(max(a - t + yaw, 0.0), max_n),
-    )
+def _saturation(sat) -> Saturation:
+    k, shift, scale, saturated = sat.tolist()
+    return UNSATURATED if not saturated else Saturation(k, shift, scale, True)
 
 
 class QuadXMixer:
@@ -113,6 +97,7 @@ class QuadXMixer:
             raise_max_n: float | None = None) -> tuple[Vec4, Saturation]:
         """Motor thrusts for (u, tau) within [0, max_n]: yaw gives first, then the
         collective, then roll/pitch (thrust and roll/pitch keep the vehicle up and level).
+        The arithmetic is fcu.core.kernel.mix.
 
         Parameters
         ----------
@@ -132,40 +117,19 @@ class QuadXMixer:
         together, as little as the collective's range allows, and the collective sits
         where they fit. Whatever room is left goes to yaw.
         """
-        a = 0.25 * thrust_n
-        bp = 0.25 * torque_flu_nm[0] / self.d
-        bq = 0.25 * torque_flu_nm[1] / self.d
-        br = 0.25 * torque_flu_nm[2] / self.c
-        # The same operations as motors_from_wrench: bit for bit the same motors when they fit.
-        exact = (a - bp - bq - br, a + bp + bq - br, a + bp - bq + br, a - bp + bq + br)
-        if max_n is None or _fits(exact, max_n):
-            return exact, UNSATURATED
-        # Roll/pitch moves motors 1, 2 by -+s and 3, 4 by +-t: at most +-reach about a.
-        s, t = bp + bq, bp - bq
-        reach = abs(bp) + abs(bq)
-        if reach <= a <= max_n - reach:
-            k = _yaw_fraction((a - s, a + s, a + t, a - t), br, max_n)
-            return _with_yaw(a, s, t, br * k, max_n), Saturation(yaw_scale=k, saturated=True)
-        # The collective (per motor) may go anywhere in [0, top].
-        top = max_n if raise_max_n is None else min(max_n, max(a, 0.25 * raise_max_n, 0.0))
-        scale = 1.0
-        if reach <= min(max_n - reach, top):
-            a_new = min(max(a, reach), max_n - reach, top)
-        else:
-            a_new = min(0.5 * max_n, top)  # the widest room: roll/pitch reach a_new each way
-            scale = a_new / reach
-            s, t = s * scale, t * scale
-        k = _yaw_fraction((a_new - s, a_new + s, a_new + t, a_new - t), br, max_n)
-        return _with_yaw(a_new, s, t, br * k, max_n), Saturation(k, 4.0 * (a_new - a), scale, True)
+        out, sat = np.empty(4), np.empty(4)
+        _kernel().mix(self.d, self.c, float(thrust_n), *map(float, torque_flu_nm), max_n is not None,
+                      float(max_n or 0.0), raise_max_n is not None, float(raise_max_n or 0.0), out, sat)
+        return tuple(out.tolist()), _saturation(sat)
 
     def limit_motors(self, thrust_n: Vec4, max_n: float | None,
                      raise_max_n: float | None = None) -> tuple[Vec4, Saturation]:
         """Motor thrusts (N) brought within [0, max_n] with the priority of ``mix``: as they
         are when they fit, else the wrench they make, mixed again."""
-        if max_n is None or _fits(thrust_n, max_n):
-            return tuple(thrust_n), UNSATURATED
-        u, tau = self.wrench_from_motors(thrust_n)
-        return self.mix(u, tau, max_n, raise_max_n)
+        out, sat = np.empty(4), np.empty(4)
+        _kernel().limit_motors(self.d, self.c, *map(float, thrust_n), max_n is not None, float(max_n or 0.0),
+                               raise_max_n is not None, float(raise_max_n or 0.0), out, sat)
+        return tuple(out.tolist()), _saturation(sat)
 
 
 class LagCompensator:
@@ -186,45 +150,44 @@ class LagCompensator:
 
     def __init__(self, tau_s: float, max_n: float | None, boost_max: float | None = None, *,
                  mixer: QuadXMixer | None = None) -> None:
+        K = _kernel()
+        self._K = K
+        self._s = np.zeros(K.N_XL)  # model (4), set, saturation (4) (kernel.X_L layout)
+        self._p = np.zeros(K.N_PL)
+        self._out = np.zeros(4)
+        self.mixer = mixer
         self.tau_s = tau_s
         self.max_n = max_n
         self.boost_max = boost_max
-        self.mixer = mixer
-        self.model_n: list[float] | None = None
-        self.saturation = UNSATURATED
+        self.reset()
+
+    def _params(self) -> None:
+        m = self.mixer
+        self._p[:] = (self.tau_s, 0.0 if self.max_n is None else 1.0, self.max_n or 0.0,
+                      0.0 if self.boost_max is None else 1.0, self.boost_max or 0.0, 0.0 if m is None else 1.0,
+                      0.0 if m is None else m.d, 0.0 if m is None else m.c)
+
+    def __setattr__(self, name, value) -> None:
+        object.__setattr__(self, name, value)
+        if name in ("tau_s", "max_n", "boost_max") and "boost_max" in self.__dict__:
+            self._params()
+
+    @property
+    def model_n(self) -> list[float] | None:
+        return self._s[0:4].tolist() if self._s[4] else None
+
+    @property
+    def saturation(self) -> Saturation:
+        return _saturation(self._s[5:9])
 
     def reset(self) -> None:
-        self.model_n = None
-        self.saturation = UNSATURATED
-
-    def _limit(self, cmd: Vec4, raise_max_n: float | None) -> Vec4:
-        if self.mixer is not None:
-            out, self.saturation = self.mixer.limit_motors(cmd, self.max_n, raise_max_n)
-            return out
-        if self.max_n is None:
-            return cmd
-        out = tuple(min(max(t, 0.0), self.max_n) for t in cmd)
-        self.saturation = UNSATURATED if out == cmd else Saturation(saturated=True)
-        return out
+        self._s[:] = (0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0)
 
     def update(self, desired_n: Vec4, dt_s: float, raise_max_n: float | None = None) -> Vec4:
         """desired_n: the motor thrusts wanted (N, PX4 order); dt_s: the period (s);
-        raise_max_n: as for ``QuadXMixer.mix``. Returns the motor commands (N)."""
-        if self.model_n is None:
-            # Assume the motors are already at the first demand (no jump at start).
-            self.model_n = list(desired_n)
-            return self._limit(tuple(desired_n), raise_max_n)
-        model = self.model_n
-        if self.boost_max is None:
-            a = 1.0 - math.exp(-dt_s / self.tau_s)
-            out = self._limit(tuple(model[i] + (desired_n[i] - model[i]) / a for i in range(4)),
-                              raise_max_n)
-            for i in range(4):
-                model[i] += (out[i] - model[i]) * a
-            return out
-        n = self.boost_max
-        a = 1.0 - math.exp(-dt_s * n / self.tau_s)  # low-pass of time constant tau_c / N
-        for i in range(4):
-            model[i] += (desired_n[i] - model[i]) * a
-        return self._limit(tuple(desired_n[i] + (n - 1.0) * (desired_n[i] - model[i]) for i in range(4)),
-                           raise_max_n)
+        raise_max_n: as for ``QuadXMixer.mix``. Returns the motor commands (N)
+        (fcu.core.kernel.lag_update)."""
+        out = self._out
+        self._K.lag_update(self._s, self._p, *map(float, desired_n), float(dt_s), raise_max_n is not None,
+                           float(raise_max_n or 0.0), out)
+        return tuple(out.tolist())

@@ -13,8 +13,9 @@ K_eta < K_D: the attitude error then feeds the derivative with the wrong sign.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+
+import numpy as np
 
 from fcu.config import PositionGains
 from fcu.core.trajectory import FlatOutput
@@ -42,18 +43,19 @@ class AttitudeTarget:
 
 def extrapolate(e: Vec3, d: Vec3, dd: Vec3, dt_s: float) -> tuple[Vec3, Vec3]:
     """Angles e and rates d dt_s later along the second-order expansion with dd
-    (``AttitudeTarget.extrapolated``)."""
-    h = 0.5 * dt_s * dt_s
-    return (
-        (e[0] + d[0] * dt_s + dd[0] * h, e[1] + d[1] * dt_s + dd[1] * h, e[2] + d[2] * dt_s + dd[2] * h),
-        (d[0] + dd[0] * dt_s, d[1] + dd[1] * dt_s, d[2] + dd[2] * dt_s),
-    )
+    (``AttitudeTarget.extrapolated``; fcu.core.kernel.extrapolate)."""
+    r = _kernel().extrapolate(*map(float, (*e, *d, *dd, dt_s)))
+    return (r[0], r[1], r[2]), (r[3], r[4], r[5])
 
 
 def attitude_from_accel(
     U: Vec3, dU: Vec3, ddU: Vec3, yaw: tuple[float, float, float], g: float
 ) -> tuple[Vec3, Vec3, Vec3]:
-    """eq. (19) and its first two derivatives.
+    """eq. (19) and its first two derivatives (fcu.core.kernel.attitude_from_accel).
+
+    With a = U1 cos psi + U2 sin psi, b = U1 sin psi - U2 cos psi, c = U3 + g (held at 0.1 g
+    below it, a commanded fall faster than 0.9 g): theta = atan2(a, c), phi = asin(b / n),
+    n = |(U1, U2, c)|, and their derivatives by the chain rule.
 
     Parameters
     ----------
@@ -65,46 +67,8 @@ def attitude_from_accel(
     -------
     (phi_d, theta_d, psi_d) and their first and second derivatives.
     """
-    psi, dpsi, ddpsi = yaw
-    cps, sps = math.cos(psi), math.sin(psi)
-    U1, U2, U3 = U
-    dU1, dU2, dU3 = dU
-    ddU1, ddU2, ddU3 = ddU
-    # a = U1 cos psi + U2 sin psi, b = U1 sin psi - U2 cos psi, c = U3 + g
-    a = U1 * cps + U2 * sps
-    b = U1 * sps - U2 * cps
-    c = U3 + g
-    c_floor = 0.1 * g  # a commanded fall faster than 0.9 g is held at the floor
-    clipped = c < c_floor
-    if clipped:
-        c, dc, ddc = c_floor, 0.0, 0.0
-    else:
-        dc, ddc = dU3, ddU3
-    da = dU1 * cps + dU2 * sps - dpsi * b
-    db = dU1 * sps - dU2 * cps + dpsi * a
-    dda = (ddU1 * cps + ddU2 * sps + dpsi * (-dU1 * sps + dU2 * cps)) - ddpsi * b - dpsi * db
-    ddb = (ddU1 * sps - ddU2 * cps + dpsi * (dU1 * cps + dU2 * sps)) + ddpsi * a + dpsi * da
-
-    # theta = atan2(a, c)
-    r2 = a * a + c * c
-    num = da * c - a * dc
-    theta = math.atan2(a, c)
-    dtheta = num / r2
-    dnum = dda * c - a * ddc
-    ddtheta = (dnum * r2 - num * 2.0 * (a * da + c * dc)) / (r2 * r2)
-
-    # phi = asin(b / n), n = |(U1, U2, c)| = sqrt(a^2 + b^2 + c^2)
-    n = math.sqrt(a * a + b * b + c * c)
-    dn = (a * da + b * db + c * dc) / n
-    ddn = (da * da + a * dda + db * db + b * ddb + dc * dc + c * ddc - dn * dn) / n
-    s = b / n
-    ds = (db - s * dn) / n
-    dds = (ddb - 2.0 * ds * dn - s * ddn) / n
-    k = max(1e-12, 1.0 - s * s)
-    phi = math.asin(max(-1.0, min(1.0, s)))
-    dphi = ds / math.sqrt(k)
-    ddphi = (dds * k + s * ds * ds) / k**1.5
-    return (phi, theta, psi), (dphi, dtheta, dpsi), (ddphi, ddtheta, ddpsi)
+    r = _kernel().attitude_from_accel(*map(float, (*U, *dU, *ddU, *yaw, g)))
+    return (r[0], r[1], r[2]), (r[3], r[4], r[5]), (r[6], r[7], r[8])
 
 
 def limit_tilt(U, dU, ddU, tilt_max_rad: float, g: float):
@@ -113,20 +77,15 @@ def limit_tilt(U, dU, ddU, tilt_max_rad: float, g: float):
     attitude target stays on the path the PD asks for, and its rate is the derivative of
     the scaled vector (the second derivative is scaled, not differentiated through the
     limit). Clipping phi_d and theta_d one by one instead turns the thrust off the path and
-    zeroes their rates, which destabilised fast segments."""
-    c = max(U[2] + g, 0.1 * g)
-    dc = dU[2] if U[2] + g > 0.1 * g else 0.0
-    h = math.hypot(U[0], U[1])
-    tan_t = math.tan(tilt_max_rad)
-    L = c * tan_t
-    if h <= L:
-        return U, dU, ddU
-    k = L / h
-    dh = (U[0] * dU[0] + U[1] * dU[1]) / h
-    dk = (dc * tan_t - k * dh) / h
-    return ([k * U[0], k * U[1], U[2]],
-            [k * dU[0] + dk * U[0], k * dU[1] + dk * U[1], dU[2]],
-            [k * ddU[0], k * ddU[1], ddU[2]])
+    zeroes their rates, which destabilised fast segments. (fcu.core.kernel.limit_tilt)"""
+    r = _kernel().limit_tilt(*map(float, (*U, *dU, *ddU, tilt_max_rad, g)))
+    return [r[0], r[1], r[2]], [r[3], r[4], r[5]], [r[6], r[7], r[8]]
+
+
+def _kernel():
+    from fcu.core import kernel
+
+    return kernel
 
 
 class PositionLoop:
@@ -141,12 +100,32 @@ class PositionLoop:
     """
 
     def __init__(self, gains: PositionGains, gravity_mps2: float) -> None:
-        self.gains = gains
+        K = _kernel()
+        self._K = K
+        self._s = np.zeros(K.N_XP)  # the integral (kernel.X_P layout)
+        self._p = np.zeros(K.N_PP)
+        self._out = np.zeros(12)
         self.g = gravity_mps2
-        self.integral_mps2 = [0.0, 0.0, 0.0]
+        self.gains = gains
+
+    @property
+    def gains(self) -> PositionGains:
+        return self._gains
+
+    @gains.setter
+    def gains(self, gains: PositionGains) -> None:
+        self._gains = gains
+        ki = gains.ki_per_s3
+        tilt = gains.tilt_max_rad
+        self._p[:] = (*gains.kp_per_s2, *gains.kd_per_s, 0.0 if ki is None else 1.0, *(ki or (0.0,) * 3),
+                      gains.integral_max_mps2, 0.0 if tilt is None else 1.0, tilt or 0.0, self.g)
+
+    @property
+    def integral_mps2(self) -> list[float]:
+        return self._s.tolist()
 
     def reset(self) -> None:
-        self.integral_mps2 = [0.0, 0.0, 0.0]
+        self._s[:] = 0.0
 
     def update(
         self, pos_zup_m: Vec3, vel_zup_mps: Vec3, acc_zup_mps2: Vec3, jerk_zup_mps3: Vec3,
@@ -161,36 +140,16 @@ class PositionLoop:
         self, pos_zup_m: Vec3, vel_zup_mps: Vec3, acc_zup_mps2: Vec3, jerk_zup_mps3: Vec3,
         ref: FlatOutput, dt_s: float = 0.0, integrate: bool = True,
     ) -> tuple[Vec3, Vec3, Vec3, Vec3]:
-        """``update`` without the AttitudeTarget: (eta2_d, eta2_d', eta2_d'', U), the
-        flight core's hot path."""
-        gains = self.gains
-        kp, kd = gains.kp_per_s2, gains.kd_per_s
-        ki = gains.ki_per_s3
-        p_d, v_d, a_d = ref.pos_zup_m, ref.vel_zup_mps, ref.acc_zup_mps2
-        j_d, s_d = ref.jerk_zup_mps3, ref.snap_zup_mps4
-        if ki is not None:
-            lim = gains.integral_max_mps2
-            integ = self.integral_mps2
-            for i in range(3):
-                if integrate:
-                    v = integ[i] + ki[i] * (pos_zup_m[i] - p_d[i]) * dt_s
-                    integ[i] = min(max(v, -lim), lim)
-        U = [0.0, 0.0, 0.0]
-        dU = [0.0, 0.0, 0.0]
-        ddU = [0.0, 0.0, 0.0]
-        for i in range(3):
-            ep = pos_zup_m[i] - p_d[i]
-            ev = vel_zup_mps[i] - v_d[i]
-            u = a_d[i] - kd[i] * ev - kp[i] * ep
-            ea = acc_zup_mps2[i] - a_d[i]
-            du = j_d[i] - kd[i] * ea - kp[i] * ev
-            ddu = s_d[i] - kd[i] * (jerk_zup_mps3[i] - j_d[i]) - kp[i] * ea
-            if ki is not None:
-                u -= self.integral_mps2[i]
-            U[i], dU[i], ddU[i] = u, du, ddu
-        if gains.tilt_max_rad is not None:
-            U, dU, ddU = limit_tilt(U, dU, ddU, gains.tilt_max_rad, self.g)
-        euler, deuler, ddeuler = attitude_from_accel(
-            U, dU, ddU, (ref.yaw_zup_rad, ref.yaw_rate_zup_radps, ref.yaw_acc_zup_radps2), self.g,
-        )
-        return euler, deuler, ddeuler, tuple(U)
+        """``update`` without the AttitudeTarget: (eta2_d, eta2_d', eta2_d'', U)
+        (fcu.core.kernel.position_update; FlightCore runs it inside its compiled step)."""
+        def f3(v):
+            return (float(v[0]), float(v[1]), float(v[2]))
+
+        refv = np.array((*ref.pos_zup_m, *ref.vel_zup_mps, *ref.acc_zup_mps2, *ref.jerk_zup_mps3,
+                         *ref.snap_zup_mps4, ref.yaw_zup_rad, ref.yaw_rate_zup_radps, ref.yaw_acc_zup_radps2),
+                        dtype=float)
+        o = self._out
+        self._K.position_update(self._s, self._p, f3(pos_zup_m), f3(vel_zup_mps), f3(acc_zup_mps2),
+                                f3(jerk_zup_mps3), refv, float(dt_s), bool(integrate), o)
+        r = o.tolist()
+        return (r[0], r[1], r[2]), (r[3], r[4], r[5]), (r[6], r[7], r[8]), (r[9], r[10], r[11])

@@ -18,34 +18,6 @@ from scipy.linalg import solve_continuous_lyapunov
 
 from fcu.config import ThrustGains
 
-_MIN_TILT_COS = 0.2  # cos(phi) cos(theta) below this (beyond ~78 deg) is held here
-
-
-def drag_force_zup_n(gains: ThrustGains, R, vel_zup_mps, accel_fb_h_mps2, mass_est_kg: float,
-                     thrust_n: float, weight_nominal_n: float) -> tuple[float, float, float]:
-    """The rotor drag the airframe's identified model predicts, zup, N (an option,
-    ``gains.drag_kd_n_per_mps``; zero without it).
-
-    Lumped rotor drag (RotorPy's, the Faessler et al. 2018 linear model): F = -s R diag(k_d,
-    k_d, k_z) R^T v_a, s = sqrt(u / weight_nominal) (rotor speed ~ sqrt(thrust)). The fcu does
-    not know the wind, so the air-relative velocity is estimated: its vertical part is the
-    vehicle's (the mean vertical wind is zero), its horizontal part is what the in-plane drag
-    must be to need the outer loop's feedback, m_hat (U_h - a_d,h) = -F_h = s k_d v_a,h. The
-    vertical part of F is what m_hat absorbed otherwise: the axial inflow of a rotor tilted
-    into the wind or climbing (k_z), and the tilted in-plane drag (k_d).
-    """
-    kd, kz = gains.drag_kd_n_per_mps, gains.drag_kz_n_per_mps
-    if kd is None:
-        return (0.0, 0.0, 0.0)
-    s = (max(thrust_n, 0.0) / weight_nominal_n) ** 0.5
-    if s <= 0.0:
-        return (0.0, 0.0, 0.0)
-    k = mass_est_kg / (s * kd)
-    va = (k * accel_fb_h_mps2[0], k * accel_fb_h_mps2[1], vel_zup_mps[2])
-    vb = [R[0][j] * va[0] + R[1][j] * va[1] + R[2][j] * va[2] for j in range(3)]
-    fb = (-s * kd * vb[0], -s * kd * vb[1], -s * kz * vb[2])
-    return tuple(R[i][0] * fb[0] + R[i][1] * fb[1] + R[i][2] * fb[2] for i in range(3))
-
 
 def lyapunov_p(ka: float, kb: float, mass_kg: float, q_diag: tuple[float, float]) -> np.ndarray:
     """P_m solving P A_m + A_m^T P = -Q, A_m = [[0, 1], [-ka/m, -kb/m]] (Theorem 1)."""
@@ -62,12 +34,21 @@ class ThrustStatus:
 
 
 class AdaptiveThrust:
-    """Theorem 1. ``update`` returns the collective thrust u in newtons."""
+    """Theorem 1. ``update`` returns the collective thrust u in newtons.
+
+    The arithmetic is fcu.core.kernel.thrust_update; the state (m_hat, at_bound, frozen) and
+    the gains live in the float64 arrays ``_s`` and ``_p`` (kernel.X_T and P_T layouts),
+    which FlightCore binds to views of its own buffers."""
 
     adaptive = True
 
     def __init__(self, gains: ThrustGains, mass_nominal_kg: float, gravity_mps2: float,
                  mass0_kg: float) -> None:
+        from fcu.core import kernel as K
+
+        self._K = K
+        self._s = np.zeros(K.N_XT)
+        self._p = np.zeros(K.N_PT)
         self.g = gravity_mps2
         self.mass_nominal_kg = mass_nominal_kg
         self.set_gains(gains)
@@ -75,6 +56,13 @@ class AdaptiveThrust:
         self.mass_est_kg = mass0_kg
         self.frozen = False
         self.at_bound = False
+
+    mass_est_kg = property(lambda self: float(self._s[0]),
+                           lambda self, v: self._s.__setitem__(0, v), doc="m_hat, kg")
+    at_bound = property(lambda self: bool(self._s[1]),
+                        lambda self, v: self._s.__setitem__(1, 1.0 if v else 0.0))
+    frozen = property(lambda self: bool(self._s[2]),
+                      lambda self, v: self._s.__setitem__(2, 1.0 if v else 0.0))
 
     def set_gains(self, gains: ThrustGains) -> None:
         """New gains (a parameter change); the estimate is kept."""
@@ -86,6 +74,10 @@ class AdaptiveThrust:
         # Only the second column of P_m enters (25), since g_e + g_1 = [0, -(z_d'' + g)].
         self.p12 = float(P[0, 1])
         self.p22 = float(P[1, 1])
+        bounds = gains.mass_bounds_kg
+        self._p[:11] = (self._K.THRUST_ADAPTIVE, self.g, gains.ka_n_per_m, gains.kb_ns_per_m, gains.gamma,
+                        self.p12, self.p22, 1.0 if self.adaptive else 0.0, 0.0 if bounds is None else 1.0,
+                        *(bounds or (0.0, 0.0)))
 
     def reset(self) -> None:
         self.mass_est_kg = self.mass0_kg
@@ -97,27 +89,11 @@ class AdaptiveThrust:
 
         e_z_m, e_vz_mps: z - z_d, z' - z_d' (zup). acc_d_z_mps2: z_d''. tilt_cos:
         cos(phi) cos(theta) of the measured attitude. dt_s: this loop's period. drag_z_n:
-        a predicted vertical force (zup, N; drag_force_zup_n), added back so that m_hat
+        a predicted vertical force (zup, N; fcu.core.kernel.drag_force_z), added back so that m_hat
         does not absorb it (0: the paper's law).
         """
-        gk = self.gains
-        c = max(tilt_cos, _MIN_TILT_COS)
-        feed = self.g + acc_d_z_mps2
-        u = -gk.ka_n_per_m * e_z_m - gk.kb_ns_per_m * e_vz_mps + self.mass_est_kg * feed / c
-        if drag_z_n != 0.0:
-            u -= drag_z_n / c
-        if self.adaptive and not self.frozen:
-            dm = -gk.gamma * feed * (self.p12 * e_z_m + self.p22 * e_vz_mps)
-            m = self.mass_est_kg + dm * dt_s
-            bounds = gk.mass_bounds_kg
-            self.at_bound = False
-            if bounds is not None:
-                if m < bounds[0]:
-                    m, self.at_bound = bounds[0], True
-                elif m > bounds[1]:
-                    m, self.at_bound = bounds[1], True
-            self.mass_est_kg = m
-        return u
+        return self._K.thrust_update(self._s, self._p, float(e_z_m), float(e_vz_mps), float(acc_d_z_mps2),
+                                     float(tilt_cos), float(dt_s), float(drag_z_n))
 
     def status(self) -> ThrustStatus:
         return ThrustStatus(self.mass_est_kg, self.at_bound, self.frozen)

@@ -6,9 +6,10 @@ the attitude setpoint) and yaw up to its second derivative.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Protocol
+
+import numpy as np
 
 Vec3 = tuple[float, float, float]
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
@@ -43,20 +44,6 @@ class Hold:
         return FlatOutput(self.pos_zup_m, yaw_zup_rad=self.yaw_zup_rad)
 
 
-def _compose(f: tuple[float, ...], g: tuple[float, ...]) -> tuple[float, ...]:
-    """Derivatives 0..4 of f(g(t)) from f's derivatives at g and g's derivatives at t
-    (Faa di Bruno to fourth order)."""
-    f0, f1, f2, f3, f4 = f
-    _, g1, g2, g3, g4 = g
-    return (
-        f0,
-        f1 * g1,
-        f2 * g1 * g1 + f1 * g2,
-        f3 * g1**3 + 3.0 * f2 * g1 * g2 + f1 * g3,
-        f4 * g1**4 + 6.0 * f3 * g1 * g1 * g2 + f2 * (3.0 * g2 * g2 + 4.0 * g1 * g3) + f1 * g4,
-    )
-
-
 @dataclass(frozen=True, slots=True)
 class PaperTrajectory:
     """The paper scenario's reference (DESIGN 3), all in zup.
@@ -74,40 +61,28 @@ class PaperTrajectory:
     yaw_amp_rad: float = 0.25
     yaw_freq_radps: float = 0.5
 
-    def _phase(self, t: float) -> tuple[float, ...]:
-        tau, w = self.ramp_tau_s, self.phase_rate_radps
-        e = math.exp(-t / tau)
-        one = 1.0 - e
-        p0 = w * (t - 3 * tau * one + 1.5 * tau * (1 - e * e) - tau / 3 * (1 - e**3))
-        p1 = w * one**3
-        p2 = w * 3.0 * one * one * e / tau
-        p3 = w * 3.0 * e * one * (3.0 * e - 1.0) / tau**2
-        p4 = w * 3.0 * e * (9.0 * e * e - 8.0 * e + 1.0) / tau**3
-        return (p0, p1, p2, p3, p4)
+    def kernel_params(self) -> tuple[float, ...]:
+        """The parameter vector of fcu.core.kernel.paper_sample (its last entry, 2.0, is
+        the exponent of two squares: kernel module docstring)."""
+        return (float(self.radius_m), float(self.phase_rate_radps), float(self.ramp_tau_s), float(self.z_amp_m),
+                float(self.z_half_period_s), float(self.yaw_amp_rad), float(self.yaw_freq_radps), 2.0)
 
     def sample(self, t_s: float) -> FlatOutput:
-        ph = self._phase(t_s)
-        c, s = math.cos(ph[0]), math.sin(ph[0])
-        a = self.radius_m
-        x = _compose((a * (1 - c), a * s, a * c, -a * s, -a * c), ph)
-        y = _compose((a * s, a * c, -a * s, -a * c, a * s), ph)
-        wz = math.pi / self.z_half_period_s
-        cz, sz = math.cos(wz * t_s), math.sin(wz * t_s)
-        A = self.z_amp_m
-        z = (A * (1 - cz), A * wz * sz, A * wz**2 * cz, -A * wz**3 * sz, -A * wz**4 * cz)
-        wy = self.yaw_freq_radps
-        cy, sy = math.cos(wy * t_s), math.sin(wy * t_s)
-        B = self.yaw_amp_rad
-        return FlatOutput(
-            pos_zup_m=(x[0], y[0], z[0]),
-            vel_zup_mps=(x[1], y[1], z[1]),
-            acc_zup_mps2=(x[2], y[2], z[2]),
-            jerk_zup_mps3=(x[3], y[3], z[3]),
-            snap_zup_mps4=(x[4], y[4], z[4]),
-            yaw_zup_rad=B * (1 - cy),
-            yaw_rate_zup_radps=B * wy * sy,
-            yaw_acc_zup_radps2=B * wy * wy * cy,
-        )
+        """phase(t) = integral of w(t), its derivatives to fourth order; x_d and y_d by the
+        chain rule through it (fcu.core.kernel.paper_sample, which FlightCore runs inside
+        its compiled step)."""
+        from fcu.core import kernel
+
+        out = np.empty(kernel.N_REF)
+        kernel.paper_sample(np.array(self.kernel_params()), float(t_s), out)
+        return flat_output_from_array(out)
+
+
+def flat_output_from_array(r) -> FlatOutput:
+    """A FlatOutput from the 18 floats of fcu.core.kernel's reference layout (C_REF)."""
+    v = r.tolist()
+    return FlatOutput((v[0], v[1], v[2]), (v[3], v[4], v[5]), (v[6], v[7], v[8]), (v[9], v[10], v[11]),
+                      (v[12], v[13], v[14]), v[15], v[16], v[17])
 
 
 def reference_from_table(table: dict) -> Reference:

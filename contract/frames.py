@@ -200,68 +200,35 @@ def _new_odometry(time_usec: int, pos: Vec3, q: tuple[float, float, float, float
     return o
 
 
+def _kernel():
+    """contract.frames_kernel, imported at the first conversion: importing the frames does
+    not pull in numba."""
+    from contract import frames_kernel
+
+    return frames_kernel
+
+
 def odometry_fields(pos_zup_m: Vec3, vel_zup_mps: Vec3, euler_zup_rad: Vec3, rate_flu_radps: Vec3) -> tuple:
     """zup/FLU state -> the 13 ODOMETRY floats, flat: pos NED (3), q_wxyz NED<-FRD (4),
-    velocity FRD (3), rates FRD (3). As odometry_from_state, bit for bit."""
-    ph = euler_zup_rad[0]
-    th = -euler_zup_rad[1]
-    ps = -euler_zup_rad[2]
-    # quat_from_euler((ph, th, ps))
-    hr, hp, hy = 0.5 * ph, 0.5 * th, 0.5 * ps
-    cr, sr = math.cos(hr), math.sin(hr)
-    cp, sp = math.cos(hp), math.sin(hp)
-    cy, sy = math.cos(hy), math.sin(hy)
-    # rotation_from_euler((ph, th, ps)), then mat_t_vec with vel_zup_to_ned(vel)
-    cph, sph = math.cos(ph), math.sin(ph)
-    cth, sth = math.cos(th), math.sin(th)
-    cps, sps = math.cos(ps), math.sin(ps)
-    v0 = vel_zup_mps[0]
-    v1 = -vel_zup_mps[1]
-    v2 = -vel_zup_mps[2]
-    sph_sth = sph * sth
-    cph_sth = cph * sth
-    return (
-        pos_zup_m[0], -pos_zup_m[1], -pos_zup_m[2],
-        cr * cp * cy + sr * sp * sy,
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-        (cth * cps) * v0 + (cth * sps) * v1 + (-sth) * v2,
-        (sph_sth * cps - cph * sps) * v0 + (sph_sth * sps + cph * cps) * v1 + (sph * cth) * v2,
-        (cph_sth * cps + sph * sps) * v0 + (cph_sth * sps - sph * cps) * v1 + (cph * cth) * v2,
-        rate_flu_radps[0], -rate_flu_radps[1], -rate_flu_radps[2],
-    )
+    velocity FRD (3), rates FRD (3). As odometry_from_state, bit for bit
+    (contract.frames_kernel.odometry_fields)."""
+    return _kernel().odometry_fields(*pos_zup_m, *vel_zup_mps, *euler_zup_rad, *rate_flu_radps)
+
+
+def _checked(r, quat) -> VehicleState:
+    status, pos, vel, euler, rate = r
+    if status:
+        raise ValueError(f"quaternion {quat()!r} has no norm")
+    return _new_state(pos, vel, euler, rate)
 
 
 def state_from_fields(px: float, py: float, pz: float, qw: float, qx: float, qy: float, qz: float,
                       vx: float, vy: float, vz: float, p: float, q: float, r: float) -> VehicleState:
     """The 13 ODOMETRY floats (odometry_fields' order) -> the controller's zup/FLU state.
-    As state_from_odometry, bit for bit (and the same ValueError for a quaternion of no norm)."""
-    # euler_from_quat((qw, qx, qy, qz))
-    n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-    if not n > 0.0:
-        raise ValueError(f"quaternion {(qw, qx, qy, qz)!r} has no norm")
-    w, x, y, z = qw / n, qx / n, qy / n, qz / n
-    phi = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    s = 2.0 * (w * y - z * x)
-    s = s if s < 1.0 else 1.0  # == min(1.0, s), NaN included
-    s = s if s > -1.0 else -1.0  # == max(-1.0, s)
-    theta = math.asin(s)
-    psi = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    # rotation_from_euler((phi, theta, psi)), then mat_vec with the FRD velocity
-    cph, sph = math.cos(phi), math.sin(phi)
-    cth, sth = math.cos(theta), math.sin(theta)
-    cps, sps = math.cos(psi), math.sin(psi)
-    sph_sth = sph * sth
-    cph_sth = cph * sth
-    return _new_state(
-        (px, -py, -pz),
-        ((cth * cps) * vx + (sph_sth * cps - cph * sps) * vy + (cph_sth * cps + sph * sps) * vz,
-         -((cth * sps) * vx + (sph_sth * sps + cph * cps) * vy + (cph_sth * sps - sph * cps) * vz),
-         -((-sth) * vx + (sph * cth) * vy + (cph * cth) * vz)),
-        (phi, -theta, -psi),
-        (p, -q, -r),
-    )
+    As state_from_odometry, bit for bit (and the same ValueError for a quaternion of no norm)
+    (contract.frames_kernel.state_fields)."""
+    return _checked(_kernel().state_fields(px, py, pz, qw, qx, qy, qz, vx, vy, vz, p, q, r),
+                    lambda: (qw, qx, qy, qz))
 
 
 def odometry_from_state(state: VehicleState, time_usec: int) -> Odometry:
@@ -280,10 +247,16 @@ def state_through_odometry(pos_zup_m: Vec3, vel_zup_mps: Vec3, euler_zup_rad: Ve
     """zup/FLU state -> ODOMETRY -> (float32 on the wire with ``quantise``) -> the fcu's state,
     without building the Odometry: ``state_from_odometry(odometry_from_state(s, t)[.quantised()])``
     bit for bit."""
-    v = odometry_fields(pos_zup_m, vel_zup_mps, euler_zup_rad, rate_flu_radps)
+    return state_through_odometry_flat((*pos_zup_m, *vel_zup_mps, *euler_zup_rad, *rate_flu_radps), quantise)
+
+
+def state_through_odometry_flat(x, quantise: bool = False) -> VehicleState:
+    """``state_through_odometry`` of the 12 floats x (pos, vel, euler, rate, zup/FLU: the
+    plant's state vector) (contract.frames_kernel.through_odometry)."""
     if quantise:
-        v = _F32_13.unpack(_F32_13.pack(*v))
-    return state_from_fields(*v)
+        v = _F32_13.unpack(_F32_13.pack(*_kernel().odometry_fields(*x)))
+        return state_from_fields(*v)
+    return _checked(_kernel().through_odometry(*x), lambda: _kernel().odometry_fields(*x)[3:7])
 
 
 EARTH_RADIUS_M = 6_378_137.0  # WGS84 equatorial radius; flat-earth map around an origin

@@ -75,6 +75,21 @@ class ActuatorCommand:
     gripper: float = 0.0
 
 
+# A frozen dataclass's __init__ goes through object.__setattr__ per field; the slot
+# descriptors set the same fields directly (the instances are indistinguishable), at half the
+# cost, once per control period (contract.frames does the same for VehicleState).
+_cmd_time, _cmd_motors, _cmd_gripper = (ActuatorCommand.time_usec.__set__, ActuatorCommand.motor_thrust_n.__set__,
+                                        ActuatorCommand.gripper.__set__)
+
+
+def _command(time_usec: int, motor_thrust_n: Vec4) -> ActuatorCommand:
+    c = object.__new__(ActuatorCommand)
+    _cmd_time(c, time_usec)
+    _cmd_motors(c, motor_thrust_n)
+    _cmd_gripper(c, 0.0)
+    return c
+
+
 @dataclass(frozen=True, slots=True)
 class FlightStatus:
     """Everything a log, a plot or a telemetry stream wants of the last step."""
@@ -138,6 +153,11 @@ class FlightCore:
         self._ref_obj: FlatOutput | None = None  # its last sample, when sampled in Python
         self._cache_config()
         self.reset()
+        if self._px4_pos is None:
+            # The first call of a compiled function loads numba's cache (about 15 ms): done
+            # now, on scratch copies, not in the first control period (sim/plant.py does so).
+            z3 = (0.0, 0.0, 0.0)
+            K.core_step(self._x.copy(), self._i.copy(), self._p.copy(), z3, z3, z3, z3, 0)
 
     def _bind(self) -> None:
         """The laws' state and gains become views of the core's buffers (values kept)."""
@@ -252,9 +272,8 @@ class FlightCore:
                 self._write_ref(reference.sample(now_us * 1e-6))
         else:
             self._ref_obj = None
-        return ActuatorCommand(now_us, K.core_step(self._x, self._i, self._p, state.pos_zup_m,
-                                                   state.vel_zup_mps, state.euler_zup_rad,
-                                                   state.rate_flu_radps, now_us))
+        return _command(now_us, K.core_step(self._x, self._i, self._p, state.pos_zup_m, state.vel_zup_mps,
+                                            state.euler_zup_rad, state.rate_flu_radps, now_us))
 
     def _write_ref(self, ref: FlatOutput) -> None:
         self._ref_obj = ref

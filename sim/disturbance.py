@@ -6,6 +6,7 @@ w2 is a diagonal gain held piecewise constant by a schedule; zeta is a known sha
 from __future__ import annotations
 
 import bisect
+import math
 from dataclasses import dataclass
 
 Vec3 = tuple[float, float, float]
@@ -28,9 +29,16 @@ class Disturbance:
     schedule: tuple[tuple[float, Vec3], ...] = ()
 
     def w2_at(self, t_s: float) -> Vec3:
+        return self.w2_span(t_s)[0]
+
+    def w2_span(self, t_s: float) -> tuple[Vec3, float, float]:
+        """w2 at t_s and the interval [from, until) (s) over which it holds."""
         times = [t for t, _ in self.schedule]
         i = bisect.bisect_right(times, t_s) - 1
-        return self.schedule[i][1] if i >= 0 else (0.0, 0.0, 0.0)
+        until = times[i + 1] if i + 1 < len(times) else math.inf
+        if i < 0:
+            return (0.0, 0.0, 0.0), -math.inf, until
+        return self.schedule[i][1], times[i], until
 
     def accel_at(self, t_s: float, w2: Vec3) -> Vec3:
         z = zeta(self.shape, t_s)

@@ -115,13 +115,14 @@ class QuadPlant:
         self.actuators = actuators
         self.disturbance = disturbance
         self.ground = ground
-        self.x = list(state0) if state0 is not None else [0.0] * 12
+        self.x = [float(v) for v in state0] if state0 is not None else [0.0] * 12
         self._K = K = _kernel()
         self._s = np.zeros(K.N_STATE)
         self._prm = prm = np.zeros(K.N_PRM)
         prm[K.P_G] = gravity_mps2
         prm[K.P_ZETA] = K.ZETA_CODES.get(disturbance.shape, 0)
         self._w2: Vec3 | None = None
+        self._w2_from = self._w2_until = 0.0  # the interval over which self._w2 holds
         if self.drag is not None:
             d = self.drag
             prm[K.P_DRAG_ON] = 1.0
@@ -136,7 +137,8 @@ class QuadPlant:
         # The first call of a compiled function loads numba's cache (about 0.3 s here, once per
         # process): done now, on scratch copies, so it overlaps whatever starts alongside
         # (in lockstep, the fcu process) instead of delaying the first step.
-        K.rk4_period(np.zeros(K.N_STATE), prm.copy(), 0.0, 1e-3, 1)
+        z4 = (0.0, 0.0, 0.0, 0.0)
+        K.rk4_period_io(np.zeros(K.N_STATE), prm.copy(), tuple(self.x), z4, z4, 0.0, 1e-3, 1)
 
     def set_mass_properties(self, mass_kg: float, inertia_kgm2: Vec3) -> None:
         """A payload event: the new total mass and diagonal inertia."""
@@ -175,19 +177,26 @@ class QuadPlant:
             wx, wy, wz = wind_zup_mps
             self.wind_zup_mps = w = (float(wx), float(wy), float(wz))
             prm[K.P_WIND:K.P_WIND + 3] = w
-        w2 = self.disturbance.w2_at(t_s)
+        w2 = self.w2_at(t_s)
         if w2 is not self._w2:
             prm[K.P_W2:K.P_W2 + 3] = w2
             self._w2 = w2
         prm[K.P_TAU_M] = act.tau_s
         prm[K.P_ARM_D], prm[K.P_YAW_C] = act.mixer.d, act.mixer.c
-        s = self._s
-        s[0:20] = (*self.x, *act.motor_thrust_n, *act.held_cmd_n)
-        on = K.rk4_period(s, prm, float(t_s), float(dt_s), int(substeps))
-        self.x = s[0:12].tolist()
-        act.motor_thrust_n = tuple(s[12:16].tolist())
+        on, x, motors = K.rk4_period_io(self._s, prm, tuple(self.x), tuple(act.motor_thrust_n),
+                                        tuple(act.held_cmd_n), float(t_s), float(dt_s), int(substeps))
+        self.x = list(x)
+        act.motor_thrust_n = motors
         if on >= 0:
             self.on_ground = on == 1
+
+    def w2_at(self, t_s: float) -> Vec3:
+        """The disturbance gain w2 at t_s (``Disturbance.w2_at``, looked up once per interval
+        of its schedule)."""
+        if not self._w2_from <= t_s < self._w2_until:
+            self._w2_span = self.disturbance.w2_span(t_s)
+            _, self._w2_from, self._w2_until = self._w2_span
+        return self._w2_span[0]
 
     # --- read-outs -------------------------------------------------------------------
     @property

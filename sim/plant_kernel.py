@@ -205,3 +205,16 @@ def rk4_period(s, prm, t_s, dt_s, substeps):
                 x[10] = 0.0
                 x[11] = 0.0
     return on
+
+
+@njit(cache=True)
+def rk4_period_io(s, prm, x, motor_thrust_n, held_cmd_n, t_s, dt_s, substeps):
+    """``rk4_period`` from the plant state x (12), the motor thrusts and the held command
+    (4 each, tuples) written into s; returns (ground flag, x, motor thrusts) after the period."""
+    # unrolled: a tuple of mixed ints and floats has no dynamic indexing
+    s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9], s[10], s[11] = x
+    s[12], s[13], s[14], s[15] = motor_thrust_n
+    s[16], s[17], s[18], s[19] = held_cmd_n
+    on = rk4_period(s, prm, t_s, dt_s, substeps)
+    return (on, (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9], s[10], s[11]),
+            (s[12], s[13], s[14], s[15]))

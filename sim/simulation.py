@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from contract.frames import Odometry, VehicleState, odometry_from_state, state_through_odometry
+from contract.frames import Odometry, VehicleState, odometry_from_state, state_through_odometry_flat
 from contract.sensors import Measurements
 from sim.actuators import make_actuators
 from sim.payload import PayloadEvent, PayloadSchedule
@@ -80,6 +80,8 @@ class Simulation:
         self._measurements: Measurements | None = None
         if self.sensors is not None:
             self._sample_sensors(None)
+        else:
+            self.fcu_state()  # loads its compiled code's cache now, not in the first period
 
     @property
     def done(self) -> bool:
@@ -136,13 +138,12 @@ class Simulation:
         """What the fcu makes of this period's odometry (float32 as on the wire with
         ``quantise``): ``state_from_odometry(self.odometry()[.quantised()])`` bit for bit,
         without the intermediate Odometry."""
-        p = self.plant
-        return state_through_odometry(p.pos_zup_m, p.vel_zup_mps, p.euler_zup_rad, p.rate_flu_radps, quantise)
+        return state_through_odometry_flat(self.plant.x, quantise)
 
     def truth(self) -> Truth:
         p = self.plant
         return Truth(self.time_usec, p.mass_kg, p.inertia_kgm2, p.w1,
-                     self.scenario.disturbance.w2_at(self.time_usec * 1e-6),
+                     p.w2_at(self.time_usec * 1e-6),
                      tuple(self.actuators.motor_thrust_n), bool(p.on_ground), p.wind_zup_mps)
 
     def row(self) -> tuple:
@@ -150,13 +151,14 @@ class Simulation:
         p = self.plant
         return (
             self.time_usec * 1e-6, *p.pos_zup_m, *p.euler_zup_rad, *p.rate_flu_radps,
-            p.mass_kg, *p.w1, *self.scenario.disturbance.w2_at(self.time_usec * 1e-6),
+            p.mass_kg, *p.w1, *p.w2_at(self.time_usec * 1e-6),
             *p.inertia_kgm2, *self.actuators.motor_thrust_n,
         )
 
     def advance(self, motor_cmd_n) -> None:
         """Apply the command over one period and move the clock by ``step_us``."""
-        if not all(math.isfinite(c) for c in motor_cmd_n):
+        c1, c2, c3, c4 = motor_cmd_n
+        if not (math.isfinite(c1) and math.isfinite(c2) and math.isfinite(c3) and math.isfinite(c4)):
             raise ValueError(f"motor command {tuple(motor_cmd_n)!r} is not finite")
         prev = self.kinematics() if self.sensors is not None else None
         t_s = self.time_usec * 1e-6

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import struct
+import sys
 from dataclasses import dataclass
 
 Vec3 = tuple[float, float, float]
@@ -160,6 +161,8 @@ class Odometry:
 
 def f32(v: tuple[float, ...]) -> tuple[float, ...]:
     """Round each value to float32 (what a MAVLink float field carries)."""
+    if len(v) == 4:  # the motor command, every period
+        return _F32_4.unpack(_F32_4.pack(*v))
     return struct.unpack(f"<{len(v)}f", struct.pack(f"<{len(v)}f", *v))
 
 
@@ -169,6 +172,7 @@ def f32(v: tuple[float, ...]) -> tuple[float, ...]:
 # mat_t_vec / flip_yz, in the same order, on plain floats: no matrix tuples, no intermediate
 # dataclasses. tests/unit/test_frames.py holds them to the composed functions bit for bit.
 
+_F32_4 = struct.Struct("<4f")
 _F32_13 = struct.Struct("<13f")  # one pack/unpack rounds all 13 ODOMETRY floats to float32
 _object_new = object.__new__
 # A frozen dataclass's __init__ goes through object.__setattr__ per field; the slot
@@ -202,10 +206,12 @@ def _new_odometry(time_usec: int, pos: Vec3, q: tuple[float, float, float, float
 
 def _kernel():
     """contract.frames_kernel, imported at the first conversion: importing the frames does
-    not pull in numba."""
-    from contract import frames_kernel
-
-    return frames_kernel
+    not pull in numba. (Looked up in sys.modules first: an import statement costs a
+    microsecond, twice per control period.)"""
+    k = sys.modules.get("contract.frames_kernel")
+    if k is None:
+        from contract import frames_kernel as k
+    return k
 
 
 def odometry_fields(pos_zup_m: Vec3, vel_zup_mps: Vec3, euler_zup_rad: Vec3, rate_flu_radps: Vec3) -> tuple:

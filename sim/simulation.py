@@ -173,4 +173,7 @@ class Simulation:
 
     def diverged(self) -> bool:
         x = self.plant.x
-        return not all(math.isfinite(v) for v in x) or abs(x[7]) > 1.5 or max(abs(v) for v in x[:3]) > 1e4
+        # a finite sum is all finite (checked one by one only when it is not: an overflow)
+        if not (math.isfinite(sum(x)) or all(math.isfinite(v) for v in x)):
+            return True
+        return abs(x[7]) > 1.5 or max(abs(x[0]), abs(x[1]), abs(x[2])) > 1e4

@@ -179,6 +179,8 @@ class GroundLink:
         return self.stats.rejected + self.codec.rejected + sim
 
     def _flush(self) -> list[tuple[bytes, tuple]]:
+        if not self._pending:  # most polls: nothing queued
+            return []
         out, self._pending = self._pending, []
         dests = self.destinations()
         return [(b, d) for b in out for d in dests]

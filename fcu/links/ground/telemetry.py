@@ -184,15 +184,19 @@ class Streams:
         self.default_period_us = {name: round(1e6 / hz) for name, hz in rates_hz.items()}
         self.period_us = dict(self.default_period_us)
         self.next_us = {name: 0 for name in rates_hz}
+        self._soonest_us = 0  # no stream is due before this (the poll runs every period)
 
     def due(self, now_us: int) -> list[bytes]:
         """Every stream whose time has come, each at most once; the next one on the grid of
         its period (not now + period: the rate does not drift with the poll times)."""
+        if now_us < self._soonest_us:
+            return []
         out = []
         for name, period in self.period_us.items():
             if period > 0 and now_us >= self.next_us[name]:
                 self.next_us[name] = now_us - now_us % period + period
                 out.extend(self.telemetry.encode(name))
+        self._soonest_us = min((self.next_us[n] for n, p in self.period_us.items() if p > 0), default=1 << 62)
         return out
 
     def handle_cmd_set_message_interval(self, cmd) -> int:
@@ -212,6 +216,7 @@ class Streams:
         else:
             return M.MAV_RESULT_DENIED
         self.next_us[name] = self.link.now_us
+        self._soonest_us = 0  # due() looks at every stream again
         return M.MAV_RESULT_ACCEPTED
 
     def handle_cmd_request_message(self, cmd) -> int:

@@ -10,11 +10,28 @@ import numpy as np
 def write_rows(path: str, columns, rows) -> None:
     """rows: a 2-D array or an iterable of rows of numbers. Each value is written as the
     shortest repr of its float64, which reads back bit for bit."""
-    if isinstance(rows, np.ndarray):
-        rows = rows.tolist()  # Python floats: repr without a per-value numpy conversion
     with open(path, "w", newline="") as fh:
         fh.write(",".join(columns) + "\n")
+        if isinstance(rows, np.ndarray) and rows.ndim == 2 and rows.dtype == np.float64:
+            text = [_column_reprs(np.ascontiguousarray(rows[:, j])) for j in range(rows.shape[1])]
+            fh.writelines(",".join(r) + "\n" for r in zip(*text, strict=True))
+            return
+        if isinstance(rows, np.ndarray):
+            rows = rows.tolist()  # Python floats: repr without a per-value numpy conversion
         fh.writelines(",".join(map(repr, map(float, r))) + "\n" for r in rows)
+
+
+def _column_reprs(col: np.ndarray) -> list[str]:
+    """repr of each value of a float64 column. The repr (shortest round trip) is most of a
+    log's writing time, so a column of few distinct values (a held parameter, a flag, a
+    truth that steps) has each distinct bit pattern formatted once (bits, not values: -0.0
+    and 0.0 print apart)."""
+    values = col.tolist()
+    bits, inverse = np.unique(col.view(np.int64), return_inverse=True)
+    if 4 * len(bits) > len(col):
+        return list(map(repr, values))
+    reprs = list(map(repr, bits.view(np.float64).tolist()))
+    return [reprs[i] for i in inverse.tolist()]
 
 
 def read_rows(path: str) -> tuple[list[str], list[tuple[float, ...]]]:

@@ -172,6 +172,25 @@ def cmd_demo(args) -> int:
     return rc
 
 
+def _envelope(t: np.ndarray, y: np.ndarray, buckets: int = 1500) -> tuple[np.ndarray, np.ndarray]:
+    """(t, y) thinned for a line plot: the lowest and the highest sample of each of about
+    ``buckets`` equal runs, in time order, so every peak a pixel could show is still there
+    (a 51 s flight at 1 kHz is 51,000 samples: drawing them all took most of the demo's
+    plotting time)."""
+    n = len(t)
+    k = n // buckets
+    if k < 2:
+        return t, y
+    m = (n // k) * k
+    tb, yb = t[:m].reshape(-1, k), y[:m].reshape(-1, k)
+    imin, imax = yb.argmin(axis=1), yb.argmax(axis=1)
+    lo, hi = np.minimum(imin, imax), np.maximum(imin, imax)
+    r = np.arange(len(yb))
+    tt = np.column_stack((tb[r, lo], tb[r, hi])).ravel()
+    yy = np.column_stack((yb[r, lo], yb[r, hi])).ravel()
+    return np.concatenate((tt, t[m:])), np.concatenate((yy, y[m:]))
+
+
 def plot_flight(cols, out: Path) -> list[Path]:
     import matplotlib
 
@@ -179,11 +198,19 @@ def plot_flight(cols, out: Path) -> list[Path]:
     import matplotlib.pyplot as plt
 
     t = cols["t_s"]
+    # fixed margins: constrained_layout measured every text box and took half the time
+    MARGINS = dict(left=0.09, right=0.98, bottom=0.09, top=0.97, hspace=0.12)
+
+    def line(ax, name, *args, **kwargs):
+        ax.plot(*_envelope(t, cols[name]), *args, **kwargs)
+
     paths = []
-    fig = plt.figure(figsize=(7, 6), constrained_layout=True)
+    fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
-    ax.plot(cols["x_m_d"], cols["y_m_d"], cols["z_m_d"], "k", lw=1, alpha=0.6, label="setpoint")
-    ax.plot(cols["x_m"], cols["y_m"], cols["z_m"], lw=1.2, label="flown")
+    step = max(1, len(t) // 3000)  # the path is smooth: every step-th sample
+    ax.plot(cols["x_m_d"][::step], cols["y_m_d"][::step], cols["z_m_d"][::step], "k", lw=1, alpha=0.6,
+            label="setpoint")
+    ax.plot(cols["x_m"][::step], cols["y_m"][::step], cols["z_m"][::step], lw=1.2, label="flown")
     ax.set_xlabel("x North (m)")
     ax.set_ylabel("y West (m)")
     ax.set_zlabel("z Up (m)")
@@ -191,12 +218,13 @@ def plot_flight(cols, out: Path) -> list[Path]:
     paths.append(out / "path3d.png")
     fig.savefig(paths[-1], dpi=110)
     plt.close(fig)
-    fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True, constrained_layout=True)
-    axes[0].plot(t, cols["z_m_d"], "k", lw=1, alpha=0.6, label="z setpoint")
-    axes[0].plot(t, cols["z_m"], label="z")
+    fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
+    fig.subplots_adjust(**MARGINS)
+    line(axes[0], "z_m_d", "k", lw=1, alpha=0.6, label="z setpoint")
+    line(axes[0], "z_m", label="z")
     axes[0].set_ylabel("altitude (m)")
-    axes[1].plot(t, cols["mass_true_kg"], "k", lw=1.5, label="true mass")
-    axes[1].plot(t, cols["mass_est_kg"], label="m_hat")
+    line(axes[1], "mass_true_kg", "k", lw=1.5, label="true mass")
+    line(axes[1], "mass_est_kg", label="m_hat")
     axes[1].set_ylabel("mass (kg)")
     axes[1].set_xlabel("t (s)")
     for a in axes:
@@ -205,21 +233,23 @@ def plot_flight(cols, out: Path) -> list[Path]:
     paths.append(out / "altitude_mass.png")
     fig.savefig(paths[-1], dpi=110)
     plt.close(fig)
-    fig, axes = plt.subplots(3, 1, figsize=(9, 6), sharex=True, constrained_layout=True)
+    fig, axes = plt.subplots(3, 1, figsize=(9, 6), sharex=True)
+    fig.subplots_adjust(**MARGINS)
     for a, (c, lab) in zip(axes, (("phi_rad", "phi"), ("theta_rad", "theta"), ("psi_rad", "psi")), strict=True):
-        a.plot(t, cols[c + "_d"], "k", lw=1, alpha=0.6)
-        a.plot(t, cols[c])
+        line(a, c + "_d", "k", lw=1, alpha=0.6)
+        line(a, c)
         a.set_ylabel(f"{lab} (rad)")
         a.grid(alpha=0.3)
     axes[-1].set_xlabel("t (s)")
     paths.append(out / "attitude.png")
     fig.savefig(paths[-1], dpi=110)
     plt.close(fig)
-    fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True, constrained_layout=True)
-    axes[0].plot(t, cols["u_n"])
+    fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+    fig.subplots_adjust(**MARGINS)
+    line(axes[0], "u_n")
     axes[0].set_ylabel("u (N)")
     for i in range(1, 5):
-        axes[1].plot(t, cols[f"motor{i}_n"], lw=0.8, label=f"motor {i}")
+        line(axes[1], f"motor{i}_n", lw=0.8, label=f"motor {i}")
     axes[1].set_ylabel("motor thrust (N)")
     axes[1].legend(fontsize=7, ncol=4)
     axes[-1].set_xlabel("t (s)")

@@ -22,6 +22,19 @@ def _shipped(name: str) -> str:
     return str(resources.files("sim.scenarios").joinpath(name))
 
 
+def _fork(target, *args):
+    """target(*args) in a forked child (started), or None where there is no fork."""
+    import multiprocessing
+
+    try:
+        ctx = multiprocessing.get_context("fork")
+    except ValueError:
+        return None
+    proc = ctx.Process(target=target, args=args)
+    proc.start()
+    return proc
+
+
 def run_demo_inprocess(out: Path, *, scenario_path: str | None = None, script_path: str | None = None,
                        plots: bool = True) -> int:
     from contract.csvlog import write_rows
@@ -64,11 +77,21 @@ def run_demo_inprocess(out: Path, *, scenario_path: str | None = None, script_pa
     summary["scenario"] = scenario.name
     summary["wall_s"] = time.perf_counter() - t0
     (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2))
-    write_rows(str(out / "flight.csv"), COLUMNS, np.column_stack([cols[c] for c in COLUMNS]))
     print(f"flew {cols['t_s'][-1]:.2f} s of sim time in {run.wall_s:.2f} s wall ({run.steps} steps)")
-    print(format_summary(summary))
+    print(format_summary(summary), flush=True)
+    # The CSV (about a second of float reprs) is written by a forked child while this
+    # process draws the figures: on two cores the two take the time of the longer.
+    rows = np.column_stack([cols[c] for c in COLUMNS])
+    writer = _fork(write_rows, str(out / "flight.csv"), COLUMNS, rows) if plots else None
+    if writer is None:
+        write_rows(str(out / "flight.csv"), COLUMNS, rows)
     if plots:
         plot_flight(cols, out)
+    if writer is not None:
+        writer.join()
+        if writer.exitcode != 0:
+            print(f"demo: writing flight.csv failed (exit {writer.exitcode})", file=sys.stderr)
+            return 1
     print(f"demo: wrote {out}: summary.json, flight.csv{', *.png' if plots else ''}")
     ok = (not refused and run.diverged_at_s is None and demo_ok(summary, not scenario.sensors.truth)
           and summary["landed_disarmed_s"] is not None)

@@ -29,7 +29,7 @@ import dataclasses
 
 from contract.frames import VehicleState
 from fcu.core.trajectory import FlatOutput, Reference
-from fcu.flight import FCU_COLUMNS, ActuatorCommand, FlightCore, FlightStatus
+from fcu.flight import FCU_COLUMNS, ActuatorCommand, FlightCore, FlightStatus, actuator_command
 
 Vec4 = tuple[float, float, float, float]
 
@@ -122,7 +122,7 @@ class Autopilot:
         self.core.set_adaptation_frozen(c.adaptation_frozen)
         cmd = self.core.step(state, now_us, c)
         self._override = c.motor_override()
-        return ActuatorCommand(now_us, self._override or cmd.motor_thrust_n, c.gripper)
+        return actuator_command(now_us, self._override or cmd.motor_thrust_n, c.gripper)
 
     def row(self) -> tuple:
         """The last step in FCU_COLUMNS order, with what was sent to the motors (awaiting

@@ -82,11 +82,12 @@ _cmd_time, _cmd_motors, _cmd_gripper = (ActuatorCommand.time_usec.__set__, Actua
                                         ActuatorCommand.gripper.__set__)
 
 
-def _command(time_usec: int, motor_thrust_n: Vec4) -> ActuatorCommand:
+def actuator_command(time_usec: int, motor_thrust_n: Vec4, gripper: float = 0.0) -> ActuatorCommand:
+    """``ActuatorCommand(time_usec, motor_thrust_n, gripper)``, built through its slots."""
     c = object.__new__(ActuatorCommand)
     _cmd_time(c, time_usec)
     _cmd_motors(c, motor_thrust_n)
-    _cmd_gripper(c, 0.0)
+    _cmd_gripper(c, gripper)
     return c
 
 
@@ -272,7 +273,7 @@ class FlightCore:
                 self._write_ref(reference.sample(now_us * 1e-6))
         else:
             self._ref_obj = None
-        return _command(now_us, K.core_step(self._x, self._i, self._p, state.pos_zup_m, state.vel_zup_mps,
+        return actuator_command(now_us, K.core_step(self._x, self._i, self._p, state.pos_zup_m, state.vel_zup_mps,
                                             state.euler_zup_rad, state.rate_flu_radps, now_us))
 
     def _write_ref(self, ref: FlatOutput) -> None:

@@ -7,18 +7,29 @@ import csv
 import numpy as np
 
 
-def write_rows(path: str, columns, rows) -> None:
+def write_rows(path, columns, rows) -> None:
     """rows: a 2-D array or an iterable of rows of numbers. Each value is written as the
-    shortest repr of its float64, which reads back bit for bit."""
+    shortest repr of its float64, which reads back bit for bit. ``path``: a file name, or
+    an open text file to append to; ``columns`` None writes no header (a later chunk)."""
+    if not isinstance(path, str):
+        _write(path, columns, rows)
+        return
     with open(path, "w", newline="") as fh:
+        _write(fh, columns, rows)
+
+
+def _write(fh, columns, rows) -> None:
+    if columns is not None:
         fh.write(",".join(columns) + "\n")
-        if isinstance(rows, np.ndarray) and rows.ndim == 2 and rows.dtype == np.float64:
-            text = [_column_reprs(np.ascontiguousarray(rows[:, j])) for j in range(rows.shape[1])]
-            fh.writelines(",".join(r) + "\n" for r in zip(*text, strict=True))
+    if isinstance(rows, np.ndarray) and rows.ndim == 2 and rows.dtype == np.float64:
+        if rows.shape[0] == 0:
             return
-        if isinstance(rows, np.ndarray):
-            rows = rows.tolist()  # Python floats: repr without a per-value numpy conversion
-        fh.writelines(",".join(map(repr, map(float, r))) + "\n" for r in rows)
+        text = [_column_reprs(np.ascontiguousarray(rows[:, j])) for j in range(rows.shape[1])]
+        fh.writelines(",".join(r) + "\n" for r in zip(*text, strict=True))
+        return
+    if isinstance(rows, np.ndarray):
+        rows = rows.tolist()  # Python floats: repr without a per-value numpy conversion
+    fh.writelines(",".join(map(repr, map(float, r))) + "\n" for r in rows)
 
 
 def _column_reprs(col: np.ndarray) -> list[str]:

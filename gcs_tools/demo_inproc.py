@@ -22,17 +22,82 @@ def _shipped(name: str) -> str:
     return str(resources.files("sim.scenarios").joinpath(name))
 
 
-def _fork(target, *args):
-    """target(*args) in a forked child (started), or None where there is no fork."""
-    import multiprocessing
+class StreamedFlight:
+    """flight.csv and the figures made by a forked child from the rows as the flight makes
+    them: the float reprs (about a second of a demo's CPU) and the plotting library's
+    import run beside the flight, the figures once it has ended. The CSV's bytes are those
+    of contract.csvlog.write_rows. ``rows(sim_rows, fcu_rows)`` is _fly's rows_out,
+    ``close()`` ends the stream, ``wait()`` is the child's exit code. ``start`` returns None
+    where there is no fork; the caller then writes and plots itself."""
 
-    try:
-        ctx = multiprocessing.get_context("fork")
-    except ValueError:
-        return None
-    proc = ctx.Process(target=target, args=args)
-    proc.start()
-    return proc
+    def __init__(self, proc, send) -> None:
+        self._proc, self._send = proc, send
+
+    @classmethod
+    def start(cls, out: Path, plots: bool) -> StreamedFlight | None:
+        import multiprocessing
+
+        try:
+            ctx = multiprocessing.get_context("fork")
+        except ValueError:
+            return None
+        recv, send = ctx.Pipe(duplex=False)
+        proc = ctx.Process(target=_write_streamed, args=(out, plots, recv, send), daemon=True)
+        proc.start()
+        recv.close()
+        return cls(proc, send)
+
+    def rows(self, sim_rows: list[tuple], fcu_rows: list[tuple]) -> None:
+        self._send.send((sim_rows, fcu_rows))
+
+    def close(self) -> None:
+        self._send.close()
+
+    def wait(self) -> int:
+        self.close()
+        self._proc.join()
+        return self._proc.exitcode
+
+    def kill(self) -> None:
+        self.close()
+        self._proc.kill()
+        self._proc.join()
+
+
+def _write_streamed(out: Path, plots: bool, recv, send) -> None:
+    """The child of StreamedFlight: flight.csv (COLUMNS of the joined sim and fcu rows, each
+    value the repr of its float64) until the parent closes the pipe, then the figures."""
+    from contract.csvlog import write_rows
+    from fcu.flight import FCU_COLUMNS
+    from gcs_tools.inproc import COLUMNS
+    from sim.simulation import SIM_COLUMNS
+
+    send.close()
+    if plots:  # imported while the flight goes on
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot  # noqa: F401
+    names = (*SIM_COLUMNS, *FCU_COLUMNS[1:])
+    order = [names.index(c) for c in COLUMNS]
+    chunks = []
+    with open(out / "flight.csv", "w", newline="") as fh:
+        fh.write(",".join(COLUMNS) + "\n")
+        while True:
+            try:
+                sim_rows, fcu_rows = recv.recv()
+            except EOFError:
+                break
+            rows = np.column_stack((np.array(sim_rows, dtype=float).reshape(-1, len(SIM_COLUMNS)),
+                                    np.array(fcu_rows, dtype=float).reshape(-1, len(FCU_COLUMNS))[:, 1:]))
+            rows = rows[:, order]
+            write_rows(fh, None, rows)
+            chunks.append(rows)
+    if plots:
+        from gcs_tools.demo import plot_flight
+
+        rows = np.concatenate(chunks) if chunks else np.empty((0, len(COLUMNS)))
+        plot_flight({c: rows[:, j] for j, c in enumerate(COLUMNS)}, out)
 
 
 def run_demo_inprocess(out: Path, *, scenario_path: str | None = None, script_path: str | None = None,
@@ -65,7 +130,16 @@ def run_demo_inprocess(out: Path, *, scenario_path: str | None = None, script_pa
     print(f"demo: in process on sim time, scenario {scenario.name}, mission {Path(_shipped('demo.plan')).name} "
           f"with a payload pickup and drop", flush=True)
     texts: list[str] = []
-    run, record = run_ground_inproc(scenario, steps, log=texts.append)
+    child = StreamedFlight.start(out, plots)
+    try:
+        run, record = run_ground_inproc(scenario, steps, log=texts.append,
+                                        rows_out=child.rows if child is not None else None)
+    except BaseException:
+        if child is not None:
+            child.kill()
+        raise
+    if child is not None:
+        child.close()
     refused = [(t, what, r) for t, what, r in record.results if not r.endswith("ACCEPTED")]
     for t, what, r in refused:
         print(f"demo: FAILED: script step {what} at t = {t:.2f} s: {r}", file=sys.stderr)
@@ -79,19 +153,13 @@ def run_demo_inprocess(out: Path, *, scenario_path: str | None = None, script_pa
     (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2))
     print(f"flew {cols['t_s'][-1]:.2f} s of sim time in {run.wall_s:.2f} s wall ({run.steps} steps)")
     print(format_summary(summary), flush=True)
-    # The CSV (about a second of float reprs) is written by a forked child while this
-    # process draws the figures: on two cores the two take the time of the longer.
-    rows = np.column_stack([cols[c] for c in COLUMNS])
-    writer = _fork(write_rows, str(out / "flight.csv"), COLUMNS, rows) if plots else None
-    if writer is None:
-        write_rows(str(out / "flight.csv"), COLUMNS, rows)
-    if plots:
-        plot_flight(cols, out)
-    if writer is not None:
-        writer.join()
-        if writer.exitcode != 0:
-            print(f"demo: writing flight.csv failed (exit {writer.exitcode})", file=sys.stderr)
-            return 1
+    if child is None:
+        write_rows(str(out / "flight.csv"), COLUMNS, np.column_stack([cols[c] for c in COLUMNS]))
+        if plots:
+            plot_flight(cols, out)
+    elif (code := child.wait()) != 0:
+        print(f"demo: writing flight.csv or the figures failed (exit {code})", file=sys.stderr)
+        return 1
     print(f"demo: wrote {out}: summary.json, flight.csv{', *.png' if plots else ''}")
     ok = (not refused and run.diverged_at_s is None and demo_ok(summary, not scenario.sensors.truth)
           and summary["landed_disarmed_s"] is not None)

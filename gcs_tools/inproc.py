@@ -49,6 +49,9 @@ COLUMNS = (
 )
 
 
+ROWS_CHUNK = 4096  # periods of rows handed to _fly's rows_out at a time
+
+
 class ScenarioFailed(RuntimeError):
     pass
 
@@ -138,17 +141,21 @@ class WireMeasurements:
 def _fly(sim: Simulation, autopilot: Autopilot, config: FlightConfig, name: str, *, quantise: bool,
          record: bool = True, progress: Callable[[int], None] | None = None,
          before: Callable[[int], None] | None = None, after: Callable[[int], None] | None = None,
-         stop: Callable[[], bool] | None = None, home: tuple[float, float, float] | None = None) -> RunResult:
+         stop: Callable[[], bool] | None = None, home: tuple[float, float, float] | None = None,
+         rows_out: Callable[[list[tuple], list[tuple]], None] | None = None) -> RunResult:
     """The one in-process loop: each period the sim's odometry (float32 as on the wire with
     ``quantise``), ``before(now_us)``, the vehicle tick, ``after(now_us)``, the rows, then
     the gripper channel and the command to the sim; until the sim's end, ``stop()`` or a
-    divergence."""
+    divergence. ``rows_out(sim_rows, fcu_rows)`` (with ``record``) is handed the rows as
+    they accumulate, ROWS_CHUNK periods at a time and the rest at the end (a log written
+    while the flight goes on)."""
     sim_rows: list[tuple] = []
     fcu_rows: list[tuple] = []
     diverged_at = None
     every = max(1, sim.n_steps // 200)
     sensors = getattr(sim, "sensors", None) is not None
     wire = WireMeasurements(sim.scenario.sensors.origin, home) if sensors and quantise else None
+    handed = 0  # rows given to rows_out so far
     t0 = time.perf_counter()
     while True:
         now_us = sim.time_usec
@@ -169,6 +176,9 @@ def _fly(sim: Simulation, autopilot: Autopilot, config: FlightConfig, name: str,
         if record:
             sim_rows.append(sim.row())
             fcu_rows.append(autopilot.row())
+            if rows_out is not None and len(sim_rows) - handed >= ROWS_CHUNK:
+                rows_out(sim_rows[handed:], fcu_rows[handed:])
+                handed = len(sim_rows)
         if sim.done or (stop is not None and stop()):
             break
         if cmd.gripper:
@@ -181,6 +191,8 @@ def _fly(sim: Simulation, autopilot: Autopilot, config: FlightConfig, name: str,
         if progress is not None and sim.step_index % every == 0:
             progress(every)
     wall = time.perf_counter() - t0
+    if rows_out is not None and record:
+        rows_out(sim_rows[handed:], fcu_rows[handed:])
     cols = join_columns(sim_rows, fcu_rows) if record else {}
     return RunResult(run_name(config), name, config, cols, sim.step_index, wall, diverged_at)
 
@@ -198,7 +210,8 @@ def join_columns(sim_rows: list[tuple], fcu_rows: list[tuple]) -> dict[str, np.n
 
 def run_ground_inproc(scenario: Scenario, steps, *, config: FlightConfig | None = None,
                       quantise: bool = True, stop_when_landed: bool = True,
-                      home: tuple[float, float, float] | None = None, log=None) -> tuple[RunResult, object]:
+                      home: tuple[float, float, float] | None = None, log=None,
+                      rows_out: Callable[[list[tuple], list[tuple]], None] | None = None) -> tuple[RunResult, object]:
     """Fly a ground scenario (``[reference] kind = "ground"``) in one process: the vehicle's
     ground link and Commander driven by a scripted ground station (fcu.script) on sim time,
     no sockets. The same script given to `quadsitl fcu --script` in lockstep flies the same
@@ -225,5 +238,6 @@ def run_ground_inproc(scenario: Scenario, steps, *, config: FlightConfig | None 
                quantise=quantise, home=home,
                before=lambda now_us: ground.before_step(link, now_us),
                after=lambda now_us: ground.observe(link.poll(now_us), now_us),
-               stop=lambda: stop_when_landed and ground.done and ground.record.landed_disarmed_s is not None)
+               stop=lambda: stop_when_landed and ground.done and ground.record.landed_disarmed_s is not None,
+               rows_out=rows_out)
     return run, ground.record

@@ -1,0 +1,35 @@
+"""demo --in-process writes flight.csv in a forked child from the rows as the flight makes
+them (gcs_tools.demo_inproc.StreamedFlight): the same bytes as writing the joined columns.
+
+GIVEN a short in-process flight whose rows are handed out in chunks as they accumulate
+WHEN the child writes them and the run's columns are written the ordinary way
+THEN the two files are byte for byte the same.
+"""
+
+import numpy as np
+
+from contract.csvlog import write_rows
+from fcu.autopilot import Autopilot
+from fcu.flight import FlightCore
+from gcs_tools import inproc
+from gcs_tools.demo_inproc import StreamedFlight
+from gcs_tools.inproc import COLUMNS, _fly, scenario_config
+from sim.scenario import loads_scenario, scenario_variant
+from sim.simulation import Simulation
+
+
+def test_streamed_csv_is_the_joined_columns_csv(tmp_path, monkeypatch):
+    monkeypatch.setattr(inproc, "ROWS_CHUNK", 300)  # several chunks and a remainder
+    scenario = loads_scenario(scenario_variant("practical", duration_s=1.0,
+                                               **{"metrics.fitness_window_s": [0.0, 1.0]}), "practical")
+    config, reference = scenario_config(scenario)
+    sim = Simulation(scenario, config.inner_period_us)
+    child = StreamedFlight.start(tmp_path, plots=False)
+    assert child is not None
+    run = _fly(sim, Autopilot(FlightCore(config), reference), config, scenario.name, quantise=True,
+               rows_out=child.rows)
+    assert child.wait() == 0
+    write_rows(str(tmp_path / "joined.csv"), COLUMNS, np.column_stack([run.cols[c] for c in COLUMNS]))
+    streamed = (tmp_path / "flight.csv").read_bytes()
+    assert streamed == (tmp_path / "joined.csv").read_bytes()
+    assert streamed.count(b"\n") == run.steps + 2  # the header and every period, the last included

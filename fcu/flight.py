@@ -209,6 +209,7 @@ class FlightCore:
         ti[:] = 0
         ti[K.I_INNER_PERIOD:K.I_DELAY_STEPS + 1] = periods
         self._ref_obj = None
+        self._now_us = 0
         self._apply_freeze()
         self.last_state: VehicleState | None = None
         if self._px4_pos is not None:
@@ -263,6 +264,7 @@ class FlightCore:
 
     def step(self, state: VehicleState, now_us: int, reference: Reference) -> ActuatorCommand:
         self.last_state = state
+        self._now_us = now_us  # == _i[I_NOW] after the step, as the int it was given
         if reference is not self._ref_src:
             self._set_reference(reference)
         if self._px4_pos is not None:
@@ -366,8 +368,7 @@ class FlightCore:
 
     def row(self) -> tuple:
         """The last step in FCU_COLUMNS order."""
-        K = self._K
-        return (int(self._i[K.I_NOW]) * 1e-6, *self._x.take(self._row_idx).tolist())
+        return (self._now_us * 1e-6, *self._x.take(self._row_idx).tolist())
 
     def _reference(self) -> FlatOutput | None:
         K = self._K
@@ -385,7 +386,7 @@ class FlightCore:
             t = x[K.C_ITGT:K.C_ITGT + 12].tolist()
             tgt = AttitudeTarget((t[0], t[1], t[2]), (t[3], t[4], t[5]), (t[6], t[7], t[8]), (t[9], t[10], t[11]))
         return FlightStatus(
-            time_usec=int(self._i[K.I_NOW]),
+            time_usec=self._now_us,
             reference=self._reference(),
             attitude_target=tgt,
             rate_d_flu_radps=tuple(x[K.C_RATE_D:K.C_RATE_D + 3].tolist()),

@@ -200,6 +200,7 @@ def plot_flight(cols, out: Path) -> list[Path]:
     t = cols["t_s"]
     # fixed margins: constrained_layout measured every text box and took half the time
     MARGINS = dict(left=0.09, right=0.98, bottom=0.09, top=0.97, hspace=0.12)
+    PNG = {"compress_level": 1}  # zlib's fastest: a larger file, a fifth of the encoding time
 
     def line(ax, name, *args, **kwargs):
         ax.plot(*_envelope(t, cols[name]), *args, **kwargs)
@@ -216,7 +217,7 @@ def plot_flight(cols, out: Path) -> list[Path]:
     ax.set_zlabel("z Up (m)")
     ax.legend()
     paths.append(out / "path3d.png")
-    fig.savefig(paths[-1], dpi=110)
+    fig.savefig(paths[-1], dpi=110, pil_kwargs=PNG)
     plt.close(fig)
     fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
     fig.subplots_adjust(**MARGINS)
@@ -231,7 +232,7 @@ def plot_flight(cols, out: Path) -> list[Path]:
         a.grid(alpha=0.3)
         a.legend(fontsize=8)
     paths.append(out / "altitude_mass.png")
-    fig.savefig(paths[-1], dpi=110)
+    fig.savefig(paths[-1], dpi=110, pil_kwargs=PNG)
     plt.close(fig)
     fig, axes = plt.subplots(3, 1, figsize=(9, 6), sharex=True)
     fig.subplots_adjust(**MARGINS)
@@ -242,7 +243,7 @@ def plot_flight(cols, out: Path) -> list[Path]:
         a.grid(alpha=0.3)
     axes[-1].set_xlabel("t (s)")
     paths.append(out / "attitude.png")
-    fig.savefig(paths[-1], dpi=110)
+    fig.savefig(paths[-1], dpi=110, pil_kwargs=PNG)
     plt.close(fig)
     fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
     fig.subplots_adjust(**MARGINS)
@@ -256,7 +257,7 @@ def plot_flight(cols, out: Path) -> list[Path]:
     for a in axes:
         a.grid(alpha=0.3)
     paths.append(out / "inputs.png")
-    fig.savefig(paths[-1], dpi=110)
+    fig.savefig(paths[-1], dpi=110, pil_kwargs=PNG)
     plt.close(fig)
     return paths
 

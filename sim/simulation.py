@@ -149,10 +149,11 @@ class Simulation:
     def row(self) -> tuple:
         """The current state and truth, in SIM_COLUMNS order (zup, SI)."""
         p = self.plant
+        x = p.x  # pos, euler, rate: x[0:3], x[6:9], x[9:12]
+        t_s = self.time_usec * 1e-6
         return (
-            self.time_usec * 1e-6, *p.pos_zup_m, *p.euler_zup_rad, *p.rate_flu_radps,
-            p.mass_kg, *p.w1, *p.w2_at(self.time_usec * 1e-6),
-            *p.inertia_kgm2, *self.actuators.motor_thrust_n,
+            t_s, x[0], x[1], x[2], x[6], x[7], x[8], x[9], x[10], x[11],
+            p.mass_kg, *p.w1, *p.w2_at(t_s), *p.inertia_kgm2, *self.actuators.motor_thrust_n,
         )
 
     def advance(self, motor_cmd_n) -> None:

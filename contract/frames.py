@@ -259,10 +259,14 @@ def state_through_odometry(pos_zup_m: Vec3, vel_zup_mps: Vec3, euler_zup_rad: Ve
 def state_through_odometry_flat(x, quantise: bool = False) -> VehicleState:
     """``state_through_odometry`` of the 12 floats x (pos, vel, euler, rate, zup/FLU: the
     plant's state vector) (contract.frames_kernel.through_odometry)."""
+    k = _kernel()
     if quantise:
-        v = _F32_13.unpack(_F32_13.pack(*_kernel().odometry_fields(*x)))
-        return state_from_fields(*v)
-    return _checked(_kernel().through_odometry(*x), lambda: _kernel().odometry_fields(*x)[3:7])
+        r = k.through_odometry_f32(*x)
+        if r[0] != k.NOT_F32:
+            return _checked(r, lambda: f32(k.odometry_fields(*x)[3:7]))
+        # not finite or beyond float32: struct's rounding (its NaNs, its OverflowError)
+        return state_from_fields(*_F32_13.unpack(_F32_13.pack(*k.odometry_fields(*x))))
+    return _checked(k.through_odometry(*x), lambda: k.odometry_fields(*x)[3:7])
 
 
 EARTH_RADIUS_M = 6_378_137.0  # WGS84 equatorial radius; flat-earth map around an origin

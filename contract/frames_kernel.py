@@ -22,7 +22,7 @@ except ImportError:  # pragma: no cover - numba is a declared dependency
             return args[0]
         return lambda f: f
 
-OK, NO_NORM = 0, 1
+OK, NO_NORM, NOT_F32 = 0, 1, 2
 
 
 @njit(cache=True)
@@ -94,10 +94,50 @@ def state_fields(px, py, pz, qw, qx, qy, qz, vx, vy, vz, p, q, r):
 @njit(cache=True)
 def through_odometry(px, py, pz, vx, vy, vz, ph, th, ps, p, q, r):
     """zup/FLU state (the plant's 12 floats) -> ODOMETRY -> the fcu's state, as (status, pos,
-    vel, euler, rate).
-
-    Without the float32 rounding of the wire: compiled together with it, LLVM narrows some
-    double operations on the rounded values to float ones (exact in most cases, not in all),
-    so the rounding stays outside (frames.state_through_odometry)."""
+    vel, euler, rate); through_odometry_f32 rounds to float32 on the way."""
     v = odometry_fields(px, py, pz, vx, vy, vz, ph, th, ps, p, q, r)
     return state_fields(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10], v[11], v[12])
+
+
+TWO_128 = 3.402823669209385e38  # 2^128: a float32 rounded this far is inf
+
+
+@njit(cache=True)
+def f32(x):
+    """x rounded to float32 and back, as C's (double)(float)x (the wire's rounding, struct's
+    "f"), for a finite x; inf where the float32 would overflow (struct raises there).
+
+    Done in double arithmetic: x + C rounds x to a multiple of float32's spacing in x's
+    binade (C = 1.5 2^(e+29) puts the sum in the binade whose double spacing is that, with
+    the ties to even kept: C is an even multiple of it), and the sum - C is exact. A float
+    conversion pair instead lets LLVM narrow later double arithmetic on the rounded value
+    to float arithmetic, which is not always the same (through_odometry)."""
+    if x == 0.0:
+        return x
+    _, ex = math.frexp(x)
+    e = ex - 1  # 2^e <= |x| < 2^(e+1)
+    if e < -126:
+        e = -126  # float32's subnormals: the spacing of its lowest normal binade
+    if e > 127:
+        return math.inf
+    c = math.ldexp(1.5, e + 29)
+    r = (x + c) - c
+    if r == 0.0:
+        return math.copysign(0.0, x)
+    if abs(r) >= TWO_128:
+        return math.inf
+    return r
+
+
+@njit(cache=True)
+def through_odometry_f32(px, py, pz, vx, vy, vz, ph, th, ps, p, q, r):
+    """``through_odometry`` with the 13 ODOMETRY floats rounded to float32 on the way, as on
+    the wire; status NOT_F32 when one is not finite or beyond float32 (the caller then
+    takes struct's path, with its NaN payloads and its OverflowError)."""
+    v = odometry_fields(px, py, pz, vx, vy, vz, ph, th, ps, p, q, r)
+    z3 = (0.0, 0.0, 0.0)
+    for x in v:
+        if not math.isfinite(x) or math.isinf(f32(x)):
+            return NOT_F32, z3, z3, z3, z3
+    return state_fields(f32(v[0]), f32(v[1]), f32(v[2]), f32(v[3]), f32(v[4]), f32(v[5]), f32(v[6]),
+                        f32(v[7]), f32(v[8]), f32(v[9]), f32(v[10]), f32(v[11]), f32(v[12]))

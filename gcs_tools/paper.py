@@ -17,6 +17,7 @@ import numpy as np
 from contract.csvlog import write_rows
 from fcu.config import FlightConfig
 from fcu.core.thrust import lyapunov_p
+from gcs_tools import background
 from gcs_tools.inproc import COLUMNS, RunResult, run_inproc, scenario_config
 from gcs_tools.metrics import FITNESS_STATES, effort_table, fitness_table, settle_time_s
 from sim.scenario import Scenario
@@ -158,12 +159,18 @@ def run_paper(scenario: Scenario, preset_name: str | None, controllers: list[str
         n = round(scenario.duration_s * 1e6 / base.inner_period_us)
         bar = tqdm(total=n * len(configs), unit="step", unit_scale=True, file=sys.stderr,
                    desc="quadsitl paper", dynamic_ncols=True)
+    # Each run's CSV is written by a forked child while the next run flies (gcs_tools.background).
+    writers = []  # per run: its writer process, None where there is no fork
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
     try:
         for cfg in configs:
             if bar is not None:
                 bar.set_postfix_str(cfg.controller if cfg.controller != "ours" else f"ours-{cfg.thrust.mass_law}")
             res = run_inproc(scenario, cfg, reference, progress=bar.update if bar else None)
             results.append(res)
+            if out_dir is not None:
+                writers.append(background.start(write_csv, out_dir / f"{res.name}.csv", res.cols))
     finally:
         if bar is not None:
             bar.close()
@@ -178,14 +185,17 @@ def run_paper(scenario: Scenario, preset_name: str | None, controllers: list[str
         "paper_table3": PAPER_TABLE3,
     }
     if out_dir is not None:
-        out_dir.mkdir(parents=True, exist_ok=True)
         (out_dir / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2))
-        for r in results:
-            write_csv(out_dir / f"{r.name}.csv", r.cols)
+        for r, w in zip(results, writers, strict=True):
+            if w is None:
+                write_csv(out_dir / f"{r.name}.csv", r.cols)
         if plots:
             from gcs_tools.plots import paper_figures
 
             paper_figures(results, scenario, out_dir)
+        procs = [p for p in writers if p is not None]
+        if any(code != 0 for code in background.wait_all(procs)):
+            raise RuntimeError(f"writing a run's CSV in {out_dir} failed")
     return summary
 
 

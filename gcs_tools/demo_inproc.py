@@ -35,11 +35,10 @@ class StreamedFlight:
 
     @classmethod
     def start(cls, out: Path, plots: bool) -> StreamedFlight | None:
-        import multiprocessing
+        from gcs_tools.background import fork_context
 
-        try:
-            ctx = multiprocessing.get_context("fork")
-        except ValueError:
+        ctx = fork_context()
+        if ctx is None:
             return None
         recv, send = ctx.Pipe(duplex=False)
         proc = ctx.Process(target=_write_streamed, args=(out, plots, recv, send), daemon=True)

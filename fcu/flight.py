@@ -28,7 +28,7 @@ from contract.frames import VehicleState, euler_from_quat, quat_from_euler
 from fcu.config import FlightConfig
 from fcu.core.attitude import AngleLoop, RateStatus
 from fcu.core.baselines import build_laws
-from fcu.core.kernel import RAISE_HOVER_FRACTION
+from fcu.core.kernel import OVERLOAD_HOLD_S, RAISE_HOVER_FRACTION  # noqa: F401 - re-exported
 from fcu.core.mixer import UNSATURATED, LagCompensator, QuadXMixer, Saturation
 from fcu.core.position import AttitudeTarget, PositionLoop
 from fcu.core.px4 import Px4AttitudeControl, Px4PositionControl, _lpf_alpha, thrust_to_attitude
@@ -43,9 +43,9 @@ Vec4 = tuple[float, float, float, float]
 # all there is to tilt at constant altitude (acos 0.9 = 26 deg, under the practical 35 deg
 # limit). +100 % on the practical airframe (T/W 2.5) hovers at 80 %.
 HOVER_FRACTION_MAX = 0.9
-# With the collective held at the top OVERLOAD_HOLD_S while the vertical speed did not grow,
-# the weight exceeds the motors' total thrust, whatever m_hat says (it is frozen meanwhile).
-OVERLOAD_HOLD_S = 0.25  # fcu.core.kernel.OVERLOAD_HOLD_US is this, in us
+# With the collective held at the top OVERLOAD_HOLD_S (fcu.core.kernel, 0.25 s) while the
+# vertical speed did not grow, the weight exceeds the motors' total thrust, whatever m_hat
+# says (it is frozen meanwhile).
 # To lift motors off zero for roll/pitch the mixer may raise the collective up to
 # RAISE_HOVER_FRACTION (fcu.core.kernel, 0.5) of the hover thrust m_hat g, no further: the
 # vehicle still brakes at g / 2 (level) when the z loop asks for less (PX4 without airmode

@@ -107,7 +107,7 @@ REF_PYTHON, REF_PAPER = 0.0, 1.0
 TRAJ_P2 = 7                # in a trajectory parameter vector: 2.0, for pow
 
 RAISE_HOVER_FRACTION = 0.5  # fcu.flight's (the mixer's raise limit as a fraction of m_hat g)
-OVERLOAD_HOLD_US = 0.25 * 1e6
+OVERLOAD_HOLD_S = 0.25  # the collective held at the top this long without climbing: overloaded
 MIN_TILT_COS = 0.2
 
 
@@ -562,6 +562,12 @@ def mix(d, c, thrust_n, tp, tq, tr, max_on, max_n, raise_on, raise_max_n, out, s
 
 
 @njit(cache=True)
+def wrench(d, c, t1, t2, t3, t4):
+    """Four motor thrusts (N, PX4 order) -> (u, tau_p, tau_q, tau_r) (QuadXMixer.wrench_from_motors)."""
+    return t1 + t2 + t3 + t4, d * (-t1 + t2 + t3 - t4), d * (-t1 + t2 - t3 + t4), c * (-t1 - t2 + t3 + t4)
+
+
+@njit(cache=True)
 def limit_motors(d, c, t1, t2, t3, t4, max_on, max_n, raise_on, raise_max_n, out, sat):
     """QuadXMixer.limit_motors into out, sat (as ``mix``)."""
     if not max_on or (0.0 <= t1 <= max_n and 0.0 <= t2 <= max_n and 0.0 <= t3 <= max_n
@@ -569,8 +575,8 @@ def limit_motors(d, c, t1, t2, t3, t4, max_on, max_n, raise_on, raise_max_n, out
         out[0], out[1], out[2], out[3] = t1, t2, t3, t4
         sat[0], sat[1], sat[2], sat[3] = 1.0, 0.0, 1.0, 0.0
         return
-    mix(d, c, t1 + t2 + t3 + t4, d * (-t1 + t2 + t3 - t4), d * (-t1 + t2 - t3 + t4),
-        c * (-t1 - t2 + t3 + t4), max_on, max_n, raise_on, raise_max_n, out, sat)
+    u, tp, tq, tr = wrench(d, c, t1, t2, t3, t4)
+    mix(d, c, u, tp, tq, tr, max_on, max_n, raise_on, raise_max_n, out, sat)
 
 
 @njit(cache=True)
@@ -719,7 +725,7 @@ def post_mix(x, ti, p, raise_max_n, vz, dt):
         ti[I_HAS_TOP] = 1
         ti[I_TOP_SINCE] = now_us
         x[C_TOP_VZ0] = vz
-    elif now_us - ti[I_TOP_SINCE] >= OVERLOAD_HOLD_US:
+    elif now_us - ti[I_TOP_SINCE] >= OVERLOAD_HOLD_S * 1e6:
         x[C_OVERLOADED] = 1.0 if vz <= x[C_TOP_VZ0] else 0.0
     apply_freeze(x)
 

@@ -24,9 +24,6 @@ import numpy as np
 Vec4 = tuple[float, float, float, float]
 Vec3 = tuple[float, float, float]
 
-# (roll sign, pitch sign, yaw sign) per motor, in PX4 quad-X order.
-_SIGNS = ((-1.0, -1.0, -1.0), (1.0, 1.0, -1.0), (1.0, -1.0, 1.0), (-1.0, 1.0, 1.0))
-
 
 @dataclass(frozen=True, slots=True)
 class Saturation:
@@ -78,20 +75,13 @@ class QuadXMixer:
         self.c = yaw_moment_per_thrust_m
 
     def wrench_from_motors(self, thrust_n: Vec4) -> tuple[float, Vec3]:
-        """Four motor thrusts (N) -> (u in N, tau FLU in N m)."""
-        t1, t2, t3, t4 = thrust_n
-        return (
-            t1 + t2 + t3 + t4,
-            (self.d * (-t1 + t2 + t3 - t4), self.d * (-t1 + t2 - t3 + t4), self.c * (-t1 - t2 + t3 + t4)),
-        )
+        """Four motor thrusts (N) -> (u in N, tau FLU in N m) (fcu.core.kernel.wrench)."""
+        u, tp, tq, tr = _kernel().wrench(self.d, self.c, *map(float, thrust_n))
+        return u, (tp, tq, tr)
 
     def motors_from_wrench(self, thrust_n: float, torque_flu_nm: Vec3) -> Vec4:
-        """The exact inverse of ``wrench_from_motors`` (no limits)."""
-        a = 0.25 * thrust_n
-        bp = 0.25 * torque_flu_nm[0] / self.d
-        bq = 0.25 * torque_flu_nm[1] / self.d
-        br = 0.25 * torque_flu_nm[2] / self.c
-        return tuple(a + s[0] * bp + s[1] * bq + s[2] * br for s in _SIGNS)
+        """The exact inverse of ``wrench_from_motors`` (no limits): ``mix`` without a limit."""
+        return self.mix(thrust_n, torque_flu_nm, None)[0]
 
     def mix(self, thrust_n: float, torque_flu_nm: Vec3, max_n: float | None,
             raise_max_n: float | None = None) -> tuple[Vec4, Saturation]:

@@ -416,7 +416,7 @@ def angle_update(s, p, ph, th, ps, rp, rq, rr, ed0, ed1, ed2, ted0, ted1, ted2, 
     k0, k1, k2 = p[0], p[1], p[2]
     cph, sph, cth, sth = math.cos(ph), math.sin(ph), math.cos(th), math.sin(th)
     e0, e1, e2 = ph - ed0, th - ed1, wrap_pi(ps - ed2)
-    if p[3] != 0.0:  # AngleLoop._differenced
+    if p[3] != 0.0:  # "difference": eta2_d', eta2_d'' by backward differences of eta2_d
         if s[3] == 0.0:
             d0, d1, d2, dd0, dd1, dd2 = ted0, ted1, ted2, tdd0, tdd1, tdd2
         else:
@@ -433,7 +433,7 @@ def angle_update(s, p, ph, th, ps, rp, rq, rr, ed0, ed1, ed2, ted0, ted1, ted2, 
     n0 = h0 - sth * h2
     n1 = cph * h1 + sph * cth * h2
     n2 = -sph * h1 + cph * cth * h2
-    if p[4] != 0.0:  # AngleLoop._filtered_derivative
+    if p[4] != 0.0:  # "filtered": nu2_d' a low-passed difference of nu2_d
         if s[14] == 0.0:
             s[11], s[12], s[13], s[14] = n0, n1, n2, 1.0
             return n0, n1, n2, s[8], s[9], s[10]
@@ -715,7 +715,7 @@ def post_mix(x, ti, p, raise_max_n, vz, dt):
         lag_update(x[X_L:X_L + N_XL], p[P_L:P_L + N_PL], m[0], m[1], m[2], m[3], dt, True, raise_max_n, m)
         saturated = saturated or x[X_L + 8] != 0.0
     x[C_SATURATED] = 1.0 if saturated else 0.0
-    # FlightCore._watch_overload
+    # the overload watch: the collective at the top OVERLOAD_HOLD_S without climbing
     now_us = ti[I_NOW]
     if x[C_SAT + 1] >= 0.0:
         if ti[I_HAS_TOP] != 0 or x[C_OVERLOADED] != 0.0:

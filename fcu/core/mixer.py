@@ -146,21 +146,25 @@ class LagCompensator:
         self._p = np.zeros(K.N_PL)
         self._out = np.zeros(4)
         self.mixer = mixer
-        self.tau_s = tau_s
-        self.max_n = max_n
-        self.boost_max = boost_max
+        self._tau_s, self._max_n, self._boost_max = tau_s, max_n, boost_max
+        self._params()
         self.reset()
+
+    # The model's time constant (s), the motor limit (N) and the boost cap: settable between
+    # updates (a parameter change), each written through to the kernel's parameters.
+    tau_s = property(lambda self: self._tau_s, lambda self, v: self._set("_tau_s", v))
+    max_n = property(lambda self: self._max_n, lambda self, v: self._set("_max_n", v))
+    boost_max = property(lambda self: self._boost_max, lambda self, v: self._set("_boost_max", v))
+
+    def _set(self, name: str, value) -> None:
+        setattr(self, name, value)
+        self._params()
 
     def _params(self) -> None:
         m = self.mixer
-        self._p[:] = (self.tau_s, 0.0 if self.max_n is None else 1.0, self.max_n or 0.0,
-                      0.0 if self.boost_max is None else 1.0, self.boost_max or 0.0, 0.0 if m is None else 1.0,
+        self._p[:] = (self._tau_s, 0.0 if self._max_n is None else 1.0, self._max_n or 0.0,
+                      0.0 if self._boost_max is None else 1.0, self._boost_max or 0.0, 0.0 if m is None else 1.0,
                       0.0 if m is None else m.d, 0.0 if m is None else m.c)
-
-    def __setattr__(self, name, value) -> None:
-        object.__setattr__(self, name, value)
-        if name in ("tau_s", "max_n", "boost_max") and "boost_max" in self.__dict__:
-            self._params()
 
     @property
     def model_n(self) -> list[float] | None:

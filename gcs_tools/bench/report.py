@@ -1,8 +1,9 @@
 """`quadsitl bench all`: every speed figure of issue 13 in one run, as ratios where they are.
 
 In process: the paper preset (seconds per run, control periods/s) and the practical preset
-(control periods/s). Lockstep: the floor and sim + fcu, free and pinned to one core, the
-median of ``runs`` each and the ratio of the medians; Zenoh on against off (medians).
+(control periods/s). Lockstep: the floor and sim + fcu, free and pinned to one core, and
+both with --spin (free), the median of ``runs`` each and the ratio of the medians; Zenoh on
+against off (medians).
 `quadsitl demo` and `quadsitl demo --in-process` as a user runs them, each a fresh process
 (cold start included), and the cold start alone (a fresh interpreter importing the fcu and
 the sim). Memory: the in-process run's peak RSS. Nothing here is a test: the figures go in
@@ -23,10 +24,12 @@ from gcs_tools.bench.lockstep import bench_floor
 from gcs_tools.up import FREE_GROUND
 
 
-def _lockstep_rate(path: str, cpu: int | None, zenoh: bool) -> float:
+def _lockstep_rate(path: str, cpu: int | None, zenoh: bool, spin: bool = False) -> float:
     from gcs_tools.up import run_up
 
-    r = run_up(path, speed=0.0, out=None, echo=False, ground_bind=FREE_GROUND, pin_cpu=cpu, zenoh=zenoh)
+    flag = ["--spin"] if spin else []
+    r = run_up(path, speed=0.0, out=None, echo=False, ground_bind=FREE_GROUND, pin_cpu=cpu, zenoh=zenoh,
+               extra_fcu=flag, extra_sim=flag)
     st = r["sim_stats"]
     if st is None or st["exit"] != "done":
         raise RuntimeError("the lockstep run failed: " + " | ".join(r["sim_lines"][-2:] + r["fcu_lines"][-2:]))
@@ -66,6 +69,12 @@ def bench_all(runs: int = 5, lockstep_s: float = 6.0, floor_steps: int = 20000) 
             out[f"lockstep_{label}"] = statistics.median(steps)
             out[f"ratio_{label}"] = out[f"lockstep_{label}"] / out[f"floor_{label}"]
             out[f"runs_{label}"] = {"floor": floors, "lockstep": steps}
+        # --spin: both processes busy-poll (free only: two spinners on one core starve each other)
+        floors = [bench_floor(floor_steps, None, spin=True) for _ in range(runs)]
+        steps = [_lockstep_rate(str(path), None, zenoh=False, spin=True) for _ in range(runs)]
+        out["floor_spin"], out["lockstep_spin"] = statistics.median(floors), statistics.median(steps)
+        out["ratio_spin"] = out["lockstep_spin"] / out["floor_spin"]
+        out["runs_spin"] = {"floor": floors, "lockstep": steps}
         offs, ons = [], []
         for _ in range(runs):  # alternated, so load drifts hit both alike
             offs.append(_lockstep_rate(str(path), None, zenoh=False))
@@ -87,6 +96,8 @@ def format_all(r: dict) -> str:
         f"practical {r['practical_steps_per_s']:.0f} periods/s, max RSS {r['inproc_max_rss_mb']:.0f} MB",
         *(f"  lockstep {label:<6} floor {r[f'floor_{label}']:7.0f} steps/s, sim+fcu {r[f'lockstep_{label}']:7.0f} "
           f"steps/s, ratio {r[f'ratio_{label}']:.2f} (medians of {n})" for label in ("free", "pinned")),
+        f"  lockstep --spin floor {r['floor_spin']:7.0f} steps/s, sim+fcu {r['lockstep_spin']:7.0f} steps/s, ratio "
+        f"{r['ratio_spin']:.2f}, x{r['lockstep_spin'] / r['lockstep_free']:.2f} the default (free, medians of {n})",
         f"  Zenoh      off {r['zenoh_off']:.0f}, on {r['zenoh_on']:.0f} steps/s: costs {r['zenoh_cost_pct']:.1f} % "
         f"(medians of {n})",
         f"  demo       lockstep {r['demo_s']:.1f} s, in process {r['demo_inproc_s']:.1f} s (fresh processes, "

@@ -154,9 +154,9 @@ def test_a_campaign_on_a_local_cluster_writes_every_sample_once_and_a_summary(tm
 
 
 def test_a_worker_killed_mid_campaign_on_a_scheduler_loses_no_sample(tmp_path, procs):
-    # GIVEN `dask scheduler` and two `dask worker` processes, and 32 flights of 3 s
+    # GIVEN `dask scheduler` and two `dask worker` processes, and 64 flights of 6 s
     addr, _, workers = start_scheduler(procs)
-    spec = write_spec(tmp_path, draws=4, duration=3.0)
+    spec = write_spec(tmp_path, draws=8, duration=6.0)
     out = tmp_path / "out"
     camp = procs.start("campaign", campaign_argv(spec, out, "--scheduler", addr, "--no-plots"))
     # WHEN one worker is SIGKILLed while it flies a sample
@@ -182,16 +182,17 @@ def test_a_worker_killed_mid_campaign_on_a_scheduler_loses_no_sample(tmp_path, p
     assert camp.wait(timeout=240) == 0, procs.log(camp)
     rows = rows_of(out)
     samples = [x["sample"] for x in rows]
-    assert sorted(samples) == list(range(32)), samples
+    assert sorted(samples) == list(range(64)), samples
     assert all(x["status"] == "ok" for x in rows), [(x["sample"], x["error"]) for x in rows if x["status"] != "ok"]
     pids = {int(x["worker"].rsplit(":", 1)[1]) for x in rows}
     assert workers[1].pid in pids
 
 
 def test_a_campaign_killed_then_rerun_resumes_and_flies_each_sample_once(tmp_path, procs):
-    # GIVEN a scheduler with two workers and a campaign of 32 flights of 3 s
+    # GIVEN a scheduler with two workers and a campaign of 64 flights of 6 s (rows are
+    # flushed every 2 s or 50 rows: the first part comes while most are still to fly)
     addr, _, _ = start_scheduler(procs)
-    spec = write_spec(tmp_path, draws=4, duration=3.0)
+    spec = write_spec(tmp_path, draws=8, duration=6.0)
     out = tmp_path / "out"
     camp = procs.start("campaign1", campaign_argv(spec, out, "--scheduler", addr, "--no-plots"))
     # WHEN the campaign process is SIGKILLed once its first rows are on disk
@@ -202,14 +203,14 @@ def test_a_campaign_killed_then_rerun_resumes_and_flies_each_sample_once(tmp_pat
     camp.send_signal(signal.SIGKILL)
     camp.wait(timeout=10)
     first = {x["sample"] for x in rows_of(out)}
-    assert 0 < len(first) < 32
+    assert 0 < len(first) < 64
     # THEN the same command again flies the rest only, and every sample is there once
     r = subprocess.run(campaign_argv(spec, out, "--scheduler", addr, "--no-plots"), capture_output=True,
                        text=True, timeout=240, cwd=ROOT, stdin=subprocess.DEVNULL)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert f"flew {32 - len(first)} samples" in r.stdout and f"{len(first)} were done before" in r.stdout, r.stdout
+    assert f"flew {64 - len(first)} samples" in r.stdout and f"{len(first)} were done before" in r.stdout, r.stdout
     samples = [x["sample"] for x in rows_of(out)]
-    assert sorted(samples) == list(range(32))
+    assert sorted(samples) == list(range(64))
 
 
 def test_a_replayed_sample_flies_the_same_trajectory_in_lockstep(tmp_path):

@@ -191,7 +191,11 @@ def _envelope(t: np.ndarray, y: np.ndarray, buckets: int = 1500) -> tuple[np.nda
     return np.concatenate((tt, t[m:])), np.concatenate((yy, y[m:]))
 
 
-def plot_flight(cols, out: Path) -> list[Path]:
+FLIGHT_FIGURES = ("path3d", "altitude_mass", "attitude", "inputs")
+
+
+def plot_flight(cols, out: Path, which: tuple[str, ...] = FLIGHT_FIGURES) -> list[Path]:
+    """The demo's figures (FLIGHT_FIGURES, or those named in ``which``) as PNGs in ``out``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -205,60 +209,66 @@ def plot_flight(cols, out: Path) -> list[Path]:
     def line(ax, name, *args, **kwargs):
         ax.plot(*_envelope(t, cols[name]), *args, **kwargs)
 
+    def path3d():
+        fig = plt.figure(figsize=(7, 6))
+        ax = fig.add_subplot(projection="3d")
+        step = max(1, len(t) // 3000)  # the path is smooth: every step-th sample
+        ax.plot(cols["x_m_d"][::step], cols["y_m_d"][::step], cols["z_m_d"][::step], "k", lw=1, alpha=0.6,
+                label="setpoint")
+        ax.plot(cols["x_m"][::step], cols["y_m"][::step], cols["z_m"][::step], lw=1.2, label="flown")
+        ax.set_xlabel("x North (m)")
+        ax.set_ylabel("y West (m)")
+        ax.set_zlabel("z Up (m)")
+        ax.legend()
+        return fig
+
+    def altitude_mass():
+        fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
+        fig.subplots_adjust(**MARGINS)
+        line(axes[0], "z_m_d", "k", lw=1, alpha=0.6, label="z setpoint")
+        line(axes[0], "z_m", label="z")
+        axes[0].set_ylabel("altitude (m)")
+        line(axes[1], "mass_true_kg", "k", lw=1.5, label="true mass")
+        line(axes[1], "mass_est_kg", label="m_hat")
+        axes[1].set_ylabel("mass (kg)")
+        axes[1].set_xlabel("t (s)")
+        for a in axes:
+            a.grid(alpha=0.3)
+            a.legend(fontsize=8)
+        return fig
+
+    def attitude():
+        fig, axes = plt.subplots(3, 1, figsize=(9, 6), sharex=True)
+        fig.subplots_adjust(**MARGINS)
+        for a, (c, lab) in zip(axes, (("phi_rad", "phi"), ("theta_rad", "theta"), ("psi_rad", "psi")), strict=True):
+            line(a, c + "_d", "k", lw=1, alpha=0.6)
+            line(a, c)
+            a.set_ylabel(f"{lab} (rad)")
+            a.grid(alpha=0.3)
+        axes[-1].set_xlabel("t (s)")
+        return fig
+
+    def inputs():
+        fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+        fig.subplots_adjust(**MARGINS)
+        line(axes[0], "u_n")
+        axes[0].set_ylabel("u (N)")
+        for i in range(1, 5):
+            line(axes[1], f"motor{i}_n", lw=0.8, label=f"motor {i}")
+        axes[1].set_ylabel("motor thrust (N)")
+        axes[1].legend(fontsize=7, ncol=4)
+        axes[-1].set_xlabel("t (s)")
+        for a in axes:
+            a.grid(alpha=0.3)
+        return fig
+
+    makers = {"path3d": path3d, "altitude_mass": altitude_mass, "attitude": attitude, "inputs": inputs}
     paths = []
-    fig = plt.figure(figsize=(7, 6))
-    ax = fig.add_subplot(projection="3d")
-    step = max(1, len(t) // 3000)  # the path is smooth: every step-th sample
-    ax.plot(cols["x_m_d"][::step], cols["y_m_d"][::step], cols["z_m_d"][::step], "k", lw=1, alpha=0.6,
-            label="setpoint")
-    ax.plot(cols["x_m"][::step], cols["y_m"][::step], cols["z_m"][::step], lw=1.2, label="flown")
-    ax.set_xlabel("x North (m)")
-    ax.set_ylabel("y West (m)")
-    ax.set_zlabel("z Up (m)")
-    ax.legend()
-    paths.append(out / "path3d.png")
-    fig.savefig(paths[-1], dpi=110, pil_kwargs=PNG)
-    plt.close(fig)
-    fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
-    fig.subplots_adjust(**MARGINS)
-    line(axes[0], "z_m_d", "k", lw=1, alpha=0.6, label="z setpoint")
-    line(axes[0], "z_m", label="z")
-    axes[0].set_ylabel("altitude (m)")
-    line(axes[1], "mass_true_kg", "k", lw=1.5, label="true mass")
-    line(axes[1], "mass_est_kg", label="m_hat")
-    axes[1].set_ylabel("mass (kg)")
-    axes[1].set_xlabel("t (s)")
-    for a in axes:
-        a.grid(alpha=0.3)
-        a.legend(fontsize=8)
-    paths.append(out / "altitude_mass.png")
-    fig.savefig(paths[-1], dpi=110, pil_kwargs=PNG)
-    plt.close(fig)
-    fig, axes = plt.subplots(3, 1, figsize=(9, 6), sharex=True)
-    fig.subplots_adjust(**MARGINS)
-    for a, (c, lab) in zip(axes, (("phi_rad", "phi"), ("theta_rad", "theta"), ("psi_rad", "psi")), strict=True):
-        line(a, c + "_d", "k", lw=1, alpha=0.6)
-        line(a, c)
-        a.set_ylabel(f"{lab} (rad)")
-        a.grid(alpha=0.3)
-    axes[-1].set_xlabel("t (s)")
-    paths.append(out / "attitude.png")
-    fig.savefig(paths[-1], dpi=110, pil_kwargs=PNG)
-    plt.close(fig)
-    fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
-    fig.subplots_adjust(**MARGINS)
-    line(axes[0], "u_n")
-    axes[0].set_ylabel("u (N)")
-    for i in range(1, 5):
-        line(axes[1], f"motor{i}_n", lw=0.8, label=f"motor {i}")
-    axes[1].set_ylabel("motor thrust (N)")
-    axes[1].legend(fontsize=7, ncol=4)
-    axes[-1].set_xlabel("t (s)")
-    for a in axes:
-        a.grid(alpha=0.3)
-    paths.append(out / "inputs.png")
-    fig.savefig(paths[-1], dpi=110, pil_kwargs=PNG)
-    plt.close(fig)
+    for name in which:
+        fig = makers[name]()
+        paths.append(out / f"{name}.png")
+        fig.savefig(paths[-1], dpi=110, pil_kwargs=PNG)
+        plt.close(fig)
     return paths
 
 

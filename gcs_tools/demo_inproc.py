@@ -93,10 +93,33 @@ def _write_streamed(out: Path, plots: bool, recv, send) -> None:
             write_rows(fh, None, rows)
             chunks.append(rows)
     if plots:
-        from gcs_tools.demo import plot_flight
-
         rows = np.concatenate(chunks) if chunks else np.empty((0, len(COLUMNS)))
-        plot_flight({c: rows[:, j] for j, c in enumerate(COLUMNS)}, out)
+        _plot_on_two_cores({c: rows[:, j] for j, c in enumerate(COLUMNS)}, out)
+
+
+def _plot_on_two_cores(cols: dict, out: Path) -> None:
+    """The figures, half of them in a forked grandchild (the flight is over: both cores are
+    free), the rest here; SystemExit(1) if the grandchild failed. os.fork, not
+    multiprocessing: a daemonic process may not start one."""
+    import os
+
+    from gcs_tools.demo import FLIGHT_FIGURES, plot_flight
+
+    half = len(FLIGHT_FIGURES) // 2
+    pid = os.fork()
+    if pid == 0:  # the grandchild: its figures, then out without running the parent's exit hooks
+        code = 1
+        try:
+            plot_flight(cols, out, FLIGHT_FIGURES[half:])
+            code = 0
+        finally:
+            os._exit(code)
+    try:
+        plot_flight(cols, out, FLIGHT_FIGURES[:half])
+    finally:
+        _, status = os.waitpid(pid, 0)
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise SystemExit(1)
 
 
 def run_demo_inprocess(out: Path, *, scenario_path: str | None = None, script_path: str | None = None,

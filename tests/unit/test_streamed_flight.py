@@ -33,3 +33,20 @@ def test_streamed_csv_is_the_joined_columns_csv(tmp_path, monkeypatch):
     streamed = (tmp_path / "flight.csv").read_bytes()
     assert streamed == (tmp_path / "joined.csv").read_bytes()
     assert streamed.count(b"\n") == run.steps + 2  # the header and every period, the last included
+
+
+def test_streamed_figures_are_all_drawn_half_of_them_by_a_grandchild(tmp_path):
+    # GIVEN a short flight streamed to the child with plots on
+    scenario = loads_scenario(scenario_variant("practical", duration_s=0.5,
+                                               **{"metrics.fitness_window_s": [0.0, 0.5]}), "practical")
+    config, reference = scenario_config(scenario)
+    sim = Simulation(scenario, config.inner_period_us)
+    child = StreamedFlight.start(tmp_path, plots=True)
+    assert child is not None
+    _fly(sim, Autopilot(FlightCore(config), reference), config, scenario.name, quantise=True, rows_out=child.rows)
+    # WHEN it has ended; THEN every figure is a PNG, the grandchild's half included, exit 0
+    assert child.wait() == 0
+    from gcs_tools.demo import FLIGHT_FIGURES
+
+    for name in FLIGHT_FIGURES:
+        assert (tmp_path / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name

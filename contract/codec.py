@@ -148,8 +148,9 @@ def odometry_from_msg(msg) -> Odometry:
 
     if msg.frame_id != mavlink.MAV_FRAME_LOCAL_NED or msg.child_frame_id != mavlink.MAV_FRAME_BODY_FRD:
         raise ValueError(f"ODOMETRY frames {msg.frame_id}/{msg.child_frame_id}, expected LOCAL_NED/BODY_FRD")
-    vals = (msg.x, msg.y, msg.z, *msg.q, msg.vx, msg.vy, msg.vz, msg.rollspeed, msg.pitchspeed, msg.yawspeed)
-    if not all(math.isfinite(v) for v in vals):
+    q = msg.q
+    vals = (msg.x, msg.y, msg.z, *q, msg.vx, msg.vy, msg.vz, msg.rollspeed, msg.pitchspeed, msg.yawspeed)
+    if not all(map(math.isfinite, vals)):  # map: the per-step check without a generator frame
         raise ValueError("ODOMETRY has non-finite fields")
     if max(abs(msg.x), abs(msg.y), abs(msg.z)) > MAX_POS_M:
         raise ValueError(f"ODOMETRY position beyond {MAX_POS_M:g} m")
@@ -157,13 +158,13 @@ def odometry_from_msg(msg) -> Odometry:
         raise ValueError(f"ODOMETRY velocity beyond {MAX_VEL_MPS:g} m/s")
     if max(abs(msg.rollspeed), abs(msg.pitchspeed), abs(msg.yawspeed)) > MAX_RATE_RADPS:
         raise ValueError(f"ODOMETRY body rate beyond {MAX_RATE_RADPS:g} rad/s")
-    norm = math.sqrt(sum(c * c for c in msg.q))
+    norm = math.hypot(*q)
     if abs(norm - 1.0) > QUAT_NORM_TOL:
         raise ValueError(f"ODOMETRY quaternion of norm {norm:g}, not a rotation")
     return Odometry(
         time_usec=int(msg.time_usec),
         pos_ned_m=(msg.x, msg.y, msg.z),
-        q_wxyz_ned_frd=tuple(msg.q),
+        q_wxyz_ned_frd=tuple(q),
         vel_frd_mps=(msg.vx, msg.vy, msg.vz),
         rate_frd_radps=(msg.rollspeed, msg.pitchspeed, msg.yawspeed),
     )

@@ -157,7 +157,7 @@ class LockstepServer:
                 self.stats.rejected += 1
                 continue
             motors = tuple(msg.controls[0:4])
-            if not all(math.isfinite(c) for c in motors):
+            if not all(map(math.isfinite, motors)):
                 self.stats.rejected += 1
                 continue
             self._last_heard = now

@@ -79,7 +79,7 @@ class LockstepClient:
         out = []
         system_id = self.codec.mav.srcSystem
         msgs = self.codec.decode(data)
-        if any(m.get_type() == "HIL_SENSOR" for m in msgs):
+        if msgs and (msgs[0].get_type() == "HIL_SENSOR" or any(m.get_type() == "HIL_SENSOR" for m in msgs[1:])):
             return self._sensor_datagram(msgs, system_id)
         for msg in msgs:
             if msg.get_type() != "ODOMETRY" or not from_peer(msg, system_id, SIM_COMPONENT_ID):

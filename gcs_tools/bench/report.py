@@ -76,7 +76,9 @@ def bench_all(runs: int = 5, lockstep_s: float = 6.0, floor_steps: int = 20000) 
         out["ratio_spin"] = out["lockstep_spin"] / out["floor_spin"]
         out["runs_spin"] = {"floor": floors, "lockstep": steps}
         offs, ons = [], []
-        for _ in range(runs):  # alternated, so load drifts hit both alike
+        # alternated, so load drifts hit both alike; at least 9 pairs: single runs swing by
+        # +-7 % here, more than the cost measured
+        for _ in range(max(runs, 9)):
             offs.append(_lockstep_rate(str(path), None, zenoh=False))
             ons.append(_lockstep_rate(str(path), None, zenoh=True))
         out["zenoh_off"], out["zenoh_on"] = statistics.median(offs), statistics.median(ons)
@@ -99,7 +101,7 @@ def format_all(r: dict) -> str:
         f"  lockstep --spin floor {r['floor_spin']:7.0f} steps/s, sim+fcu {r['lockstep_spin']:7.0f} steps/s, ratio "
         f"{r['ratio_spin']:.2f}, x{r['lockstep_spin'] / r['lockstep_free']:.2f} the default (free, medians of {n})",
         f"  Zenoh      off {r['zenoh_off']:.0f}, on {r['zenoh_on']:.0f} steps/s: costs {r['zenoh_cost_pct']:.1f} % "
-        f"(medians of {n})",
+        f"(medians of {max(n, 9)} alternated pairs)",
         f"  demo       lockstep {r['demo_s']:.1f} s, in process {r['demo_inproc_s']:.1f} s (fresh processes, "
         f"cold start included); cold start alone {r['cold_start_s']:.2f} s",
     ])

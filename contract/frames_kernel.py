@@ -14,15 +14,21 @@ from __future__ import annotations
 
 import math
 
-try:
-    from numba import njit
-except ImportError:  # pragma: no cover - numba is a declared dependency
-    def njit(*args, **kwargs):
-        if args and callable(args[0]):
-            return args[0]
-        return lambda f: f
+from numba import njit
 
 OK, NO_NORM, NOT_F32 = 0, 1, 2
+
+
+@njit(cache=True)
+def rotation_zyx(ph, th, ps):
+    """R = Rz(ps) Ry(th) Rx(ph) (body -> world), row-major, as contract.frames.rotation_from_euler
+    computes it: the kernels' one copy."""
+    cph, sph = math.cos(ph), math.sin(ph)
+    cth, sth = math.cos(th), math.sin(th)
+    cps, sps = math.cos(ps), math.sin(ps)
+    return (cth * cps, sph * sth * cps - cph * sps, cph * sth * cps + sph * sps,
+            cth * sps, sph * sth * sps + cph * cps, cph * sth * sps - sph * cps,
+            -sth, sph * cth, cph * cth)
 
 
 @njit(cache=True)

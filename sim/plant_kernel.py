@@ -21,14 +21,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
-try:
-    from numba import njit
-except ImportError:  # pragma: no cover - numba is a declared dependency
-    def njit(*args, **kwargs):
-        if args and callable(args[0]):
-            return args[0]
-        return lambda f: f
+from contract.frames_kernel import rotation_zyx
 
 P_MASS, P_G = 0, 1
 P_W1 = 2            # 3: (Iy - Iz)/Ix, (Iz - Ix)/Iy, (Ix - Iy)/Iz
@@ -83,13 +78,8 @@ def drag_force_flu(vx, vy, vz, thrust_n, cdx, cdy, cdz, kd0, kz0, uref, scales):
 def drag_force_zup(x, thrust_n, prm):
     """The drag force on state x (the air's velocity prm[P_WIND]), zup, N."""
     ph, th, ps = x[6], x[7], x[8]
-    cph, sph = math.cos(ph), math.sin(ph)
-    cth, sth = math.cos(th), math.sin(th)
-    cps, sps = math.cos(ps), math.sin(ps)
     # R_zup_flu = Rz(psi) Ry(theta) Rx(phi); its third column is the thrust axis of (1).
-    r00, r01, r02 = cth * cps, sph * sth * cps - cph * sps, cph * sth * cps + sph * sps
-    r10, r11, r12 = cth * sps, sph * sth * sps + cph * cps, cph * sth * sps - sph * cps
-    r20, r21, r22 = -sth, sph * cth, cph * cth
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_zyx(ph, th, ps)
     va0 = x[3] - prm[P_WIND]
     va1 = x[4] - prm[P_WIND + 1]
     va2 = x[5] - prm[P_WIND + 2]

@@ -25,13 +25,9 @@ from __future__ import annotations
 
 import math
 
-try:
-    from numba import njit
-except ImportError:  # pragma: no cover - numba is a declared dependency
-    def njit(*args, **kwargs):
-        if args and callable(args[0]):
-            return args[0]
-        return lambda f: f
+from numba import njit
+
+from contract.frames_kernel import rotation_zyx
 
 # --- layout of the state buffer x (float64) -------------------------------------------------
 # thrust law (AdaptiveThrust, FixedMassThrust, SlidingModeThrust): m_hat, at_bound (ASMC:
@@ -286,12 +282,7 @@ def drag_force_z(kd, kz, ph, th, ps, fb0, fb1, vz, mass_est_kg, thrust_n, weight
     s = (_max(thrust_n, 0.0) / weight_nominal_n) ** half
     if s <= 0.0:
         return 0.0
-    cph, sph = math.cos(ph), math.sin(ph)
-    cth, sth = math.cos(th), math.sin(th)
-    cps, sps = math.cos(ps), math.sin(ps)
-    r00, r01, r02 = cth * cps, sph * sth * cps - cph * sps, cph * sth * cps + sph * sps
-    r10, r11, r12 = cth * sps, sph * sth * sps + cph * cps, cph * sth * sps - sph * cps
-    r20, r21, r22 = -sth, sph * cth, cph * cth
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_zyx(ph, th, ps)
     k = mass_est_kg / (s * kd)
     va0, va1, va2 = k * fb0, k * fb1, vz
     vb0 = r00 * va0 + r10 * va1 + r20 * va2
@@ -686,12 +677,7 @@ def outer(x, p, pos, vel, eul, rate, dt):
     x[C_THRUST] = u
     max_n = p[P_MAX_N]
     u_fly = u if p[P_MAX_ON] == 0.0 else _min(_max(u, 0.0), 4.0 * max_n)
-    cph, sph = math.cos(ph), math.sin(ph)
-    cth, sth = math.cos(th), math.sin(th)
-    cps, sps = math.cos(ps), math.sin(ps)
-    r00, r01, r02 = cth * cps, sph * sth * cps - cph * sps, cph * sth * cps + sph * sps
-    r10, r11, r12 = cth * sps, sph * sth * sps + cph * cps, cph * sth * sps - sph * cps
-    r20, r21, r22 = -sth, sph * cth, cph * cth
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_zyx(ph, th, ps)
     k = u_fly / _max(m_hat, p[P_MASS_FLOOR])
     rp, rq = rate[0], rate[1]
     acc = (r02 * k, r12 * k, r22 * k - p[P_G])

@@ -134,9 +134,11 @@ def resolve_scenario(name_or_path: str | None) -> str:
 
 
 def cmd_demo(args) -> int:
-    """`quadsitl demo [--scenario S] [--in-process]`: gcs_tools.paper_cmd.cmd_demo on the
-    scenario given (a ground-flown one: ``[reference] kind = "ground"`` and gripper payload
-    events, like demo and demo_realistic)."""
+    """`quadsitl demo [--scenario S] [--in-process] [--compare]`: the mission with a payload
+    pickup and drop, flown in lockstep from the ground link (run_demo) or in one process
+    (gcs_tools.demo_inproc), on the scenario given (a ground-flown one: ``[reference] kind =
+    "ground"`` and gripper payload events, like demo and demo_realistic); --compare adds the
+    in-process comparison with the baselines on the practical scenario."""
     import datetime as _dt
 
     from sim.scenario import ScenarioError, load_scenario

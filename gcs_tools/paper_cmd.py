@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import datetime as _dt
 from pathlib import Path
 
 from fcu.config import CONTROLLERS, ConfigError
@@ -34,27 +33,3 @@ def cmd_paper(args: argparse.Namespace) -> int:
         print(f"\nwrote {out}/summary.json, one CSV per run" + ("" if args.no_plots else " and figures"))
     return 0 if all(r["diverged_at_s"] is None for r in summary["runs"] if r["controller"] == "ours") else 1
 
-
-def cmd_demo(args: argparse.Namespace) -> int:
-    """The main job: a mission with a payload pickup and drop, flown in lockstep from the
-    ground link (gcs_tools/demo.py) or, with --in-process, in one process
-    (gcs_tools/demo_inproc.py); --compare adds the in-process comparison with the
-    baselines on the practical scenario."""
-    out = Path(args.out) if args.out else Path("runs") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    if args.in_process:
-        from gcs_tools.demo_inproc import run_demo_inprocess
-
-        rc = run_demo_inprocess(out)
-    else:
-        from gcs_tools.demo import run_demo
-
-        rc = run_demo(out, speed=args.speed, progress=not args.no_progress)
-    if args.compare:
-        from gcs_tools.paper import format_tables, run_paper
-        from sim.scenario import load_scenario
-
-        print("\ndemo: the practical scenario in process, against the baselines (CLATC, ASMC, PD)")
-        summary = run_paper(load_scenario("practical"), None, ["ours", "clatc", "asmc", "pd"],
-                            out / "comparison", progress=not args.no_progress)
-        print(format_tables(summary))
-    return rc

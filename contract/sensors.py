@@ -42,6 +42,12 @@ class BaroSample:
     pressure_hpa: float
 
 
+# The earth's magnetic field at PX4 SITL's home (WMM, Zurich: about 0.48 gauss at 63.5 deg
+# inclination; declination 0 here), NED, gauss: the sim's default field and the one the
+# fcu's estimator assumes by default.
+EARTH_FIELD_NED_GAUSS = (0.214, 0.0, 0.430)
+
+
 @dataclass(frozen=True, slots=True)
 class MagSample:
     """The magnetic field the magnetometer reads, in body FRD, gauss (HIL_SENSOR xmag..zmag)."""

@@ -50,6 +50,7 @@ from contract.frames import (
     rotation_from_euler,
 )
 from contract.sensors import (
+    EARTH_FIELD_NED_GAUSS,
     BaroSample,
     ImuSample,
     MagSample,
@@ -82,13 +83,12 @@ PX4_BARO_RATE_HZ = 20.0
 PX4_GPS_RATE_HZ = 5.0
 PX4_GPS_DELAY_S = 0.12
 # PX4's Gazebo-classic magnetometer plugin (gazebo_magnetometer_plugin): noise density
-# 0.4e-3 gauss/sqrt(Hz), bias random walk 6.4e-6 gauss/s/sqrt(Hz), 100 Hz. The earth's field
-# at PX4's home (WMM, Zurich): about 0.48 gauss, inclination 63.5 deg; declination 0 here
-# (the estimator's mag_declination_rad must match what the scenario sets).
+# 0.4e-3 gauss/sqrt(Hz), bias random walk 6.4e-6 gauss/s/sqrt(Hz), 100 Hz. The field:
+# contract.sensors.EARTH_FIELD_NED_GAUSS (the fcu's estimator assumes the same; a scenario
+# that sets another must give [fcu.estimator] mag_field_ned_gauss too).
 PX4_MAG_NOISE_DENSITY = 0.4e-3
 PX4_MAG_RANDOM_WALK = 6.4e-6
 PX4_MAG_RATE_HZ = 100.0
-EARTH_FIELD_NED_GAUSS = (0.214, 0.0, 0.430)
 # PX4's default home (gazebo_gps_plugin / SITL: Zurich Irchel park), the flat-earth origin.
 PX4_HOME = (47.397742, 8.545594, 488.0)
 

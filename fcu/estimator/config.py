@@ -18,6 +18,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from contract.sensors import EARTH_FIELD_NED_GAUSS
+
 _DEG = math.pi / 180.0
 
 
@@ -72,10 +74,10 @@ class EstimatorConfig:
     # magnetometer (EKF2's 3-D fusion, EKF2_MAG_TYPE): fused while the position fixes bring no
     # attitude of their own (a mocap's attitude is better); it gives the initial yaw too. The
     # earth's field the fcu assumes (EKF2 looks it up in the WMM): PX4's home, declination 0,
-    # as the sim's default
+    # as the sim's default (contract.sensors)
     fuse_mag: bool = True
     mag_std_gauss: float = 0.01  # per axis; EKF2_MAG_NOISE is 0.05, sized for real interference
-    mag_field_ned_gauss: tuple[float, float, float] = (0.214, 0.0, 0.430)
+    mag_field_ned_gauss: tuple[float, float, float] = EARTH_FIELD_NED_GAUSS
 
     # accelerometer clipping (EKF2's delta_vel_clipping / bad_acc_clipping): a sample with an
     # axis at the range's limit hides an unknown part of the specific force, so the velocity

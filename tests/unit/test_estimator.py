@@ -15,14 +15,20 @@ import numpy as np
 import pytest
 
 from contract.frames import euler_zup_to_ned, pos_zup_to_ned, quat_from_euler, vel_zup_to_ned
-from contract.sensors import ImuSample, MagSample, Measurements, PositionFix, PositionSource
+from contract.sensors import (
+    EARTH_FIELD_NED_GAUSS,
+    ImuSample,
+    MagSample,
+    Measurements,
+    PositionFix,
+    PositionSource,
+)
 from fcu.estimator import Estimator, EstimatorConfig, EstimatorConfigError
 
 G_MPS2 = 9.8
 IMU_HZ = 1000
 MOCAP_EVERY = 10  # 100 Hz
 GYRO_BIAS_FRD_RADPS = np.array([0.006, -0.004, 0.003])
-FIELD_NED_GAUSS = (0.214, 0.0, 0.430)  # sim.sensors' default earth field
 ACCEL_BIAS_FRD_MPS2 = np.array([0.08, -0.06, 0.05])
 
 # position NED: amplitude, rad/s, phase per axis (a sum of one sine per axis, plus offset)
@@ -121,7 +127,7 @@ def run(seed: int, duration_s: float = 12.0, latency_s: float = 0.010, compensat
     mags = None
     if mag_std_gauss is not None:  # a magnetometer at the mocap's rate: the field in FRD + noise
         R = _rot_zyx(*tr.euler_ned_rad.T)
-        mags = np.einsum("nji,j->ni", R, np.array(FIELD_NED_GAUSS)) + rng.normal(0.0, mag_std_gauss, (n, 3))
+        mags = np.einsum("nji,j->ni", R, np.array(EARTH_FIELD_NED_GAUSS)) + rng.normal(0.0, mag_std_gauss, (n, 3))
     est = Estimator(cfg)
     out = np.full((n, 9), np.nan)
     gb = np.full((n, 3), np.nan)

@@ -467,9 +467,9 @@ def scenario_changes(spec: Spec, scenario, values: dict) -> dict:
         seed = int(values["seed"])
         if not scenario.sensors.truth:
             ch["sensors.seed"] = seed
-        if scenario.wind is not None or values.get("wind", "none") != "none":
-            if values.get("wind") != "none":
-                ch["wind.seed"] = seed + 1
+        wind_on = values["wind"] != "none" if "wind" in values else scenario.wind is not None
+        if wind_on:
+            ch["wind.seed"] = seed + 1
     return ch
 
 

@@ -171,8 +171,7 @@ def test_a_worker_killed_mid_campaign_on_a_scheduler_loses_no_sample(tmp_path, p
             addr_of = {w["name"]: a for a, w in info.items()}
             processing = c.processing()
             if "w0" in addr_of and processing.get(addr_of["w0"]):
-                busy = True
-                time.sleep(0.3)  # well inside a flight
+                busy = True  # a flight on it now, most of the 64 still to come
                 break
             time.sleep(0.05)
     assert busy and camp.poll() is None, procs.log(camp)
@@ -189,10 +188,11 @@ def test_a_worker_killed_mid_campaign_on_a_scheduler_loses_no_sample(tmp_path, p
 
 
 def test_a_campaign_killed_then_rerun_resumes_and_flies_each_sample_once(tmp_path, procs):
-    # GIVEN a scheduler with two workers and a campaign of 64 flights of 6 s (rows are
-    # flushed every 2 s or 50 rows: the first part comes while most are still to fly)
+    # GIVEN a scheduler with two workers and a campaign of 160 flights of 2 s (rows are
+    # flushed every 2 s or 50 rows: the first part comes with 110 or more still to fly,
+    # however fast they are)
     addr, _, _ = start_scheduler(procs)
-    spec = write_spec(tmp_path, draws=8, duration=6.0)
+    spec = write_spec(tmp_path, draws=20, duration=2.0)
     out = tmp_path / "out"
     camp = procs.start("campaign1", campaign_argv(spec, out, "--scheduler", addr, "--no-plots"))
     # WHEN the campaign process is SIGKILLed once its first rows are on disk
@@ -203,14 +203,14 @@ def test_a_campaign_killed_then_rerun_resumes_and_flies_each_sample_once(tmp_pat
     camp.send_signal(signal.SIGKILL)
     camp.wait(timeout=10)
     first = {x["sample"] for x in rows_of(out)}
-    assert 0 < len(first) < 64
+    assert 0 < len(first) < 160
     # THEN the same command again flies the rest only, and every sample is there once
     r = subprocess.run(campaign_argv(spec, out, "--scheduler", addr, "--no-plots"), capture_output=True,
                        text=True, timeout=240, cwd=ROOT, stdin=subprocess.DEVNULL)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert f"flew {64 - len(first)} samples" in r.stdout and f"{len(first)} were done before" in r.stdout, r.stdout
+    assert f"flew {160 - len(first)} samples" in r.stdout and f"{len(first)} were done before" in r.stdout, r.stdout
     samples = [x["sample"] for x in rows_of(out)]
-    assert sorted(samples) == list(range(64))
+    assert sorted(samples) == list(range(160))
 
 
 def test_a_replayed_sample_flies_the_same_trajectory_in_lockstep(tmp_path):

@@ -120,11 +120,8 @@ def fcus_seen(st: Stack, ns: str, router_ep: str, sysids: list[int]) -> dict:
     """The helper's view through the router: the fcus alive and their params queryable."""
     probe = st.start("fcus", netns_argv(ns, [sys.executable, HELPER, "fcus", router_ep, "--sysids",
                                              ",".join(map(str, sysids)), "--timeout", "15"]))
-    assert wait_exit(probe, START_S) == 0, _fail(probe, "did not see the fcus")
-    # the process has exited; its last line may still be on the way through the reader thread
-    m = probe.wait_line(re.compile(r"^\{.*\}$"), 5.0)
-    assert m is not None, _fail(probe, "printed no JSON line")
-    return json.loads(m.group(0))
+    assert wait_exit(probe, START_S) == 0, _fail(probe, "did not see the fcus")  # its output read to the end
+    return json.loads(probe.lines[-1])
 
 
 def check_rates(samples: dict[str, list[dict]], sysid: int) -> None:

@@ -192,3 +192,18 @@ payload_fraction = 0.5
     assert row["grab_t_s"] is not None and row["release_t_s"] > row["grab_t_s"]
     assert row["grab_settle_s"] < 1.0 and row["release_settle_s"] < 1.0 and row["mhat_settled"]
     assert row["grab_z_dip_mm"] < 0.0 < row["release_z_dip_mm"]
+
+
+def test_seed_sets_the_sensors_and_the_wind_that_is_on():
+    spec = spec_of("""\
+name = "s"
+scenario = "realistic"
+controllers = ["ours"]
+duration_s = 2.0
+[vary]
+wind = { grid = ["none", "light"] }
+seed = { grid = [5] }
+""")
+    calm, light = (loads_scenario(variant_text(spec, sample(spec, k))) for k in (0, 1))
+    assert calm.wind is None and calm.sensors.seed == 5
+    assert light.wind.turbulence == "light" and light.wind.seed == 6 and light.sensors.seed == 5

@@ -243,6 +243,13 @@ def odometry_from_state(state: VehicleState, time_usec: int) -> Odometry:
     return _new_odometry(time_usec, v[0:3], v[3:7], v[7:10], v[10:13])
 
 
+def odometry_from_flat(x, time_usec: int) -> Odometry:
+    """``odometry_from_state`` of the 12 floats x (pos, vel, euler, rate, zup/FLU: the
+    plant's state vector), bit for bit, without the intermediate VehicleState."""
+    v = _kernel().odometry_fields(*x)
+    return _new_odometry(time_usec, v[0:3], v[3:7], v[7:10], v[10:13])
+
+
 def state_from_odometry(odo: Odometry) -> VehicleState:
     """ODOMETRY in NED/FRD -> the controller's zup/FLU state."""
     return state_from_fields(*odo.pos_ned_m, *odo.q_wxyz_ned_frd, *odo.vel_frd_mps, *odo.rate_frd_radps)

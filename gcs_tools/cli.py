@@ -299,8 +299,8 @@ def _bench(sub) -> None:
     p.add_argument("--samples", type=int, default=40,
                    help="campaign: samples flown per worker count (default: %(default)s)")
     p.add_argument("--duration", type=float,
-                   help="inproc, lockstep, robustness: sim time to run (s; default: the scenario's for inproc "
-                        "and robustness, 6 for lockstep)")
+                   help="inproc, lockstep, all, robustness: sim time to run (s; default: the scenario's for "
+                        "inproc and robustness; 20 for lockstep and all, whose floor runs as many 1 ms periods)")
     p.add_argument("--controllers", default="ours,px4,pd",
                    help="robustness: comma-separated from ours,clatc,asmc,pd,px4; ours flies the scenario's "
                         "mass law (default: %(default)s)")

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from contract.frames import Odometry, VehicleState, odometry_from_state, state_through_odometry_flat
+from contract.frames import Odometry, VehicleState, odometry_from_flat, state_through_odometry_flat
 from contract.sensors import Measurements
 from sim.actuators import make_actuators
 from sim.payload import PayloadEvent, PayloadSchedule
@@ -132,7 +132,7 @@ class Simulation:
         return self._measurements
 
     def odometry(self) -> Odometry:
-        return odometry_from_state(self.state(), self.time_usec)
+        return odometry_from_flat(self.plant.x, self.time_usec)
 
     def fcu_state(self, quantise: bool = False) -> VehicleState:
         """What the fcu makes of this period's odometry (float32 as on the wire with

@@ -38,10 +38,10 @@ def cmd_bench(args) -> int:
         if args.runs < 1:
             print("quadsitl: error: --runs must be at least 1", file=sys.stderr)
             return 2
-        r = bench_all(args.runs, args.duration or 6.0)
+        r = bench_all(args.runs, round((args.duration or 20.0) * 1000))
         print(format_all(r))
     elif args.what == "lockstep":
-        r = bench_lockstep(args.duration or 6.0)
+        r = bench_lockstep(args.duration or 20.0)
         print(format_lockstep(r))
     elif args.what == "inproc":
         r = bench_inproc(args.scenario or "paper", args.duration, profile=args.profile)

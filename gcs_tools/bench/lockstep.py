@@ -123,9 +123,10 @@ def bench_floor(n_steps: int, cpu: int | None, spin: bool = False) -> float:
     return steps / wall
 
 
-def bench_lockstep(duration_s: float = 6.0, floor_steps: int = 20000) -> dict:
+def bench_lockstep(duration_s: float = 20.0) -> dict:
     """The practical scenario for ``duration_s`` of sim time (s) in lockstep, and the floor
-    for ``floor_steps`` periods; steps per second of each (from the sim's --stats-json)."""
+    for as many 1 ms periods; steps per second of each (from the sim's --stats-json)."""
+    floor_steps = round(duration_s * 1000)
     import tempfile
     from pathlib import Path
 

@@ -46,9 +46,9 @@ def _timed(argv: list[str], timeout_s: float) -> float:
     return wall
 
 
-def bench_all(runs: int = 5, lockstep_s: float = 6.0, floor_steps: int = 20000) -> dict:
-    """The figures, each lockstep one the median of ``runs`` runs of ``lockstep_s`` of sim
-    time (s) or ``floor_steps`` floor periods."""
+def bench_all(runs: int = 5, floor_steps: int = 20000) -> dict:
+    """The figures, each lockstep one the median of ``runs`` runs of ``floor_steps`` periods
+    (the floor's, and sim + fcu flying that many 1 ms periods of the practical scenario)."""
     from sim.scenario import scenario_variant
 
     out: dict = {"runs": runs}
@@ -60,18 +60,25 @@ def bench_all(runs: int = 5, lockstep_s: float = 6.0, floor_steps: int = 20000) 
     out["inproc_max_rss_mb"] = max(paper["max_rss_mb"], practical["max_rss_mb"])
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "practical.toml"
+        lockstep_s = floor_steps * 1e-3
         path.write_text(scenario_variant("practical", duration_s=lockstep_s,
                                          **{"metrics.fitness_window_s": [0.0, lockstep_s]}))
+        # floor and sim + fcu alternated, so a slow spell of the machine (single runs swing by
+        # +-10 % here) hits both alike; the same number of periods each
         for label, cpu in (("free", None), ("pinned", 0)):
-            floors = [bench_floor(floor_steps, cpu) for _ in range(runs)]
-            steps = [_lockstep_rate(str(path), cpu, zenoh=False) for _ in range(runs)]
+            floors, steps = [], []
+            for _ in range(runs):
+                floors.append(bench_floor(floor_steps, cpu))
+                steps.append(_lockstep_rate(str(path), cpu, zenoh=False))
             out[f"floor_{label}"] = statistics.median(floors)
             out[f"lockstep_{label}"] = statistics.median(steps)
             out[f"ratio_{label}"] = out[f"lockstep_{label}"] / out[f"floor_{label}"]
             out[f"runs_{label}"] = {"floor": floors, "lockstep": steps}
         # --spin: both processes busy-poll (free only: two spinners on one core starve each other)
-        floors = [bench_floor(floor_steps, None, spin=True) for _ in range(runs)]
-        steps = [_lockstep_rate(str(path), None, zenoh=False, spin=True) for _ in range(runs)]
+        floors, steps = [], []
+        for _ in range(runs):
+            floors.append(bench_floor(floor_steps, None, spin=True))
+            steps.append(_lockstep_rate(str(path), None, zenoh=False, spin=True))
         out["floor_spin"], out["lockstep_spin"] = statistics.median(floors), statistics.median(steps)
         out["ratio_spin"] = out["lockstep_spin"] / out["floor_spin"]
         out["runs_spin"] = {"floor": floors, "lockstep": steps}

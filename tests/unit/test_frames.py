@@ -185,6 +185,8 @@ def test_flattened_odometry_conversions_are_bit_identical(s, t):
     ref = _ref_odometry(s)
     assert odo.time_usec == t and type(odo) is fr.Odometry
     assert _bits(_odo_tuple(odo)) == _bits(ref)
+    flat = fr.odometry_from_flat((*s.pos_zup_m, *s.vel_zup_mps, *s.euler_zup_rad, *s.rate_flu_radps), t)
+    assert type(flat) is fr.Odometry and flat.time_usec == t and _bits(_odo_tuple(flat)) == _bits(ref)
 
     q = odo.quantised()
     ref_q = tuple(_ref_f32(v) for v in ref)

@@ -306,3 +306,33 @@ def test_do_change_speed_follows_its_definition_and_storage_reset_clears_it():
     assert gcs.command(M.MAV_CMD_PREFLIGHT_STORAGE, 2) == M.MAV_RESULT_ACCEPTED
     assert commander.speed_mps == cruise
     assert isinstance(commander.cfg, CommanderConfig)
+
+
+def _types(pairs) -> list[str]:
+    return [m.get_type() for b, _ in pairs for m in Codec(255, 190).decode(b)]
+
+
+def test_streams_keep_their_rates_when_most_polls_find_nothing_due():
+    # GIVEN a link polled every 1 ms of sim time for 2 s
+    link = GroundLink(FlightCore(preset("practical")), Codec(1, 1), outputs=(GCS,))
+    sent = _types(p for t_us in range(0, 2_000_000, 1000) for p in link.poll(t_us))
+    # THEN each stream comes at its rate (no state yet: the state streams wait for one):
+    # NAMED_VALUE_FLOAT (m_hat) at 10 Hz, HEARTBEAT at 1 Hz, HOME_POSITION at 0.5 Hz
+    assert sent.count("NAMED_VALUE_FLOAT") == 20
+    assert sent.count("HEARTBEAT") == 2
+    assert sent.count("HOME_POSITION") == 1
+    # and a STATUSTEXT queued between two due times goes out on the next poll
+    link.statustext(M.MAV_SEVERITY_INFO, "between", log=False)
+    assert _types(link.poll(1_999_500)) == ["STATUSTEXT"]
+
+
+def test_streams_start_again_when_sim_time_goes_back():
+    # GIVEN a link that streamed up to t = 5 s
+    link = GroundLink(FlightCore(preset("practical")), Codec(1, 1), outputs=(GCS,))
+    for t_us in range(0, 5_000_000, 1000):
+        link.poll(t_us)
+    # WHEN a restarted sim starts again at t = 0
+    again = _types(link.poll(0))
+    # THEN the streams are due from there, not from where the old sim stopped
+    assert "HEARTBEAT" in again and "NAMED_VALUE_FLOAT" in again
+    assert _types(p for t_us in range(1000, 1_000_000, 1000) for p in link.poll(t_us)).count("NAMED_VALUE_FLOAT") == 9

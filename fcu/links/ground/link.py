@@ -201,7 +201,13 @@ class GroundLink:
     def poll(self, now_us: int) -> list[tuple[bytes, tuple]]:
         """Streams due at this sim time, the vehicle's events and anything queued, to every
         destination; a mission upload's requests again, to its partner."""
+        if now_us < self.now_us:  # sim time went back (a restarted sim): every schedule from now
+            self.streams.restart(now_us)
+            self.monitor.due_at_us = 0
         self.now_us = now_us
+        if (now_us < self.streams.due_at_us and now_us < self.monitor.due_at_us and not self._pending
+                and self.mission is None):
+            return []  # most periods: nothing due, nothing queued
         self.monitor.update(now_us)
         events = self.mission.events() if self.mission is not None else []
         self.send_later(self.streams.due(now_us) + events)

@@ -33,13 +33,13 @@ class HealthMonitor:
         self._pinned_told: set[str] = set()
         self._rejected_told = 0
         self._rejected_text_us = -(1 << 62)
-        self._next_us = 0
+        self.due_at_us = 0  # nothing to check before this sim time (GroundLink.poll skips it)
         self._overload_told = False
 
     def update(self, now_us: int) -> None:
-        if now_us < self._next_us:
+        if now_us < self.due_at_us:
             return
-        self._next_us = now_us - now_us % PERIOD_US + PERIOD_US
+        self.due_at_us = now_us - now_us % PERIOD_US + PERIOD_US
         st = self.core.status()
         self._pinned(st, now_us * 1e-6)
         self._carry(st)

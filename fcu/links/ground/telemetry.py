@@ -184,20 +184,26 @@ class Streams:
         self.default_period_us = {name: round(1e6 / hz) for name, hz in rates_hz.items()}
         self.period_us = dict(self.default_period_us)
         self.next_us = {name: 0 for name in rates_hz}
-        self._soonest_us = 0  # no stream is due before this (the poll runs every period)
+        self.due_at_us = 0  # no stream is due before this (the poll runs every period)
 
     def due(self, now_us: int) -> list[bytes]:
         """Every stream whose time has come, each at most once; the next one on the grid of
         its period (not now + period: the rate does not drift with the poll times)."""
-        if now_us < self._soonest_us:
+        if now_us < self.due_at_us:
             return []
         out = []
         for name, period in self.period_us.items():
             if period > 0 and now_us >= self.next_us[name]:
                 self.next_us[name] = now_us - now_us % period + period
                 out.extend(self.telemetry.encode(name))
-        self._soonest_us = min((self.next_us[n] for n, p in self.period_us.items() if p > 0), default=1 << 62)
+        self.due_at_us = min((self.next_us[n] for n, p in self.period_us.items() if p > 0), default=1 << 62)
         return out
+
+    def restart(self, now_us: int) -> None:
+        """Sim time went back to ``now_us``: every stream is due from there."""
+        for name in self.next_us:
+            self.next_us[name] = now_us
+        self.due_at_us = 0
 
     def handle_cmd_set_message_interval(self, cmd) -> int:
         """param1 message id, param2 interval (us): -1 off, 0 the default, 1 ms..60 s."""
@@ -216,7 +222,7 @@ class Streams:
         else:
             return M.MAV_RESULT_DENIED
         self.next_us[name] = self.link.now_us
-        self._soonest_us = 0  # due() looks at every stream again
+        self.due_at_us = 0  # due() looks at every stream again
         return M.MAV_RESULT_ACCEPTED
 
     def handle_cmd_request_message(self, cmd) -> int:

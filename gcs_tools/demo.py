@@ -274,13 +274,22 @@ def plot_flight(cols, out: Path, which: tuple[str, ...] = FLIGHT_FIGURES) -> lis
     return paths
 
 
+def _plot_zenoh(out: Path) -> None:
+    """The monitoring plane's figures from zenoh.jsonl (in a forked child)."""
+    from gcs_tools.monitor import plot as plot_zenoh
+
+    try:
+        plot_zenoh(out / "zenoh.jsonl", out / "zenoh")
+    except (OSError, ValueError) as exc:
+        print(f"demo: no Zenoh plots: {exc}", file=sys.stderr, flush=True)
+
+
 def run_demo(out: Path, *, speed: float = 0.0, progress: bool = True, timeout_s: float = 300.0,
              scenario: str | None = None) -> int:
     from contract.csvlog import write_rows
     from gcs_tools.fly import fly, format_flight
     from gcs_tools.inproc import COLUMNS
     from gcs_tools.mission import MissionError, Tlog, connect, load_plan
-    from gcs_tools.monitor import plot as plot_zenoh
     from gcs_tools.paper import _json_safe
 
     out.mkdir(parents=True, exist_ok=True)
@@ -347,6 +356,9 @@ def run_demo(out: Path, *, speed: float = 0.0, progress: bool = True, timeout_s:
         target=write_rows, args=(str(out / "flight.csv"), COLUMNS, np.column_stack([cols[c] for c in COLUMNS])),
         name="flight.csv")
     writer.start()
+    # the Zenoh figures (a second or two of the plotting library) by another child meanwhile
+    zplots = multiprocessing.get_context("fork").Process(target=_plot_zenoh, args=(out,), name="zenoh plots")
+    zplots.start()
     summary = summarise_flight(cols, flight)
     summary["mode"] = "lockstep"
     summary["scenario"] = sc.name
@@ -354,17 +366,14 @@ def run_demo(out: Path, *, speed: float = 0.0, progress: bool = True, timeout_s:
     (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2))
     print(format_summary(summary))
     plot_flight(cols, out)
-    try:
-        plot_zenoh(out / "zenoh.jsonl", out / "zenoh")
-    except (OSError, ValueError) as exc:
-        print(f"demo: no Zenoh plots: {exc}", file=sys.stderr)
-    writer.join(120.0)
-    if writer.exitcode != 0:
-        if writer.is_alive():
-            writer.kill()
-            writer.join(5.0)
-        print(f"demo: FAILED to write {out / 'flight.csv'} (exit {writer.exitcode})", file=sys.stderr)
-        return 1
+    for child, what in ((writer, out / "flight.csv"), (zplots, out / "zenoh" / "*.png")):
+        child.join(120.0)
+        if child.exitcode != 0:
+            if child.is_alive():
+                child.kill()
+                child.join(5.0)
+            print(f"demo: FAILED to write {what} (exit {child.exitcode})", file=sys.stderr)
+            return 1
     print(f"demo: wrote {out}: summary.json, flight.csv, ground.tlog, zenoh.jsonl, *.png")
     ok = demo_ok(summary, not sc.sensors.truth) and summary["landed_disarmed_s"] is not None
     return 0 if ok else 1

@@ -30,6 +30,7 @@ from fcu.config import (
 )
 from fcu.core.trajectory import Reference, reference_from_table
 from fcu.flight import FCU_COLUMNS, FlightCore
+from gcs_tools.warmup import compile_flight_core
 from sim.scenario import Scenario
 from sim.simulation import SIM_COLUMNS, Simulation
 
@@ -100,6 +101,7 @@ def run_inproc(scenario: Scenario, config: FlightConfig, reference: Reference, *
 
     ``quantise=True`` rounds the odometry and the motor commands to float32 as the wire
     does, so the run is bit-identical to a lockstep run of the same scenario."""
+    compile_flight_core(config, scenario)
     sim = Simulation(scenario, config.inner_period_us)
     autopilot = Autopilot(FlightCore(config), reference, estimator=_estimator(scenario))
     return _fly(sim, autopilot, config, scenario.name, quantise=quantise, record=record, progress=progress)
@@ -228,6 +230,7 @@ def run_ground_inproc(scenario: Scenario, steps, *, config: FlightConfig | None 
             config = flight_config_from_table(scenario.fcu_table)
         except ConfigError as exc:
             raise ConfigError(f"{scenario.source}: {exc}") from None
+    compile_flight_core(config, scenario)
     sim = Simulation(scenario, config.inner_period_us)
     core = FlightCore(config)
     commander = Commander(log=log)

@@ -12,6 +12,7 @@ from pathlib import Path
 
 from fcu.config import ConfigError
 from gcs_tools.options import zenoh_options
+from gcs_tools.warmup import compile_flight_core
 
 
 def _log(msg: str) -> None:
@@ -178,6 +179,7 @@ def cmd_fcu(args: argparse.Namespace) -> int:
                           params_path=args.params, link_cfg=link_cfg, signing=_signing(args),
                           stats_json=args.stats_json, script_path=args.script, sim_peer=sim_peer,
                           autopilot=args.autopilot, estimator=estimator)
+    compile_flight_core(config)
     return asyncio.run(run_service(FlightCore(config), reference, opts))
 
 
@@ -222,6 +224,7 @@ def cmd_fcu_px4(args: argparse.Namespace) -> int:
             raise ValueError(f"unknown field px4.{sorted(px4)[0]}")
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"--vehicle {args.vehicle}: {exc}") from None
+    compile_flight_core(config)
     client = Px4PlantClient(Autopilot(FlightCore(config), reference=reference), Codec(args.sysid, 1), motors,
                             log=_log, record=args.log is not None)
     return asyncio.run(run_px4_service(client, args.sim, args.log))

@@ -178,6 +178,7 @@ class Stack:
         self.interrupted: int | None = None  # the signal number forwarded, if any
         self._old: dict[int, object] = {}
         self._tmp: tempfile.TemporaryDirectory | None = None
+        self._warmup: Child | bool | None = None  # the sim's cold-cache compile (start_fcu); False: none needed
 
     # -- lifetime ------------------------------------------------------------------------
     def __enter__(self) -> Stack:
@@ -253,6 +254,13 @@ class Stack:
         it prints its sim port. Returns (child, sim_port, gcs_port or None without a ground
         link). StackError if it does not get that far within timeout_s (s)."""
         fcu = self.start_cli(name, "fcu", "--scenario", scenario, "--sim", sim_url, *extra, stats=stats, **kw)
+        if self._warmup is None:
+            # a cold numba cache: the plant compiles now, while the fcu compiles its core
+            # (gcs_tools.warmup), not after it; the first sim waits for it (start_sim)
+            from gcs_tools.warmup import sim_is_cold, sim_warmup_argv
+
+            self._warmup = (self.start("sim-warmup", sim_warmup_argv(scenario), echo=False, cpu=kw.get("cpu"))
+                            if sim_is_cold() else False)
         m_sim = fcu.wait_line(SIM_PORT_LINE, timeout_s)
         if m_sim is None:
             raise StackError(f"the {name} did not start: " + " | ".join(fcu.lines[-5:]))
@@ -263,6 +271,8 @@ class Stack:
                   extra: list[str] | tuple[str, ...] = (), *, name: str = "sim", host: str = "127.0.0.1",
                   stats: bool = False, **kw) -> Child:
         """`quadsitl sim --scenario SCENARIO --fcu udp:HOST:SIM_PORT --speed SPEED EXTRA...`."""
+        if self._warmup:  # its compile, started with the fcu: finished by now, or soon
+            self.wait(self._warmup, 120.0)
         return self.start_cli(name, "sim", "--scenario", scenario, "--fcu", f"udp:{host}:{sim_port}",
                               "--speed", repr(float(speed)), *extra, stats=stats, **kw)
 

@@ -722,7 +722,8 @@ def inner(x, ti, p, eul, rate, vz, t_s, dt):
     rate law, then ``post_mix``."""
     tgt = x[C_TGT:C_TGT + 12]
     itgt = x[C_ITGT:C_ITGT + 12]
-    itgt[:] = tgt
+    for i in range(12):  # itgt[:] = tgt, without numba's slice-assignment machinery (1.5 s to compile)
+        itgt[i] = tgt[i]
     if p[P_EXTRAPOLATE] != 0.0:
         dt_hold = (ti[I_NOW] - ti[I_LAST_OUTER]) * 1e-6
         if dt_hold != 0.0:

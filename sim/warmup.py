@@ -1,0 +1,30 @@
+"""`python -m sim.warmup SCENARIO`: build the scenario's Simulation and take one odometry,
+which compiles (or loads) the plant's and the frames' compiled code into numba's cache, then
+exit. A launcher runs it next to a cold fcu (gcs_tools.warmup), so the sim it starts next
+loads the plant in milliseconds. Exit 0, or 2 with the reason (the sim itself reports a bad
+scenario again)."""
+
+from __future__ import annotations
+
+import sys
+
+
+def main(argv: list[str]) -> int:
+    from sim.scenario import ScenarioError, load_scenario
+    from sim.simulation import Simulation
+
+    if len(argv) != 1:
+        print("usage: python -m sim.warmup SCENARIO", file=sys.stderr)
+        return 2
+    try:
+        sim = Simulation(load_scenario(argv[0]), 1000)
+    except (ScenarioError, OSError, ValueError) as exc:
+        print(f"sim.warmup: {exc}", file=sys.stderr)
+        return 2
+    if sim.sensors is None:
+        sim.odometry()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -7,7 +7,6 @@ queryable answers from an immutable snapshot replaced at each publication."""
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 
 from contract.monitoring import (
@@ -16,6 +15,7 @@ from contract.monitoring import (
     ZenohOptions,
     adaptation_payload,
     control_payload,
+    dumps,
     estimator_payload,
     key,
     params_payload,
@@ -56,7 +56,7 @@ class FcuMonitor(QueuedPublishing):
     def _on_query(self, query) -> None:  # runs on a zenoh thread: reads one immutable snapshot
         import zenoh
 
-        query.reply(query.key_expr, json.dumps(self._snapshot), encoding=zenoh.Encoding.APPLICATION_JSON)
+        query.reply(query.key_expr, dumps(self._snapshot), encoding=zenoh.Encoding.APPLICATION_JSON)
 
     def reset(self) -> None:
         self._next_us = 0

@@ -3,6 +3,8 @@
 import json
 import re
 
+import pytest
+
 from contract.frames import VehicleState
 from contract.monitoring import (
     adaptation_payload,
@@ -145,3 +147,15 @@ def test_unthreaded_publishes_in_submit_with_the_same_counts():
     bg = BackgroundPublisher("test", threaded=False, log=lambda msg: None)
     bg.submit([(pub, {"time_usec": 1}), (pub, {"time_usec": 2})])
     assert [p["time_usec"] for p in pub.got] == [1, 2] and bg.published == 1 and bg.stop(0.1)
+
+
+def test_payloads_are_valid_json_for_any_subscriber():
+    import numpy as np
+
+    from contract.monitoring import dumps
+
+    # a non-finite float is null (json.dumps would write NaN, which only Python reads), a
+    # numpy float a number, tuples lists
+    text = dumps({"m_hat_kg": float("nan"), "x": np.float64(1.25), "q": (1.0, 0.0), "n": 3}).decode()
+    assert json.loads(text, parse_constant=lambda c: pytest.fail(f"not JSON: {c}")) == {
+        "m_hat_kg": None, "x": 1.25, "q": [1.0, 0.0], "n": 3}

@@ -205,8 +205,9 @@ class GroundLink:
             self.streams.restart(now_us)
             self.monitor.due_at_us = 0
         self.now_us = now_us
+        mission = self.mission
         if (now_us < self.streams.due_at_us and now_us < self.monitor.due_at_us and not self._pending
-                and self.mission is None):
+                and (mission is None or mission.quiet())):
             return []  # most periods: nothing due, nothing queued
         self.monitor.update(now_us)
         events = self.mission.events() if self.mission is not None else []

@@ -198,6 +198,10 @@ class MissionProtocol:
         self.commander.mission, self.commander.current = items, 0
         self.link.statustext(M.MAV_SEVERITY_INFO, f"mission of {len(items)} items accepted")
 
+    def quiet(self) -> bool:
+        """Nothing for ``poll`` or ``events`` to do: no upload going on, no vehicle event."""
+        return self.transfer is None and not self.commander.events
+
     def poll(self, now_us: int) -> list[tuple[bytes, tuple]]:
         """The upload's timeout: the request again after 1 s of silence, 5 times, then the
         upload is cancelled (the stored mission unchanged). (bytes, addr) pairs."""

@@ -5,13 +5,15 @@ In process: the paper preset (seconds per run, control periods/s) and the practi
 both with --spin (free), the median of ``runs`` each and the ratio of the medians; Zenoh on
 against off (medians).
 `quadsitl demo` and `quadsitl demo --in-process` as a user runs them, each a fresh process
-(cold start included), and the cold start alone (a fresh interpreter importing the fcu and
-the sim). Memory: the in-process run's peak RSS. Nothing here is a test: the figures go in
+(cold start included), the demo's first run after a checkout (an empty numba cache of its
+own: every kernel compiled), and the cold start alone (a fresh interpreter importing the fcu
+and the sim). Floor and sim + fcu runs alternate and fly as many periods. Memory: the in-process run's peak RSS. Nothing here is a test: the figures go in
 the note and the README.
 """
 
 from __future__ import annotations
 
+import os
 import statistics
 import subprocess
 import sys
@@ -36,10 +38,10 @@ def _lockstep_rate(path: str, cpu: int | None, zenoh: bool, spin: bool = False) 
     return st["steps"] / st["wall_s"]
 
 
-def _timed(argv: list[str], timeout_s: float) -> float:
+def _timed(argv: list[str], timeout_s: float, env: dict | None = None) -> float:
     """Wall time (s) of a fresh process, which must exit 0."""
     t0 = time.perf_counter()
-    done = subprocess.run(argv, capture_output=True, text=True, timeout=timeout_s)
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=timeout_s, env=env)
     wall = time.perf_counter() - t0
     if done.returncode != 0:
         raise RuntimeError(f"{' '.join(argv)} exited {done.returncode}: {done.stderr[-300:]}")
@@ -93,6 +95,10 @@ def bench_all(runs: int = 5, floor_steps: int = 20000) -> dict:
         exe = [sys.executable, "-m", "gcs_tools.cli"]
         out["demo_s"] = _timed([*exe, "demo", "--out", str(Path(tmp) / "demo")], 600.0)
         out["demo_inproc_s"] = _timed([*exe, "demo", "--in-process", "--out", str(Path(tmp) / "demo_ip")], 600.0)
+        # the first run after a checkout: every kernel compiled (an empty numba cache of its
+        # own, so this machine's cache is left as it is)
+        cold = {**os.environ, "NUMBA_CACHE_DIR": str(Path(tmp) / "numba-cold")}
+        out["demo_first_run_s"] = _timed([*exe, "demo", "--out", str(Path(tmp) / "demo_cold")], 600.0, env=cold)
     out["cold_start_s"] = _timed([sys.executable, "-c", "import fcu.service, sim.lockstep, gcs_tools.cli"], 120.0)
     return out
 
@@ -110,5 +116,6 @@ def format_all(r: dict) -> str:
         f"  Zenoh      off {r['zenoh_off']:.0f}, on {r['zenoh_on']:.0f} steps/s: costs {r['zenoh_cost_pct']:.1f} % "
         f"(medians of {max(n, 9)} alternated pairs)",
         f"  demo       lockstep {r['demo_s']:.1f} s, in process {r['demo_inproc_s']:.1f} s (fresh processes, "
-        f"cold start included); cold start alone {r['cold_start_s']:.2f} s",
+        f"cold start included); cold start alone {r['cold_start_s']:.2f} s; the first run after a checkout "
+        f"(an empty numba cache: every kernel compiled) {r['demo_first_run_s']:.1f} s",
     ])

@@ -64,7 +64,9 @@ def summarise_flight(cols, flight) -> dict:
         out_events.append({
             "t_s": float(t[i]), "mass_before_kg": float(cols["mass_true_kg"][i - 1]),
             "mass_after_kg": float(true_after), "mass_est_end_kg": float(cols["mass_est_kg"][j - 1]),
-            "mass_est_error_end_pct": float(100 * err[-1]), "settle_2pct_s": settle,
+            # signed: the estimate's error at the end (err is its size)
+            "mass_est_error_end_pct": float(100 * (cols["mass_est_kg"][j - 1] - true_after) / true_after),
+            "settle_2pct_s": settle,
             "first_within_2pct_s": float(t[i + first[0]] - t[i]) if len(first) else None,
             "mass_est_mean_error_pct": float(100 * np.mean(rel)), "mass_est_std_pct": float(100 * np.std(rel)),
             "mass_est_max_error_pct": float(100 * np.max(np.abs(rel))),

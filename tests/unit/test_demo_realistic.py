@@ -60,4 +60,6 @@ def test_m_hat_follows_each_payload_event(flown):
         assert abs(e["mass_est_mean_error_pct"]) <= MASS_MEAN_TOL_PCT, e
         assert e["first_within_2pct_s"] is not None and e["first_within_2pct_s"] < 1.0, e
         assert e["max_altitude_dip_m"] < 0.05, e
+        # the end error is signed (an estimate below the truth is negative)
+        assert e["mass_est_error_end_pct"] == pytest.approx(100 * (e["mass_est_end_kg"] / e["mass_after_kg"] - 1))
     assert all(leg["rms_error_m"] < 0.2 for leg in s["legs"]), s["legs"]

@@ -3,8 +3,9 @@
 The 2 m/s wind and the rotor drag bias m_hat by +7 % before the grab (the axial rotor drag
 k_z (v_a . z_b) of a rotor tilted into the wind and climbing, absorbed as mass) and leave a
 ~19 cm offset against the PD. ``thrust.drag_*`` (the identified rotor-drag model) and
-``position.ki_per_s3`` (integral action) remove most of both. What they do not remove: the
-vertical Dryden gusts through k_z, a real vertical force (see the report of this step).
+``position.ki_per_s3`` (integral action) remove most of both, and with integral action the
+wind no longer biases the attitude targets. What they do not remove: the vertical Dryden
+gusts through k_z, a real vertical force (README, the robustness table).
 """
 
 import math

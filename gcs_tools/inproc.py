@@ -126,7 +126,7 @@ class WireMeasurements:
     def __init__(self, sim_origin, home: tuple[float, float, float] | None = None) -> None:
         from contract.codec import FCU_COMPONENT_ID, SIM_COMPONENT_ID, Codec
         from contract.frames import FlatEarth
-        from fcu.links.lockstep import PX4_HOME
+        from contract.sensors import PX4_HOME
 
         self.sim_codec = Codec(1, SIM_COMPONENT_ID)
         self.fcu_codec = Codec(1, FCU_COMPONENT_ID)

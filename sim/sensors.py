@@ -51,6 +51,7 @@ from contract.frames import (
 )
 from contract.sensors import (
     EARTH_FIELD_NED_GAUSS,
+    PX4_HOME,
     BaroSample,
     ImuSample,
     MagSample,
@@ -90,7 +91,6 @@ PX4_MAG_NOISE_DENSITY = 0.4e-3
 PX4_MAG_RANDOM_WALK = 6.4e-6
 PX4_MAG_RATE_HZ = 100.0
 # PX4's default home (gazebo_gps_plugin / SITL: Zurich Irchel park), the flat-earth origin.
-PX4_HOME = (47.397742, 8.545594, 488.0)
 
 # ISA troposphere, as PX4's SensorBaroSim / MAVLink simulators use it.
 ISA_P0_PA = 101325.0

@@ -31,8 +31,7 @@ from contract.codec import (
     odometry_from_msg,
 )
 from contract.frames import FlatEarth, state_from_odometry
-
-PX4_HOME = (47.397742, 8.545594, 488.0)  # PX4 SITL's default home (fcu.links.ground.DEFAULT_HOME)
+from contract.sensors import PX4_HOME
 
 
 @dataclass

@@ -15,6 +15,7 @@ from contract.codec import (
 )
 from contract.frames import FlatEarth, Odometry, f32
 from contract.sensors import (
+    PX4_HOME,
     BaroSample,
     ImuSample,
     MagSample,
@@ -22,7 +23,6 @@ from contract.sensors import (
     PositionFix,
     PositionSource,
 )
-from sim.sensors import PX4_HOME
 
 ORIGIN = FlatEarth(*PX4_HOME)
 

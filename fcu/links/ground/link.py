@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 from contract.codec import mavlink
 from contract.frames import FlatEarth
+from contract.sensors import PX4_HOME
 from fcu.links.ground.commands import CommandProtocol, VehicleCommands
 from fcu.links.ground.ftp import FtpProtocol
 from fcu.links.ground.mission import GlobalFrames, MissionProtocol
@@ -34,7 +35,7 @@ from fcu.links.ground.telemetry import (
 from fcu.params import LINK_PARAMS, PARAMS, VEHICLE_PARAMS
 
 M = mavlink
-DEFAULT_HOME = (47.397742, 8.545594, 488.0)  # PX4 SITL's default home
+DEFAULT_HOME = PX4_HOME  # PX4 SITL's default home (contract.sensors)
 # With signing on, what an unsigned peer may still send: it changes nothing on the vehicle.
 READ_ONLY = frozenset({"HEARTBEAT", "PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "MISSION_REQUEST_LIST",
                        "MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK", "PING", "FILE_TRANSFER_PROTOCOL"})

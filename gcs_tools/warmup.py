@@ -17,11 +17,11 @@ and the results are the same:
 
 from __future__ import annotations
 
-import multiprocessing
 import sys
 import threading
 
 from contract.jitcache import cache_is_cold
+from gcs_tools import background
 
 
 def _core_step_halves():
@@ -43,23 +43,6 @@ def _compile(entries) -> None:
         getattr(K, name).compile(sig)
 
 
-def _warm_plant(scenario) -> None:
-    from sim.simulation import Simulation
-
-    sim = Simulation(scenario, 1000)
-    if sim.sensors is None:
-        sim.odometry()
-
-
-def _fork(target, *args):
-    try:
-        child = multiprocessing.get_context("fork").Process(target=target, args=args, daemon=True)
-        child.start()
-    except (ValueError, OSError):  # no fork here, or no process to be had
-        return None
-    return child
-
-
 def compile_flight_core(config=None, scenario=None) -> bool:
     """On a cold cache, core_step's two halves compiled at once (this process and a forked
     child), and with ``scenario`` (a sim.scenario.Scenario flown in this process) the plant
@@ -71,16 +54,23 @@ def compile_flight_core(config=None, scenario=None) -> bool:
         return False
     if not cache_is_cold(K.core_step) or threading.active_count() != 1:
         return False
+    from sim.warmup import warm
+
     inner, outer = _core_step_halves()
-    children = [_fork(_compile, outer)]
-    if children[0] is None:  # FlightCore does it all
+    # no fork here, or no process to be had: what is missing compiles where it is needed
+    try:
+        children = [background.start(_compile, outer)]
+    except OSError:
+        return False
+    if children[0] is None:
         return False
     if scenario is not None and sim_is_cold():
-        children.append(_fork(_warm_plant, scenario))
+        try:
+            children.append(background.start(warm, scenario))
+        except OSError:
+            pass
     _compile(inner)
     for child in children:
-        if child is None:
-            continue
         child.join(300.0)
         if child.is_alive():  # never seen; what is missing compiles where it is needed
             child.kill()

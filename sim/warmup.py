@@ -9,20 +9,27 @@ from __future__ import annotations
 import sys
 
 
+def warm(scenario) -> None:
+    """Compile (or load) what a Simulation of ``scenario`` (a sim.scenario.Scenario) runs:
+    its plant, and in truth mode the odometry conversion."""
+    from sim.simulation import Simulation
+
+    sim = Simulation(scenario, 1000)
+    if sim.sensors is None:
+        sim.odometry()
+
+
 def main(argv: list[str]) -> int:
     from sim.scenario import ScenarioError, load_scenario
-    from sim.simulation import Simulation
 
     if len(argv) != 1:
         print("usage: python -m sim.warmup SCENARIO", file=sys.stderr)
         return 2
     try:
-        sim = Simulation(load_scenario(argv[0]), 1000)
+        warm(load_scenario(argv[0]))
     except (ScenarioError, OSError, ValueError) as exc:
         print(f"sim.warmup: {exc}", file=sys.stderr)
         return 2
-    if sim.sensors is None:
-        sim.odometry()
     return 0
 
 

@@ -669,9 +669,10 @@ def outer(x, p, pos, vel, eul, rate, dt):
     ph, th, ps = eul
     m_hat = x[X_T]
     drag_z = 0.0
+    integral = p[P_P + 6] != 0.0
     if p[P_DRAG_ON] != 0.0:
         fb0, fb1 = x[C_FB_H], x[C_FB_H + 1]
-        if p[P_P + 6] != 0.0:  # the steady part of the feedback, without its transients
+        if integral:  # the steady part of the feedback, without its transients
             fb0, fb1 = -x[X_P], -x[X_P + 1]
         drag_z = drag_force_z(p[P_DRAG_KD], p[P_DRAG_KZ], ph, th, ps, fb0, fb1, vel[2],
                               m_hat, x[C_THRUST], p[P_WEIGHT_NOM], p[P_HALF])
@@ -685,11 +686,11 @@ def outer(x, p, pos, vel, eul, rate, dt):
     k = u_fly / _max(m_hat, p[P_MASS_FLOOR])
     rp, rq = rate[0], rate[1]
     acc = (r02 * k, r12 * k, r22 * k - p[P_G])
-    if p[P_P + 6] != 0.0:
+    if integral:
         # With integral action, what it holds against (a steady push per unit mass, the
         # wind's drag) acts too: the horizontal acceleration predicted from the thrust alone
         # is off by it, and eq. 19's attitude-target derivatives with it (in a 2 m/s wind
-        # the pitch trailed its target by 6.7 deg on average, 0.09 deg with this).
+        # the pitch trailed its target by 6.7 deg on average, 0.07 deg with this).
         acc = (acc[0] + x[X_P], acc[1] + x[X_P + 1], acc[2])
     v0, v1, v2 = rq * k, -rp * k, 0.0
     jerk = (r00 * v0 + r01 * v1 + r02 * v2, r10 * v0 + r11 * v1 + r12 * v2, r20 * v0 + r21 * v1 + r22 * v2)

@@ -126,7 +126,6 @@ def bench_floor(n_steps: int, cpu: int | None, spin: bool = False) -> float:
 def bench_lockstep(duration_s: float = 20.0) -> dict:
     """The practical scenario for ``duration_s`` of sim time (s) in lockstep, and the floor
     for as many 1 ms periods; steps per second of each (from the sim's --stats-json)."""
-    floor_steps = round(duration_s * 1000)
     import tempfile
     from pathlib import Path
 
@@ -134,6 +133,7 @@ def bench_lockstep(duration_s: float = 20.0) -> dict:
     from gcs_tools.up import run_up
     from sim.scenario import loads_scenario, scenario_variant
 
+    floor_steps = round(duration_s * 1000)
     out: dict = {"scenario": "practical", "sim_s": duration_s}
     with tempfile.TemporaryDirectory() as tmp:
         text = scenario_variant("practical", duration_s=duration_s,

@@ -7,8 +7,8 @@ against off (medians).
 `quadsitl demo` and `quadsitl demo --in-process` as a user runs them, each a fresh process
 (cold start included), the demo's first run after a checkout (an empty numba cache of its
 own: every kernel compiled), and the cold start alone (a fresh interpreter importing the fcu
-and the sim). Floor and sim + fcu runs alternate and fly as many periods. Memory: the in-process run's peak RSS. Nothing here is a test: the figures go in
-the note and the README.
+and the sim). Floor and sim + fcu runs alternate and fly as many periods. Memory: the
+in-process run's peak RSS. Nothing here is a test: the figures go in the note and the README.
 """
 
 from __future__ import annotations

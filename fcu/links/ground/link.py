@@ -211,11 +211,11 @@ class GroundLink:
                 and (mission is None or mission.quiet())):
             return []  # most periods: nothing due, nothing queued
         self.monitor.update(now_us)
-        events = self.mission.events() if self.mission is not None else []
+        events = mission.events() if mission is not None else []
         self.send_later(self.streams.due(now_us) + events)
         out = self._flush()
-        if self.mission is not None:
-            out += self.mission.poll(now_us)
+        if mission is not None:
+            out += mission.poll(now_us)
             out += self._flush()  # a timeout's STATUSTEXT
         return out
 

@@ -31,7 +31,7 @@ TARGETS_NE_M = {1: (4.0, 0.0), 2: (0.0, 4.0), 3: (-3.0, -3.0)}
 TARGET_ALT_M = 3.0
 REACHED_M = 0.15  # 3-D distance from the target that counts as reached, at rest
 AT_REST_MPS = 0.05
-SETTLE_S = 1.0  # wall s at rest on the target before LAND (its setpoint has ended by then)
+SETTLE_S = 1.0  # sim s at rest on the target before LAND (its setpoint has ended by then)
 FLIGHT_WALL_S = 75.0  # per script, from its first heartbeat to disarmed
 
 
@@ -47,7 +47,8 @@ class Flight:
     mass: list = field(default_factory=list)  # MASS_EST values (kg)
     pos: tuple | None = None  # last LOCAL_POSITION_NED (x, y, z) of its own sysid
     speed_mps: float = math.inf  # and its speed
-    rest_since: float | None = None  # monotonic s since it is at rest on its target
+    rest_since: float | None = None  # vehicle time (s, time_boot_ms) since it is at rest on its target
+    vehicle_s: float = 0.0  # the vehicle's time (s) of its last LOCAL_POSITION_NED
     land_from: tuple | None = None  # where it was when LAND was sent (NED, m)
     land_swing_m: float = 0.0  # farthest it went horizontally from there while landing
     closest_m: float = math.inf  # closest approach to the target
@@ -104,6 +105,7 @@ class Script:
             f.flightmode = self.conn.flightmode
         elif kind == "LOCAL_POSITION_NED":
             f.pos = (msg.x, msg.y, msg.z)
+            f.vehicle_s = msg.time_boot_ms * 1e-3  # sim time: the sim may run at any speed
             f.speed_mps = math.hypot(msg.vx, msg.vy, msg.vz)
             if f.land_from is not None:
                 f.land_swing_m = max(f.land_swing_m, math.dist(f.pos[:2], f.land_from[:2]))
@@ -111,7 +113,7 @@ class Script:
                 off = math.dist(f.pos, self.target_ned)
                 f.closest_m = min(f.closest_m, off)
                 if off < REACHED_M and f.speed_mps < AT_REST_MPS:
-                    f.rest_since = f.rest_since or time.monotonic()
+                    f.rest_since = f.rest_since if f.rest_since is not None else f.vehicle_s
                 else:
                     f.rest_since = None
         elif kind == "EXTENDED_SYS_STATE":
@@ -162,7 +164,7 @@ class Script:
                             frame=M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT) == M.MAV_RESULT_ACCEPTED
         # reached: on the target and at rest for SETTLE_S (a LAND while the setpoint still
         # brakes swings metres past the point: see the report of issue 11 item 6)
-        self.pump(lambda: f.rest_since is not None and time.monotonic() - f.rest_since > SETTLE_S, 30.0,
+        self.pump(lambda: f.rest_since is not None and f.vehicle_s - f.rest_since > SETTLE_S, 30.0,
                   f"target {self.target_ned} at rest")
         f.step(f"reached {tuple(round(v, 2) for v in f.pos)} ({f.closest_m:.2f} m off, at rest)")
         f.land_from = f.pos

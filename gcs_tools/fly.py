@@ -18,11 +18,30 @@ class FlightLog:
     armed_seen: bool = False
 
 
+READY_TIMEOUT_S = 60.0  # wall s: a cold first start compiles the plant and the core first
+
+
+def wait_ready_to_arm(conn, timeout_s: float = READY_TIMEOUT_S) -> None:
+    """Until the vehicle's SYS_STATUS reports its pre-arm checks healthy
+    (MAV_SYS_STATUS_PREARM_CHECK in onboard_control_sensors_health: MAVSDK's
+    ``health.is_armable``), as a ground station waits before it arms; MissionError after
+    ``timeout_s`` of wall time. Other messages received meanwhile are dropped."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        m = conn.recv_match(type="SYS_STATUS", blocking=True, timeout=0.5)
+        if (m is not None and m.get_srcSystem() == conn.target_system
+                and m.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK):
+            return
+    raise MissionError(f"the vehicle was not ready to arm within {timeout_s:.0f} s "
+                       "(its pre-arm check: a state from the sim, or its estimator initialised)")
+
+
 def fly(conn, items, *, timeout_s: float = 300.0, progress=None) -> FlightLog:
-    """Upload, arm, MISSION_START; follow until disarmed on the ground (bounded by timeout_s
+    """Upload, wait until the vehicle is ready to arm, arm, MISSION_START; follow until disarmed on the ground (bounded by timeout_s
     of wall time). ``progress(t_s, seq, n)`` is called as it goes."""
     upload(conn, items)
     log = FlightLog()
+    wait_ready_to_arm(conn, min(timeout_s, READY_TIMEOUT_S))
     if command(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) != M.MAV_RESULT_ACCEPTED:
         raise MissionError("arming refused")
     if command(conn, M.MAV_CMD_MISSION_START, 0, 0) != M.MAV_RESULT_ACCEPTED:

@@ -99,6 +99,13 @@ class Commander(Navigator):
         return self._land.landed_for_s(self.t_s)
 
     @property
+    def ready_to_arm(self) -> bool:
+        """The pre-arm check: a vehicle state to fly on (the sim's, or the estimator's once it
+        has initialised). Before the first one the land detector has not run either; PX4
+        refuses arming likewise until its estimator has a position."""
+        return self.state is not None
+
+    @property
     def adaptation_frozen(self) -> bool:
         return not self.armed or self.landed
 
@@ -204,6 +211,9 @@ class Commander(Navigator):
         if arm:
             if self.armed:
                 return Result.ACCEPTED
+            if not self.ready_to_arm:  # even forced: there is nothing to fly on
+                self.text("Arming denied: no vehicle state yet (sim not stepping, or estimator not initialised)")
+                return Result.TEMPORARILY_REJECTED
             if not self.landed and not force:
                 return Result.TEMPORARILY_REJECTED
             self.armed = True

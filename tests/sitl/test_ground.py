@@ -203,3 +203,40 @@ def test_preflight_storage_without_a_params_file_is_denied(flying):
     gcs.mav.command_long_send(1, 1, M.MAV_CMD_PREFLIGHT_STORAGE, 0, 1, 0, 0, 0, 0, 0, 0)
     assert _ack(gcs, M.MAV_CMD_PREFLIGHT_STORAGE).result == M.MAV_RESULT_DENIED
     assert _wait(gcs, "STATUSTEXT", 5.0, lambda t: "--params" in t.text)
+
+
+def test_arming_waits_for_a_vehicle_state(tmp_path, procs):
+    """Before the sim has sent a state there is nothing to fly on: arming is refused
+    (TEMPORARILY_REJECTED, PX4's answer to a failing pre-arm check) with a STATUSTEXT saying
+    why, and SYS_STATUS reports the pre-arm check unhealthy; once the sim steps, the pre-arm
+    check is healthy (what gcs_tools.fly waits for) and the vehicle arms. The race a ground
+    script ran into on a cold first start, when the sim came up seconds after the fcu."""
+    from gcs_tools.fly import wait_ready_to_arm
+    from gcs_tools.mission import connect
+
+    path = scenario_file(tmp_path, "demo")
+    fcu, port = start_fcu(procs, path, "--reference", "ground", "--gcs-bind", "udp:127.0.0.1:0")
+    m = fcu.wait_line(GCS_PORT_LINE, 10.0)
+    assert m, fcu.lines
+    gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{m.group(2)}", source_system=255, source_component=190)
+    try:
+        gcs.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        gcs.mav.command_long_send(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+        ack = _ack(gcs, M.MAV_CMD_COMPONENT_ARM_DISARM)
+        assert ack is not None and ack.result == M.MAV_RESULT_TEMPORARILY_REJECTED
+        text = _wait(gcs, "STATUSTEXT", cond=lambda t: "Arming denied" in t.text)
+        assert text is not None and "no vehicle state" in text.text
+    finally:
+        gcs.close()
+    procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "1", "--no-zenoh")
+    conn = connect(f"udpout:127.0.0.1:{m.group(2)}")
+    try:
+        wait_ready_to_arm(conn, 30.0)
+        conn.mav.command_long_send(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+        ack = _ack(conn, M.MAV_CMD_COMPONENT_ARM_DISARM)
+        assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
+        hb = _wait(conn, "HEARTBEAT", cond=lambda h: h.get_srcSystem() == 1
+                   and h.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+        assert hb is not None
+    finally:
+        conn.close()

@@ -336,3 +336,31 @@ def test_streams_start_again_when_sim_time_goes_back():
     # THEN the streams are due from there, not from where the old sim stopped
     assert "HEARTBEAT" in again and "NAMED_VALUE_FLOAT" in again
     assert _types(p for t_us in range(1000, 1_000_000, 1000) for p in link.poll(t_us)).count("NAMED_VALUE_FLOAT") == 9
+
+
+def _prearm_healthy(link) -> bool:
+    (sys_status,) = [m for b in link.encode("SYS_STATUS") for m in Codec(255, 190).decode(b)]
+    assert sys_status.onboard_control_sensors_present & M.MAV_SYS_STATUS_PREARM_CHECK
+    return bool(sys_status.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK)
+
+
+def test_arming_before_the_first_state_is_refused_with_its_reason_and_the_prearm_check_says_so():
+    # GIVEN a vehicle whose commander has had no state yet (the sim not stepping, or the
+    # estimator not initialised)
+    link = VehicleLink(FlightCore(preset("practical")), Codec(1, 1), commander=Commander())
+    gcs = Gcs(link)
+    assert not _prearm_healthy(link)
+    # WHEN a ground station arms, forced or not
+    out = gcs.send(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
+    # THEN it is refused as PX4 refuses a failing pre-arm check, and the why comes with the ACK
+    assert [m.result for m in out if m.get_type() == "COMMAND_ACK"] == [M.MAV_RESULT_TEMPORARILY_REJECTED]
+    assert any(t.startswith("Arming denied: no vehicle state yet") for t in _texts(out))
+    assert gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1, 21196) == M.MAV_RESULT_TEMPORARILY_REJECTED
+    assert not link.commander.armed
+    # and once a state is there, the pre-arm check is healthy and arming is accepted
+    link.commander.update(_state(), 0.0)
+    assert _prearm_healthy(link)
+    assert gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+    # and a lost sim makes it unhealthy again
+    link.set_sim_lost(True)
+    assert not _prearm_healthy(link)

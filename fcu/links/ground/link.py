@@ -250,6 +250,11 @@ class GroundLink:
             except Exception as exc:  # noqa: BLE001 - a hostile message never escapes
                 self.stats.rejected += 1
                 self.log(f"fcu: ground link: {kind} from {addr} rejected: {exc!r}")
+        mission = self.mission
+        if mission is not None and self.commander.events:
+            # what a command said (an arming refusal's why) goes with its ACK, not at the next
+            # poll: before the sim's first state there is none
+            self.send_later(mission.events())
         return [(b, addr) for b in replies] + self._flush()
 
     def for_us(self, msg) -> bool:

@@ -151,8 +151,11 @@ class Telemetry:
         with a fence; its health bit is set unless it is breached, with a fence or without:
         MAVProxy's fence module starts "healthy" and says "fence breach" on the first
         SYS_STATUS whose health bit is clear, whatever the present bit (ArduPilot sets it so)."""
-        present = enabled = health = SENSORS
+        present = enabled = SENSORS
+        health = SIM_SENSORS
         c = self.commander
+        if not self.link.sim_lost and (c is None or c.ready_to_arm):
+            health |= M.MAV_SYS_STATUS_PREARM_CHECK
         if c is not None and (c.cfg.fence_radius_m > 0 or c.cfg.fence_alt_m > 0):
             present |= M.MAV_SYS_STATUS_GEOFENCE
             enabled |= M.MAV_SYS_STATUS_GEOFENCE

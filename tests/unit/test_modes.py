@@ -175,8 +175,8 @@ def test_set_mode_message_is_answered_with_a_do_set_mode_ack():
     out = gcs.send(M.MAVLink_set_mode_message(1, base, px4_custom_mode(Mode.MANUAL)))
     acks = [m for m in out if m.get_type() == "COMMAND_ACK"]
     assert [(a.command, a.result) for a in acks] == [(M.MAV_CMD_DO_SET_MODE, M.MAV_RESULT_DENIED)]
-    polled = [m for b, _ in gcs.link.poll(gcs.t_us) for m in gcs.parser.decode(b)]
-    assert any("MANUAL refused" in m.text for m in polled if m.get_type() == "STATUSTEXT")
+    # the why goes with the ACK, not at the next poll
+    assert any("MANUAL refused" in m.text for m in out if m.get_type() == "STATUSTEXT")
     # POSCTL needs sticks first: MANUAL_CONTROL, then SET_MODE
     out = gcs.send(M.MAVLink_set_mode_message(1, base, px4_custom_mode(Mode.POSCTL)))
     assert [m.result for m in out if m.get_type() == "COMMAND_ACK"] == [M.MAV_RESULT_TEMPORARILY_REJECTED]

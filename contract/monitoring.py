@@ -27,7 +27,6 @@ import functools
 import json
 import sys
 import threading
-import time
 from dataclasses import dataclass
 
 import orjson
@@ -170,19 +169,20 @@ class BackgroundPublisher:
             return self._q.popleft() if self._q else None
 
     def _run(self) -> None:
-        sleep = time.sleep
         while True:
             self._wake.wait(self.flush_s)  # set only by stop()
+            # no time.sleep(0) between payloads: each is a GIL hand-off that preempts the
+            # control loop (8,300 involuntary switches of the fcu's loop in 8 s of lockstep
+            # with it, 450 without) and costs the thread five times the CPU; a batch (four
+            # payloads, about 20 us) holds the loop back less than those switches do
             while (batch := self._next()) is not None:
-                self._publish(batch, sleep)
+                self._publish(batch)
             if self._stopping:
                 return
 
-    def _publish(self, batch: list, sleep=None) -> None:
+    def _publish(self, batch: list) -> None:
         ok = True
         for pub, payload in batch:
-            if sleep is not None:
-                sleep(0)  # give the GIL back between payloads: a loop waking at its deadline waits one at most
             try:
                 pub.put(dumps(payload))
             except Exception as exc:  # noqa: BLE001 - counted and logged once; the loop flies on

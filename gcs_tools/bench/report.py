@@ -3,7 +3,7 @@
 In process: the paper preset (seconds per run, control periods/s) and the practical preset
 (control periods/s). Lockstep: the floor and sim + fcu, free and pinned to one core, and
 both with --spin (free), the median of ``runs`` each and the ratio of the medians; Zenoh on
-against off (medians).
+(with a `quadsitl record` subscribed, so the samples go somewhere) against off (medians).
 `quadsitl demo` and `quadsitl demo --in-process` as a user runs them, each a fresh process
 (cold start included), the demo's first run after a checkout (an empty numba cache of its
 own: every kernel compiled), and the cold start alone (a fresh interpreter importing the fcu
@@ -14,6 +14,7 @@ in-process run's peak RSS. Nothing here is a test: the figures go in the note an
 from __future__ import annotations
 
 import os
+import socket
 import statistics
 import subprocess
 import sys
@@ -26,12 +27,21 @@ from gcs_tools.bench.lockstep import bench_floor
 from gcs_tools.up import FREE_GROUND
 
 
-def _lockstep_rate(path: str, cpu: int | None, zenoh: bool, spin: bool = False) -> float:
+def _lockstep_rate(path: str, cpu: int | None, zenoh: bool, spin: bool = False, watched: bool = False) -> float:
+    """Sim + fcu steps/s of one lockstep run. ``watched``: with Zenoh, a `quadsitl record`
+    subscribed to every key meanwhile (monitoring that someone watches: without a
+    subscriber Zenoh routes the samples nowhere)."""
+    from gcs_tools.stack import Stack, free_port
     from gcs_tools.up import run_up
 
     flag = ["--spin"] if spin else []
-    r = run_up(path, speed=0.0, out=None, echo=False, ground_bind=FREE_GROUND, pin_cpu=cpu, zenoh=zenoh,
-               extra_fcu=flag, extra_sim=flag)
+    ep = f"tcp/127.0.0.1:{free_port(kind=socket.SOCK_STREAM)}" if zenoh else None
+    with Stack(echo=False) as stack, tempfile.TemporaryDirectory() as tmp:
+        if watched:
+            stack.start_cli("record", "record", "--out", str(Path(tmp) / "zenoh.jsonl"), "--duration", "600",
+                         "--zenoh-connect", ep)
+        r = run_up(path, speed=0.0, out=None, echo=False, ground_bind=FREE_GROUND, pin_cpu=cpu, zenoh=zenoh,
+                   zenoh_ep=ep, extra_fcu=flag, extra_sim=flag)
     st = r["sim_stats"]
     if st is None or st["exit"] != "done":
         raise RuntimeError("the lockstep run failed: " + " | ".join(r["sim_lines"][-2:] + r["fcu_lines"][-2:]))
@@ -89,7 +99,7 @@ def bench_all(runs: int = 5, floor_steps: int = 20000) -> dict:
         # +-7 % here, more than the cost measured
         for _ in range(max(runs, 9)):
             offs.append(_lockstep_rate(str(path), None, zenoh=False))
-            ons.append(_lockstep_rate(str(path), None, zenoh=True))
+            ons.append(_lockstep_rate(str(path), None, zenoh=True, watched=True))
         out["zenoh_off"], out["zenoh_on"] = statistics.median(offs), statistics.median(ons)
         out["zenoh_cost_pct"] = 100.0 * (1.0 - out["zenoh_on"] / out["zenoh_off"])
         exe = [sys.executable, "-m", "gcs_tools.cli"]
@@ -114,7 +124,7 @@ def format_all(r: dict) -> str:
         f"  lockstep --spin floor {r['floor_spin']:7.0f} steps/s, sim+fcu {r['lockstep_spin']:7.0f} steps/s, ratio "
         f"{r['ratio_spin']:.2f}, x{r['lockstep_spin'] / r['lockstep_free']:.2f} the default (free, medians of {n})",
         f"  Zenoh      off {r['zenoh_off']:.0f}, on {r['zenoh_on']:.0f} steps/s: costs {r['zenoh_cost_pct']:.1f} % "
-        f"(medians of {max(n, 9)} alternated pairs)",
+        f"(medians of {max(n, 9)} alternated pairs; on: a `quadsitl record` subscribed to every key)",
         f"  demo       lockstep {r['demo_s']:.1f} s, in process {r['demo_inproc_s']:.1f} s (fresh processes, "
         f"cold start included); cold start alone {r['cold_start_s']:.2f} s; the first run after a checkout "
         f"(an empty numba cache: every kernel compiled) {r['demo_first_run_s']:.1f} s",

@@ -34,6 +34,42 @@ def join_logs(out: Path) -> dict[str, np.ndarray]:
     return join_columns(srows, frows)
 
 
+def write_flight_csv(out: Path) -> None:
+    """flight.csv (the COLUMNS of a run) from sim_log.csv and fcu_log.csv on their common
+    times, by their text: every value there is already the repr of its float64
+    (contract.csvlog), so the fields are picked and reordered, not parsed and formatted
+    again. The same bytes as write_rows of join_logs(out), in about a third of the time.
+    ValueError if a log is not what its side writes, or the two do not pair up."""
+    import operator
+
+    from fcu.flight import FCU_COLUMNS
+    from gcs_tools.inproc import COLUMNS
+    from sim.simulation import SIM_COLUMNS
+
+    sim_lines = (out / "sim_log.csv").read_text().splitlines()
+    fcu_lines = (out / "fcu_log.csv").read_text().splitlines()
+    if not sim_lines or sim_lines[0] != ",".join(SIM_COLUMNS):
+        raise ValueError(f"{out / 'sim_log.csv'}: not a sim log (header)")
+    if not fcu_lines or fcu_lines[0] != ",".join(FCU_COLUMNS):
+        raise ValueError(f"{out / 'fcu_log.csv'}: not an fcu log (header)")
+    sim_t = [line.split(",", 1)[0] for line in sim_lines[1:]]
+    fcu_t = [line.split(",", 1)[0] for line in fcu_lines[1:]]
+    common = set(sim_t) & set(fcu_t)  # a repr names one float64: equal text, equal time
+    sims = [line for t, line in zip(sim_t, sim_lines[1:], strict=True) if t in common]
+    fcus = [line.split(",", 1)[1] for t, line in zip(fcu_t, fcu_lines[1:], strict=True) if t in common]
+    if len(sims) != len(fcus) or [t for t in sim_t if t in common] != [t for t in fcu_t if t in common]:
+        raise ValueError("sim and fcu logs do not cover the same periods")
+    pick = operator.itemgetter(*((*SIM_COLUMNS, *FCU_COLUMNS[1:]).index(c) for c in COLUMNS))
+    width = len(SIM_COLUMNS) + len(FCU_COLUMNS) - 1
+    with open(out / "flight.csv", "w", newline="") as fh:
+        fh.write(",".join(COLUMNS) + "\n")
+        for s, f in zip(sims, fcus, strict=True):
+            fields = f"{s},{f}".split(",")
+            if len(fields) != width:
+                raise ValueError(f"a log row of {len(fields)} fields, not {width}: {s[:40]}...")
+            fh.write(",".join(pick(fields)) + "\n")
+
+
 def payload_events(cols) -> list[int]:
     m = cols["mass_true_kg"]
     return [int(i) + 1 for i in np.nonzero(np.diff(m) != 0.0)[0]]
@@ -288,9 +324,7 @@ def _plot_zenoh(out: Path) -> None:
 
 def run_demo(out: Path, *, speed: float = 0.0, progress: bool = True, timeout_s: float = 300.0,
              scenario: str | None = None) -> int:
-    from contract.csvlog import write_rows
     from gcs_tools.fly import fly, format_flight
-    from gcs_tools.inproc import COLUMNS
     from gcs_tools.mission import MissionError, Tlog, connect, load_plan
     from gcs_tools.paper import _json_safe
 
@@ -339,25 +373,22 @@ def run_demo(out: Path, *, speed: float = 0.0, progress: bool = True, timeout_s:
             print(f"demo: FAILED: {exc}", file=sys.stderr)
             failed = True
         finally:
-            # the sim and the fcu by PID; the recorder ends by itself when the fcu's
-            # liveliness token goes (what it still has queued is written), else by PID
-            for c in (sim, fcu):
-                if c is not None:
-                    st.stop(c)
+            # the sim and the fcu by PID, together (each writes its log on the way out); the
+            # recorder ends by itself when the fcu's liveliness token goes (what it still
+            # has queued is written), else by PID
+            st.stop_together([c for c in (sim, fcu) if c is not None])
             if rec is not None and not failed:
                 st.wait(rec, 10.0)
     if failed:
         return 1
     print(format_flight(flight, items))
-    cols = join_logs(out)
-    # flight.csv (2.6 M floats, each by repr: seconds) is written by a forked child while
-    # this process makes the summary and the plots: two cores, half the wait
+    # flight.csv from the two logs' text by a forked child, while this process reads them
+    # as numbers and makes the summary and the plots
     import multiprocessing
 
-    writer = multiprocessing.get_context("fork").Process(
-        target=write_rows, args=(str(out / "flight.csv"), COLUMNS, np.column_stack([cols[c] for c in COLUMNS])),
-        name="flight.csv")
+    writer = multiprocessing.get_context("fork").Process(target=write_flight_csv, args=(out,), name="flight.csv")
     writer.start()
+    cols = join_logs(out)
     # the Zenoh figures (a second or two of the plotting library) by another child meanwhile
     zplots = multiprocessing.get_context("fork").Process(target=_plot_zenoh, args=(out,), name="zenoh plots")
     zplots.start()

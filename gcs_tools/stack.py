@@ -212,6 +212,15 @@ class Stack:
         self.exit_codes[child.name] = rc
         return rc
 
+    def stop_together(self, children) -> dict[str, int]:
+        """SIGTERM to each of ``children`` at once, then each waited for (and SIGKILLed as
+        ``stop`` does): processes that write their logs on the way out write them side by
+        side. Their exit codes by name."""
+        for c in children:
+            if c.proc.poll() is None:
+                c.proc.send_signal(signal.SIGTERM)
+        return {c.name: self.stop(c) for c in children}
+
     def stop_all(self) -> None:
         """Every child by PID, last started first."""
         for c in self.children[::-1]:

@@ -50,6 +50,7 @@ class Child:
         self.stats: dict | None = None  # that file's content once stopped (None: not written)
         self._cv = threading.Condition()
         self._echo = echo
+        self._signalled = False
         self._reader = threading.Thread(target=self._read, name=f"{name}-stdout", daemon=True)
         self._reader.start()
 
@@ -92,11 +93,20 @@ class Child:
         self._reader.join(timeout_s)
         return rc
 
+    def signal(self, signum: int = signal.SIGTERM) -> None:
+        """Ask it to stop (SIGTERM or SIGINT: our processes take both alike), once: a second
+        signal would find the sim's default handlers back while it writes its log on the way
+        out, and kill it there (a truncated sim_log.csv)."""
+        if not self._signalled and self.proc.poll() is None:
+            self._signalled = True
+            self.proc.send_signal(signum)
+
     def stop(self, timeout_s: float = 10.0) -> int:
-        """SIGTERM by PID, then SIGKILL if it does not go within timeout_s (s); returns the
-        exit code. Reads its --stats-json file, if any, into ``stats``."""
+        """SIGTERM by PID (unless already signalled), then SIGKILL if it does not go within
+        timeout_s (s); returns the exit code. Reads its --stats-json file, if any, into
+        ``stats``."""
         if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
+            self.signal(signal.SIGTERM)
             try:
                 self.proc.wait(timeout_s)
             except subprocess.TimeoutExpired:
@@ -201,8 +211,7 @@ class Stack:
         first = self.interrupted is None
         self.interrupted = signum
         for c in self.children:
-            if c.proc.poll() is None:
-                c.proc.send_signal(signum)
+            c.signal(signum)
         if self.interrupt and first:
             raise KeyboardInterrupt
 
@@ -217,8 +226,7 @@ class Stack:
         ``stop`` does): processes that write their logs on the way out write them side by
         side. Their exit codes by name."""
         for c in children:
-            if c.proc.poll() is None:
-                c.proc.send_signal(signal.SIGTERM)
+            c.signal(signal.SIGTERM)
         return {c.name: self.stop(c) for c in children}
 
     def stop_all(self) -> None:

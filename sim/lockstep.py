@@ -374,13 +374,13 @@ def run_sim_process(args) -> int:
             log(f"sim: ERROR: cannot bind udp:{bind_host}:{bind_port} ({exc}); choose another --bind")
             return 2
         wall = time.monotonic() - t0
+        if args.log:  # before Zenoh's teardown: nothing that waits on a peer can lose the log
+            write_rows(args.log, SIM_COLUMNS, server.rows)
     finally:
         if monitor is not None:
             monitor.close()
         if session is not None:
             session.close()
-    if args.log:
-        write_rows(args.log, SIM_COLUMNS, server.rows)
     st = server.stats
     sim_s = sim.time_usec * 1e-6
     if sig:

@@ -121,3 +121,24 @@ def test_the_sim_binds_the_port_it_is_given_and_refuses_a_taken_one():
             [sys.executable, "-m", "gcs_tools.cli", "sim", "--scenario", "practical", "--fcu", "udp:127.0.0.1:9",
              "--bind", f"udp:127.0.0.1:{port}", "--no-zenoh"], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and f"udp:127.0.0.1:{port}" in proc.stderr and "--bind" in proc.stderr, proc.stderr
+
+
+
+def test_children_stopped_together_are_signalled_once(tmp_path):
+    """A second SIGTERM would find the sim's default handlers back while it writes its log
+    on the way out (sim.lockstep restores them when its loop ends) and kill it there: the
+    demo once read a sim_log.csv cut at 0.53 s. Each child gets one signal, however stopped."""
+    with Stack() as st:
+        kids = [st.start(n, _fake(tmp_path, n)) for n in ("sim", "fcu")]
+        sent: dict[str, list[int]] = {"sim": [], "fcu": []}
+        for k in kids:
+            assert k.wait_line(re.compile("listening"), 10.0)
+            real = k.proc.send_signal
+            k.proc.send_signal = lambda signum, real=real, name=k.name: (sent[name].append(signum), real(signum))
+        # WHEN a signal is forwarded to one, then both are stopped together, then the stack closes
+        kids[0].signal(signal.SIGINT)
+        codes = st.stop_together(kids)
+    # THEN each got exactly one signal and exited by its handler
+    assert sent == {"sim": [signal.SIGINT], "fcu": [signal.SIGTERM]}
+    assert codes == {"sim": 0, "fcu": 0}
+    assert sorted(_stops(tmp_path)) == [["fcu", "SIGTERM"], ["sim", "SIGINT"]]

@@ -26,6 +26,32 @@ DEFAULT_WORKERS = 2
 CONNECT_TIMEOUT_S = 20.0
 
 
+def _refused_at_once(scheduler: str) -> None:
+    """A tcp:// address where nothing listens is an error now (SpecError), not after Dask's
+    retries for CONNECT_TIMEOUT_S; an address that does not answer is left to Dask's timeout,
+    other schemes (tls://, ...) to Dask alone."""
+    import socket
+    from urllib.parse import urlsplit
+
+    if not scheduler.startswith("tcp://"):
+        return
+    try:
+        u = urlsplit(scheduler)
+        host, port = u.hostname, u.port
+    except ValueError:
+        return  # Dask says what is wrong with it
+    if host is None or port is None:
+        return
+    try:
+        with socket.create_connection((host, port), timeout=1.0):
+            pass
+    except ConnectionRefusedError:
+        raise SpecError(f"--scheduler {scheduler}: cannot connect: connection refused (nothing listens "
+                        "there: is `dask scheduler` running?)") from None
+    except OSError:
+        return  # unreachable or slow: Dask retries until its timeout
+
+
 def open_client(workers: int | None = None, scheduler: str | None = None):
     """(client, cluster or None): a LocalCluster's, or a scheduler's at ``scheduler``."""
     from distributed import Client, LocalCluster
@@ -33,6 +59,7 @@ def open_client(workers: int | None = None, scheduler: str | None = None):
     if scheduler is not None:
         if workers is not None:
             raise SpecError("--workers and --scheduler: give one (the scheduler's workers fly the samples)")
+        _refused_at_once(scheduler)
         try:
             return Client(scheduler, timeout=CONNECT_TIMEOUT_S, set_as_default=False), None
         except (OSError, TimeoutError, ValueError) as exc:

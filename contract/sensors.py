@@ -47,8 +47,9 @@ class BaroSample:
 # fcu's estimator assumes by default.
 EARTH_FIELD_NED_GAUSS = (0.214, 0.0, 0.430)
 
-# PX4 SITL's default home (lat deg, lon deg, alt m AMSL): the flat-earth origin of HIL_GPS
-# and the ground link's HOME_POSITION unless a scenario or --home says otherwise
+# PX4 SITL's default home (gazebo_gps_plugin: Zurich Irchel park; lat deg, lon deg, alt m
+# AMSL): the flat-earth origin of HIL_GPS and the ground link's HOME_POSITION unless a
+# scenario or --home says otherwise
 PX4_HOME = (47.397742, 8.545594, 488.0)
 
 

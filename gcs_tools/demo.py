@@ -383,15 +383,13 @@ def run_demo(out: Path, *, speed: float = 0.0, progress: bool = True, timeout_s:
         return 1
     print(format_flight(flight, items))
     # flight.csv from the two logs' text by a forked child, while this process reads them
-    # as numbers and makes the summary and the plots
-    import multiprocessing
+    # as numbers and makes the summary and the plots; the Zenoh figures (a second or two of
+    # the plotting library) by another child meanwhile (no fork: here, in turn)
+    from gcs_tools import background
 
-    writer = multiprocessing.get_context("fork").Process(target=write_flight_csv, args=(out,), name="flight.csv")
-    writer.start()
+    writer = background.start(write_flight_csv, out) or write_flight_csv(out)
     cols = join_logs(out)
-    # the Zenoh figures (a second or two of the plotting library) by another child meanwhile
-    zplots = multiprocessing.get_context("fork").Process(target=_plot_zenoh, args=(out,), name="zenoh plots")
-    zplots.start()
+    zplots = background.start(_plot_zenoh, out) or _plot_zenoh(out)
     summary = summarise_flight(cols, flight)
     summary["mode"] = "lockstep"
     summary["scenario"] = sc.name
@@ -400,6 +398,8 @@ def run_demo(out: Path, *, speed: float = 0.0, progress: bool = True, timeout_s:
     print(format_summary(summary))
     plot_flight(cols, out)
     for child, what in ((writer, out / "flight.csv"), (zplots, out / "zenoh" / "*.png")):
+        if child is None:  # done in this process
+            continue
         child.join(120.0)
         if child.exitcode != 0:
             if child.is_alive():

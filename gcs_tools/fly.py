@@ -37,8 +37,9 @@ def wait_ready_to_arm(conn, timeout_s: float = READY_TIMEOUT_S) -> None:
 
 
 def fly(conn, items, *, timeout_s: float = 300.0, progress=None) -> FlightLog:
-    """Upload, wait until the vehicle is ready to arm, arm, MISSION_START; follow until disarmed on the ground (bounded by timeout_s
-    of wall time). ``progress(t_s, seq, n)`` is called as it goes."""
+    """Upload, wait until the vehicle is ready to arm, arm, MISSION_START; follow until
+    disarmed on the ground (bounded by timeout_s of wall time). ``progress(t_s, seq, n)`` is
+    called as it goes."""
     upload(conn, items)
     log = FlightLog()
     wait_ready_to_arm(conn, min(timeout_s, READY_TIMEOUT_S))

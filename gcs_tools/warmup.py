@@ -11,8 +11,9 @@ and the results are the same:
   call links them from there (about 3 s instead of 6); in process, a second child compiles
   the plant meanwhile. Not where there is no fork or other threads run (a Dask worker):
   FlightCore and Simulation then compile it all, as before.
-- ``start_sim_warmup``: a launcher starts `python -m sim.warmup` next to the fcu, so the
-  plant compiles while the fcu does, not after it (the sim starts once the fcu has its port).
+- ``sim_warmup_argv``: a launcher (gcs_tools.stack.Stack.start_fcu, when ``sim_is_cold``)
+  starts `python -m sim.warmup` next to the fcu, so the plant compiles while the fcu does,
+  not after it (the sim starts once the fcu has its port).
 """
 
 from __future__ import annotations

@@ -90,7 +90,6 @@ PX4_GPS_DELAY_S = 0.12
 PX4_MAG_NOISE_DENSITY = 0.4e-3
 PX4_MAG_RANDOM_WALK = 6.4e-6
 PX4_MAG_RATE_HZ = 100.0
-# PX4's default home (gazebo_gps_plugin / SITL: Zurich Irchel park), the flat-earth origin.
 
 # ISA troposphere, as PX4's SensorBaroSim / MAVLink simulators use it.
 ISA_P0_PA = 101325.0

@@ -147,8 +147,10 @@ class Telemetry:
         return encode_heartbeat(mav, custom, px4_base_mode(custom, c.armed), state, self.autopilot)
 
     def _sys_status(self):
-        """The sim's sensors unhealthy while it is lost. The geofence is present and enabled
-        with a fence; its health bit is set unless it is breached, with a fence or without:
+        """The sim's sensors unhealthy while it is lost; the pre-arm check healthy once the
+        vehicle has a state to fly on (Commander.ready_to_arm) and the sim is not lost. The
+        geofence is present and enabled with a fence; its health bit is set unless it is
+        breached, with a fence or without:
         MAVProxy's fence module starts "healthy" and says "fence breach" on the first
         SYS_STATUS whose health bit is clear, whatever the present bit (ArduPilot sets it so)."""
         present = enabled = SENSORS

@@ -327,10 +327,11 @@ def position_fix_from_odometry(msg):
 
 def encode_hil_gps_msg(mav, fix, origin):
     """A GPS PositionFix -> HIL_GPS: lat/lon (degE7) and alt (mm, AMSL) from the flat earth
-    around ``origin`` (contract.frames.FlatEarth), fix_type 3 (3D), eph/epv = the horizontal /
-    vertical std in cm (MAVLink calls them HDOP/VDOP*100; PX4's simulator reads them as
+    around ``origin`` (contract.frames.FlatEarth), the fix's fix_type, eph/epv = its horizontal /
+    vertical accuracy in cm (MAVLink calls them HDOP/VDOP*100; PX4's simulator reads them as
     cm), vel = ground speed, vn/ve/vd in cm/s, cog in cdeg (UINT16_MAX unknown below 0.1 m/s),
-    satellites_visible 10, id 0, yaw 0 (not available). time_usec = when it was TAKEN."""
+    satellites_visible the fix's satellites, id 0, yaw 0 (not available). HIL_GPS has no speed
+    accuracy (PX4 assumes 0.25 m/s). time_usec = when it was TAKEN."""
     import math
 
     lat, lon, alt = origin.geodetic_from_ned(fix.pos_ned_m)
@@ -345,20 +346,21 @@ def encode_hil_gps_msg(mav, fix, origin):
         return min(32767, max(-32767, round(v * 100)))
 
     return mav.hil_gps_encode(
-        fix.time_usec, mavlink.GPS_FIX_TYPE_3D_FIX, round(lat * 1e7), round(lon * 1e7),
+        fix.time_usec, int(fix.fix_type), round(lat * 1e7), round(lon * 1e7),
         round(alt * 1e3), cm_u16(fix.pos_std_m[0]), cm_u16(fix.pos_std_m[2]),
-        cm_u16(speed), cmps_i16(vn), cmps_i16(ve), cmps_i16(vd), cog, 10, 0, 0)
+        cm_u16(speed), cmps_i16(vn), cmps_i16(ve), cmps_i16(vd), cog, min(255, max(0, int(fix.satellites))), 0, 0)
 
 
 def position_fix_from_hil_gps(msg, origin, vel_std_mps: float | None = None):
     """HIL_GPS -> PositionFix (GPS) in LOCAL_NED around ``origin``; pos_std_m = (eph, eph,
-    epv) / 100. HIL_GPS carries no velocity accuracy: ``vel_std_mps`` is the receiver's,
-    from the fcu's own configuration (None: unknown). ValueError without a 3D fix or with
-    unknown eph/epv."""
-    from contract.sensors import PositionFix, PositionSource
+    epv) / 100, fix_type and satellites as sent. HIL_GPS carries no speed accuracy:
+    ``vel_std_mps`` is the receiver's (None: PX4's assumption for HIL_GPS, 0.25 m/s). None for
+    a message without a position fix (fix_type 0-1: the receiver says nothing to fuse);
+    ValueError with unknown eph/epv or a position beyond MAX_POS_M."""
+    from contract.sensors import HIL_GPS_SPEED_ACCURACY_MPS, PositionFix, PositionSource
 
-    if msg.fix_type < mavlink.GPS_FIX_TYPE_3D_FIX:
-        raise ValueError(f"HIL_GPS fix_type {msg.fix_type}: no 3D fix")
+    if msg.fix_type < mavlink.GPS_FIX_TYPE_2D_FIX:
+        return None
     if msg.eph == GPS_UNKNOWN_U16 or msg.epv == GPS_UNKNOWN_U16:
         raise ValueError("HIL_GPS eph/epv unknown")
     pos = origin.ned_from_geodetic(msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3)
@@ -366,9 +368,9 @@ def position_fix_from_hil_gps(msg, origin, vel_std_mps: float | None = None):
         raise ValueError(f"HIL_GPS position beyond {MAX_POS_M:g} m of the origin")
     vel = (msg.vn * 0.01, msg.ve * 0.01, msg.vd * 0.01)
     std = (msg.eph * 0.01, msg.eph * 0.01, msg.epv * 0.01)
-    return PositionFix(int(msg.time_usec), pos, std, vel,
-                       None if vel_std_mps is None else (vel_std_mps,) * 3,
-                       source=PositionSource.GPS)
+    sacc = HIL_GPS_SPEED_ACCURACY_MPS if vel_std_mps is None else vel_std_mps
+    return PositionFix(int(msg.time_usec), pos, std, vel, (sacc,) * 3, source=PositionSource.GPS,
+                       fix_type=int(msg.fix_type), satellites=int(msg.satellites_visible))
 
 
 def encode_measurements(codec: Codec, meas, reset_counter: int, origin) -> bytes:
@@ -412,7 +414,9 @@ def measurements_from_msgs(msgs, origin, vel_std_mps: float | None = None):
         elif kind == "ODOMETRY" and is_position_odometry(msg):
             fixes.append(position_fix_from_odometry(msg))
         elif kind == "HIL_GPS":
-            fixes.append(position_fix_from_hil_gps(msg, origin, vel_std_mps))
+            fix = position_fix_from_hil_gps(msg, origin, vel_std_mps)
+            if fix is not None:
+                fixes.append(fix)
     if imu is None:
         raise ValueError("no HIL_SENSOR in the datagram")
     return Measurements(imu.time_usec, (imu,), () if baro is None else (baro,), tuple(fixes),

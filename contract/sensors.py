@@ -52,6 +52,11 @@ EARTH_FIELD_NED_GAUSS = (0.214, 0.0, 0.430)
 # scenario or --home says otherwise
 PX4_HOME = (47.397742, 8.545594, 488.0)
 
+# The speed accuracy PX4 assumes for every HIL_GPS (simulator_mavlink / mavlink_receiver
+# handle_message_hil_gps: s_variance_m_s = 0.25f; HIL_GPS has no field for it): what the
+# fcu reads off the wire, and what the sim's GPS models report
+HIL_GPS_SPEED_ACCURACY_MPS = 0.25
+
 
 @dataclass(frozen=True, slots=True)
 class MagSample:
@@ -77,7 +82,10 @@ class PositionFix:
         None).  q_wxyz_ned_frd: attitude if the source measures it (mocap does; None).
     att_std_rad: the attitude's standard deviation (rad), if given.
     quality: 0..100 (ODOMETRY.quality; 0 = invalid, -1 unknown as MAVLink defines it).
-    source: MOCAP or GPS (for a GPS, pos_std_m is (eph, eph, epv)).
+    source: MOCAP or GPS (for a GPS, pos_std_m is (eph, eph, epv) and vel_std_mps the speed
+        accuracy, sacc, on every axis).
+    fix_type: a GPS's fix (MAVLink GPS_FIX_TYPE: 0-1 none, 2 2D, 3 3D, ...); 3 for mocap.
+    satellites: a GPS's satellites used (0: not a GPS, or unknown).
     """
 
     time_usec: int
@@ -89,6 +97,8 @@ class PositionFix:
     att_std_rad: float | None = None
     quality: int = 100
     source: PositionSource = PositionSource.MOCAP
+    fix_type: int = 3
+    satellites: int = 0
 
 
 @dataclass(frozen=True, slots=True)

@@ -19,7 +19,15 @@ from sim.actuators import ActuatorSpec
 from sim.disturbance import ZETA_SHAPES, Disturbance
 from sim.payload import TRIGGERS, PayloadEvent
 from sim.plant import Drag
-from sim.sensors import BaroConfig, GpsConfig, ImuConfig, MagConfig, MocapConfig, SensorConfig
+from sim.sensors import (
+    GPS_MODELS,
+    BaroConfig,
+    GpsConfig,
+    ImuConfig,
+    MagConfig,
+    MocapConfig,
+    SensorConfig,
+)
 from sim.wind import TURBULENCE, Gust, WindConfig
 
 Vec3 = tuple[float, float, float]
@@ -259,8 +267,13 @@ def _parse_sensors(t: _Table) -> SensorConfig:
             att_std_rad=mocap_t.number("att_std_rad", d.att_std_rad))
         mocap_t.check_unknown()
         gps_t = t.table("gps")
-        gps = GpsConfig(**{f: gps_t.number(f, getattr(GpsConfig(), f)) for f in GpsConfig.__slots__
-                           if f != "outages_s"}, outages_s=_outages(gps_t, "outages_s"))
+        dg = GpsConfig()
+        gps = GpsConfig(model=gps_t.string("model", dg.model, GPS_MODELS),
+                        satellites=gps_t._get("satellites", dg.satellites),
+                        fix_type=gps_t._get("fix_type", dg.fix_type),
+                        outages_s=_outages(gps_t, "outages_s"),
+                        **{f: gps_t.number(f, getattr(dg, f)) for f in GpsConfig.__slots__
+                           if f not in ("model", "satellites", "fix_type", "outages_s")})
         gps_t.check_unknown()
         mag = None
         if "mag" in t.data:

@@ -51,6 +51,7 @@ from contract.frames import (
 )
 from contract.sensors import (
     EARTH_FIELD_NED_GAUSS,
+    HIL_GPS_SPEED_ACCURACY_MPS,
     PX4_HOME,
     BaroSample,
     ImuSample,
@@ -80,9 +81,46 @@ ACCEL_RANGE_MPS2 = 16.0 * 9.80665
 # 1 Pa RMS white noise, drift 0 Pa/s by default, run every 50 ms (20 Hz).
 PX4_BARO_NOISE_PA = 1.0
 PX4_BARO_RATE_HZ = 20.0
-# PX4's Gazebo-classic GPS plugin (gazebo_gps_plugin): kDefaultUpdateRate 5 Hz, kGpsDelay 0.12 s.
-PX4_GPS_RATE_HZ = 5.0
-PX4_GPS_DELAY_S = 0.12
+# The GPS models (GpsConfig.model), each with PX4's own constants:
+#
+# "gazebo_classic": PX4-SITL_gazebo-classic's gazebo_gps_plugin (include/gazebo_gps_plugin.h,
+#   models/gps/gps.sdf with gpsNoise on): 5 Hz, 120 ms late; per sample (dt = 0.2 s) white noise
+#   of density 2e-4 m/sqrt(Hz) (xy) and 4e-4 (z) times sqrt(dt), a bias whose driver is a random
+#   walk of 2.0 (xy) and 4.0 (z) (m/s)/sqrt(Hz): b += (rw sqrt(dt) n) dt - b / 60 (the plugin's
+#   discretisation, the decay per sample, not per second), velocity noise of 0.2 (xy) and 0.4 (z)
+#   (m/s)/sqrt(Hz) times sqrt(dt); it reports eph = epv = 1.0 m, 10 satellites, a 3D fix. What that
+#   gives: a bias of about 0.98 m (xy) and 1.97 m (z) correlated over 60 samples (12 s), white
+#   position noise of 0.1 mm, velocity noise of 0.09 (xy) and 0.18 (z) m/s. A single-point
+#   receiver: metres of slow wander, centimetres of short-term noise.
+# "px4_sim": PX4's sensor_gps_sim (src/modules/simulation/sensor_gps_sim/SensorGpsSim.cpp, the
+#   SIH's GPS, "rate-corrected from GZBridge (30 Hz) to SIH (8 Hz)"; GZBridge::addGpsNoise feeds
+#   the gz x500's navsat the same first-order Gauss-Markov model, "based on ublox F9P"): 8 Hz, no
+#   latency; per sample n = 0.76 n + 0.02 * 0.8 w (position, down x1.5), v = 0.54 v + 0.4 * 0.05 w
+#   (velocity, down x1.2); it reports eph 0.9 m, epv 1.78 m, s_variance 0.4 m/s, SIM_GPS_USED = 10
+#   satellites. What that gives: 2.5 cm (xy) and 3.7 cm (down) of error correlated over 0.46 s,
+#   2.4 cm/s of velocity noise: an RTK-class error behind a single-point receiver's eph.
+# "white": independent Gaussian errors of pos_std_m / alt_std_m / vel_std_mps per sample (the
+#   project's first GPS; not a receiver, kept for experiments), 5 Hz, 120 ms late.
+GPS_MODELS = ("gazebo_classic", "px4_sim", "white")
+PX4_GPS_RATE_HZ = 5.0       # gazebo_gps_plugin kDefaultUpdateRate
+PX4_GPS_DELAY_S = 0.12      # gazebo_gps_plugin gps_delay_
+CLASSIC_GPS_XY_NOISE_DENSITY = 2.0e-4   # m/sqrt(Hz)
+CLASSIC_GPS_Z_NOISE_DENSITY = 4.0e-4
+CLASSIC_GPS_XY_RANDOM_WALK = 2.0        # (m/s)/sqrt(Hz)
+CLASSIC_GPS_Z_RANDOM_WALK = 4.0
+CLASSIC_GPS_VXY_NOISE_DENSITY = 0.2     # (m/s)/sqrt(Hz)
+CLASSIC_GPS_VZ_NOISE_DENSITY = 0.4
+CLASSIC_GPS_CORRELATION_SAMPLES = 60.0  # gps_corellation_time_ (applied per sample)
+CLASSIC_GPS_STD_XY_M = 1.0              # std_xy_, std_z_: reported as eph, epv
+CLASSIC_GPS_STD_Z_M = 1.0
+SIH_GPS_RATE_HZ = 8.0                   # ScheduleOnInterval(125_ms)
+SIH_GPS_POS_MARKOV = 0.76
+SIH_GPS_POS_DRIVE_M = 0.02 * 0.8        # _pos_random_walk * _pos_noise_amplitude
+SIH_GPS_VEL_MARKOV = 0.54
+SIH_GPS_VEL_DRIVE_MPS = 0.4 * 0.05      # _vel_noise_density * _vel_noise_amplitude
+SIH_GPS_DOWN_POS, SIH_GPS_DOWN_VEL = 1.5, 1.2
+SIH_GPS_EPH_M, SIH_GPS_EPV_M, SIH_GPS_SACC_MPS = 0.9, 1.78, 0.4
+GPS_SATELLITES = 10                     # both: satellites_visible 10, SIM_GPS_USED 10
 # PX4's Gazebo-classic magnetometer plugin (gazebo_magnetometer_plugin): noise density
 # 0.4e-3 gauss/sqrt(Hz), bias random walk 6.4e-6 gauss/s/sqrt(Hz), 100 Hz. The field:
 # contract.sensors.EARTH_FIELD_NED_GAUSS (the fcu's estimator assumes the same; a scenario
@@ -160,16 +198,20 @@ class ImuConfig:
 
 @dataclass(frozen=True, slots=True)
 class BaroConfig:
-    """Barometer: white pressure noise (Pa, 1-sigma) and a linear drift (Pa/s); PX4's defaults."""
+    """Barometer: white pressure noise (Pa, 1-sigma), a linear drift (Pa/s) and a random-walk
+    drift (Pa/sqrt(s)). Defaults: PX4's SensorBaroSim (20 Hz, 1 Pa, no drift); the gz x500's
+    BMP390 is 50 Hz and 3 Pa, PX4's SIH drifts 0.1 Pa/s."""
 
     rate_hz: float = PX4_BARO_RATE_HZ
     noise_std_pa: float = PX4_BARO_NOISE_PA
     drift_pa_per_s: float = 0.0
+    drift_random_walk_pa_rthz: float = 0.0
 
     def __post_init__(self) -> None:
         _check_rate("sensors.baro.rate_hz", self.rate_hz)
         _check("sensors.baro.noise_std_pa", self.noise_std_pa, non_negative=True)
         _check("sensors.baro.drift_pa_per_s", self.drift_pa_per_s)
+        _check("sensors.baro.drift_random_walk_pa_rthz", self.drift_random_walk_pa_rthz, non_negative=True)
 
 
 @dataclass(frozen=True, slots=True)
@@ -198,27 +240,68 @@ class MocapConfig:
 
 @dataclass(frozen=True, slots=True)
 class GpsConfig:
-    """GPS: position (horizontal and vertical std) and NED velocity, white noise, latency.
+    """A GPS receiver: position (LOCAL_NED around the origin) and NED velocity, with the
+    accuracies it reports (eph, epv, speed accuracy), satellites and fix type; HIL_GPS on the
+    wire. ``model`` (GPS_MODELS, above): "gazebo_classic" (the default: PX4 SITL's classic
+    plugin), "px4_sim" (PX4's sensor_gps_sim / the gz x500) or "white".
 
-    Rate and latency default to PX4's Gazebo GPS plugin (5 Hz, 0.12 s); the noise defaults
-    (0.5 m / 0.8 m / 0.1 m/s) are a single-point receiver's, ours (PX4's plugin has a
-    density/random-walk model instead); RTK: ``pos_std_m = 0.02``."""
+    rate_hz, latency_s: None takes the model's (5 Hz / 0.12 s; 8 Hz / 0; 5 Hz / 0.12 s).
+    noise_scale: multiplies every noise figure of the model and the accuracies it reports
+        (0: exact fixes that still say the receiver's eph; 0.02 on "gazebo_classic": an
+        RTK-class 2 cm wander, reported as 2 cm).
+    satellites: satellites used; fix_type: 3 = a 3D fix (PX4's models report both always).
+    pos_std_m, alt_std_m, vel_std_mps: the "white" model's standard deviations only.
+    """
 
-    rate_hz: float = PX4_GPS_RATE_HZ
+    model: str = "gazebo_classic"
+    rate_hz: float | None = None
+    latency_s: float | None = None
+    noise_scale: float = 1.0
+    satellites: int = GPS_SATELLITES
+    fix_type: int = 3
     pos_std_m: float = 0.5
     alt_std_m: float = 0.8
     vel_std_mps: float = 0.1
-    latency_s: float = PX4_GPS_DELAY_S
     dropout_prob: float = 0.0
     outages_s: tuple[tuple[float, float], ...] = ()
 
     def __post_init__(self) -> None:
-        _check_rate("sensors.gps.rate_hz", self.rate_hz)
-        for f in ("pos_std_m", "alt_std_m", "vel_std_mps", "latency_s"):
+        if self.model not in GPS_MODELS:
+            raise ValueError(f"field 'sensors.gps.model' must be one of {GPS_MODELS}, got {self.model!r}")
+        if self.rate_hz is not None:
+            _check_rate("sensors.gps.rate_hz", self.rate_hz)
+        for f in ("pos_std_m", "alt_std_m", "vel_std_mps", "noise_scale"):
             _check(f"sensors.gps.{f}", getattr(self, f), non_negative=True)
+        if self.latency_s is not None:
+            _check("sensors.gps.latency_s", self.latency_s, non_negative=True)
+        for f, hi in (("satellites", 255), ("fix_type", 8)):
+            v = getattr(self, f)
+            if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= hi:
+                raise ValueError(f"field 'sensors.gps.{f}' must be an integer in [0, {hi}], got {v!r}")
         if not 0.0 <= self.dropout_prob < 1.0:
             raise ValueError(f"field 'sensors.gps.dropout_prob' must be in [0, 1), got {self.dropout_prob!r}")
         _check_outages("sensors.gps.outages_s", self.outages_s)
+
+    @property
+    def sample_rate_hz(self) -> float:
+        if self.rate_hz is not None:
+            return float(self.rate_hz)
+        return SIH_GPS_RATE_HZ if self.model == "px4_sim" else PX4_GPS_RATE_HZ
+
+    @property
+    def delay_s(self) -> float:
+        if self.latency_s is not None:
+            return float(self.latency_s)
+        return 0.0 if self.model == "px4_sim" else PX4_GPS_DELAY_S
+
+    def reported_std(self) -> tuple[Vec3, float]:
+        """(eph, eph, epv) in m and the speed accuracy in m/s the receiver reports."""
+        k = self.noise_scale
+        if self.model == "gazebo_classic":
+            return (CLASSIC_GPS_STD_XY_M * k,) * 2 + (CLASSIC_GPS_STD_Z_M * k,), HIL_GPS_SPEED_ACCURACY_MPS
+        if self.model == "px4_sim":
+            return (SIH_GPS_EPH_M * k,) * 2 + (SIH_GPS_EPV_M * k,), SIH_GPS_SACC_MPS
+        return (self.pos_std_m * k,) * 2 + (self.alt_std_m * k,), self.vel_std_mps * k
 
 
 @dataclass(frozen=True, slots=True)
@@ -357,8 +440,15 @@ class SensorSuite:
             self._pos_every = _period_steps("sensors.mocap.rate_hz", config.mocap.rate_hz, step_us)
             self._latency_us = round(config.mocap.latency_s * 1e6)
         elif config.position == "gps":
-            self._pos_every = _period_steps("sensors.gps.rate_hz", config.gps.rate_hz, step_us)
-            self._latency_us = round(config.gps.latency_s * 1e6)
+            gps = config.gps
+            self._pos_every = _period_steps("sensors.gps.rate_hz", gps.sample_rate_hz, step_us)
+            self._latency_us = round(gps.delay_s * 1e6)
+            self._gps_std, self._gps_sacc = gps.reported_std()
+            self._gps_bias = self._gps_stationary(gps_rng)
+            self._gps_vel_err = np.zeros(3)
+            if gps.model == "px4_sim":  # the velocity's Markov state from its stationary law too
+                k = gps.noise_scale * SIH_GPS_VEL_DRIVE_MPS / math.sqrt(1.0 - SIH_GPS_VEL_MARKOV ** 2)
+                self._gps_vel_err = gps_rng.standard_normal(3) * k * np.array([1.0, 1.0, SIH_GPS_DOWN_VEL])
         else:
             self._pos_every = 0
             self._latency_us = 0
@@ -372,6 +462,8 @@ class SensorSuite:
                                        + [mag.random_walk_gauss_ps_rthz * math.sqrt(dt_mag)] * 3)
             self._field_zup = np.array(flip_yz(mag.field_ned_gauss))
         self._in_flight: deque[tuple[int, PositionFix]] = deque()  # (arrival time_usec, fix)
+        # the last GPS fix's error when taken (fix - truth, zup, m): what the sim logs
+        self.gps_error_zup_m: Vec3 = (math.nan, math.nan, math.nan)
         self._step = 0
         self.dropped = 0  # position samples lost to dropouts and outages
 
@@ -414,9 +506,12 @@ class SensorSuite:
     def _baro(self, kin: Kinematics) -> BaroSample:
         baro = self.config.baro
         alt0 = self.config.origin_lat_lon_alt[2]
-        self._baro_drift_pa += baro.drift_pa_per_s * self._baro_every * self.dt_s
-        p_pa = (isa_pressure_pa(alt0 + kin.pos_zup_m[2]) + self._baro_drift_pa
-                + baro.noise_std_pa * float(self._baro_rng.standard_normal()))
+        dt = self._baro_every * self.dt_s
+        self._baro_drift_pa += baro.drift_pa_per_s * dt
+        noise = float(self._baro_rng.standard_normal())
+        if baro.drift_random_walk_pa_rthz:  # a second draw only then: the noise stays the same without it
+            self._baro_drift_pa += baro.drift_random_walk_pa_rthz * math.sqrt(dt) * float(self._baro_rng.standard_normal())
+        p_pa = isa_pressure_pa(alt0 + kin.pos_zup_m[2]) + self._baro_drift_pa + baro.noise_std_pa * noise
         return BaroSample(kin.time_usec, isa_altitude_m(p_pa) - alt0, p_pa * 0.01)
 
     # -- position source ---------------------------------------------------------------
@@ -439,18 +534,60 @@ class SensorSuite:
         return PositionFix(kin.time_usec, pos_ned, (m.pos_std_m,) * 3, None, None, q, att_std,
                            100, PositionSource.MOCAP)
 
-    def _gps(self, kin: Kinematics) -> PositionFix | None:
+    def _gps_stationary(self, rng: np.random.Generator) -> np.ndarray:
+        """The GPS's slow error (NED, m) drawn from its stationary distribution: the receiver
+        has been on long before the flight (the classic plugin starts its bias at zero and
+        reaches that spread after about a minute)."""
         g = self.config.gps
-        n = self._pos_rng.standard_normal(6)
-        if self._lost(kin.time_usec * 1e-6, g.dropout_prob, g.outages_s):
-            return None
+        k = g.noise_scale
+        if g.model == "gazebo_classic":
+            dt = 1.0 / g.sample_rate_hz
+            a = 1.0 - 1.0 / CLASSIC_GPS_CORRELATION_SAMPLES
+            drive = np.array([CLASSIC_GPS_XY_RANDOM_WALK, CLASSIC_GPS_XY_RANDOM_WALK, CLASSIC_GPS_Z_RANDOM_WALK])
+            return rng.standard_normal(3) * k * drive * math.sqrt(dt) * dt / math.sqrt(1.0 - a * a)
+        if g.model == "px4_sim":
+            s = k * SIH_GPS_POS_DRIVE_M / math.sqrt(1.0 - SIH_GPS_POS_MARKOV ** 2)
+            return rng.standard_normal(3) * s * np.array([1.0, 1.0, SIH_GPS_DOWN_POS])
+        return np.zeros(3)
+
+    def _gps(self, kin: Kinematics) -> PositionFix | None:
+        """One receiver sample (the model's noise advances even when the sample is lost:
+        an outage does not freeze the receiver's error)."""
+        g = self.config.gps
+        n = self._pos_rng.standard_normal(9)
+        k = g.noise_scale
         x, y, z = kin.pos_zup_m
         vx, vy, vz = kin.vel_zup_mps
-        std = (g.pos_std_m, g.pos_std_m, g.alt_std_m)
-        pos_ned = tuple((np.array([x, -y, -z]) + np.array(std) * n[0:3]).tolist())
-        vel_ned = tuple((np.array([vx, -vy, -vz]) + g.vel_std_mps * n[3:6]).tolist())
-        return PositionFix(kin.time_usec, pos_ned, std, vel_ned, (g.vel_std_mps,) * 3,
-                           source=PositionSource.GPS)
+        pos = np.array([x, -y, -z])
+        vel = np.array([vx, -vy, -vz])
+        if g.model == "gazebo_classic":
+            dt = 1.0 / g.sample_rate_hz
+            rdt = math.sqrt(dt)
+            white = k * rdt * np.array([CLASSIC_GPS_XY_NOISE_DENSITY, CLASSIC_GPS_XY_NOISE_DENSITY,
+                                        CLASSIC_GPS_Z_NOISE_DENSITY]) * n[0:3]
+            walk = k * rdt * np.array([CLASSIC_GPS_XY_RANDOM_WALK, CLASSIC_GPS_XY_RANDOM_WALK,
+                                       CLASSIC_GPS_Z_RANDOM_WALK]) * n[3:6]
+            self._gps_bias = self._gps_bias + walk * dt - self._gps_bias / CLASSIC_GPS_CORRELATION_SAMPLES
+            pos = pos + white + self._gps_bias
+            vel = vel + k * rdt * np.array([CLASSIC_GPS_VXY_NOISE_DENSITY, CLASSIC_GPS_VXY_NOISE_DENSITY,
+                                            CLASSIC_GPS_VZ_NOISE_DENSITY]) * n[6:9]
+        elif g.model == "px4_sim":
+            down = np.array([1.0, 1.0, SIH_GPS_DOWN_POS])
+            self._gps_bias = SIH_GPS_POS_MARKOV * self._gps_bias + k * SIH_GPS_POS_DRIVE_M * down * n[0:3]
+            self._gps_vel_err = (SIH_GPS_VEL_MARKOV * self._gps_vel_err
+                                 + k * SIH_GPS_VEL_DRIVE_MPS * np.array([1.0, 1.0, SIH_GPS_DOWN_VEL]) * n[3:6])
+            pos = pos + self._gps_bias
+            vel = vel + self._gps_vel_err
+        else:
+            std = np.array([g.pos_std_m, g.pos_std_m, g.alt_std_m]) * k
+            pos = pos + std * n[0:3]
+            vel = vel + k * g.vel_std_mps * n[3:6]
+        if self._lost(kin.time_usec * 1e-6, g.dropout_prob, g.outages_s):
+            return None
+        self.gps_error_zup_m = (float(pos[0] - x), float(-pos[1] - y), float(-pos[2] - z))
+        return PositionFix(kin.time_usec, tuple(pos.tolist()), self._gps_std, tuple(vel.tolist()),
+                           (self._gps_sacc,) * 3, source=PositionSource.GPS, fix_type=g.fix_type,
+                           satellites=g.satellites)
 
     # -- one step ----------------------------------------------------------------------
     def sample(self, kin: Kinematics, prev: Kinematics | None, *, thrust_per_mass_mps2: float = 0.0,

@@ -2,6 +2,7 @@
 determinism, and bad [sensors] tables refused with the field named."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -107,8 +108,8 @@ def test_dropouts_and_outages():
 
 
 def test_gps_rate_latency_and_velocity():
-    # GIVEN PX4's GPS (5 Hz, 0.12 s) on a vehicle moving north at 2 m/s, no noise
-    gps = GpsConfig(pos_std_m=0.0, alt_std_m=0.0, vel_std_mps=0.0)
+    # GIVEN PX4's classic GPS (5 Hz, 0.12 s) on a vehicle moving north at 2 m/s, its noise off
+    gps = GpsConfig(noise_scale=0.0)
 
     def north(k):
         return Kinematics(k * STEP_US, (2.0 * k * 1e-3, 0.0, 1.0), (2.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
@@ -120,6 +121,87 @@ def test_gps_rate_latency_and_velocity():
     assert all(arr - f.time_usec == 120_000 for arr, f in fixes)
     assert fixes[3][1].pos_ned_m == pytest.approx((1.2, 0.0, -1.0))
     assert fixes[3][1].vel_ned_mps == pytest.approx((2.0, 0.0, 0.0))
+
+
+def _gps_errors(gps: GpsConfig, seconds: float, seed: int = 11):
+    """The fixes of ``seconds`` at rest; the suite stepped at the GPS's own period (the IMU
+    with it: only the GPS is looked at)."""
+    step_us = round(1e6 / gps.sample_rate_hz)
+    suite = SensorSuite(SensorConfig(truth=False, seed=seed, baro=None, position="gps", gps=gps), step_us, G)
+    fixes = []
+
+    def kin(k):
+        return Kinematics(k * step_us, (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+
+    for k in range(int(seconds * 1e6 / step_us) + 1):
+        fixes += suite.sample(kin(k), kin(k - 1) if k else None, thrust_per_mass_mps2=G).position
+    pos = np.array([f.pos_ned_m for f in fixes]) - np.array([0.0, 0.0, -1.0])
+    vel = np.array([f.vel_ned_mps for f in fixes])
+    return fixes, pos, vel
+
+
+def _lag_corr(x: np.ndarray, lag: int) -> float:
+    return float(np.corrcoef(x[:-lag], x[lag:])[0, 1])
+
+
+def test_classic_gps_is_a_slow_metre_wander_with_centimetre_noise():
+    # GIVEN PX4 SITL's Gazebo-classic GPS plugin (its constants); WHEN 40 min at rest
+    fixes, pos, vel = _gps_errors(GpsConfig(), 2400.0)
+    # THEN its bias has the plugin's stationary spread (0.98 m xy, 1.97 m z: the random walk
+    # of 2 and 4 (m/s)/sqrt(Hz) against a decay of 1/60 per sample) ...
+    assert pos[:, 0:2].std() == pytest.approx(0.98, rel=0.15)
+    assert pos[:, 2].std() == pytest.approx(1.97, rel=0.15)
+    # ... correlated over 60 samples (12 s): e^-1 at that lag, and near 1 from one fix to the next
+    assert _lag_corr(pos[:, 0], 60) == pytest.approx(math.exp(-1.0), abs=0.12)
+    assert _lag_corr(pos[:, 0], 1) > 0.97
+    # ... so what moves from one fix to the next is centimetres (0.18 m of walk per fix x 1/sqrt)
+    assert np.diff(pos[:, 0]).std() < 0.25
+    # ... its velocity noise the plugin's densities x sqrt(0.2 s), white
+    assert vel[:, 0:2].std() == pytest.approx(0.2 * math.sqrt(0.2), rel=0.1)
+    assert vel[:, 2].std() == pytest.approx(0.4 * math.sqrt(0.2), rel=0.1)
+    assert abs(_lag_corr(vel[:, 0], 1)) < 0.1
+    # ... and it reports what the plugin reports: eph = epv = 1 m, 10 satellites, a 3D fix,
+    # PX4's HIL_GPS speed accuracy
+    f = fixes[0]
+    assert (f.pos_std_m, f.satellites, f.fix_type, f.vel_std_mps) == ((1.0, 1.0, 1.0), 10, 3, (0.25,) * 3)
+
+
+def test_px4_sim_gps_is_the_sihs_gauss_markov_error():
+    # GIVEN PX4's sensor_gps_sim (8 Hz, n = 0.76 n + 0.016 w, down x1.5); WHEN 20 min at rest
+    fixes, pos, vel = _gps_errors(GpsConfig(model="px4_sim"), 1200.0)
+    assert len(fixes) == pytest.approx(1200 * 8, abs=2)
+    # THEN the stationary spread of that first-order process, 0.016 / sqrt(1 - 0.76^2) ...
+    s = 0.016 / math.sqrt(1.0 - 0.76 ** 2)
+    assert pos[:, 0:2].std() == pytest.approx(s, rel=0.1)
+    assert pos[:, 2].std() == pytest.approx(1.5 * s, rel=0.1)
+    # ... its one-sample correlation 0.76, the velocity's 0.54, and what it reports
+    assert _lag_corr(pos[:, 1], 1) == pytest.approx(0.76, abs=0.05)
+    assert _lag_corr(vel[:, 0], 1) == pytest.approx(0.54, abs=0.05)
+    assert fixes[0].pos_std_m == (0.9, 0.9, 1.78) and fixes[0].vel_std_mps == (0.4,) * 3
+
+
+def test_gps_noise_scale_scales_the_error_and_what_the_receiver_reports():
+    # GIVEN the classic GPS at x0.02 (an RTK-class receiver) and x2
+    f1, p1, _ = _gps_errors(GpsConfig(), 600.0, seed=3)
+    f2, p2, _ = _gps_errors(GpsConfig(noise_scale=0.02), 600.0, seed=3)
+    f3, p3, _ = _gps_errors(GpsConfig(noise_scale=2.0), 600.0, seed=3)
+    # THEN the same draws scaled, and eph/epv with them
+    np.testing.assert_allclose(p2, 0.02 * p1, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(p3, 2.0 * p1, rtol=1e-9, atol=1e-12)
+    assert f2[0].pos_std_m == pytest.approx((0.02, 0.02, 0.02)) and f3[0].pos_std_m == (2.0, 2.0, 2.0)
+
+
+def test_a_gps_outage_loses_fixes_but_not_the_receivers_error_process():
+    # GIVEN the same receiver with and without an outage from 10 s to 20 s
+    gps = GpsConfig()
+    f_all, p_all, _ = _gps_errors(gps, 40.0, seed=8)
+    f_out, p_out, _ = _gps_errors(replace(gps, outages_s=((10.0, 20.0),)), 40.0, seed=8)
+    # THEN nothing taken in the outage arrives, and after it the error is what it would have been
+    assert not [f for f in f_out if 10_000_000 <= f.time_usec < 20_000_000]
+    after = {f.time_usec: i for i, f in enumerate(f_all)}
+    for i, f in enumerate(f_out):
+        if f.time_usec >= 20_000_000:
+            assert p_out[i] == pytest.approx(p_all[after[f.time_usec]])
 
 
 def test_accelerometer_reads_thrust_from_velocity_difference_in_simulation():

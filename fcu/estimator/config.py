@@ -55,7 +55,7 @@ class EstimatorConfig:
     # for HIL_GPS (the sim's GPS: 120 ms late)
     fusion_delay_s: float | None = None
     mocap_delay_s: float = 0.02
-    gps_delay_s: float = 0.13
+    gps_delay_s: float = 0.11  # EKF2_GPS_DELAY (PX4 SITL's classic GPS is 120 ms late: 10 ms late here)
     predict_period_s: float = 0.01    # covariance prediction interval (nominal: every sample)
     compensate_latency: bool = True   # False: a fix is fused as if taken when it arrived
     max_imu_dt_s: float = 0.02        # a longer IMU gap is integrated as this long
@@ -69,8 +69,46 @@ class EstimatorConfig:
     vel_std_default_mps: float = 0.1
     att_std_floor_rad: float = 0.001
     att_std_default_rad: float = 0.05 * _DEG  # when a fix has attitude without att_std_rad
-    fuse_baro: bool = False
-    baro_alt_std_m: float = 0.5
+    # GPS fusion (EKF2's parameters): a fix's position std is max(eph, gps_pos_noise_m)
+    # horizontally and max(epv, 1.5 gps_pos_noise_m) vertically (EKF2_GPS_P_NOISE, "1.5 as a
+    # typical ratio of vacc/hacc"), its velocity's max(sacc, gps_vel_noise_mps), x1.5 down
+    # (EKF2_GPS_V_NOISE)
+    gps_pos_noise_m: float = 0.5
+    gps_vel_noise_mps: float = 0.3
+    # GPS quality checks (EKF2_GPS_CHECK's bits 0 satellites, 2 eph, 3 epv, 4 speed accuracy;
+    # a 3D fix always): a fix is fused only if it passes them, and the first one only after
+    # they have passed for gps_check_time_s (EKF2_REQ_GPS_H: 10 s in EKF2, 0.5 s in PX4
+    # SITL's rcS, taken here). HIL_GPS carries no PDOP, and the drift checks need a land
+    # detector the estimator does not have: bits 1 and 5-9 are not checked.
+    gps_check_mask: int = 0b11101
+    gps_req_nsats: int = 6          # EKF2_REQ_NSATS
+    gps_req_eph_m: float = 3.0      # EKF2_REQ_EPH
+    gps_req_epv_m: float = 5.0      # EKF2_REQ_EPV
+    gps_req_sacc_mps: float = 0.5   # EKF2_REQ_SACC
+    gps_check_time_s: float = 0.5   # EKF2_REQ_GPS_H (PX4 SITL)
+    # barometer: fused with its own bias estimate against the filter's height (EKF2's
+    # HeightBiasEstimator, the GPS height the reference: EKF2_HGT_REF = 1), the bias learnt
+    # only while a position source gives the height and held without one. None: with a GPS
+    # (EKF2_BARO_CTRL), not with mocap (bit-identical to the runs before the baro was fused)
+    fuse_baro: bool | None = None
+    # the height's reference with a GPS (EKF2_HGT_REF): "gps" (EKF2's default: the GPS height
+    # fused, the barometer's bias learnt against it) or "baro" (the barometer fused with the
+    # offset it had at initialisation, the GPS height not fused: what PX4 flew with its
+    # Gazebo-classic SITL, EKF2_HGT_MODE 0, and what a metre-class receiver's vertical wander
+    # calls for); the GPS's vertical velocity is fused either way
+    height_ref: str = "gps"
+    baro_alt_std_m: float = 3.5     # EKF2_BARO_NOISE
+    baro_bias_nsd_mps_rthz: float = 0.13  # EKF2's baro_bias_nsd (ekf2 common.h)
+    # dead reckoning: without horizontal aiding for noaid_timeout_s the horizontal position is
+    # no longer valid (EKF2_NOAID_TOUT); without height aiding for height_timeout_s the height
+    # (EKF2's hgt_fusion_timeout_max)
+    noaid_timeout_s: float = 5.0
+    height_timeout_s: float = 5.0
+    # the output predictor's corrections (EKF2_TAU_POS, EKF2_TAU_VEL): a correction of the
+    # delayed state reaches the output through a critically damped second-order filter of
+    # this time constant, so position and velocity stay continuous (and consistent: v = dp/dt)
+    # when a 5 Hz GPS fix moves them; 0: at once (exact). None: 0.25 s with a GPS, 0 with mocap
+    output_tau_s: float | None = None
     # magnetometer (EKF2's 3-D fusion, EKF2_MAG_TYPE): fused while the position fixes bring no
     # attitude of their own (a mocap's attitude is better); it gives the initial yaw too. The
     # earth's field the fcu assumes (EKF2 looks it up in the WMM): PX4's home, declination 0,
@@ -90,8 +128,9 @@ class EstimatorConfig:
     accel_clip_noise_mps2: float = 16.0 * 9.80665
 
     # gating and resets
-    innovation_gate_sigma: float = 5.0
+    innovation_gate_sigma: float = 5.0  # EKF2_GPS_P_GATE, EKF2_GPS_V_GATE, EKF2_BARO_GATE
     reset_after_s: float = 1.0  # a rejected fix this long after the last accepted one resets
+    gps_reset_after_s: float = 7.0  # ... for a GPS (EKF2's reset_timeout_max)
     # a reset's velocity, when the fix has none: differenced from the fixes of the last
     # reset_vel_window_s (the pair whose variance is least), else zero at init_vel_std_mps
     reset_vel_window_s: float = 0.1
@@ -102,9 +141,11 @@ class EstimatorConfig:
     init_tilt_std_rad: float = 5.0 * _DEG
     init_yaw_std_rad: float = 30.0 * _DEG
 
-    # health
-    fix_timeout_s: float = 0.2
-    healthy_pos_std_m: float = 0.1
+    # health: a fix within fix_timeout_s and a position std under healthy_pos_std_m (None:
+    # 0.2 s and 0.1 m with mocap; 1 s, EKF2's no_aid_timeout_max, and 5 m, COM_POS_FS_EPH,
+    # with a GPS)
+    fix_timeout_s: float | None = None
+    healthy_pos_std_m: float | None = None
 
     def __post_init__(self) -> None:
         for name in (
@@ -115,20 +156,39 @@ class EstimatorConfig:
             "att_std_floor_rad", "att_std_default_rad", "baro_alt_std_m",
             "innovation_gate_sigma", "reset_after_s", "accel_range_mps2", "mag_std_gauss",
             "accel_clip_noise_mps2", "reset_vel_window_s", "level_time_s", "init_vel_std_mps",
-            "init_tilt_std_rad", "init_yaw_std_rad", "fix_timeout_s", "healthy_pos_std_m",
+            "init_tilt_std_rad", "init_yaw_std_rad", "gps_pos_noise_m", "gps_vel_noise_mps",
+            "gps_req_eph_m", "gps_req_epv_m", "gps_req_sacc_mps", "gps_reset_after_s",
+            "baro_bias_nsd_mps_rthz", "noaid_timeout_s", "height_timeout_s",
         ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0.0:
                 raise EstimatorConfigError(f"estimator.{name} must be positive and finite, got {v!r}")
-        for name in ("gyro_cutoff_hz", "fusion_delay_s", "mocap_delay_s", "gps_delay_s"):
+        for name in ("fix_timeout_s", "healthy_pos_std_m"):
             v = getattr(self, name)
-            if v is None and name == "fusion_delay_s":
+            if v is not None and (isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v)
+                                  or v <= 0.0):
+                raise EstimatorConfigError(f"estimator.{name} must be positive and finite (or unset), got {v!r}")
+        for name in ("gps_check_mask", "gps_req_nsats"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 1023:
+                raise EstimatorConfigError(f"estimator.{name} must be an integer in [0, 1023], got {v!r}")
+        for name in ("gyro_cutoff_hz", "fusion_delay_s", "mocap_delay_s", "gps_delay_s", "gps_check_time_s",
+                     "output_tau_s"):
+            v = getattr(self, name)
+            if v is None and name in ("fusion_delay_s", "output_tau_s"):
                 continue
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0.0:
                 raise EstimatorConfigError(f"estimator.{name} must be >= 0 and finite, got {v!r}")
-            if name != "gyro_cutoff_hz" and v > 0.5:
+            if name in ("fusion_delay_s", "mocap_delay_s", "gps_delay_s") and v > 0.5:
                 raise EstimatorConfigError(f"estimator.{name} must be <= 0.5 s (the IMU buffer), got {v!r}")
 
+        for name in ("compensate_latency", "accel_clip_handling", "fuse_mag"):
+            if not isinstance(getattr(self, name), bool):
+                raise EstimatorConfigError(f"estimator.{name} must be a bool, got {getattr(self, name)!r}")
+        if self.height_ref not in ("gps", "baro"):
+            raise EstimatorConfigError(f"estimator.height_ref must be 'gps' or 'baro', got {self.height_ref!r}")
+        if self.fuse_baro is not None and not isinstance(self.fuse_baro, bool):
+            raise EstimatorConfigError(f"estimator.fuse_baro must be a bool (or unset), got {self.fuse_baro!r}")
         f = self.mag_field_ned_gauss
         if (not isinstance(f, tuple | list) or len(f) != 3 or not all(isinstance(v, int | float) and
                                                                      math.isfinite(v) for v in f)
@@ -148,6 +208,32 @@ class EstimatorConfig:
         if self.fusion_delay_s is not None:
             return float(self.fusion_delay_s)
         return float(max(self.mocap_delay_s, self.gps_delay_s))
-        for name in ("compensate_latency", "fuse_baro", "accel_clip_handling"):
-            if not isinstance(getattr(self, name), bool):
-                raise EstimatorConfigError(f"estimator.{name} must be a bool, got {getattr(self, name)!r}")
+
+    def for_source(self, source) -> SourceSettings:
+        """What depends on the first fix's source (mocap or a GPS): the settings above whose
+        None means "the source's default"."""
+        gps = getattr(source, "value", source) == "gps"
+        tau = self.output_tau_s if self.output_tau_s is not None else (0.25 if gps else 0.0)
+        return SourceSettings(
+            gps=gps, delay_s=self.delay_for(source),
+            fuse_baro=(self.fuse_baro if self.fuse_baro is not None else gps) or (gps and self.height_ref == "baro"),
+            baro_height_ref=gps and self.height_ref == "baro",
+            output_tau_s=float(tau),
+            fix_timeout_s=float(self.fix_timeout_s if self.fix_timeout_s is not None else (1.0 if gps else 0.2)),
+            healthy_pos_std_m=float(self.healthy_pos_std_m if self.healthy_pos_std_m is not None
+                                    else (5.0 if gps else 0.1)),
+            reset_after_s=float(self.gps_reset_after_s if gps else self.reset_after_s))
+
+
+@dataclass(frozen=True, slots=True)
+class SourceSettings:
+    """EstimatorConfig.for_source: the settings of a filter initialised from one source."""
+
+    gps: bool
+    delay_s: float
+    fuse_baro: bool
+    baro_height_ref: bool  # a GPS filter whose height comes from the barometer, not the GPS
+    output_tau_s: float
+    fix_timeout_s: float
+    healthy_pos_std_m: float
+    reset_after_s: float

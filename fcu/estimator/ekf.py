@@ -77,7 +77,14 @@ from contract.frames import (
     quat_mul,
     vel_ned_to_zup,
 )
-from contract.sensors import BaroSample, ImuSample, MagSample, Measurements, PositionFix
+from contract.sensors import (
+    BaroSample,
+    ImuSample,
+    MagSample,
+    Measurements,
+    PositionFix,
+    PositionSource,
+)
 
 from .config import EstimatorConfig
 
@@ -85,6 +92,7 @@ Vec3 = tuple[float, float, float]
 _MAX_PENDING = 64       # queued fixes or baro samples beyond this are dropped, oldest first
 _BUFFER_SPAN_S = 0.6    # IMU samples kept (>= fusion_delay_s, checked by the config)
 _REPLAY_EVERY = 25      # every n-th correction replays the IMU buffer exactly (module doc)
+_UNFUSED_STD_M = 1e6    # the std that leaves an axis of a position fix out of the update
 
 
 def _rot(q: list[float]) -> tuple[float, ...]:
@@ -220,6 +228,17 @@ class EstimatorStatus:
     accel_clipped_samples: int = 0  # IMU samples with an axis at the accelerometer's range
     innov_mag_heading_rad: float = 0.0  # the last magnetometer heading innovation
     mag_fused: int = 0  # magnetometer heading samples fused (not rejected, not skipped)
+    # the horizontal position is aided, or dead-reckoned for at most noaid_timeout_s; the
+    # height aided within height_timeout_s (what PX4's local position xy_valid / z_valid say)
+    xy_valid: bool = False
+    z_valid: bool = False
+    dead_reckoning: bool = False  # no horizontal aiding for 1 s (EKF2's inertial dead reckoning)
+    gps_checks_passed: bool = False  # the GPS quality checks have held for gps_check_time_s
+    gps_fixes_failed_checks: int = 0  # GPS fixes not fused: a quality check failed
+    baro_bias_m: float = 0.0  # the barometer's estimated offset from the filter's height
+    baro_fused: int = 0
+    output_offset_m: float = 0.0  # how far the output still is from the corrected state (smoothing)
+    origin_ned_m: Vec3 | None = None  # the local frame's origin in the fixes' frame (a GPS's first fix)
 
 
 _Z3 = (0.0, 0.0, 0.0)
@@ -285,6 +304,22 @@ class Estimator:
         self._n_clipped = 0
         self._recent_fixes: deque[tuple[int, Vec3, list[float]]] = deque()  # for a reset's velocity
         self._state: VehicleState | None = None
+        self._src = self.config.for_source("mocap")  # set again at initialisation
+        self._gps_pass_since_usec: int | None = None  # the GPS checks have passed since
+        self._gps_checks_passed = False
+        self._n_gps_failed = 0
+        self._last_xy_aid_usec: int | None = None  # the last horizontal / height fusion (fix times)
+        self._last_z_aid_usec: int | None = None
+        self._last_pos_z_usec: int | None = None  # the last height from a position source
+        self._baro_bias = 0.0
+        self._baro_bias_var: float | None = None  # None: not started
+        self._baro_last_usec: int | None = None
+        self._n_baro = 0
+        self._off = [0.0] * 6  # the output's smoothing offset: position (3), its rate (3), NED
+        # the local frame's origin in the fixes' frame (NED, m): a GPS's first fused fix, as
+        # EKF2 sets its global origin there (the local position starts at zero); None: the
+        # fixes' own frame (mocap's frame is the local frame)
+        self.origin_ned_m: Vec3 | None = None
 
     def update(self, meas: Measurements) -> VehicleState | None:
         """Take one control step's measurements; the state at the newest IMU sample.
@@ -308,13 +343,23 @@ class Estimator:
         for fix in meas.position:
             if fix.quality == 0:
                 continue
+            gps_origin = None
+            if fix.source is PositionSource.GPS:
+                if not self._gps_checks(fix):
+                    continue
+                gps_origin = self.origin_ned_m if self._initialised else fix.pos_ned_m
+                if gps_origin is not None:
+                    o, p = gps_origin, fix.pos_ned_m
+                    fix = replace(fix, pos_ned_m=(p[0] - o[0], p[1] - o[1], p[2] - o[2]))
             if not cfg.compensate_latency:
                 fix = _restamped(fix, meas.time_usec)
             if not self._initialised:
                 self._try_initialise(fix)
+                if self._initialised:
+                    self.origin_ned_m = gps_origin
                 continue
             self._fixes.append(fix)
-        if cfg.fuse_baro:
+        if self._initialised and self._src.fuse_baro:
             self._baro.extend(meas.baro)
         while len(self._fixes) > _MAX_PENDING:
             self._fixes.popleft()
@@ -327,14 +372,26 @@ class Estimator:
             self._state = self._output_state()
         return self._state
 
+    @property
+    def accel_bias_frd_mps2(self) -> Vec3:
+        """The estimated accelerometer bias (FRD, m/s^2)."""
+        return (self._ba[0], self._ba[1], self._ba[2])
+
     def status(self) -> EstimatorStatus:
         cfg = self.config
         d = np.diag(self._P)
         t_out = self._out.t_usec
         since = math.inf if self._last_fix_usec is None else max(0.0, (t_out - self._last_fix_usec) * 1e-6)
-        healthy = (self._initialised and since < cfg.fix_timeout_s
-                   and bool(np.all(np.isfinite(d)))
-                   and math.sqrt(float(max(d[0], d[1], d[2]))) < cfg.healthy_pos_std_m)
+        src = self._src
+        finite = bool(np.all(np.isfinite(d)))
+        healthy = (self._initialised and since < src.fix_timeout_s and finite
+                   and math.sqrt(float(max(d[0], d[1], d[2]))) < src.healthy_pos_std_m)
+        t_d = self._delayed.t_usec
+        xy_since = math.inf if self._last_xy_aid_usec is None else (t_d - self._last_xy_aid_usec) * 1e-6
+        z_since = math.inf if self._last_z_aid_usec is None else (t_d - self._last_z_aid_usec) * 1e-6
+        xy_valid = (self._initialised and finite and xy_since <= cfg.noaid_timeout_s
+                    and math.sqrt(float(max(d[0], d[1]))) < src.healthy_pos_std_m)
+        z_valid = self._initialised and finite and z_since <= cfg.height_timeout_s
         t3 = lambda a: (float(a[0]), float(a[1]), float(a[2]))  # noqa: E731
         return EstimatorStatus(
             initialised=self._initialised, healthy=healthy, time_usec=t_out,
@@ -349,6 +406,11 @@ class Estimator:
             fixes_late=self._n_late, position_resets=self._n_resets,
             accel_clipped_samples=self._n_clipped,
             innov_mag_heading_rad=self._innov_mag, mag_fused=self._n_mag,
+            xy_valid=xy_valid, z_valid=z_valid, dead_reckoning=self._initialised and xy_since > 1.0,
+            gps_checks_passed=self._gps_checks_passed, gps_fixes_failed_checks=self._n_gps_failed,
+            baro_bias_m=self._baro_bias, baro_fused=self._n_baro,
+            output_offset_m=math.sqrt(self._off[0] ** 2 + self._off[1] ** 2 + self._off[2] ** 2),
+            origin_ned_m=self.origin_ned_m,
         )
 
     # ------------------------------------------------------------------ IMU path
@@ -382,7 +444,10 @@ class Estimator:
                 self._imu.popleft()
             return
         self._imu.append(s)
+        t_prev = self._out.t_usec
         self._out.step(s, self._ba, self._bg, cfg.gravity_mps2, cfg.max_imu_dt_s)
+        if self._src.output_tau_s > 0.0 and s.time_usec > t_prev:
+            self._decay_offset(min((s.time_usec - t_prev) * 1e-6, cfg.max_imu_dt_s))
         horizon = s.time_usec - self._delay_us
         imu = self._imu
         while imu and imu[0].time_usec <= horizon:
@@ -481,6 +546,8 @@ class Estimator:
                 or (mag and mag[0].time_usec <= due)):
             return
         before = (nav.p[:], nav.v[:], nav.q[:], self._ba[:], self._bg[:])
+        out = self._out
+        out_before = (out.p[0], out.p[1], out.p[2], out.v[0], out.v[1], out.v[2])
         corrected = False
         while fixes and fixes[0].time_usec <= due:
             fix = fixes.popleft()
@@ -503,6 +570,11 @@ class Estimator:
             self._resync_output()
         else:
             self._transfer_correction(*before)
+        if self._src.output_tau_s > 0.0:  # the output's jump goes into the smoothing offset
+            o = self._off
+            now = (out.p[0], out.p[1], out.p[2], out.v[0], out.v[1], out.v[2])
+            for i in range(6):
+                o[i] += now[i] - out_before[i]
 
     def _transfer_correction(self, p0, v0, q0, ba0, bg0) -> None:
         """Carry a correction of the delayed state to the output predictor without replaying
@@ -533,8 +605,11 @@ class Estimator:
     def _fuse_fix(self, fix: PositionFix) -> bool:
         cfg = self.config
         nav = self._delayed
-        sp = [max(float(x), cfg.pos_std_floor_m) for x in fix.pos_std_m]
+        sp = self._pos_std(fix)
         y = [fix.pos_ned_m[i] - nav.p[i] for i in range(3)]
+        baro_ref = self._src.baro_height_ref and fix.source is PositionSource.GPS
+        if baro_ref:  # the barometer is the height: this fix's height is not fused
+            y[2], sp[2] = 0.0, _UNFUSED_STD_M
         self._innov_pos = (y[0], y[1], y[2])
         rf = self._recent_fixes
         while rf and rf[0][0] < fix.time_usec - int(cfg.reset_vel_window_s * 1e6):
@@ -543,19 +618,19 @@ class Estimator:
         self._test_ratio_pos = ratio
         if not ok:
             gap_s = math.inf if self._last_fix_usec is None else (fix.time_usec - self._last_fix_usec) * 1e-6
-            if gap_s < cfg.reset_after_s:
+            if gap_s < self._src.reset_after_s:
                 self._n_rejected += 1
                 rf.append((fix.time_usec, fix.pos_ned_m, sp))
                 return False
-            self._reset_position(fix, sp)
+            self._reset_position(fix, sp, keep_height=baro_ref)
             self._last_fix_usec = fix.time_usec
+            self._aided(fix.time_usec, height=not baro_ref)
             rf.clear()
             rf.append((fix.time_usec, fix.pos_ned_m, sp))
             return True
         rf.append((fix.time_usec, fix.pos_ned_m, sp))
         if fix.vel_ned_mps is not None:
-            sv = (cfg.vel_std_default_mps,) * 3 if fix.vel_std_mps is None else fix.vel_std_mps
-            sv = [max(float(x), cfg.vel_std_floor_mps) for x in sv]
+            sv = self._vel_std(fix)
             yv = [fix.vel_ned_mps[i] - nav.v[i] for i in range(3)]
             self._innov_vel = (yv[0], yv[1], yv[2])
             self._fuse_block(3, yv, sv)
@@ -567,23 +642,48 @@ class Estimator:
             sa = max(float(sa), cfg.att_std_floor_rad)
             self._fuse_block(6, list(ya), [sa, sa, sa])
         self._last_fix_usec = fix.time_usec
+        self._aided(fix.time_usec, height=not baro_ref)
         self._n_fused += 1
         P = self._P
         self._P = 0.5 * (P + P.T)
         return True
 
     def _fuse_baro(self, b: BaroSample) -> bool:
+        """The barometric height with its bias (EKF2's HeightBiasEstimator, the GPS height the
+        reference): the innovation (alt - bias) - h is fused into the filter, gated; the bias,
+        a random walk of baro_bias_nsd_mps_rthz, is learnt from alt - h while a position
+        source gives the height (within 1 s) and held otherwise, so without the GPS the
+        barometer holds the height where the GPS left it."""
+        cfg = self.config
         nav = self._delayed
-        y = b.alt_m - (-nav.p[2])
-        self._innov_baro = y
         P = self._P
-        ph = -P[:, 2]  # P H^T, H = -e_z
-        s = P[2, 2] + self.config.baro_alt_std_m ** 2
-        if y * y > (self.config.innovation_gate_sigma ** 2) * s:
+        r = cfg.baro_alt_std_m ** 2
+        h = -nav.p[2]
+        if self._baro_bias_var is None:  # the first sample: its offset from the filter's height
+            self._baro_bias, self._baro_bias_var = b.alt_m - h, r
+            self._baro_last_usec = b.time_usec
+        dt = max(0.0, (b.time_usec - self._baro_last_usec) * 1e-6)
+        self._baro_last_usec = b.time_usec
+        self._baro_bias_var = min(self._baro_bias_var + cfg.baro_bias_nsd_mps_rthz ** 2 * dt, r)
+        y = (b.alt_m - self._baro_bias) - h
+        self._innov_baro = y
+        s = P[2, 2] + r + self._baro_bias_var
+        referenced = (not self._src.baro_height_ref and self._last_pos_z_usec is not None
+                      and b.time_usec - self._last_pos_z_usec <= 1_000_000)
+        if referenced:  # the bias from this sample, before the filter moves the height
+            sb = self._baro_bias_var + r + P[2, 2]
+            kb = self._baro_bias_var / sb
+            self._baro_bias += kb * (b.alt_m - h - self._baro_bias)
+            self._baro_bias_var *= 1.0 - kb
+        if y * y > (cfg.innovation_gate_sigma ** 2) * s:
             return False
+        ph = -P[:, 2]  # P H^T, H = -e_z
         K = ph / s
         self._inject((K * y).tolist())
         self._P = P - np.outer(K, ph)
+        self._n_baro += 1
+        if self._last_z_aid_usec is None or b.time_usec > self._last_z_aid_usec:
+            self._last_z_aid_usec = b.time_usec
         return True
 
     def _fuse_mag(self, m: MagSample) -> bool:
@@ -654,7 +754,76 @@ class Estimator:
         bg[1] += dx[13]
         bg[2] += dx[14]
 
-    def _reset_position(self, fix: PositionFix, sp: list[float]) -> None:
+    def _pos_std(self, fix: PositionFix) -> list[float]:
+        """A fix's position std per axis: a GPS's eph / epv with EKF2's floors
+        (gps_pos_noise_m, 1.5 x it vertically), mocap's own with pos_std_floor_m."""
+        cfg = self.config
+        if fix.source is PositionSource.GPS:
+            n = cfg.gps_pos_noise_m
+            return [max(float(fix.pos_std_m[0]), n), max(float(fix.pos_std_m[1]), n),
+                    max(float(fix.pos_std_m[2]), 1.5 * n)]
+        return [max(float(x), cfg.pos_std_floor_m) for x in fix.pos_std_m]
+
+    def _vel_std(self, fix: PositionFix) -> list[float]:
+        """A fix's velocity std per axis: a GPS's speed accuracy with EKF2's floor
+        (gps_vel_noise_mps, x1.5 down), else its own (vel_std_default_mps without) with
+        vel_std_floor_mps."""
+        cfg = self.config
+        if fix.source is PositionSource.GPS:
+            sacc = cfg.vel_std_default_mps if fix.vel_std_mps is None else max(float(x) for x in fix.vel_std_mps)
+            v = max(sacc, cfg.gps_vel_noise_mps)
+            return [v, v, 1.5 * v]
+        sv = (cfg.vel_std_default_mps,) * 3 if fix.vel_std_mps is None else fix.vel_std_mps
+        return [max(float(x), cfg.vel_std_floor_mps) for x in sv]
+
+    def _aided(self, t_usec: int, height: bool = True) -> None:
+        """A position fix was fused (or reset to) at t_usec: horizontal aiding, and height
+        aiding unless its height was not fused."""
+        self._last_xy_aid_usec = t_usec
+        if not height:
+            return
+        if self._last_z_aid_usec is None or t_usec > self._last_z_aid_usec:
+            self._last_z_aid_usec = t_usec
+        self._last_pos_z_usec = t_usec
+
+    def _gps_checks(self, fix: PositionFix) -> bool:
+        """EKF2's GPS quality checks (EstimatorConfig.gps_check_mask): True if this fix may be
+        fused. Before the first fusion the checks must also have held for gps_check_time_s."""
+        cfg = self.config
+        m = cfg.gps_check_mask
+        ok = (fix.fix_type >= 3
+              and not (m & 1 and fix.satellites < cfg.gps_req_nsats)
+              and not (m & 4 and fix.pos_std_m[0] > cfg.gps_req_eph_m)
+              and not (m & 8 and fix.pos_std_m[2] > cfg.gps_req_epv_m)
+              and not (m & 16 and fix.vel_std_mps is not None and max(fix.vel_std_mps) > cfg.gps_req_sacc_mps))
+        if not ok:
+            self._n_gps_failed += 1
+            if not self._gps_checks_passed:
+                self._gps_pass_since_usec = None
+            return False
+        if not self._gps_checks_passed:
+            if self._gps_pass_since_usec is None:
+                self._gps_pass_since_usec = fix.time_usec
+            if (fix.time_usec - self._gps_pass_since_usec) * 1e-6 < cfg.gps_check_time_s:
+                return False
+            self._gps_checks_passed = True
+        return True
+
+    def _decay_offset(self, dt: float) -> None:
+        """One step of the smoothing offset's critically damped decay (x' = A x, A = [[0, 1],
+        [-w^2, -2w]] per axis, w = 1 / output_tau_s), exactly: e^{-w dt} [[1 + w dt, dt],
+        [-w^2 dt, 1 - w dt]]."""
+        o = self._off
+        if o[0] == o[1] == o[2] == o[3] == o[4] == o[5] == 0.0:
+            return
+        w = 1.0 / self._src.output_tau_s
+        e = math.exp(-w * dt)
+        a, b, c, d = e * (1.0 + w * dt), e * dt, -e * w * w * dt, e * (1.0 - w * dt)
+        for i in range(3):
+            p, v = o[i], o[3 + i]
+            o[i], o[3 + i] = a * p + b * v, c * p + d * v
+
+    def _reset_position(self, fix: PositionFix, sp: list[float], keep_height: bool = False) -> None:
         """EKF2's reset after a long rejection: position and velocity replace the estimate.
 
         The velocity: the fix's own if it has one; else differenced from the earlier fixes of
@@ -663,15 +832,24 @@ class Estimator:
         with init_vel_std_mps. The old velocity is kept never: it is what diverged."""
         cfg = self.config
         nav, P = self._delayed, self._P
-        nav.p[:] = fix.pos_ned_m
-        P[0:3, :] = 0.0
-        P[:, 0:3] = 0.0
-        P[0, 0], P[1, 1], P[2, 2] = sp[0] ** 2, sp[1] ** 2, sp[2] ** 2
+        if keep_height:  # the horizontal position only (the barometer keeps the height)
+            nav.p[0], nav.p[1] = fix.pos_ned_m[0], fix.pos_ned_m[1]
+            P[0:2, :] = 0.0
+            P[:, 0:2] = 0.0
+            P[0, 0], P[1, 1] = sp[0] ** 2, sp[1] ** 2
+        else:
+            nav.p[:] = fix.pos_ned_m
+            P[0:3, :] = 0.0
+            P[:, 0:3] = 0.0
+            P[0, 0], P[1, 1], P[2, 2] = sp[0] ** 2, sp[1] ** 2, sp[2] ** 2
         if fix.vel_ned_mps is not None:
             v = list(fix.vel_ned_mps)
-            sv = cfg.init_vel_std_mps if fix.vel_std_mps is None else max(
-                max(float(x) for x in fix.vel_std_mps), cfg.vel_std_floor_mps)
-            var = [sv * sv] * 3
+            if fix.source is PositionSource.GPS:
+                var = [x * x for x in self._vel_std(fix)]
+            else:
+                sv = cfg.init_vel_std_mps if fix.vel_std_mps is None else max(
+                    max(float(x) for x in fix.vel_std_mps), cfg.vel_std_floor_mps)
+                var = [sv * sv] * 3
         else:
             v, var = [0.0, 0.0, 0.0], [cfg.init_vel_std_mps ** 2] * 3
             best = math.inf
@@ -732,7 +910,8 @@ class Estimator:
                 q = [cz * w - sz * z, cz * x - sz * y, cz * y + sz * x, cz * z + sz * w]
                 sh = cfg.mag_std_gauss / math.hypot(cfg.mag_field_ned_gauss[0], cfg.mag_field_ned_gauss[1])
                 att_var = (att_var[0], att_var[1], max(sh, 2.0 * cfg.init_tilt_std_rad) ** 2)
-        self._delay_us = int(round(cfg.delay_for(fix.source) * 1e6))
+        self._src = cfg.for_source(fix.source)
+        self._delay_us = int(round(self._src.delay_s * 1e6))
         nav = self._delayed
         nav.t_usec = fix.time_usec
         nav.p[:] = fix.pos_ned_m
@@ -745,9 +924,14 @@ class Estimator:
             nav.prev = self._imu[0]
         self._ba[:] = _Z3
         self._bg[:] = _Z3
-        sp = [max(float(v), cfg.pos_std_floor_m) for v in fix.pos_std_m]
-        sv = cfg.init_vel_std_mps if fix.vel_std_mps is None or fix.vel_ned_mps is None else max(fix.vel_std_mps)
-        d = [sp[0] ** 2, sp[1] ** 2, sp[2] ** 2, sv * sv, sv * sv, sv * sv, *att_var,
+        sp = self._pos_std(fix)
+        if fix.vel_ned_mps is None:
+            sv = (cfg.init_vel_std_mps,) * 3
+        elif fix.source is PositionSource.GPS:
+            sv = self._vel_std(fix)
+        else:
+            sv = (cfg.init_vel_std_mps if fix.vel_std_mps is None else max(fix.vel_std_mps),) * 3
+        d = [sp[0] ** 2, sp[1] ** 2, sp[2] ** 2, sv[0] ** 2, sv[1] ** 2, sv[2] ** 2, *att_var,
              *(cfg.accel_bias_init_std_mps2 ** 2,) * 3, *(cfg.gyro_bias_init_std_radps ** 2,) * 3]
         P[np.diag_indices(15)] = d
         self._acc_dt = 0.0
@@ -756,6 +940,8 @@ class Estimator:
         self._acc_R = None
         self._initialised = True
         self._last_fix_usec = fix.time_usec
+        self._aided(fix.time_usec)
+        self._off[:] = [0.0] * 6
         self._resync_output()
         self._state = self._output_state()
         self._n_updates += 1
@@ -772,9 +958,10 @@ class Estimator:
         lp = self._gyro_lp if self._gyro_lp is not None else _Z3
         bg = self._bg
         rate_frd = (lp[0] - bg[0], lp[1] - bg[1], lp[2] - bg[2])
+        o = self._off
         return VehicleState(
-            pos_zup_m=pos_ned_to_zup((out.p[0], out.p[1], out.p[2])),
-            vel_zup_mps=vel_ned_to_zup((out.v[0], out.v[1], out.v[2])),
+            pos_zup_m=pos_ned_to_zup((out.p[0] - o[0], out.p[1] - o[1], out.p[2] - o[2])),
+            vel_zup_mps=vel_ned_to_zup((out.v[0] - o[3], out.v[1] - o[4], out.v[2] - o[5])),
             euler_zup_rad=euler_ned_to_zup(euler_from_quat(tuple(out.q))),
             rate_flu_radps=frd_to_flu(rate_frd),
         )

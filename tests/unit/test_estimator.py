@@ -122,7 +122,7 @@ def run(seed: int, duration_s: float = 12.0, latency_s: float = 0.010, compensat
             q = _qmul(qt, (1.0, 0.5 * dq[0], 0.5 * dq[1], 0.5 * dq[2]))
         return PositionFix(int(t_us[k]), tuple(tr.pos_ned_m[k] + pos_noise[k]), (pos_std_m,) * 3,
                            q_wxyz_ned_frd=q, att_std_rad=att_std_rad if with_attitude else None,
-                           source=source)
+                           source=source, satellites=10 if source is PositionSource.GPS else 0)
 
     mags = None
     if mag_std_gauss is not None:  # a magnetometer at the mocap's rate: the field in FRD + noise
@@ -142,7 +142,8 @@ def run(seed: int, duration_s: float = 12.0, latency_s: float = 0.010, compensat
         mag = (MagSample(int(t_us[k]), tuple(mags[k])),) if mags is not None and k % MOCAP_EVERY == 0 else ()
         st = est.update(Measurements(int(t_us[k]), (imu,), (), fixes, mag))
         if st is not None:
-            out[k, 0:3] = pos_zup_to_ned(st.pos_zup_m)
+            o = est.origin_ned_m or (0.0, 0.0, 0.0)  # a GPS's local origin (its first fix)
+            out[k, 0:3] = np.add(pos_zup_to_ned(st.pos_zup_m), o)
             out[k, 3:6] = vel_zup_to_ned(st.vel_zup_mps)
             out[k, 6:9] = euler_zup_to_ned(st.euler_zup_rad)
             gb[k] = est.status().gyro_bias_frd_radps if k % 100 == 0 else gb[k - 1]
@@ -209,18 +210,21 @@ def test_latency_compensation_beats_fusing_late_fixes_as_current():
 
 
 def test_the_horizon_follows_the_source_so_gps_latency_is_compensated_by_default():
-    # GIVEN fixes 120 ms late from a GPS (the sim's GPS latency), the default configuration
+    # GIVEN fixes 110 ms late from a GPS of millimetres (EKF2's 0.5 m floor of the GPS
+    # position noise lowered to them, as for an RTK receiver), the default delays
     sl = slice(4 * IMU_HZ, None)
-    tr, out, _, _, st = run(seed=6, latency_s=0.12, source=PositionSource.GPS)
-    # THEN the filter lives gps_delay_s (0.13 s) behind: no fix is late, errors stay the sensors'
+    mm = EstimatorConfig(gravity_mps2=G_MPS2, gps_pos_noise_m=0.001)
+    tr, out, _, _, st = run(seed=6, latency_s=0.11, source=PositionSource.GPS, config=mm)
+    # THEN the filter lives gps_delay_s (EKF2_GPS_DELAY, 0.11 s) behind: no fix is late,
+    # errors stay the sensors'
     last = st[max(st)]
     assert last.fixes_late == 0 and last.fixes_fused > 1000
-    assert (last.time_usec - last.delayed_time_usec) == 130_000
+    assert (last.time_usec - last.delayed_time_usec) == 110_000
     pos_rms = errors(tr, out, sl)[0]
     assert pos_rms < 3e-3
     # ... while mocap's 20 ms horizon would fuse every GPS fix late, at the horizon, and worse
-    tr, out2, _, _, st2 = run(seed=6, latency_s=0.12, source=PositionSource.GPS,
-                              config=EstimatorConfig(gravity_mps2=G_MPS2, fusion_delay_s=0.02))
+    tr, out2, _, _, st2 = run(seed=6, latency_s=0.11, source=PositionSource.GPS,
+                              config=replace(mm, fusion_delay_s=0.02))
     assert st2[max(st2)].fixes_late > 1000
     assert errors(tr, out2, sl)[0] > 3 * pos_rms
     # ... and mocap keeps its own 20 ms

@@ -26,8 +26,10 @@ torque actually commanded, not saturated, the setpoint on the ground).
 from __future__ import annotations
 
 import dataclasses
+import math
 
 from contract.frames import VehicleState
+from fcu.core.payload_mass import BLOCK_S, MassEstimate, PayloadMass
 from fcu.core.trajectory import FlatOutput, Reference
 from fcu.flight import FCU_COLUMNS, ActuatorCommand, FlightCore, FlightStatus, actuator_command
 
@@ -38,6 +40,8 @@ _U_COL = FCU_COLUMNS.index("u_n")
 _TAU_COLS = slice(FCU_COLUMNS.index("tau_p_nm"), FCU_COLUMNS.index("tau_r_nm") + 1)
 _Z_D_COL = FCU_COLUMNS.index("z_m_d")
 _SAT_COL = FCU_COLUMNS.index("saturated")
+_BLOCK_US = round(BLOCK_S * 1e6)
+_AIRBORNE_THRUST = 0.9  # a scripted flight is airborne once the thrust holds this of m_hat g
 
 
 class Autopilot:
@@ -59,6 +63,15 @@ class Autopilot:
         self._awaiting = False  # sensor mode, no estimate yet: motors at zero, no law stepped
         self._override: Vec4 | None = None
         self._now_us = 0
+        # the mass since the last payload event (fcu.core.payload_mass), fed in blocks
+        self.mass = PayloadMass()
+        self._mass_estimate: MassEstimate = self.mass.estimate()
+        self._block: list | None = None  # [t0_us, periods, thrust sum (N), accel sum FRD (3), samples, vz0]
+        self._accel_frd: tuple | None = None  # this period's accelerometer (sensor mode)
+        self._gripper = 0.0
+        self._airborne = False
+        # a core without laws (the lockstep bench's floor) has no mass to estimate
+        self._mass_on = hasattr(core, "thrust_law")
 
     @property
     def config(self):
@@ -85,6 +98,15 @@ class Autopilot:
             self.estimator.reset()
         self._awaiting = False
         self._override = None
+        self.mass.reset()
+        self._mass_estimate = self.mass.estimate()
+        self._block = None
+        self._gripper = 0.0
+        self._airborne = False
+
+    def mass_estimate(self) -> MassEstimate:
+        """The mass since the last payload event with its std (fcu.core.payload_mass)."""
+        return self._mass_estimate
 
     def estimate(self, meas) -> VehicleState | None:
         """Feed the estimator (made with its defaults if none was given); its state or None."""
@@ -101,6 +123,8 @@ class Autopilot:
         state. Before the estimator has a state: zero thrust, no gripper, no law stepped (so
         the adaptation is frozen at its initial values) and ``awaiting_estimate`` True."""
         state = self.estimate(meas)
+        self.core.state_source = self.estimator
+        self._accel_frd = meas.imu[-1].accel_frd_mps2 if meas.imu else None
         if state is None:
             self._now_us = now_us
             self._awaiting = True
@@ -117,28 +141,91 @@ class Autopilot:
         self._now_us = now_us
         c = self.commander
         if c is None:
-            return self.core.step(state, now_us, self.reference)
+            cmd = self.core.step(state, now_us, self.reference)
+            self._mass_period(state, now_us, cmd.motor_thrust_n, None)
+            return cmd
         c.update(state, now_us * 1e-6, wall_s)
         self.core.set_adaptation_frozen(c.adaptation_frozen)
         cmd = self.core.step(state, now_us, c)
         self._override = c.motor_override()
-        return actuator_command(now_us, self._override or cmd.motor_thrust_n, c.gripper)
+        motors = self._override or cmd.motor_thrust_n
+        self._mass_period(state, now_us, motors, c)
+        return actuator_command(now_us, motors, c.gripper)
+
+    def _mass_period(self, state: VehicleState, now_us: int, motors: Vec4, c) -> None:
+        """This period's share of the mass estimator's block (BLOCK_S): the thrust sent, the
+        accelerometer (sensor mode) or the velocity at the block's start (exact state); a
+        finished block goes to PayloadMass as (T cos phi cos theta + D_z, z'' + g). Only in
+        the air: armed and not landed (Commander), or, flying a scripted reference, once
+        the thrust holds _AIRBORNE_THRUST of the weight m_hat says."""
+        if not self._mass_on:
+            return
+        if c is not None:
+            if c.gripper != self._gripper:
+                if c.gripper != 0.0:
+                    self.mass.event(now_us * 1e-6)
+                self._gripper = c.gripper
+            airborne = c.armed and not c.landed
+        else:
+            if not self._airborne:
+                ph, th, _ = state.euler_zup_rad
+                t = motors[0] + motors[1] + motors[2] + motors[3]
+                m_hat = self.core.thrust_law.status().mass_est_kg
+                self._airborne = t * math.cos(ph) * math.cos(th) >= _AIRBORNE_THRUST * m_hat * self.config.vehicle.gravity_mps2
+            airborne = self._airborne
+        if not airborne:
+            self._block = None
+            return
+        b = self._block
+        a = self._accel_frd
+        if b is not None:
+            if a is not None:  # the sample taken now measured the period just past
+                b[3] += a[0]
+                b[4] += a[1]
+                b[5] += a[2]
+                b[6] += 1
+            if now_us - b[0] >= _BLOCK_US:
+                self._mass_block(state, now_us, b)
+                b = None
+        if b is None:
+            self._block = [now_us, 0, 0.0, 0.0, 0.0, 0.0, 0, state.vel_zup_mps[2]]
+            b = self._block
+        b[1] += 1
+        b[2] += motors[0] + motors[1] + motors[2] + motors[3]
+
+    def _mass_block(self, state: VehicleState, now_us: int, b: list) -> None:
+        g = self.config.vehicle.gravity_mps2
+        ph, th, _ = state.euler_zup_rad
+        cph, sph, cth, sth = math.cos(ph), math.sin(ph), math.cos(th), math.sin(th)
+        thrust = b[2] / b[1]
+        if b[6]:  # the accelerometer's mean, bias-corrected, FRD -> FLU -> zup's vertical
+            bx, by, bz = self.estimator.accel_bias_frd_mps2 if self.estimator is not None else (0.0, 0.0, 0.0)
+            n = b[6]
+            fx, fy, fz = b[3] / n - bx, -(b[4] / n - by), -(b[5] / n - bz)
+            f_z = -sth * fx + sph * cth * fy + cph * cth * fz
+        else:  # the exact state: the velocity's change over the block
+            f_z = (state.vel_zup_mps[2] - b[7]) / ((now_us - b[0]) * 1e-6) + g
+        force = thrust * cph * cth + self.core.drag_z_n(state, thrust)
+        self.mass.add(now_us * 1e-6, force, f_z)
+        self._mass_estimate = self.mass.estimate()
 
     def row(self) -> tuple:
         """The last step in FCU_COLUMNS order, with what was sent to the motors (awaiting
         an estimate: no setpoint, NaN; the estimates at their initial values)."""
         if self._awaiting:
             return self._awaiting_row()
+        m = self._mass_estimate
         row = self.core.row()
         if self._override is None:
-            return row
-        return self._overridden_row(list(row))
+            return (*row, m.mass_kg, m.std_kg)
+        return (*self._overridden_row(list(row)), m.mass_kg, m.std_kg)
 
     def _awaiting_row(self) -> tuple:
         th, rl = self.core.thrust_law.status(), self.core.rate_law.status()
         nan = float("nan")
         return (self._now_us * 1e-6, *(nan,) * 9, 0.0, 0.0, 0.0, 0.0, th.mass_est_kg,
-                *rl.w1_hat, *rl.w2_hat_radps2, *rl.w3_hat_kgm2, 0.0, 0.0, 0.0, 0.0, 0.0)
+                *rl.w1_hat, *rl.w2_hat_radps2, *rl.w3_hat_kgm2, 0.0, 0.0, 0.0, 0.0, 0.0,
+                nan, nan, nan, 0.0, 0.0, 0.0, nan, nan)
 
     def _overridden_row(self, row: list) -> tuple:
         o = self._override

@@ -61,7 +61,17 @@ FCU_COLUMNS = (
     "w1_hat_p", "w1_hat_q", "w1_hat_r", "w2_hat_p", "w2_hat_q", "w2_hat_r",
     "w3_hat_p", "w3_hat_q", "w3_hat_r",
     "motor1_cmd_n", "motor2_cmd_n", "motor3_cmd_n", "motor4_cmd_n", "saturated",
+    # the state the laws flew on (the estimate on sensors; the odometry on the truth), in the
+    # frame of the setpoints, and that frame's origin in the home's (a GPS estimator sets it at
+    # its first fix, as EKF2): est + origin compares with the sim's truth
+    "x_m_est", "y_m_est", "z_m_est", "x_m_origin", "y_m_origin", "z_m_origin",
+    # the mass since the last payload event and its std (fcu.core.payload_mass; the vehicle
+    # tick's: FlightCore.row() gives every column before these)
+    "mass_seg_kg", "mass_seg_std_kg",
 )
+# the columns the flight core's golden rows were frozen with (tests/unit/test_core_equivalence.py)
+FCU_LAW_COLUMNS = FCU_COLUMNS[:FCU_COLUMNS.index("saturated") + 1]
+_NAN3 = (math.nan, math.nan, math.nan)
 
 
 @dataclass(frozen=True, slots=True)
@@ -212,6 +222,11 @@ class FlightCore:
         self._now_us = 0
         self._apply_freeze()
         self.last_state: VehicleState | None = None
+        # what made last_state: None for the sim's exact state, else the estimator (set by the
+        # vehicle tick). Readers take its origin_ned_m (where last_state's frame has its origin,
+        # NED m in the configured home's frame: a GPS's first fix, EKF2's global origin) and
+        # its status; the core itself never reads it
+        self.state_source = None
         if self._px4_pos is not None:
             self._px4_pos.reset()
             self._px4_vel_prev: Vec3 | None = None
@@ -358,6 +373,23 @@ class FlightCore:
         k, shift, scale, saturated = self._x[K.C_SAT:K.C_SAT + 4].tolist()
         return UNSATURATED if not saturated else Saturation(k, shift, scale, True)
 
+    def drag_z_n(self, state: VehicleState, thrust_n: float) -> float:
+        """The vertical rotor drag (zup, N) the airframe's identified model predicts for
+        ``state`` at the collective ``thrust_n`` (kernel.drag_force_z, as the thrust law
+        takes it: the horizontal air velocity from the position loop's feedback, or its
+        integral with integral action); 0 without a drag model."""
+        K, p, x = self._K, self._p, self._x
+        if p[K.P_DRAG_ON] == 0.0:
+            return 0.0
+        if p[K.P_P + 6] != 0.0:
+            fb0, fb1 = -x[K.X_P], -x[K.X_P + 1]
+        else:
+            fb0, fb1 = x[K.C_FB_H], x[K.C_FB_H + 1]
+        ph, th, ps = state.euler_zup_rad
+        return float(K.drag_force_z(p[K.P_DRAG_KD], p[K.P_DRAG_KZ], ph, th, ps, float(fb0), float(fb1),
+                                    state.vel_zup_mps[2], float(x[K.X_T]), float(thrust_n),
+                                    p[K.P_WEIGHT_NOM], p[K.P_HALF]))
+
     def thrust_margin(self) -> float | None:
         """1 - m_hat g / (4 T_max): the fraction of the total thrust left over at hover."""
         max_n = self.config.vehicle.motor_thrust_max_n
@@ -367,8 +399,16 @@ class FlightCore:
         return 1.0 - m_hat * self.config.vehicle.gravity_mps2 / (4.0 * max_n)
 
     def row(self) -> tuple:
-        """The last step in FCU_COLUMNS order."""
-        return (self._now_us * 1e-6, *self._x.take(self._row_idx).tolist())
+        """The last step in FCU_COLUMNS order, but for the vehicle tick's last two."""
+        st = self.last_state
+        est = st.pos_zup_m if st is not None else _NAN3
+        return (self._now_us * 1e-6, *self._x.take(self._row_idx).tolist(), *est, *self.state_origin_zup_m())
+
+    def state_origin_zup_m(self) -> Vec3:
+        """Where last_state's frame has its origin in the configured home's frame (zup, m):
+        (0, 0, 0) but for a GPS estimator's (state_source.origin_ned_m)."""
+        o = getattr(self.state_source, "origin_ned_m", None)
+        return (0.0, 0.0, 0.0) if o is None else (float(o[0]), -float(o[1]), -float(o[2]))
 
     def _reference(self) -> FlatOutput | None:
         K = self._K

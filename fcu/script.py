@@ -25,6 +25,9 @@ Script file (TOML)::
 
 Other steps: ``do = "takeoff"`` with ``alt_m`` (relative to home), ``do = "gripper"`` with
 ``grab = true|false``, ``do = "mode"`` with ``mode = "HOLD"|"RTL"|"LAND"|"MISSION"|...``.
+Any step may say ``wait = "armable"``: from its ``t_s`` it waits until the vehicle's pre-arm
+check passes (what SYS_STATUS reports, as `quadsitl fly` and MAVSDK's examples wait for
+health), at most ``WAIT_MAX_S`` of sim time; every later step is delayed by that wait.
 """
 
 from __future__ import annotations
@@ -42,6 +45,8 @@ from fcu.vehicle import PX4_MODE
 GCS_SYSTEM_ID, GCS_COMPONENT_ID = 255, 190  # QGroundControl's ids
 ADDR = ("127.0.0.1", 9)  # the scripted station's address as the link sees it (never sent to)
 ACTIONS = ("upload", "arm", "disarm", "takeoff", "land", "rtl", "hold", "mission_start", "gripper", "mode")
+WAITS = ("armable",)
+WAIT_MAX_S = 60.0  # a step waits for its condition this long (sim s), then goes anyway
 
 
 class ScriptError(ValueError):
@@ -56,6 +61,7 @@ class Step:
     grab: bool | None = None  # gripper
     mode: str | None = None  # mode: a Mode name
     mission: tuple[Item, ...] = ()  # upload: the items, read when the script is loaded
+    wait: str | None = None  # "armable": from t_s, until the pre-arm check passes
 
 
 def load_script(path: str | Path) -> list[Step]:
@@ -78,7 +84,7 @@ def steps_from_table(raw, source: str, base: Path) -> list[Step]:
         where = f"{source}: step {i}"
         if not isinstance(t, dict):
             raise ScriptError(f"{where}: not a table")
-        unknown = set(t) - {"t_s", "do", "alt_m", "grab", "mode", "mission"}
+        unknown = set(t) - {"t_s", "do", "alt_m", "grab", "mode", "mission", "wait"}
         if unknown:
             raise ScriptError(f"{where}: unknown field {sorted(unknown)[0]!r}")
         t_s, do = t.get("t_s"), t.get("do")
@@ -89,6 +95,10 @@ def steps_from_table(raw, source: str, base: Path) -> list[Step]:
         if steps and t_s < steps[-1].t_s:
             raise ScriptError(f"{where}.t_s: {t_s} is before the previous step's {steps[-1].t_s}")
         kw = {}
+        if "wait" in t:
+            if t["wait"] not in WAITS:
+                raise ScriptError(f"{where}.wait: one of {', '.join(WAITS)}, got {t['wait']!r}")
+            kw["wait"] = t["wait"]
         if do == "upload":
             try:
                 kw["mission"] = tuple(load_mission(base / str(t.get("mission", ""))))
@@ -131,6 +141,8 @@ class ScriptedGround:
         self.codec = Codec(GCS_SYSTEM_ID, GCS_COMPONENT_ID)
         self.log = log or (lambda msg: None)
         self.record = FlightRecord()
+        self.delay_s = 0.0  # what the waits have delayed the schedule by
+        self._waiting_since_s: float | None = None
 
     @property
     def done(self) -> bool:
@@ -139,8 +151,17 @@ class ScriptedGround:
     def before_step(self, link, now_us: int, wall_s: float | None = None) -> None:
         """Deliver every step due at sim time now_us (us)."""
         t_s = now_us * 1e-6
-        while self.next < len(self.steps) and self.steps[self.next].t_s <= t_s + 1e-9:
+        while self.next < len(self.steps) and self.steps[self.next].t_s + self.delay_s <= t_s + 1e-9:
             step = self.steps[self.next]
+            if step.wait == "armable" and not link.telemetry.armable():
+                if self._waiting_since_s is None:
+                    self._waiting_since_s = t_s
+                    self.log(f"fcu: script t = {t_s:.3f} s: {step.do} waits until the vehicle is armable")
+                if t_s - self._waiting_since_s < WAIT_MAX_S:
+                    return
+            if self._waiting_since_s is not None:
+                self.delay_s += t_s - self._waiting_since_s
+                self._waiting_since_s = None
             self.next += 1
             result = self._upload(link, step, now_us, wall_s) if step.do == "upload" else \
                 self._command(link, step, now_us, wall_s)

@@ -78,9 +78,35 @@ def payload_events(cols) -> list[int]:
 GROUND_Z_M = 0.0  # the sim's ground plane (sim.plant.GroundContact)
 
 
+def _local_truth(cols) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The sim's true position in the frame of the setpoints (the fcu's local frame: its
+    origin moves to a GPS estimator's first fix, x_m_origin..; zero otherwise)."""
+    return (cols["x_m"] - cols["x_m_origin"], cols["y_m"] - cols["y_m_origin"], cols["z_m"] - cols["z_m_origin"])
+
+
+def _rms(e: np.ndarray) -> float | None:
+    e = e[np.isfinite(e)]
+    return float(np.sqrt(np.mean(e * e))) if len(e) else None
+
+
+HOVER_SPEED_MPS = 0.05  # a setpoint moving slower than this is a hover (the tracking summary)
+SETTLE_WINDOW_S = 1.0  # m_hat is judged from this long after an event (issue 20: within 1.0 s)
+
+
+def _setpoint_speed(cols) -> np.ndarray:
+    t = cols["t_s"]
+    if len(t) < 3:
+        return np.zeros_like(t)
+    with np.errstate(invalid="ignore"):
+        return np.sqrt(sum(np.gradient(cols[c], t) ** 2 for c in ("x_m_d", "y_m_d", "z_m_d")))
+AIRBORNE_M = 0.1  # the tracking summary counts the flight from this true height above the ground
+
+
 def summarise_flight(cols, flight) -> dict:
     t = cols["t_s"]
     events = payload_events(cols)
+    x, y, z = _local_truth(cols)
+    speed = _setpoint_speed(cols)
     out_events = []
     for k, i in enumerate(events):
         j = events[k + 1] if k + 1 < len(events) else len(t)
@@ -97,6 +123,17 @@ def summarise_flight(cols, flight) -> dict:
         win = (t[i:j] >= t[i] + 0.5) & (t[i:j] <= t_end)
         rel = (cols["mass_est_kg"][i:j][win] - true_after) / true_after if win.any() else np.array([np.nan])
         dip_sel = (t >= t[i]) & (t <= t[i] + 3.0)
+        # the dip the event caused: the altitude error against its mean over the 0.5 s before
+        # (on a GPS the truth sits a constant offset from the setpoints' frame: the origin's
+        # height error; on the truth and mocap that mean is a few tenths of a millimetre)
+        pre = (t >= t[i] - 0.5) & (t < t[i])
+        offset = float(np.mean(cols["z_m_d"][pre] - z[pre])) if pre.any() else 0.0
+        # m_hat from 1 s after the event to the end of the hover there (the setpoint starting
+        # to move again): what a user reads off while the vehicle holds the point
+        moving = np.nonzero((t[i:j] > t[i] + SETTLE_WINDOW_S) & (speed[i:j] >= HOVER_SPEED_MPS))[0]
+        hover_end = t[i + moving[0]] if len(moving) else t_end
+        hv = (t[i:j] >= t[i] + SETTLE_WINDOW_S) & (t[i:j] <= hover_end)
+        hover_err = err[hv] if hv.any() else np.array([np.nan])
         out_events.append({
             "t_s": float(t[i]), "mass_before_kg": float(cols["mass_true_kg"][i - 1]),
             "mass_after_kg": float(true_after), "mass_est_end_kg": float(cols["mass_est_kg"][j - 1]),
@@ -106,7 +143,9 @@ def summarise_flight(cols, flight) -> dict:
             "first_within_2pct_s": float(t[i + first[0]] - t[i]) if len(first) else None,
             "mass_est_mean_error_pct": float(100 * np.mean(rel)), "mass_est_std_pct": float(100 * np.std(rel)),
             "mass_est_max_error_pct": float(100 * np.max(np.abs(rel))),
-            "max_altitude_dip_m": float(np.max(cols["z_m_d"][dip_sel] - cols["z_m"][dip_sel])),
+            "max_altitude_dip_m": float(np.max(cols["z_m_d"][dip_sel] - z[dip_sel]) - offset),
+            "mass_est_max_error_hover_pct": float(100 * np.max(hover_err)),
+            "hover_s": float(hover_end - t[i]),
         })
     legs = []
     marks = [(seq, ts) for seq, ts in flight.reached]
@@ -114,17 +153,51 @@ def summarise_flight(cols, flight) -> dict:
     # a landing aims below the ground (fcu.vehicle.mission.LAND_BELOW_M) so that it ends on
     # it: the part of the reference under the ground is not a tracking error
     z_d = np.maximum(cols["z_m_d"], GROUND_Z_M)
+    est = (cols["x_m_est"], cols["y_m_est"], cols["z_m_est"])
+    d = (cols["x_m_d"], cols["y_m_d"], z_d)
+
+    def dist(a, b, sel):
+        return np.sqrt(sum((a[n][sel] - b[n][sel]) ** 2 for n in range(3)))
+
     for seq, ts in marks:
         # (in sensor mode the first periods, before the estimator's first fix, have no setpoint)
         sel = (t >= start) & (t < ts) & np.isfinite(cols["x_m_d"]) & np.isfinite(cols["z_m_d"])
         if sel.sum() > 1:
-            e = np.sqrt((cols["x_m"][sel] - cols["x_m_d"][sel]) ** 2 + (cols["y_m"][sel] - cols["y_m_d"][sel]) ** 2
-                        + (cols["z_m"][sel] - z_d[sel]) ** 2)
+            e = dist((x, y, z), d, sel)
             legs.append({"to_seq": seq, "from_s": start, "to_s": ts, "rms_error_m": float(np.sqrt(np.mean(e * e))),
-                         "max_error_m": float(e.max())})
+                         "max_error_m": float(e.max()), "rms_est_error_m": _rms(dist(est, d, sel)),
+                         "rms_nav_error_m": _rms(dist(est, (x, y, z), sel))})
         start = ts
     return {"payload_events": out_events, "legs": legs, "reached": flight.reached,
-            "landed_disarmed_s": flight.landed_disarmed_s, "duration_s": float(t[-1])}
+            "landed_disarmed_s": flight.landed_disarmed_s, "duration_s": float(t[-1]),
+            "tracking": tracking_summary(cols, flight)}
+
+
+def tracking_summary(cols, flight) -> dict:
+    """Over the flight (in the air, up to the touchdown): the flown state against
+    the setpoint (|estimate - setpoint|, RMS) in hover and on the move (the setpoint slower or
+    faster than HOVER_SPEED_MPS), the estimate against the truth, and the GPS's own error."""
+    t = cols["t_s"]
+    x, y, z = _local_truth(cols)
+    end = flight.landed_disarmed_s if flight.landed_disarmed_s is not None else t[-1]
+    # in the air (the truth above the ground by AIRBORNE_M): on the ground the setpoint is held
+    # where the vehicle armed while a GPS's estimate wanders with the receiver
+    sel = (np.isfinite(cols["x_m_d"]) & np.isfinite(cols["x_m_est"]) & (t <= end)
+           & (cols["z_m"] > GROUND_Z_M + AIRBORNE_M))
+    speed = _setpoint_speed(cols)
+    z_d = np.maximum(cols["z_m_d"], GROUND_Z_M)
+    e_est = np.sqrt((cols["x_m_est"] - cols["x_m_d"]) ** 2 + (cols["y_m_est"] - cols["y_m_d"]) ** 2
+                    + (cols["z_m_est"] - z_d) ** 2)
+    e_nav = np.sqrt((cols["x_m_est"] - x) ** 2 + (cols["y_m_est"] - y) ** 2 + (cols["z_m_est"] - z) ** 2)
+    gps = np.sqrt(cols["gps_err_x_m"] ** 2 + cols["gps_err_y_m"] ** 2 + cols["gps_err_z_m"] ** 2)
+    hover = sel & (speed < HOVER_SPEED_MPS)
+    move = sel & (speed >= HOVER_SPEED_MPS)
+    return {"hover_est_rms_m": _rms(e_est[hover]), "moving_est_rms_m": _rms(e_est[move]),
+            "nav_rms_m": _rms(e_nav[sel]), "gps_rms_m": _rms(gps[sel]),
+            "nav_rms_xy_m": _rms(np.hypot(cols["x_m_est"] - x, cols["y_m_est"] - y)[sel]),
+            "nav_rms_z_m": _rms((cols["z_m_est"] - z)[sel]),
+            "gps_rms_xy_m": _rms(np.hypot(cols["gps_err_x_m"], cols["gps_err_y_m"])[sel]),
+            "gps_rms_z_m": _rms(cols["gps_err_z_m"][sel])}
 
 
 def format_summary(s: dict) -> str:
@@ -142,6 +215,21 @@ def format_summary(s: dict) -> str:
             lines.append(f"      from 0.5 s on: m_hat mean error {e['mass_est_mean_error_pct']:+.2f} %, std "
                          f"{e['mass_est_std_pct']:.2f} %, max |error| {e['mass_est_max_error_pct']:.2f} %; "
                          f"first within 2 % after {fw}")
+            if "mass_est_max_error_hover_pct" in e:
+                lines.append(f"      from 1 s on while it holds the point ({e['hover_s']:.1f} s): max |error| "
+                             f"{e['mass_est_max_error_hover_pct']:.2f} %")
+    tr = s.get("tracking") or {}
+    if tr.get("nav_rms_m") is not None:
+
+        def mm(v):
+            return "-" if v is None else f"{1000 * v:.0f} mm"
+
+        lines.append(f"The flown state (the estimate) against the setpoint, RMS: {mm(tr['hover_est_rms_m'])} in "
+                     f"hover, {mm(tr['moving_est_rms_m'])} on the move")
+        if tr.get("gps_rms_m") is not None:
+            lines.append(f"The estimate against the truth, RMS: {mm(tr['nav_rms_xy_m'])} horizontally, "
+                         f"{mm(tr['nav_rms_z_m'])} vertically; the GPS's own error {mm(tr['gps_rms_xy_m'])} and "
+                         f"{mm(tr['gps_rms_z_m'])}")
     if s["landed_disarmed_s"] is not None:
         lines.append(f"Landed and disarmed at t = {s['landed_disarmed_s']:.2f} s")
     return "\n".join(lines)

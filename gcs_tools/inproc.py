@@ -47,6 +47,8 @@ COLUMNS = (
     "motor1_cmd_n", "motor2_cmd_n", "motor3_cmd_n", "motor4_cmd_n",
     "motor1_n", "motor2_n", "motor3_n", "motor4_n",
     "saturated",
+    "x_m_est", "y_m_est", "z_m_est", "x_m_origin", "y_m_origin", "z_m_origin",
+    "gps_err_x_m", "gps_err_y_m", "gps_err_z_m", "mass_seg_kg", "mass_seg_std_kg",
 )
 
 

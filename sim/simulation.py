@@ -28,7 +28,12 @@ SIM_COLUMNS = (
     "mass_true_kg", "w1_true_p", "w1_true_q", "w1_true_r", "w2_true_p", "w2_true_q", "w2_true_r",
     "inertia_true_p", "inertia_true_q", "inertia_true_r",
     "motor1_n", "motor2_n", "motor3_n", "motor4_n",
+    # the last GPS fix's error (fix - truth when it was taken, zup, m); NaN without a GPS
+    "gps_err_x_m", "gps_err_y_m", "gps_err_z_m",
 )
+# the columns the flight core's golden rows were frozen with (tests/unit/test_core_equivalence.py)
+SIM_LAW_COLUMNS = SIM_COLUMNS[:SIM_COLUMNS.index("motor4_n") + 1]
+_NAN3 = (math.nan, math.nan, math.nan)
 
 
 @dataclass(frozen=True, slots=True)
@@ -154,6 +159,7 @@ class Simulation:
         return (
             t_s, x[0], x[1], x[2], x[6], x[7], x[8], x[9], x[10], x[11],
             p.mass_kg, *p.w1, *p.w2_at(t_s), *p.inertia_kgm2, *self.actuators.motor_thrust_n,
+            *(self.sensors.gps_error_zup_m if self.sensors is not None else _NAN3),
         )
 
     def advance(self, motor_cmd_n) -> None:

@@ -616,9 +616,9 @@ def test_fuzzing_every_port_of_a_flying_pair_changes_nothing(tmp_path, procs):
     assert len(sim_rows) > 1000 and steps == len(fcu_rows) >= len(sim_rows) - 1
     ref = _reference(path, len(sim_rows))
     for name, col in zip(sim_header, np.array(sim_rows).T, strict=True):
-        assert np.array_equal(col, ref[name]), name
+        assert np.array_equal(col, ref[name], equal_nan=True), name
     for name, col in zip(fcu_header, np.array(fcu_rows).T, strict=True):
-        assert np.array_equal(col, ref[name][: len(fcu_rows)]), name
+        assert np.array_equal(col, ref[name][: len(fcu_rows)], equal_nan=True), name
     assert tuple(sim_header) == SIM_COLUMNS and tuple(fcu_header) == FCU_COLUMNS
 
 

@@ -34,7 +34,7 @@ def test_lockstep_run_is_bit_identical_to_the_quantised_inprocess_run(tmp_path):
     arr = np.array(rows)
     assert len(arr) == 6001
     for i, name in enumerate(header):
-        assert np.array_equal(arr[:, i], inproc.cols[name]), name
+        assert np.array_equal(arr[:, i], inproc.cols[name], equal_nan=True), name
     # ... and the unquantised run to float32 precision; the summary agrees to 0.01 points.
     plain = run_inproc(sc, cfg, ref)
     assert np.abs(arr[:, header.index("z_m")] - plain.cols["z_m"]).max() < 1e-4
@@ -66,7 +66,7 @@ def test_spinning_sim_and_fcu_fly_the_same_trajectory(tmp_path):
     arr = np.array(rows)
     assert len(arr) == 1001
     for i, name in enumerate(header):
-        assert np.array_equal(arr[:, i], inproc.cols[name]), name
+        assert np.array_equal(arr[:, i], inproc.cols[name], equal_nan=True), name
     assert r["sim_stats"]["resends"] == 0 and r["fcu_stats"]["steps"] == 1001
 
 

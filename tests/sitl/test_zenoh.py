@@ -162,7 +162,7 @@ def test_the_flight_is_the_same_with_zenoh_on_off_and_without_a_peer(tmp_path, p
     sim.wait(60)
     assert sim.proc.returncode == 0
     logs["alone"] = np.array(read_rows(str(tmp_path / "alone.csv"))[1])
-    assert np.array_equal(logs["on"], logs["off"]) and np.array_equal(logs["on"], logs["alone"])
+    assert np.array_equal(logs["on"], logs["off"], equal_nan=True) and np.array_equal(logs["on"], logs["alone"], equal_nan=True)
     fcu.proc.send_signal(signal.SIGTERM)
     fcu.wait(15)
     assert fcu.proc.returncode == 0

@@ -40,7 +40,7 @@ def test_runs_are_deterministic(practical):
     sc, r = practical
     _, again = _run("practical")
     for name, col in r.cols.items():
-        assert np.array_equal(col, again.cols[name]), name
+        assert np.array_equal(col, again.cols[name], equal_nan=True), name
 
 
 @pytest.mark.parametrize("rates", [(1000.0, 250.0), (500.0, 100.0)])

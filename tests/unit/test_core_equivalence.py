@@ -20,8 +20,10 @@ from pathlib import Path
 import pytest
 
 from fcu.core.trajectory import FlatOutput
+from fcu.flight import FCU_LAW_COLUMNS
 from gcs_tools.inproc import _fly, run_inproc, scenario_config  # noqa: F401
 from sim.scenario import loads_scenario, scenario_variant
+from sim.simulation import SIM_LAW_COLUMNS
 
 GOLDEN = Path(__file__).with_name("data") / "core_golden.json"
 # (scenario, controller, sim seconds): a few thousand periods each
@@ -34,6 +36,7 @@ RUNS = {
     "paper-pd": ("paper", "pd", 0.05),
 }
 EXCERPT_ROWS = 3
+N_LAW, N_SIM = len(FCU_LAW_COLUMNS), len(SIM_LAW_COLUMNS)
 
 
 def _fly_rows(scenario_name: str, controller: str, duration_s: float):
@@ -52,7 +55,8 @@ def _fly_rows(scenario_name: str, controller: str, duration_s: float):
     statuses = []
     while True:
         cmd = ap.step(state_from_odometry(sim.odometry()), sim.time_usec)
-        rows.append(tuple(sim.row()) + tuple(ap.row()) + tuple(cmd.motor_thrust_n))
+        # the columns the rows were frozen with (the state estimate columns came later)
+        rows.append(tuple(sim.row())[:N_SIM] + tuple(ap.row())[:N_LAW] + tuple(cmd.motor_thrust_n))
         if sim.step_index % 97 == 0:
             statuses.append(repr(ap.status()))
         if sim.done:

@@ -59,6 +59,44 @@ class Peer:
     last_heard_us: int
 
 
+class LocalOrigin:
+    """The flat earth of the vehicle's local frame: around the configured home, or around the
+    point the state's origin moved to (FlightCore.state_source.origin_ned_m: a GPS
+    estimator's first fix, EKF2's global origin), so every global position the link reads or sends is the
+    GPS's. The FlatEarth interface (lat0_deg, lon0_deg, alt0_m, ned_from_geodetic,
+    geodetic_from_ned), resolved at each use."""
+
+    def __init__(self, home: FlatEarth, core) -> None:
+        self.home, self.core = home, core
+        self._offset: tuple | None = None
+        self._earth = home
+
+    def earth(self) -> FlatEarth:
+        off = getattr(getattr(self.core, "state_source", None), "origin_ned_m", None)
+        if off != self._offset:
+            self._offset = off
+            self._earth = self.home if off is None else FlatEarth(*self.home.geodetic_from_ned(off))
+        return self._earth
+
+    @property
+    def lat0_deg(self) -> float:
+        return self.earth().lat0_deg
+
+    @property
+    def lon0_deg(self) -> float:
+        return self.earth().lon0_deg
+
+    @property
+    def alt0_m(self) -> float:
+        return self.earth().alt0_m
+
+    def ned_from_geodetic(self, lat_deg: float, lon_deg: float, alt_m: float):
+        return self.earth().ned_from_geodetic(lat_deg, lon_deg, alt_m)
+
+    def geodetic_from_ned(self, pos_ned_m):
+        return self.earth().geodetic_from_ned(pos_ned_m)
+
+
 class GroundLink:
     """One vehicle's ground link. ``core`` is the FlightCore (config, status, last_state).
 
@@ -88,7 +126,7 @@ class GroundLink:
         self.system_id, self.component_id = system_id, component_id
         self.outputs = tuple(outputs)
         self.home = tuple(home)
-        self.origin = FlatEarth(*self.home)
+        self.origin = LocalOrigin(FlatEarth(*self.home), core)
         self.log = log or (lambda msg: None)
         self.stats = GroundStats()
         self.link_cfg = link_cfg if link_cfg is not None else LinkConfig()

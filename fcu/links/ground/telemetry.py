@@ -146,6 +146,14 @@ class Telemetry:
                  M.MAV_STATE_ACTIVE if c.armed else M.MAV_STATE_STANDBY)
         return encode_heartbeat(mav, custom, px4_base_mode(custom, c.armed), state, self.autopilot)
 
+    def armable(self) -> bool:
+        """The pre-arm check SYS_STATUS reports: the sim not lost, the vehicle has a state to
+        fly on (Commander.ready_to_arm) and, disarmed, the land detector says it is on the
+        ground (else arming is refused: on a GPS the first second's velocity noise can hold
+        the detector off)."""
+        c = self.commander
+        return not self.link.sim_lost and (c is None or (c.ready_to_arm and (c.armed or c.landed)))
+
     def _sys_status(self):
         """The sim's sensors unhealthy while it is lost; the pre-arm check healthy once the
         vehicle has a state to fly on (Commander.ready_to_arm) and the sim is not lost. The
@@ -156,7 +164,7 @@ class Telemetry:
         present = enabled = SENSORS
         health = SIM_SENSORS
         c = self.commander
-        if not self.link.sim_lost and (c is None or c.ready_to_arm):
+        if self.armable():
             health |= M.MAV_SYS_STATUS_PREARM_CHECK
         if c is not None and (c.cfg.fence_radius_m > 0 or c.cfg.fence_alt_m > 0):
             present |= M.MAV_SYS_STATUS_GEOFENCE

@@ -1,0 +1,237 @@
+"""The mass since the last payload event, with its standard deviation (issue 20, item 6).
+
+The adaptive law's m_hat (Theorem 1) is fast and flies the vehicle; it answers "how heavy is
+it now", noisily. This answers what a user asks after a pickup: "how heavy is it, and how
+sure are you". Sans I/O, on sim time, pure Python at a block rate (BLOCK 50 Hz).
+
+The measurement. Over each block the vehicle's vertical force balance is
+
+    m (z'' + g) = T cos(phi) cos(theta) + D_z + F
+
+with T the collective thrust (the commands sent, averaged over the block: the motors' lag
+averages out over a segment), D_z the vertical drag the airframe's identified model
+predicts (kernel.drag_force_z, the thrust law's own), z'' + g the vertical specific force
+(the accelerometer, bias-corrected, rotated to the world; on the exact state the velocity's
+difference over the block) and F what no model knows: the vertical gusts through the rotors'
+axial drag (DESIGN 7b). So y = (T c + D_z) / (z'' + g) is a measurement of the mass whose
+error is F / (z'' + g): independent of the adaptive law and with no transient of its own
+after an event but the motors' response (GUARD_S left out).
+
+The segment. A payload event starts a new segment: the gripper channel changing (the fcu
+knows when it grabs or releases), or a step in y (a payload the fcu was not told of: the
+mean of the last DETECT_S differs from the segment's by more than max(DETECT_MIN_STEP,
+DETECT_SIGMAS sigma_y) relative, the change dated to the first block of that window). The
+estimate is the mean of y over the segment since the event (after GUARD_S).
+
+Its uncertainty. F is a correlated process: taken as first-order (Ornstein-Uhlenbeck) of
+variance sigma_y^2 and correlation time tau, the mean of a window T has the variance
+
+    var = sigma_y^2 g(T / tau),   g(x) = 2 (x - 1 + e^-x) / x^2
+
+(-> sigma_y^2 for T << tau, -> sigma_y^2 2 tau / T for T >> tau: the bound
+sigma_F / (m g) sqrt(2 tau / T)). sigma_y and tau are measured from the data: the blocks'
+deviations from their own segment's mean over the last HISTORY_S (pooled across segments:
+the air, not the payload, sets them), their lag-STATS_LAG_S autocorrelation giving tau, both
+corrected for the segments' finite length (the same g). Until there is enough history a
+prior of PRIOR_STD relative per block and PRIOR_TAU_S stands in.
+
+Not modelled: a thrust model error (the thrust is the command; a propeller that gives less
+than the model says biases y and m_hat alike) and the drag model's own error (realistic
+gives it the plant's coefficients).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+BLOCK_S = 0.02          # measurements are averaged over blocks of this length
+GUARD_S = 0.1           # after an event, this long of the motors' response is left out
+HISTORY_S = 60.0        # the disturbance statistics come from this much of the past
+STATS_EVERY_S = 0.5     # and are recomputed this often
+STATS_LAG_S = 0.2       # the lag whose autocorrelation gives tau
+MIN_SEGMENT_S = 0.3     # shorter segments give no statistics
+MIN_STATS_S = 2.0       # this much history before the measured statistics replace the prior
+PRIOR_STD = 0.05        # relative std of a block before any statistics (conservative)
+PRIOR_TAU_S = 0.5
+DETECT_S = 0.1          # the window whose mean a step in mass is detected by
+DETECT_MIN_STEP = 0.08  # the smallest relative step detected
+DETECT_SIGMAS = 3.0     # ... and at least this many sigma_y
+MIN_SPECIFIC_FORCE_MPS2 = 3.0  # blocks with less vertical specific force (free fall) are left out
+TAU_RANGE_S = (0.02, 30.0)
+
+
+def mean_variance_factor(x: float) -> float:
+    """g(x) = var(mean of an OU process over T) / var, x = T / tau (module docstring)."""
+    if x <= 1e-6:
+        return 1.0
+    return 2.0 * (x - 1.0 + math.exp(-x)) / (x * x)
+
+
+@dataclass(frozen=True, slots=True)
+class MassEstimate:
+    """The mass since the last payload event.
+
+    mass_kg : the segment's mean (NaN until GUARD_S after its start, or with no measurement).
+    std_kg : its standard deviation (NaN likewise).
+    since_event_s : the segment's length so far (s).
+    event_t_s : when the segment started (sim s): the last event, or the first measurement.
+    events : payload events so far (gripper or detected).
+    detected : the last event was detected (a step in mass), not told by the gripper.
+    disturbance_std_rel : sigma_y / mass, the measured spread of one block.
+    disturbance_tau_s : the measured correlation time.
+    """
+
+    mass_kg: float
+    std_kg: float
+    since_event_s: float
+    event_t_s: float
+    events: int
+    detected: bool
+    disturbance_std_rel: float
+    disturbance_tau_s: float
+
+
+class PayloadMass:
+    """The segment estimator. ``add(t_s, thrust_n, vertical_force_n, specific_force_z_mps2)``
+    once per block (the caller averages), ``event(t_s)`` on a gripper change, ``estimate()``
+    whenever. ``vertical_force_n`` is T cos(phi) cos(theta) + D_z (N), the specific force
+    z'' + g (zup, m/s^2)."""
+
+    def __init__(self) -> None:
+        n_hist = int(round(HISTORY_S / BLOCK_S))
+        self._hist: deque[tuple[int, float]] = deque(maxlen=n_hist)  # (segment id, y) per block
+        self._seg = 0
+        self._seg_t0: float | None = None
+        self._seg_n = 0            # blocks in the segment's mean (after the guard)
+        self._seg_sum = 0.0
+        self._seg_recent: deque[tuple[float, float]] = deque()  # (t, y) of the last DETECT_S
+        self._events = 0
+        self._detected = False
+        self._pending_event: float | None = None
+        self._sigma_rel = PRIOR_STD
+        self._tau = PRIOR_TAU_S
+        self._stats_t: float | None = None
+        self._t = 0.0
+
+    def reset(self) -> None:
+        self.__init__()
+
+    # -- inputs ----------------------------------------------------------------------------
+    def event(self, t_s: float) -> None:
+        """A payload event the vehicle knows of (the gripper): a new segment from t_s."""
+        self._new_segment(t_s, detected=False)
+
+    def add(self, t_s: float, vertical_force_n: float, specific_force_z_mps2: float) -> None:
+        """One block's averages, ending at t_s."""
+        self._t = t_s
+        if self._seg_t0 is None:
+            self._seg_t0 = t_s
+        if not (math.isfinite(vertical_force_n) and math.isfinite(specific_force_z_mps2)
+                and specific_force_z_mps2 > MIN_SPECIFIC_FORCE_MPS2):
+            return
+        y = vertical_force_n / specific_force_z_mps2
+        if t_s - self._seg_t0 < GUARD_S:
+            return
+        if self._detect_step(t_s, y):
+            return
+        self._seg_n += 1
+        self._seg_sum += y
+        self._hist.append((self._seg, y))
+        if self._stats_t is None or t_s - self._stats_t >= STATS_EVERY_S:
+            self._stats_t = t_s
+            self._update_statistics()
+
+    # -- the segment ---------------------------------------------------------------------
+    def _new_segment(self, t_s: float, detected: bool) -> None:
+        self._seg += 1
+        self._seg_t0 = t_s
+        self._seg_n = 0
+        self._seg_sum = 0.0
+        self._seg_recent.clear()
+        self._events += 1
+        self._detected = detected
+
+    def _detect_step(self, t_s: float, y: float) -> bool:
+        """A step in y against the segment's mean: True if a new segment started. The change
+        is dated to the window's first block that already sits past half the step; the
+        blocks before it stay in the old segment, those after it (past GUARD_S) start the new."""
+        recent = self._seg_recent
+        recent.append((t_s, y))
+        while recent and recent[0][0] <= t_s - DETECT_S:
+            recent.popleft()
+        n_win = round(DETECT_S / BLOCK_S)
+        if self._seg_n < 2 * n_win or len(recent) < n_win:
+            return False
+        mean = self._seg_sum / self._seg_n
+        win = sum(v for _, v in recent) / len(recent)
+        threshold = max(DETECT_MIN_STEP, DETECT_SIGMAS * self._sigma_rel) * mean
+        if abs(win - mean) <= threshold:
+            return False
+        window = list(recent)
+        step = win - mean
+        j = next(i for i, (_, v) in enumerate(window) if (v - mean) * step > 0.5 * step * step)
+        # the blocks from j on went into the old segment's mean (all but this one): out again
+        for _, v in window[j:-1]:
+            self._seg_n -= 1
+            self._seg_sum -= v
+        for _ in range(min(len(window) - 1 - j, len(self._hist))):
+            self._hist.pop()
+        t_change = window[j][0] - BLOCK_S
+        self._new_segment(t_change, detected=True)
+        for tv, v in window[j:]:
+            recent.append((tv, v))
+            if tv - t_change >= GUARD_S:
+                self._seg_n += 1
+                self._seg_sum += v
+                self._hist.append((self._seg, v))
+        return True
+
+    # -- the disturbance's statistics ------------------------------------------------------
+    def _update_statistics(self) -> None:
+        """sigma_y (relative) and tau from the history's within-segment deviations, corrected
+        for the segments' finite lengths (module docstring)."""
+        segs: dict[int, list[float]] = {}
+        for sid, y in self._hist:
+            segs.setdefault(sid, []).append(y)
+        lag = max(1, round(STATS_LAG_S / BLOCK_S))
+        min_n = max(lag + 2, round(MIN_SEGMENT_S / BLOCK_S))
+        usable = [v for v in segs.values() if len(v) >= min_n]
+        n_total = sum(len(v) for v in usable)
+        if n_total * BLOCK_S < MIN_STATS_S:
+            return
+        ss = sl = 0.0
+        n_ss = n_sl = 0
+        lengths = []
+        for v in usable:
+            m = sum(v) / len(v)
+            d = [(x - m) / m for x in v]
+            ss += sum(x * x for x in d)
+            sl += sum(d[i] * d[i + lag] for i in range(len(d) - lag))
+            n_ss += len(d)
+            n_sl += len(d) - lag
+            lengths.append(len(d) * BLOCK_S)
+        s2 = ss / n_ss
+        c_l = sl / n_sl
+        tau = self._tau
+        var = s2
+        for _ in range(4):  # the finite segments' mean removal, corrected with the current tau
+            gbar = sum(n * mean_variance_factor(n / tau) for n in lengths) / sum(lengths)
+            var = s2 / max(1e-3, 1.0 - gbar)
+            rho = min(0.999, max(1e-3, c_l / var + gbar))
+            tau = min(TAU_RANGE_S[1], max(TAU_RANGE_S[0], -lag * BLOCK_S / math.log(rho)))
+        self._sigma_rel = math.sqrt(var)
+        self._tau = tau
+
+    # -- output ----------------------------------------------------------------------------
+    def estimate(self) -> MassEstimate:
+        t0 = self._seg_t0 if self._seg_t0 is not None else self._t
+        since = max(0.0, self._t - t0)
+        nan = math.nan
+        if self._seg_n == 0:
+            return MassEstimate(nan, nan, since, t0, self._events, self._detected, self._sigma_rel, self._tau)
+        mean = self._seg_sum / self._seg_n
+        window = self._seg_n * BLOCK_S
+        std = mean * self._sigma_rel * math.sqrt(mean_variance_factor(window / self._tau))
+        return MassEstimate(mean, std, since, t0, self._events, self._detected, self._sigma_rel, self._tau)

@@ -218,8 +218,9 @@ def run_ground_inproc(scenario: Scenario, steps, *, config: FlightConfig | None 
     ground link and Commander driven by a scripted ground station (fcu.script) on sim time,
     no sockets. The same script given to `quadsitl fcu --script` in lockstep flies the same
     trajectory (quantise=True rounds to float32 as the wire does). Stops at the scenario's
-    duration, or once landed and disarmed after the script is done. Returns the run and
-    the station's FlightRecord (reached items, results, texts, m_hat, landed time)."""
+    duration, or once landed and disarmed after the script is done. Returns the run (its
+    ``extra["estimator_status"]``: the estimator's status at the end, on sensors) and the
+    station's FlightRecord (reached items, results, texts, m_hat, landed time)."""
     from contract.codec import Codec
     from fcu.links.ground import DEFAULT_HOME, VehicleLink
     from fcu.script import ADDR, ScriptedGround
@@ -237,10 +238,12 @@ def run_ground_inproc(scenario: Scenario, steps, *, config: FlightConfig | None 
     link = VehicleLink(core, Codec(1, 1), commander=commander, outputs=(ADDR,), home=home or DEFAULT_HOME,
                        log=log)
     ground = ScriptedGround(steps, log=log)
-    run = _fly(sim, Autopilot(core, commander=commander, estimator=_estimator(scenario)), config, scenario.name,
+    autopilot = Autopilot(core, commander=commander, estimator=_estimator(scenario))
+    run = _fly(sim, autopilot, config, scenario.name,
                quantise=quantise, home=home,
                before=lambda now_us: ground.before_step(link, now_us),
                after=lambda now_us: ground.observe(link.poll(now_us), now_us),
                stop=lambda: stop_when_landed and ground.done and ground.record.landed_disarmed_s is not None,
                rows_out=rows_out)
+    run.extra["estimator_status"] = autopilot.estimator_status()  # on sensors; None on the truth
     return run, ground.record

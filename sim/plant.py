@@ -51,12 +51,118 @@ def _kernel():
     return plant_kernel
 
 
+GROUND_MODELS = ("rigid", "compliant")
+# The compliant ground's defaults (GroundContact.sized_for): sized on the vehicle's weight so
+# that any airframe rests the same way. For the 2.33 kg airframe of the shipped scenarios:
+# 1 903 N/m and 33.3 N s/m per foot. No linear spring-damper escapes the compromise: a level
+# touchdown at v0 peaks near g + v0 sqrt(g / deflection) f(zeta) (f about 0.8 at zeta 0.3, 2
+# zeta beyond 0.5), and too little damping bounces. Measured at 0.6 m/s (PX4's landing speed),
+# level, on this airframe (the thrust halved at the contact; 0.7 m/s in brackets): 3 mm and
+# 0.5 give 4.5 g (5.0) and no bounce; 3 mm and 0.4, 3.9 g but a 0.5 mm hop (1.5); 1 mm needs
+# 0.7 against the bounce and peaks at 9.2 g (10.2, a 0.2 mm hop).
+GROUND_DEFLECTION_M = 0.003      # the static deflection under the vehicle's weight, m
+GROUND_DAMPING_RATIO = 0.5       # of the vehicle's heave on its four feet
+GROUND_FRICTION = 0.5            # Coulomb coefficient (rubber or plastic feet on concrete, grass)
+GROUND_LEG_HEIGHT_M = 0.1        # the CG's height above the feet, m
+RK4_CONTACT_LIMIT = 1.0          # the fastest contact mode's |lambda| h allowed (RK4 is stable to ~2.8)
+
+
 @dataclass(frozen=True, slots=True)
 class GroundContact:
-    """A flat ground at z = height_m (zup). A vehicle on it stays there (no motion, no
-    rotation) until its thrust lifts it."""
+    """A flat ground at z = height_m (zup): where the vehicle's reference point (its CG) is
+    when it stands level on it, unloaded.
+
+    ``model = "rigid"``: a vehicle at or below it is put on it at rest after each RK4
+    substep (z, velocity and body rates zeroed) until its thrust lifts it. A touchdown stops
+    within one substep, which an accelerometer reads as an impact of hundreds of m/s^2.
+
+    ``model = "compliant"``: four feet under the arms (FLU body, at ``leg_radius_m`` from the
+    CG on the diagonals of the X frame, ``leg_height_m`` below it) on a surface at
+    height_m - leg_height_m. Each foot that penetrates it by pen (m) gets a normal force
+    N = max(0, k pen - c v_z) (v_z the foot's vertical velocity, zup) and a friction force
+    from a spring k and a damper c (per foot, the same as the normal ones) to an anchor, at
+    most mu N: below that the foot sticks (no creep under a steady side force: wind on a
+    landed vehicle), beyond it the anchor is dragged along and the foot slides with mu N
+    (Coulomb). The forces and their moments about the CG enter eq. (1) and (5) at every RK4
+    stage, so a tilted touchdown is set level and a yaw moment is resisted.
+
+    Parameters
+    ----------
+    height_m : the ground's height (zup, m).
+    model : "rigid" or "compliant".
+    stiffness_n_per_m : k, per foot, N/m, > 0 (compliant).
+    damping_ns_per_m : c, per foot, N s/m, >= 0 (compliant).
+    friction : mu, >= 0 (compliant).
+    leg_radius_m : the feet's horizontal distance from the CG, m, > 0 (compliant).
+    leg_height_m : the CG's height above the feet, m, >= 0 (compliant).
+    """
 
     height_m: float = 0.0
+    model: str = "rigid"
+    stiffness_n_per_m: float = 0.0
+    damping_ns_per_m: float = 0.0
+    friction: float = GROUND_FRICTION
+    leg_radius_m: float = 0.25
+    leg_height_m: float = GROUND_LEG_HEIGHT_M
+
+    def __post_init__(self) -> None:
+        if self.model not in GROUND_MODELS:
+            raise ValueError(f"model must be one of {GROUND_MODELS}, got {self.model!r}")
+        if not math.isfinite(self.height_m):
+            raise ValueError(f"height_m must be finite, got {self.height_m!r}")
+        if self.model == "rigid":
+            return
+        for name, positive in (("stiffness_n_per_m", True), ("damping_ns_per_m", False),
+                               ("friction", False), ("leg_radius_m", True), ("leg_height_m", False)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) \
+                    or v < 0.0 or (positive and v == 0.0):
+                raise ValueError(f"{name} must be finite and {'> 0' if positive else '>= 0'}, got {v!r}")
+
+    @classmethod
+    def sized_for(cls, mass_kg: float, gravity_mps2: float, leg_radius_m: float, height_m: float = 0.0,
+                  **changes) -> GroundContact:
+        """A compliant ground with the defaults for a vehicle of mass_kg: the stiffness that
+        deflects the four feet by GROUND_DEFLECTION_M under its weight, the damping of
+        GROUND_DAMPING_RATIO for its heave on them; ``changes`` override any field."""
+        k = mass_kg * gravity_mps2 / (4.0 * GROUND_DEFLECTION_M)
+        fields = {"stiffness_n_per_m": k, "damping_ns_per_m": GROUND_DAMPING_RATIO * math.sqrt(k * mass_kg)}
+        fields.update(changes)
+        return cls(height_m, "compliant", leg_radius_m=leg_radius_m, **fields)
+
+    @property
+    def compliant(self) -> bool:
+        return self.model == "compliant"
+
+    def feet_flu_m(self) -> tuple[Vec3, Vec3, Vec3, Vec3]:
+        """The four feet (FLU body, m, from the CG), under the arms of PX4's quad-X order:
+        front right, rear left, front left, rear right."""
+        d, h = self.leg_radius_m / math.sqrt(2.0), self.leg_height_m
+        return ((d, -d, -h), (-d, d, -h), (d, d, -h), (-d, -d, -h))
+
+    def rest_z_m(self, mass_kg: float, gravity_mps2: float) -> float:
+        """The CG's height (zup, m) at rest level on the ground with no thrust."""
+        if not self.compliant:
+            return self.height_m
+        return self.height_m - mass_kg * gravity_mps2 / (4.0 * self.stiffness_n_per_m)
+
+    def fastest_mode_radps(self, mass_kg: float, inertia_kgm2: Vec3) -> float:
+        """The largest |eigenvalue| (1/s) of the vehicle resting on the compliant ground,
+        from its heave and slide (4k, 4c on the mass), roll and pitch (on the lever arms
+        r^2/2 of the normal springs plus h^2 of the friction springs) and yaw (r^2 of the
+        friction springs) modes: RK4's step h needs |lambda| h well below 2.8."""
+        if not self.compliant:
+            return 0.0
+        k, c = 4.0 * self.stiffness_n_per_m, 4.0 * self.damping_ns_per_m
+        r2, h2 = self.leg_radius_m ** 2, self.leg_height_m ** 2
+        ix, iy, iz = inertia_kgm2
+        fastest = 0.0
+        for arm2, inertia in ((1.0, mass_kg), (0.5 * r2 + h2, min(ix, iy)), (r2, iz)):
+            kk, cc = k * arm2, c * arm2
+            w = math.sqrt(kk / inertia)
+            zeta = cc / (2.0 * math.sqrt(kk * inertia))
+            fastest = max(fastest, w * (zeta + math.sqrt(zeta * zeta - 1.0)) if zeta > 1.0 else w)
+        return fastest
 
 
 @dataclass(frozen=True, slots=True)
@@ -130,10 +236,21 @@ class QuadPlant:
             prm[K.P_KD], prm[K.P_KZ] = d.rotor_kd_n_per_mps, d.rotor_kz_n_per_mps
             prm[K.P_UREF] = d.rotor_thrust_ref_n
             prm[K.P_SCALES] = 1.0 if d.rotor_scales_with_thrust else 0.0
-        if ground is not None:
-            prm[K.P_GROUND_ON], prm[K.P_GROUND_Z] = 1.0, ground.height_m
+        if ground is not None and ground.compliant:
+            prm[K.P_GROUND_ON], prm[K.P_GROUND_Z] = K.GROUND_COMPLIANT, ground.height_m
+            prm[K.P_GK], prm[K.P_GC], prm[K.P_MU] = ground.stiffness_n_per_m, ground.damping_ns_per_m, ground.friction
+            prm[K.P_GSURF] = ground.height_m - ground.leg_height_m
+            prm[K.P_LEGS:K.P_LEGS + 12] = [v for foot in ground.feet_flu_m() for v in foot]
+        elif ground is not None:
+            prm[K.P_GROUND_ON], prm[K.P_GROUND_Z] = K.GROUND_RIGID, ground.height_m
         self.set_mass_properties(mass_kg, inertia_kgm2)
-        self.on_ground = ground is not None and self.x[2] <= ground.height_m + 1e-9
+        if ground is not None and ground.compliant:
+            # the feet's friction springs start relaxed where the feet are
+            self._s[0:12] = self.x
+            K.contact_reset(self._s, prm)
+            self.on_ground = K.foot_clearance(self._s[0:12], prm) <= 1e-9
+        else:
+            self.on_ground = ground is not None and self.x[2] <= ground.height_m + 1e-9
         # The first call of a compiled function loads numba's cache (about 0.3 s here, once per
         # process): done now, on scratch copies, so it overlaps whatever starts alongside
         # (in lockstep, the fcu process) instead of delaying the first step.

@@ -12,8 +12,15 @@ every operation is IEEE in the order written, so the results are those of the sa
 expressions in CPython's float arithmetic (sin, cos, exp from the same libm).
 
 Parameter vector ``prm`` (float64, ``N_PRM``), laid out by the P_* indices below; the state
-vector ``s`` (float64, 20): the plant state x[0:12] (QuadPlant's docstring), the motor
-thrusts at the start of the period [12:16] (N) and the held motor command [16:20] (N).
+vector ``s`` (float64, ``N_STATE``): the plant state x[0:12] (QuadPlant's docstring), the motor
+thrusts at the start of the period [12:16] (N), the held motor command [16:20] (N) and, for
+the compliant ground, each foot's friction anchor [20:28] (x, y, zup, m: where the foot's
+tangential spring is relaxed).
+
+The ground (prm[P_GROUND_ON]): 0 none; 1 rigid (after each substep a vehicle at or below the
+ground is put on it at rest: z, velocity and body rates zeroed); 2 compliant (``contact_add``:
+four feet, each a unilateral spring-damper normal force and a friction force, entering eq.
+(1) and (5) as a force and a moment about the CG at every RK4 stage).
 """
 
 from __future__ import annotations
@@ -36,9 +43,14 @@ P_DRAG_ON = 15      # 1.0: drag on
 P_CD = 16           # 3: body drag c_Dx, c_Dy, c_Dz
 P_KD, P_KZ, P_UREF, P_SCALES = 19, 20, 21, 22
 P_WIND = 23         # 3: the air's velocity, zup
-P_GROUND_ON, P_GROUND_Z = 26, 27
-N_PRM = 28
-N_STATE = 20
+P_GROUND_ON, P_GROUND_Z = 26, 27   # 0 none, 1 rigid, 2 compliant; the ground's height, zup, m
+P_GK, P_GC, P_MU = 28, 29, 30      # compliant: per-foot stiffness N/m, damping N s/m, friction coefficient
+P_GSURF = 31                       # compliant: the surface's height (zup, m): P_GROUND_Z - the legs' height
+P_LEGS = 32                        # 12: the four feet (x, y, z), FLU body, m, from the CG
+N_PRM = 44
+N_STATE = 28
+S_ANCHOR = 20                      # 8: the feet's friction anchors (x, y), zup, m
+GROUND_NONE, GROUND_RIGID, GROUND_COMPLIANT = 0.0, 1.0, 2.0
 
 ZETA_CODES = {"none": 0, "eq37": 1}
 
@@ -123,10 +135,122 @@ def deriv(x, a, tx, ty, tz, d0, d1, d2, prm, out):
 
 
 @njit(cache=True)
+def _foot(x, prm, i, r00, r01, r02, r10, r11, r12, r20, r21, r22):
+    """Foot i of state x: its lever arm from the CG (zup, m), its position (zup, m) and its
+    velocity (zup, m/s: the CG's plus the body rate's omega x lever arm)."""
+    j = P_LEGS + 3 * i
+    bx, by, bz = prm[j], prm[j + 1], prm[j + 2]
+    ax = r00 * bx + r01 * by + r02 * bz
+    ay = r10 * bx + r11 * by + r12 * bz
+    az = r20 * bx + r21 * by + r22 * bz
+    p, q, r = x[9], x[10], x[11]
+    wx = r00 * p + r01 * q + r02 * r   # the body rate in zup
+    wy = r10 * p + r11 * q + r12 * r
+    wz = r20 * p + r21 * q + r22 * r
+    return (ax, ay, az, x[0] + ax, x[1] + ay, x[2] + az,
+            x[3] + wy * az - wz * ay, x[4] + wz * ax - wx * az, x[5] + wx * ay - wy * ax)
+
+
+@njit(cache=True)
+def _normal_force(pen, vz, k, c):
+    """A foot's normal force (N, up): spring-damper on the penetration pen (m) and the foot's
+    vertical velocity vz (zup, m/s), pushing only."""
+    if pen <= 0.0:
+        return 0.0
+    return max(0.0, k * pen - c * vz)
+
+
+@njit(cache=True)
+def contact_add(x, s, prm, out):
+    """The compliant ground's force and moment at state x, added to the derivative ``out``:
+    per foot, a normal force N = max(0, k pen - c v_z) and a friction force from a spring
+    and damper to the foot's anchor (s[S_ANCHOR:]), capped at mu N (Coulomb); the sum enters
+    eq. (1) as F / m and eq. (5) as w3 (R^T sum(lever x F)), about the CG."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_zyx(x[6], x[7], x[8])
+    k, c, mu, zs = prm[P_GK], prm[P_GC], prm[P_MU], prm[P_GSURF]
+    fx = fy = fz = 0.0
+    mx = my = mz = 0.0
+    for i in range(4):
+        ax, ay, az, px, py, pz, vx, vy, vz = _foot(x, prm, i, r00, r01, r02, r10, r11, r12, r20, r21, r22)
+        n = _normal_force(zs - pz, vz, k, c)
+        if n == 0.0:
+            continue
+        tx = -k * (px - s[S_ANCHOR + 2 * i]) - c * vx
+        ty = -k * (py - s[S_ANCHOR + 2 * i + 1]) - c * vy
+        tt = math.sqrt(tx * tx + ty * ty)
+        lim = mu * n
+        if tt > lim:
+            sc = lim / tt
+            tx *= sc
+            ty *= sc
+        fx += tx
+        fy += ty
+        fz += n
+        mx += ay * n - az * ty
+        my += az * tx - ax * n
+        mz += ax * ty - ay * tx
+    m = prm[P_MASS]
+    out[3] += fx / m
+    out[4] += fy / m
+    out[5] += fz / m
+    # the moment into the body (R^T), through w3 = I^-1 (5)
+    out[9] += prm[P_W3] * (r00 * mx + r10 * my + r20 * mz)
+    out[10] += prm[P_W3 + 1] * (r01 * mx + r11 * my + r21 * mz)
+    out[11] += prm[P_W3 + 2] * (r02 * mx + r12 * my + r22 * mz)
+
+
+@njit(cache=True)
+def contact_settle(s, prm):
+    """After a substep: each foot off the ground (or carrying no load) gets its anchor under
+    it (its friction spring relaxed); a loaded foot whose spring pulls harder than mu N
+    slides: its anchor is dragged to mu N / k behind it. Returns 1 if a foot touches the
+    ground (penetrates it), else 0."""
+    x = s[0:12]
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_zyx(x[6], x[7], x[8])
+    k, c, mu, zs = prm[P_GK], prm[P_GC], prm[P_MU], prm[P_GSURF]
+    on = 0
+    for i in range(4):
+        ax, ay, az, px, py, pz, vx, vy, vz = _foot(x, prm, i, r00, r01, r02, r10, r11, r12, r20, r21, r22)
+        if zs - pz > 0.0:
+            on = 1
+        n = _normal_force(zs - pz, vz, k, c)
+        j = S_ANCHOR + 2 * i
+        dx, dy = px - s[j], py - s[j + 1]
+        d = math.sqrt(dx * dx + dy * dy)
+        lim = mu * n / k
+        if n == 0.0 or lim == 0.0:
+            s[j], s[j + 1] = px, py
+        elif d > lim:
+            s[j], s[j + 1] = px - dx * (lim / d), py - dy * (lim / d)
+    return on
+
+
+@njit(cache=True)
+def foot_clearance(x, prm):
+    """The lowest foot's height above the compliant ground's surface (m; < 0: in it)."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_zyx(x[6], x[7], x[8])
+    low = math.inf
+    for i in range(4):
+        _, _, _, _, _, pz, _, _, _ = _foot(x, prm, i, r00, r01, r02, r10, r11, r12, r20, r21, r22)
+        low = min(low, pz - prm[P_GSURF])
+    return low
+
+
+@njit(cache=True)
+def contact_reset(s, prm):
+    """Every foot's anchor under it (relaxed friction springs): a new state."""
+    x = s[0:12]
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_zyx(x[6], x[7], x[8])
+    for i in range(4):
+        _, _, _, px, py, _, _, _, _ = _foot(x, prm, i, r00, r01, r02, r10, r11, r12, r20, r21, r22)
+        s[S_ANCHOR + 2 * i], s[S_ANCHOR + 2 * i + 1] = px, py
+
+
+@njit(cache=True)
 def rk4_period(s, prm, t_s, dt_s, substeps):
     """Advance s (N_STATE, in place) from t_s by dt_s in ``substeps`` RK4 steps, the motor
-    command s[16:20] held. Returns the ground flag after the last substep (1 on the ground,
-    0 in the air) or -1 without ground contact."""
+    command s[16:20] held. Returns the ground flag after the last substep (1 on the ground:
+    rigid, resting on it; compliant, a foot in it; 0 in the air) or -1 without ground contact."""
     x = s[0:12]
     k1 = np.empty(12)
     k2 = np.empty(12)
@@ -145,6 +269,8 @@ def rk4_period(s, prm, t_s, dt_s, substeps):
     code = int(prm[P_ZETA])
     w20, w21, w22 = prm[P_W2], prm[P_W2 + 1], prm[P_W2 + 2]
     c1, c2, c3, c4 = s[16], s[17], s[18], s[19]
+    ground = prm[P_GROUND_ON]
+    soft = ground == GROUND_COMPLIANT
     on = -1
     for k in range(substeps):
         t0 = t_s + k * h
@@ -166,21 +292,31 @@ def rk4_period(s, prm, t_s, dt_s, substeps):
             s[12], s[13], s[14], s[15] = c1, c2, c3, c4
         z0, z1, z2 = zeta(code, t0)
         deriv(x, u0 / m, tx0, ty0, tz0, w20 * z0, w21 * z1, w22 * z2, prm, k1)
+        if soft:
+            contact_add(x, s, prm, k1)
         z0, z1, z2 = zeta(code, t0 + h2)  # k2 and k3 share the midpoint inputs
         dm0, dm1, dm2 = w20 * z0, w21 * z1, w22 * z2
         for i in range(12):
             xt[i] = x[i] + h2 * k1[i]
         deriv(xt, um / m, txm, tym, tzm, dm0, dm1, dm2, prm, k2)
+        if soft:
+            contact_add(xt, s, prm, k2)
         for i in range(12):
             xt[i] = x[i] + h2 * k2[i]
         deriv(xt, um / m, txm, tym, tzm, dm0, dm1, dm2, prm, k3)
+        if soft:
+            contact_add(xt, s, prm, k3)
         for i in range(12):
             xt[i] = x[i] + h * k3[i]
         z0, z1, z2 = zeta(code, t0 + h)
         deriv(xt, ue / m, txe, tye, tze, w20 * z0, w21 * z1, w22 * z2, prm, k4)
+        if soft:
+            contact_add(xt, s, prm, k4)
         for i in range(12):
             x[i] = x[i] + h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
-        if prm[P_GROUND_ON] != 0.0:
+        if soft:
+            on = contact_settle(s, prm)
+        elif ground != GROUND_NONE:
             # at or below the ground the vehicle rests on it, no motion, no rotation rate
             zg = prm[P_GROUND_Z]
             if x[2] > zg:

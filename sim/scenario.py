@@ -18,7 +18,7 @@ from typing import Any
 from sim.actuators import ActuatorSpec
 from sim.disturbance import ZETA_SHAPES, Disturbance
 from sim.payload import TRIGGERS, PayloadEvent
-from sim.plant import Drag
+from sim.plant import RK4_CONTACT_LIMIT, Drag, GroundContact
 from sim.sensors import BaroConfig, GpsConfig, ImuConfig, MagConfig, MocapConfig, SensorConfig
 from sim.wind import TURBULENCE, Gust, WindConfig
 
@@ -39,7 +39,7 @@ class Scenario:
     gravity_mps2: float
     actuators: ActuatorSpec
     physics_dt_s: float
-    ground_contact: bool
+    ground: GroundContact | None  # None: no ground ([sim] ground_contact = false)
     initial_pos_zup_m: Vec3
     initial_yaw_zup_rad: float
     disturbance: Disturbance
@@ -168,11 +168,12 @@ def parse_scenario(data: dict[str, Any], source: str = "<string>") -> Scenario:
 
     sim = top.table("sim")
     physics_dt = sim.number("physics_dt_s", 1e-4, positive=True)
-    ground = sim.boolean("ground_contact", False)
+    ground_model = _ground_model(sim)
     pos0 = sim.vec("initial_pos_zup_m", [0.0, 0.0, 0.0])
     yaw0 = sim.number("initial_yaw_zup_rad", 0.0)
+    ground = _parse_ground(sim, ground_model, mass, gravity, arm)
     sim.check_unknown()
-    if ground and pos0[2] < 0.0:
+    if ground is not None and pos0[2] < 0.0:
         raise ScenarioError("field 'sim.initial_pos_zup_m'[2] is below the ground")
 
     dist = top.table("disturbance")
@@ -199,6 +200,9 @@ def parse_scenario(data: dict[str, Any], source: str = "<string>") -> Scenario:
         entry.check_unknown()
         events.append(PayloadEvent(m, j, trig, t))
 
+    if ground is not None:
+        _check_ground_step(ground, physics_dt, mass, inertia, events)
+
     met = top.table("metrics")
     window = met.vec("fitness_window_s", [2.0, duration], n=2)
     met.check_unknown()
@@ -215,11 +219,65 @@ def parse_scenario(data: dict[str, Any], source: str = "<string>") -> Scenario:
     return Scenario(
         name=name, source=source, duration_s=duration, mass_kg=mass, inertia_kgm2=inertia,
         gravity_mps2=gravity, actuators=actuators, physics_dt_s=physics_dt,
-        ground_contact=ground, initial_pos_zup_m=pos0, initial_yaw_zup_rad=yaw0,
+        ground=ground, initial_pos_zup_m=pos0, initial_yaw_zup_rad=yaw0,
         disturbance=Disturbance(shape, tuple(sched)), payload=tuple(events),
         fitness_window_s=window, fcu_table=fcu_table, reference_table=reference_table,
         description=description, sensors=sensors, wind=wind, drag=drag,
     )
+
+
+_GROUND_FIELDS = ("ground_stiffness_n_per_m", "ground_damping_ns_per_m", "ground_friction",
+                  "ground_leg_radius_m", "ground_leg_height_m")
+
+
+def _ground_model(sim: _Table) -> str | None:
+    """``[sim] ground_contact``: true or "compliant" (four feet on springs, the default
+    meaning), "rigid" (the vehicle stopped dead at the ground, for reproducing older runs),
+    false (no ground)."""
+    v = sim._get("ground_contact", False)
+    if v is True:
+        return "compliant"
+    if v is False:
+        return None
+    if v in ("compliant", "rigid"):
+        return v
+    raise ScenarioError(f"field 'sim.ground_contact' must be true, false, \"compliant\" or \"rigid\", got {v!r}")
+
+
+def _parse_ground(sim: _Table, model: str | None, mass: float, gravity: float, arm: float) -> GroundContact | None:
+    """The ground of ``[sim]``: the compliant one's fields (sim.plant.GroundContact), each
+    defaulting to GroundContact.sized_for the vehicle (its weight, its arms)."""
+    given = [f for f in _GROUND_FIELDS if f in sim.data]
+    if model != "compliant":
+        if given:
+            raise ScenarioError(f"field 'sim.{given[0]}' needs ground_contact = true (the compliant ground), "
+                                f"got ground_contact = {sim.data.get('ground_contact', False)!r}")
+        return None if model is None else GroundContact(0.0, "rigid")
+    base = GroundContact.sized_for(mass, gravity, arm)
+    changes = {}
+    for f, positive in zip(_GROUND_FIELDS, (True, False, False, True, False), strict=True):
+        v = sim.number(f, None, positive=positive, non_negative=not positive)
+        if v is not None:
+            changes[f.removeprefix("ground_")] = v
+    try:
+        return GroundContact(**{**{f: getattr(base, f) for f in GroundContact.__slots__}, **changes})
+    except ValueError as exc:  # GroundContact's own checks (already made above, field by field)
+        raise ScenarioError(f"[sim] ground: {exc}") from None
+
+
+def _check_ground_step(ground: GroundContact, physics_dt: float, mass: float, inertia: Vec3,
+                       events: list[PayloadEvent]) -> None:
+    """The compliant ground's fastest mode, on the lightest mass and inertia the scenario
+    flies, must be slow for RK4 at physics_dt_s (RK4_CONTACT_LIMIT)."""
+    masses = [mass, *(e.mass_kg for e in events)]
+    inertias = [inertia, *(e.inertia_kgm2 for e in events)]
+    lam = max(ground.fastest_mode_radps(m, j) for m in masses for j in inertias)
+    if lam * physics_dt > RK4_CONTACT_LIMIT:
+        raise ScenarioError(
+            f"field 'sim.ground_stiffness_n_per_m' ({ground.stiffness_n_per_m:g} N/m, damping "
+            f"{ground.damping_ns_per_m:g} N s/m) gives a contact mode of {lam:.0f} 1/s, too fast for "
+            f"sim.physics_dt_s = {physics_dt:g} (needs |lambda| dt <= {RK4_CONTACT_LIMIT:g}: "
+            f"physics_dt_s <= {RK4_CONTACT_LIMIT / lam:.3g}, or a softer ground)")
 
 
 def _outages(t: _Table, key: str) -> tuple[tuple[float, float], ...]:

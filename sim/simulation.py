@@ -15,7 +15,7 @@ from contract.frames import Odometry, VehicleState, odometry_from_flat, state_th
 from contract.sensors import Measurements
 from sim.actuators import make_actuators
 from sim.payload import PayloadEvent, PayloadSchedule
-from sim.plant import GroundContact, QuadPlant
+from sim.plant import QuadPlant
 from sim.scenario import Scenario
 from sim.sensors import Kinematics, SensorSuite
 from sim.wind import Wind
@@ -56,11 +56,14 @@ class Simulation:
         state0 = [0.0] * 12
         state0[0:3] = scenario.initial_pos_zup_m
         state0[8] = scenario.initial_yaw_zup_rad
+        ground = scenario.ground
+        if ground is not None and ground.compliant and state0[2] <= ground.height_m:
+            # a start on the compliant ground: at rest on its feet, the springs carrying the weight
+            state0[2] = ground.rest_z_m(scenario.mass_kg, scenario.gravity_mps2)
         self.actuators = make_actuators(scenario.actuators)
         self.plant = QuadPlant(
             scenario.mass_kg, scenario.inertia_kgm2, scenario.gravity_mps2, self.actuators,
-            scenario.disturbance, GroundContact(0.0) if scenario.ground_contact else None, state0,
-            drag=scenario.drag,
+            scenario.disturbance, ground, state0, drag=scenario.drag,
         )
         # The wind ([wind]) is sampled at the vehicle once per period and held over it.
         self.wind = Wind(scenario.wind) if scenario.wind is not None else None

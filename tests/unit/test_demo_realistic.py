@@ -27,8 +27,8 @@ def test_demo_realistic_is_demo_with_realistic_options():
         assert dr[key] == demo[key], key
     for key in ("wind", "drag", "fcu"):
         assert dr[key] == real[key], key
-    # the same sensors: the 16 g accelerometer clips at the rigid ground's touchdown, and the
-    # estimator handles the clip (fcu/estimator, as EKF2)
+    # the same sensors: PX4's 16 g accelerometer, which the compliant ground's touchdown does
+    # not clip (tests/unit/test_ground_contact.py)
     assert dr["sensors"] == real["sensors"]
     sc = load_scenario(resolve_scenario("demo_realistic"))
     assert not sc.sensors.truth and sc.wind is not None and sc.drag is not None

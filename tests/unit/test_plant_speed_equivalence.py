@@ -1,6 +1,8 @@
 """The compiled plant (sim/plant_kernel.py behind QuadPlant.step) against a straightforward
 reference written here from the paper's equations (1)-(5), RotorPy's lumped drag, the exact
-first-order motor lag and the rigid ground: the same trajectory to 1e-12 relative."""
+first-order motor lag, the rigid ground and the compliant one (four feet, spring-damper
+normal forces, friction springs to anchors capped at mu N): the same trajectory to 1e-12
+relative."""
 
 import math
 
@@ -25,7 +27,9 @@ def _rot(phi, th, psi):
 
 
 class Reference:
-    """The plant as the equations read, numpy vectors and matrices, no shared code."""
+    """The plant as the equations read, numpy vectors and matrices, no shared code.
+    ``ground``: False, True (rigid) or a dict of the compliant ground's k, c, mu, feet (4x3,
+    FLU) and surface height."""
 
     def __init__(self, mass, inertia, x0, thrust0, tau_m, tmax, drag, ground):
         self.m, self.inertia = mass, np.array(inertia, float)
@@ -33,6 +37,50 @@ class Reference:
         self.thrust = np.array(thrust0, float)
         self.tau_m, self.tmax, self.drag, self.ground = tau_m, tmax, drag, ground
         self.on_ground = False
+        self.soft = isinstance(ground, dict)
+        if self.soft:
+            self.anchors = np.array([self.foot(self.x, b)[0][:2] for b in ground["feet"]])
+
+    def foot(self, x, b):
+        """Foot b (FLU): position and velocity, zup; its lever arm from the CG, zup."""
+        r = _rot(*x[6:9])
+        arm = r @ np.asarray(b, float)
+        return x[0:3] + arm, x[3:6] + np.cross(r @ x[9:12], arm), arm
+
+    def contact(self, x):
+        """The compliant ground's force (zup) and moment about the CG (FLU body)."""
+        gd = self.ground
+        force, moment = np.zeros(3), np.zeros(3)
+        for i, b in enumerate(gd["feet"]):
+            pos, vel, arm = self.foot(x, b)
+            pen = gd["surface"] - pos[2]
+            n = max(0.0, gd["k"] * pen - gd["c"] * vel[2]) if pen > 0 else 0.0
+            if n == 0.0:
+                continue
+            t = -gd["k"] * (pos[:2] - self.anchors[i]) - gd["c"] * vel[:2]
+            if np.linalg.norm(t) > gd["mu"] * n:
+                t = t * gd["mu"] * n / np.linalg.norm(t)
+            f = np.array([t[0], t[1], n])
+            force += f
+            moment += np.cross(arm, f)
+        return force, _rot(*x[6:9]).T @ moment
+
+    def settle(self):
+        """After a substep: the anchors of unloaded feet under them, of sliding ones mu N / k
+        behind; on the ground if a foot is in it."""
+        gd = self.ground
+        self.on_ground = False
+        for i, b in enumerate(gd["feet"]):
+            pos, vel, _ = self.foot(self.x, b)
+            pen = gd["surface"] - pos[2]
+            self.on_ground |= pen > 0
+            n = max(0.0, gd["k"] * pen - gd["c"] * vel[2]) if pen > 0 else 0.0
+            d = pos[:2] - self.anchors[i]
+            lim = gd["mu"] * n / gd["k"]
+            if n == 0.0:
+                self.anchors[i] = pos[:2]
+            elif np.linalg.norm(d) > lim:
+                self.anchors[i] = pos[:2] - d * lim / np.linalg.norm(d)
 
     def wrench(self, t):
         t1, t2, t3, t4 = t
@@ -59,6 +107,10 @@ class Reference:
         f = np.array([(iy - iz) / ix * nu[1] * nu[2], (iz - ix) / iy * nu[0] * nu[2],
                       (ix - iy) / iz * nu[0] * nu[1]])
         zeta = np.array([math.sin(t), math.sin(t), math.cos(t)]) if shape == "eq37" else np.zeros(3)
+        if self.soft:
+            fc, mc = self.contact(x)
+            acc = acc + fc / self.m
+            tau = tau + mc
         nudot = f + np.array(w2) * zeta + tau / self.inertia  # (5)
         return np.concatenate([x[3:6], acc, j2 @ nu, nudot])  # (4)
 
@@ -80,7 +132,9 @@ class Reference:
             k3 = self.rhs(x + h / 2 * k2, thrust(ta + h / 2), t_s + ta + h / 2, w2, wind, shape)
             k4 = self.rhs(x + h * k3, thrust(ta + h), t_s + ta + h, w2, wind, shape)
             self.x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            if self.ground and self.x[2] <= 0.0:
+            if self.soft:
+                self.settle()
+            elif self.ground and self.x[2] <= 0.0:
                 self.x[2] = 0.0
                 self.x[3:6] = 0.0
                 self.x[9:12] = 0.0
@@ -147,3 +201,36 @@ def test_paper_plant_matches_the_equations():
         plant.step(cmd, t_s, 1e-4, 5)
         ref.step(cmd, t_s, 1e-4, 5, (0.0, 0.0, 0.0), "eq37")
         np.testing.assert_allclose(plant.x, ref.x, rtol=1e-12, atol=1e-12, err_msg=f"period {k}")
+
+
+@pytest.mark.parametrize("with_drag", [True, False])
+def test_plant_matches_the_equations_on_the_compliant_ground(with_drag):
+    """A tilted, yawing touchdown that slides (friction at its limit), rocks onto all feet,
+    lifts off and comes down again: every branch of the compliant contact."""
+    mass, inertia, tau_m, tmax = 2.33, (0.16, 0.16, 0.32), 0.02, 14.2695
+    drag = ((0.1, 0.12, 0.2), 0.3, 0.5, mass * G) if with_drag else None
+    ground = GroundContact.sized_for(mass, G, ARM, friction=0.3)
+    act = make_actuators(ActuatorSpec("quad_x", ARM, YAW_C, tmax, tau_m))
+    x0 = [0.0] * 12
+    x0[2], x0[3], x0[5] = 0.05, 0.8, -0.5  # coming down fast and sideways
+    x0[6], x0[7], x0[8], x0[11] = 0.08, -0.05, 0.4, 0.5  # tilted, yawing
+    plant = QuadPlant(mass, inertia, G, act, Disturbance("eq37", W2_SCHEDULE), ground, x0,
+                      drag=Drag(*drag) if drag else None)
+    act.initialise((0.0,) * 4)
+    gd = {"k": ground.stiffness_n_per_m, "c": ground.damping_ns_per_m, "mu": ground.friction,
+          "feet": ground.feet_flu_m(), "surface": ground.height_m - ground.leg_height_m}
+    ref = Reference(mass, inertia, x0, (0.0,) * 4, tau_m, tmax, drag, gd)
+    dt, n = 1e-3, 2
+    hover = mass * G / 4
+    flags = []
+    for k in range(400):
+        t_s = k * dt
+        cmd = _cmd(k - 200, hover) if 200 <= k < 330 else (0.3 * hover,) * 4  # down, up, down
+        wind = (2.0 + 0.5 * math.sin(10 * t_s), -1.0, 0.3)
+        plant.step(cmd, t_s, dt, n, wind)
+        ref.step(cmd, t_s, dt, n, wind, "eq37")
+        np.testing.assert_allclose(plant.x, ref.x, rtol=1e-12, atol=1e-12, err_msg=f"period {k}")
+        assert plant.on_ground == ref.on_ground
+        flags.append(plant.on_ground)
+    # down at 40 ms (sliding: 0.8 m/s sideways, mu 0.3), lifted off at 244 ms, down again at 382 ms
+    assert not flags[0] and all(flags[60:240]) and not all(flags[240:]) and flags[-1]

@@ -8,7 +8,8 @@ in-process runner, the benches and the tests used to write out each on their own
    nothing for a scripted reference;
 2. the adaptation freeze the shell decides (disarmed or landed; the core adds saturation);
 3. FlightCore's step (the cascade of the paper's laws, on the Commander or the reference);
-4. the motor override (disarmed: zero; armed on the ground: idle thrust);
+4. the motor override (disarmed: zero; after arming: the spool-up to idle; armed on the
+   ground: idle thrust; during the take-off ramp: idle + p (the core's command - idle));
 5. the gripper channel (+1 grab, -1 release, 0 nothing) for the sim's payload events.
 
 In sensor mode (the sim sends IMU samples and position fixes instead of the exact state)
@@ -58,6 +59,7 @@ class Autopilot:
         self._sensor_mode = False
         self._awaiting = False  # sensor mode, no estimate yet: motors at zero, no law stepped
         self._override: Vec4 | None = None
+        self._ramp: float | None = None  # the take-off ramp's share of the core's command (None: none)
         self._now_us = 0
 
     @property
@@ -85,6 +87,7 @@ class Autopilot:
             self.estimator.reset()
         self._awaiting = False
         self._override = None
+        self._ramp = None
 
     def estimate(self, meas) -> VehicleState | None:
         """Feed the estimator (made with its defaults if none was given); its state or None."""
@@ -104,7 +107,7 @@ class Autopilot:
         if state is None:
             self._now_us = now_us
             self._awaiting = True
-            self._override = (0.0, 0.0, 0.0, 0.0)
+            self._override, self._ramp = (0.0, 0.0, 0.0, 0.0), None
             return ActuatorCommand(now_us, self._override, 0.0)
         if self._awaiting:
             self._awaiting = False
@@ -122,6 +125,12 @@ class Autopilot:
         self.core.set_adaptation_frozen(c.adaptation_frozen)
         cmd = self.core.step(state, now_us, c)
         self._override = c.motor_override()
+        self._ramp = c.takeoff_ramp() if self._override is None else None
+        if self._ramp is not None:  # the take-off ramp: from idle to the core's own command
+            idle, p = c.cfg.idle_thrust_n, self._ramp
+            m1, m2, m3, m4 = cmd.motor_thrust_n
+            self._override = (idle + p * (m1 - idle), idle + p * (m2 - idle), idle + p * (m3 - idle),
+                              idle + p * (m4 - idle))
         return actuator_command(now_us, self._override or cmd.motor_thrust_n, c.gripper)
 
     def row(self) -> tuple:
@@ -144,14 +153,16 @@ class Autopilot:
         o = self._override
         row[_MOTOR_COLS] = o
         row[_U_COL] = float(sum(o))
-        row[_TAU_COLS] = (0.0, 0.0, 0.0)
+        p = self._ramp or 0.0  # the ramp passes that share of the core's torque, an override none
+        row[_TAU_COLS] = (p * row[_TAU_COLS.start], p * row[_TAU_COLS.start + 1], p * row[_TAU_COLS.start + 2])
         row[_SAT_COL] = 0.0
         row[_Z_D_COL] = max(row[_Z_D_COL], self.commander.ground_z_m)
         return tuple(row)
 
     def status(self) -> FlightStatus:
-        """The core's status; with the motors overridden (disarmed, idle on the ground), what
-        was commanded instead: their thrust, no torque, not saturated, and a setpoint not
+        """The core's status; with the motors overridden (disarmed, idle on the ground, the
+        take-off ramp), what was commanded instead: their thrust, no torque (the ramp: its
+        share of the core's), not saturated, and a setpoint not
         below the ground (the landing target is pushed 0.3 m into it to touch down)."""
         st = self.core.status()
         o = self._override
@@ -164,5 +175,7 @@ class Autopilot:
         if ref is not None and ref.pos_zup_m[2] < self.commander.ground_z_m:
             x, y, _ = ref.pos_zup_m
             ref = FlatOutput((x, y, self.commander.ground_z_m), yaw_zup_rad=ref.yaw_zup_rad)
-        return dataclasses.replace(st, reference=ref, thrust_n=float(sum(o)), torque_flu_nm=(0.0, 0.0, 0.0),
+        p = self._ramp or 0.0
+        tx, ty, tz = st.torque_flu_nm
+        return dataclasses.replace(st, reference=ref, thrust_n=float(sum(o)), torque_flu_nm=(p * tx, p * ty, p * tz),
                                    motor_thrust_n=o, saturated=False)

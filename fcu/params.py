@@ -128,6 +128,9 @@ VEHICLE_PARAMS: tuple[ParamSpec, ...] = tuple(ParamSpec(*a, owner="commander", *
     ("RTL_RETURN_ALT", "rtl_alt_m", None, "m", 0.5, 500.0, {}),
     ("MIS_TAKEOFF_ALT", "takeoff_alt_m", None, "m", 0.5, 120.0, {}),
     ("COM_DISARM_LAND", "disarm_after_land_s", None, "s", 0.0, 60.0, {}),
+    # the take-off (fcu.vehicle.takeoff): PX4's ranges and defaults (1 s, 3 s)
+    ("COM_SPOOLUP_TIME", "spoolup_s", None, "s", 0.0, 30.0, {}),
+    ("MPC_TKO_RAMP_T", "takeoff_ramp_s", None, "s", 0.0, 5.0, {}),
     # stick input (MANUAL_CONTROL) and POSCTL / ALTCTL (fcu.vehicle.manual)
     ("COM_RC_IN_MODE", "rc_in_mode", None, "enum", 0, 4,
      {"choices": ("rc", "joystick", "fallback", "keep_first", "disabled")}),

@@ -8,6 +8,7 @@
 - ``failsafe``: LinkTimer and the pure Failsafe (Action by precedence)
 - ``failsafe_handler``: FailsafeHandler, the failsafe's flags gathered and its action applied
 - ``land_detector``: LandDetector
+- ``takeoff``: TakeoffHandling, the motors' spool-up after arming and the take-off ramp
 - ``geofence``: the target limits (MAX_RANGE_M, ALT_RANGE_M) and the fence
 - ``manual``: the sticks, their laws and the POSCTL / ALTCTL setpoints
 - ``manual_modes``: ManualModes, POSCTL and ALTCTL as modes (selection, manual takeoff, landing)

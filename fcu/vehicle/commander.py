@@ -8,8 +8,13 @@ segment is done and the vehicle is inside the acceptance radius. The Commander c
 land detector, the failsafe handler, the mission runner and the manual modes, and extends the
 Navigator (setpoints, speeds); each tick (``update``) detects landing, applies the failsafe
 action, and runs the current phase's handler. It is the Reference FlightCore
-flies (``sample(t_s)``), and tells the shell what to send the motors (``motor_override``),
-whether adaptation is frozen (disarmed or on the ground) and the gripper channel.
+flies (``sample(t_s)``), and tells the shell what to send the motors (``motor_override``,
+``takeoff_ramp``), whether adaptation is frozen (disarmed, on or near the ground, not taken
+off yet) and the gripper channel. As PX4's TakeoffHandling (fcu.vehicle.takeoff), the motors
+spool up over COM_SPOOLUP_TIME after arming and ramp from idle over MPC_TKO_RAMP_T before a
+take-off's climb: a mode that leaves the ground (TAKEOFF, MISSION, OFFBOARD, a stick
+take-off) selected meanwhile is accepted at once and its setpoint waits on the ground
+(``takeoff_held``) until then.
 Positions are zup (m) relative to the origin of the sim; yaw zup (rad).
 """
 
@@ -31,6 +36,7 @@ from fcu.vehicle.navigator import Navigator
 from fcu.vehicle.offboard import OffboardInput
 from fcu.vehicle.results import Result
 from fcu.vehicle.setpoints import VelocityFollower
+from fcu.vehicle.takeoff import TakeoffHandling, TakeoffState
 
 Vec3 = tuple[float, float, float]
 
@@ -51,6 +57,7 @@ class Commander(Navigator):
         self._land = LandDetector(self.cfg)
         self._failsafes = FailsafeHandler(self.cfg)
         self._manual = ManualModes()
+        self._takeoff = TakeoffHandling()  # the spool-up and take-off ramp (PX4's TakeoffHandling)
 
     # -- state others read or set ------------------------------------------------------
     @property
@@ -106,17 +113,50 @@ class Commander(Navigator):
         return self.state is not None
 
     @property
+    def takeoff_state(self) -> TakeoffState:
+        """Where the spool-up and take-off are (fcu.vehicle.takeoff)."""
+        return self._takeoff.state
+
+    def near_ground(self) -> bool:
+        """Within the land detector's height band above the ground (cfg.land_alt_max_m)."""
+        return self.state is not None and self.state.pos_zup_m[2] < self.ground_z_m + self.cfg.land_alt_max_m
+
+    @property
     def adaptation_frozen(self) -> bool:
-        return not self.armed or self.landed
+        """Disarmed, landed, not taken off yet (spool-up, take-off ramp), or near the ground:
+        there the ground may carry part of the weight (the feet touch before the land
+        detector has seen the touchdown, and still do as a take-off starts), which the mass
+        law would take for a lighter vehicle. PX4's hover-thrust estimator likewise runs only
+        once the vehicle has been 1 m up, since "the landed flag of the land detector does
+        not guarantee that the vehicle does not touch the ground anymore"."""
+        return (not self.armed or self.landed or self._takeoff.state < TakeoffState.FLIGHT
+                or self.near_ground())
 
     def motor_override(self) -> tuple[float, float, float, float] | None:
-        """Per-motor thrust (N) in place of the controller's: off disarmed, idle on the
-        ground; None in flight."""
+        """Per-motor thrust (N) in place of the controller's: off disarmed, rising from 0 to
+        idle over COM_SPOOLUP_TIME after arming, idle on the ground; None in flight and
+        during the take-off ramp (``takeoff_ramp``)."""
         if not self.armed:
             return (0.0, 0.0, 0.0, 0.0)
-        if self.mode in (Mode.IDLE, Mode.LANDED):
-            return (self.cfg.idle_thrust_n,) * 4
+        st, idle = self._takeoff.state, self.cfg.idle_thrust_n
+        if st == TakeoffState.SPOOLUP:
+            return (idle * self._takeoff.spoolup_fraction(self.t_s, self.cfg.spoolup_s),) * 4
+        if st == TakeoffState.RAMPUP:
+            return None
+        if st < TakeoffState.FLIGHT or self.mode in (Mode.IDLE, Mode.LANDED):
+            return (idle,) * 4
         return None
+
+    def takeoff_ramp(self) -> float | None:
+        """During the take-off ramp (MPC_TKO_RAMP_T) the share p in [0, 1) of the flight
+        core's motor command above idle the motors get (each idle + p (law - idle)); None
+        otherwise."""
+        if not self.armed:
+            return None
+        return self._takeoff.ramp_fraction(self.t_s, self.cfg.takeoff_ramp_s)
+
+    def _holds_takeoff(self) -> bool:
+        return self._takeoff.state < TakeoffState.FLIGHT
 
     # -- the tick ------------------------------------------------------------------------
     def update(self, state, t_s: float, wall_s: float | None = None) -> None:
@@ -133,17 +173,38 @@ class Commander(Navigator):
             process, where sim time alone counts.
         """
         self.t_s, self.wall_s, self.state = t_s, wall_s, state
+        cfg = self.cfg
+        if self.takeoff_held:
+            self._ground_hold_ticks += 1
+        st = self._takeoff.update(t_s, self.armed, self.takeoff_held, self.mode in GROUND_STATES, cfg.spoolup_s,
+                                  cfg.takeoff_ramp_s)
+        if self.takeoff_held and st == TakeoffState.FLIGHT:
+            self.release_ground_hold(t_s)
         seg = self.segment
-        self._land.cfg = self.cfg
+        self._land.cfg = cfg
         climbing_modes = (Mode.TAKEOFF, Mode.MISSION, Mode.OFFBOARD, *MANUAL_MODES)
-        climb_to = seg.p1[2] if seg is not None and self.mode in climbing_modes else None
+        climb_to = (seg.p1[2] if seg is not None and self.mode in climbing_modes and not self.takeoff_held
+                    else None)
         self._land.update(t_s, state.pos_zup_m[2], state.vel_zup_mps[2], self.ground_z_m, climb_to)
         self._failsafes.check(self, state, t_s)
+        if self.takeoff_held:  # waiting on the ground for the motors: only losing the input calls it off
+            self._on_held(state, t_s)
+            return
         if self._pending is not None and self.segment.done(t_s):
             self.fly_to(*self._pending)
         handler = _MODE_HANDLERS.get(self.mode)
         if handler is not None:
             handler(self, state, t_s)
+
+    def _on_held(self, state, t_s: float) -> None:
+        """A take-off waiting for the spool-up or the ramp: the offboard stream or the sticks
+        lost meanwhile call it off (back to idle on the ground, as when they are lost there)."""
+        if self.mode == Mode.OFFBOARD:
+            self._on_offboard(state, t_s)
+        elif self.mode in MANUAL_MODES and self._manual.sticks.lost(t_s, self.wall_s, self.cfg.rc_loss_s):
+            self.text("manual control lost on the ground: takeoff called off")
+            self.rest_on_ground()
+            self.set_mode(Mode.IDLE, nav_state=self.nav_state)
 
     def _arrived(self, state, t_s: float) -> bool:
         seg = self.segment
@@ -217,6 +278,7 @@ class Commander(Navigator):
             if not self.landed and not force:
                 return Result.TEMPORARILY_REJECTED
             self.armed = True
+            self._takeoff.arm(self.t_s)
             if self.state is not None:
                 self.home_zup_m = self.state.pos_zup_m
             self.hold_here()
@@ -279,7 +341,7 @@ class Commander(Navigator):
         there, in AUTO.LOITER."""
         self._armed_mode = None
         if not self.armed or self.landed:
-            if self.mode in (Mode.OFFBOARD, *MANUAL_MODES):
+            if self.mode in (Mode.OFFBOARD, *MANUAL_MODES) or self.takeoff_held:
                 self.hold_here()
                 self.set_mode(Mode.IDLE, nav_state=Mode.HOLD)
             elif self.mode in GROUND_STATES:

@@ -25,7 +25,7 @@ _CHOICES = {"dl_action": DL_ACTIONS, "fence_action": FENCE_ACTIONS, "rc_loss_act
 _POSITIVE = ("takeoff_alt_m", "speed_mps", "accel_mps2", "jerk_mps3", "climb_mps", "land_mps", "acceptance_m",
              "rtl_alt_m", "offboard_timeout_s", "dl_loss_s", "land_alt_max_m", "land_vz_max_mps",
              "manual_speed_mps", "manual_tilt_max_rad", "manual_yaw_rate_max_radps", "rc_loss_s")
-_NON_NEGATIVE = ("idle_thrust_n", "disarm_after_land_s", "disarm_idle_s", "failsafe_act_s", "fence_radius_m",
+_NON_NEGATIVE = ("idle_thrust_n", "spoolup_s", "takeoff_ramp_s", "disarm_after_land_s", "disarm_idle_s", "failsafe_act_s", "fence_radius_m",
                  "fence_alt_m", "land_rise_m", "land_confirm_s", "stick_deadzone", "stick_expo_xy", "stick_expo_z",
                  "stick_expo_yaw")
 
@@ -51,6 +51,9 @@ class CommanderConfig:
     acceptance_m: float = 0.3  # NAV_ACC_RAD
     rtl_alt_m: float = 3.0  # RTL_RETURN_ALT, above the ground
     idle_thrust_n: float = 0.5  # per motor, armed on the ground
+    # the take-off (fcu.vehicle.takeoff, PX4's TakeoffHandling)
+    spoolup_s: float = 1.0  # COM_SPOOLUP_TIME: after arming the motors rise 0 -> idle; a take-off waits for it
+    takeoff_ramp_s: float = 3.0  # MPC_TKO_RAMP_T: the motors rise idle -> the law's before the climb; 0: at once
     disarm_after_land_s: float = 1.0  # COM_DISARM_LAND
     disarm_idle_s: float = 10.0  # armed on the ground without a takeoff
     offboard_timeout_s: float = 0.5  # COM_OF_LOSS_T: offboard setpoints lost -> hold

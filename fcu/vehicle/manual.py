@@ -194,6 +194,12 @@ class AltitudeSetpoint:
     def done(self, t_s: float) -> bool:
         return False
 
+    def retimed(self, t_s: float) -> AltitudeSetpoint:
+        """Advanced from t_s on (not sampled while a take-off was held on the ground)."""
+        self.t_s = t_s
+        self._vz.retimed(t_s)
+        return self
+
     @property
     def yaw_zup_rad(self) -> float:
         return self._vz.y[0]

@@ -51,6 +51,11 @@ class Navigator:
         self._pending: tuple | None = None  # (target, yaw, speed) to go to once braked to rest
         self._mode_since_s = 0.0
         self._speeds = SpeedOverrides()  # DO_CHANGE_SPEED's
+        # A mode that leaves the ground, selected before the motors may take off (the
+        # spool-up, the take-off ramp: fcu.vehicle.takeoff): the setpoint waits here, on the
+        # ground, and the mode's own setpoint starts when it is released (release_ground_hold)
+        self._ground_hold: FlatOutput | None = None
+        self._ground_hold_ticks = 0  # updates the hold has lasted
 
     @property
     def speed_mps(self) -> float:
@@ -69,6 +74,8 @@ class Navigator:
 
     # -- the Reference FlightCore flies ----------------------------------------------
     def sample(self, t_s: float) -> FlatOutput:
+        if self._ground_hold is not None:
+            return self._ground_hold
         if self.segment is None:
             p = self.state.pos_zup_m if self.state is not None else self.home_zup_m
             return FlatOutput((p[0], p[1], p[2]), yaw_zup_rad=self._yaw())
@@ -91,6 +98,12 @@ class Navigator:
         The log says the phase, and why."""
         if nav_state is None and mode not in GROUND_STATES:
             nav_state = mode
+        if mode in GROUND_STATES:
+            self._ground_hold = None  # a take-off held on the ground was called off
+        elif self.mode in GROUND_STATES and self.armed and self._ground_hold is None and self._holds_takeoff():
+            f = self.setpoint_state()  # the new mode's setpoint where it starts: on the ground
+            self._ground_hold = FlatOutput(f.pos_zup_m, yaw_zup_rad=f.yaw_zup_rad)
+            self._ground_hold_ticks = 0
         if mode == self.mode and nav_state is not None and nav_state != self.nav_state:
             self.text(f"{nav_state} selected ({mode})")
         if nav_state is not None:
@@ -113,7 +126,26 @@ class Navigator:
         f = self.setpoint_state()
         return f.pos_zup_m, f.yaw_zup_rad
 
+    def _holds_takeoff(self) -> bool:
+        """Must a mode leaving the ground wait for the motors (the Commander's take-off)?"""
+        return False
+
+    @property
+    def takeoff_held(self) -> bool:
+        """A mode that leaves the ground waits on the ground for the motors."""
+        return self._ground_hold is not None
+
+    def release_ground_hold(self, t_s: float) -> None:
+        """The motors are ready: the held mode's setpoint starts at t_s, from the ground
+        (unless it was held no longer than the update it was asked for in: then it has not
+        waited and runs on from when it was planned)."""
+        if self._ground_hold_ticks > 1 and self.segment is not None:
+            self.segment = self.segment.retimed(t_s)
+        self._ground_hold = None
+
     def setpoint_state(self) -> FlatOutput:
+        if self._ground_hold is not None:
+            return self._ground_hold
         if self.segment is not None:
             return self.segment.sample(self.t_s)
         p = self.state.pos_zup_m if self.state is not None else self.home_zup_m

@@ -9,6 +9,7 @@ limits. Positions are in the zup frame relative to the origin of the sim (m), ya
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -85,6 +86,10 @@ class Segment:
     def done(self, t_s: float) -> bool:
         return t_s >= self.t0_s + self.duration_s
 
+    def retimed(self, t_s: float) -> Segment:
+        """The same segment starting at t_s (a take-off held on the ground until then)."""
+        return dataclasses.replace(self, t0_s=t_s)
+
     def peaks(self, n: int = 64) -> tuple[float, float, float]:
         """The largest speed, acceleration and jerk (vector norms, m/s, m/s^2, m/s^3) over n
         samples of the segment."""
@@ -146,6 +151,11 @@ class VelocityFollower:
     def done(self, t_s: float) -> bool:
         return False
 
+    def retimed(self, t_s: float) -> VelocityFollower:
+        """Advanced from t_s on (not sampled while a take-off was held on the ground)."""
+        self.t_s = t_s
+        return self
+
     @property
     def p1(self) -> Vec3:
         return tuple(self.p)
@@ -179,6 +189,11 @@ class Path:
 
     def done(self, t_s: float) -> bool:
         return self.pieces[-1].done(t_s)
+
+    def retimed(self, t_s: float) -> Path:
+        """The same path starting at t_s."""
+        dt = t_s - self.t0_s
+        return Path([p.retimed(p.t0_s + dt) for p in self.pieces], self.yaw.retimed(self.yaw.t0_s + dt))
 
     def sample(self, t_s: float) -> FlatOutput:
         piece = next((p for p in self.pieces if not p.done(t_s)), self.pieces[-1])

@@ -185,8 +185,9 @@ def test_estimator_sees_no_clipped_sample_through_a_compliant_landing(ground, cl
     # GIVEN demo_realistic on sensors (PX4's 16 g accelerometer, wind, turbulence, drag)
     text = scenario_variant(resolve_scenario("demo_realistic"), **{"sim.ground_contact": ground})
     sc = loads_scenario(text, "landing")
-    # WHEN it takes off to 1 m and lands at the landing speed, flown from the ground link
-    steps = [Step(0.5, "arm"), Step(0.5, "takeoff", alt_m=1.0), Step(4.0, "land")]
+    # WHEN it takes off to 1 m (after the spool-up and the take-off ramp: the climb starts at
+    # 4.5 s) and lands at the landing speed, flown from the ground link
+    steps = [Step(0.5, "arm"), Step(0.5, "takeoff", alt_m=1.0), Step(8.0, "land")]
     run, record = run_ground_inproc(sc, steps)
     # THEN it lands and disarms; the rigid ground clips the accelerometer at the touchdown (the
     # positive control), the compliant one never does

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from contract.frames import state_from_odometry
+from fcu.autopilot import Autopilot
 from fcu.config import flight_config_from_table
 from fcu.flight import FlightCore
 from fcu.vehicle import Commander, CommanderConfig, Mode
@@ -63,15 +64,13 @@ def _fly(script, until_s, cfg=None):
     fcfg = flight_config_from_table(sc.fcu_table)
     sim, core = Simulation(sc, fcfg.inner_period_us), FlightCore(fcfg)
     c = Commander(cfg, ground_z_m=0.0)
+    ap = Autopilot(core, commander=c)  # the one vehicle tick: with the take-off ramp's motors
     rows = []
     while sim.time_usec * 1e-6 < until_s:
         t = sim.time_usec * 1e-6
         state = state_from_odometry(sim.odometry())
-        c.update(state, t)
         script(c, t)
-        core.set_adaptation_frozen(c.adaptation_frozen)
-        cmd = core.step(state, sim.time_usec, c)
-        sim.advance(c.motor_override() or cmd.motor_thrust_n)
+        sim.advance(ap.step(state, sim.time_usec).motor_thrust_n)
         rows.append((t, *state.pos_zup_m, *state.euler_zup_rad, core.row()[8]))
     return np.array(rows), c
 
@@ -80,20 +79,24 @@ def _at(t, t0):
     return abs(t - t0) < 5e-4
 
 
+# The climb of a takeoff starts COM_SPOOLUP_TIME + MPC_TKO_RAMP_T after it is asked for at arming
+W = CFG.spoolup_s + CFG.takeoff_ramp_s
+
+
 def test_posctl_flies_the_stick_direction_brakes_and_holds_then_rc_loss_returns():
     modes = {}
 
     def script(c, t):
         if _at(t, 0.2):
             assert c.arm(True) == "ACCEPTED" and c.takeoff(2.0) == "ACCEPTED"
-        if 5.0 <= t < 12.0 and round(t * 1000) % 100 == 0:  # MANUAL_CONTROL at 10 Hz
-            c.manual_control(Sticks(pitch=0.6) if t < 7.0 else Sticks(), SRC)
-        if _at(t, 5.05):
+        if W + 5.0 <= t < W + 12.0 and round(t * 1000) % 100 == 0:  # MANUAL_CONTROL at 10 Hz
+            c.manual_control(Sticks(pitch=0.6) if t < W + 7.0 else Sticks(), SRC)
+        if _at(t, W + 5.05):
             assert c.select_mode(Mode.POSCTL) == "ACCEPTED"
-        modes[round(t, 3)] = c.mode
+        modes[round(t - W, 3)] = c.mode
 
-    rows, c = _fly(script, 12.6)
-    t = rows[:, 0]
+    rows, c = _fly(script, W + 12.6)
+    t = rows[:, 0] - W
     x = rows[:, 1]
     assert x[np.searchsorted(t, 7.0)] > 0.5  # north (forward at yaw 0)
     assert np.abs(rows[:, 2]).max() < 0.1 and np.abs(rows[(t > 5) & (t < 12), 3] - 2.0).max() < 0.15
@@ -110,13 +113,13 @@ def test_altctl_tilts_with_the_stick_and_holds_the_altitude():
     def script(c, t):
         if _at(t, 0.2):
             assert c.arm(True) == "ACCEPTED" and c.takeoff(2.0) == "ACCEPTED"
-        if 5.0 <= t and round(t * 1000) % 100 == 0:
-            c.manual_control(Sticks(roll=0.3) if t < 7.0 else Sticks(), SRC)
-        if _at(t, 5.05):
+        if W + 5.0 <= t and round(t * 1000) % 100 == 0:
+            c.manual_control(Sticks(roll=0.3) if t < W + 7.0 else Sticks(), SRC)
+        if _at(t, W + 5.05):
             assert c.select_mode(Mode.ALTCTL) == "ACCEPTED"
 
-    rows, c = _fly(script, 9.0)
-    t = rows[:, 0]
+    rows, c = _fly(script, W + 9.0)
+    t = rows[:, 0] - W
     assert c.mode == Mode.ALTCTL
     i7 = np.searchsorted(t, 7.0)
     assert rows[i7, 4] > 0.05  # rolled right (zup phi > 0 is right-side down in FLU... see frames)
@@ -132,41 +135,48 @@ def test_qgc_virtual_joystick_flow_posctl_from_the_ground_takes_off_flies_lands_
     is landed, and COM_DISARM_LAND disarms it; the heartbeat's mode is POSCTL throughout."""
     log = {}
 
+    # the throttle goes up at 3 s, spooled up since 1.5 s: the climb starts MPC_TKO_RAMP_T later
+    r = CFG.takeoff_ramp_s
+
     def throttle(t):
         if t < 3.0:
             return 0.5  # centred: on the ground at idle
-        if t < 6.0:
-            return 1.0  # full up: takeoff, climb
-        if t < 12.0:
+        if t < r + 6.0:
+            return 1.0  # full up: takeoff (the ramp), climb
+        if t < r + 12.0:
             return 0.5  # hold the altitude (pitch forward from 7 s to 9 s)
         return 0.0  # full down: descend and land
 
     def script(c, t):
         if round(t * 1000) % 100 == 0:
-            c.manual_control(Sticks(pitch=0.5 if 7.0 <= t < 9.0 else 0.0, throttle=throttle(t)), SRC)
+            c.manual_control(Sticks(pitch=0.5 if r + 7.0 <= t < r + 9.0 else 0.0, throttle=throttle(t)), SRC)
         if _at(t, 0.2):
             assert c.select_mode(Mode.POSCTL) == "ACCEPTED" and not c.armed  # selected disarmed
         if _at(t, 0.5):
             assert c.arm(True) == "ACCEPTED"
-        log[round(t, 2)] = (c.mode, c.nav_state, c.landed, c.armed, c.motor_override())
+        log[round(t, 2)] = (c.mode, c.nav_state, c.landed, c.armed, c.motor_override(), c.takeoff_ramp())
 
-    rows, c = _fly(script, 22.0)
+    rows, c = _fly(script, r + 22.0)
     t, z = rows[:, 0], rows[:, 3]
     assert log[0.1][1] == Mode.HOLD  # AUTO.LOITER at boot, as PX4 without RC
     assert {v[1] for k, v in log.items() if k >= 0.2} == {Mode.POSCTL}  # then POSCTL, disarmed and armed
-    # armed, throttle centred: idle on the ground
+    # armed, throttle centred: idle on the ground (spooled up, COM_SPOOLUP_TIME after arming)
     assert log[2.9][0] == Mode.IDLE and log[2.9][2] and log[2.9][4] == (CFG.idle_thrust_n,) * 4
+    assert log[1.0][4] == pytest.approx((CFG.idle_thrust_n * 0.5 / CFG.spoolup_s,) * 4, abs=0.005)  # half-way
     assert np.abs(z[t < 3.0]).max() < 0.02
-    # throttle up: takes off, no longer landed, the controller flies
-    assert log[4.5][0] == Mode.POSCTL and not log[4.5][2] and log[4.5][4] is None
+    # throttle up: the take-off ramp on the ground, then it takes off, no longer landed, the controller flies
+    assert log[4.5][0] == Mode.POSCTL and log[4.5][2] and log[4.5][4] is None and 0.0 < log[4.5][5] < 1.0
+    assert log[r + 4.5][0] == Mode.POSCTL and not log[r + 4.5][2] and log[r + 4.5][4] is None
+    assert log[r + 4.5][5] is None
+    t = t - r  # from here on, the old timeline
     assert z[np.searchsorted(t, 6.0)] > 1.0
     assert np.ptp(z[(t > 9.5) & (t < 12.0)]) < 0.05  # centred: braked, then the altitude held
     assert rows[np.searchsorted(t, 11.0), 1] > 1.0  # flew forward (north)
     # throttle down: lands, landed, then COM_DISARM_LAND later disarmed
-    landed_at = min(k for k, v in log.items() if k > 12.0 and v[0] == Mode.LANDED)
+    landed_at = min(k for k, v in log.items() if k > r + 12.0 and v[0] == Mode.LANDED)
     assert log[landed_at][2] and log[landed_at][4] == (CFG.idle_thrust_n,) * 4
     assert not c.armed and c.mode == Mode.DISARMED and c.nav_state == Mode.POSCTL
-    disarmed_at = min(k for k, v in log.items() if k > 12.0 and not v[3])
+    disarmed_at = min(k for k, v in log.items() if k > r + 12.0 and not v[3])
     assert disarmed_at - landed_at == pytest.approx(CFG.disarm_after_land_s, abs=0.05)
     assert abs(z[-1]) < 0.05
     texts = [v for k, v in c.events if k == "text"]

@@ -95,9 +95,14 @@ def test_offboard_on_the_ground_once_setpoints_stream_then_flies_them():
     assert c.start_offboard() == "TEMPORARILY_REJECTED"  # no setpoints yet
     c.offboard_setpoint((0.0, 0.0, 0.0), 0.0)
     assert c.start_offboard() == "ACCEPTED" and c.mode == OFFBOARD
-    assert c.motor_override() is None  # the controller flies
+    # as PX4, the take-off waits for the spool-up (COM_SPOOLUP_TIME) and the ramp (MPC_TKO_RAMP_T)
+    assert c.takeoff_held and c.motor_override() == (0.0,) * 4
     c.offboard_setpoint((0.0, 0.0, 5.0), 0.0)
     assert c.segment.p1 == pytest.approx((0.0, 0.0, 5.0))
+    for k in range(1, 42):  # the stream goes on, every 0.1 s
+        c.offboard_setpoint((0.0, 0.0, 5.0), 0.0)
+        c.update(_state(), 0.1 * k)
+    assert c.mode == OFFBOARD and not c.takeoff_held and c.motor_override() is None  # the controller flies
     # disarmed: accepted, flown on arming
     d = Commander()
     d.update(_state(), 0.0)
@@ -112,7 +117,7 @@ def test_hold_on_the_ground_is_accepted_and_stays_landed():
     assert c.select_mode(Mode.HOLD) == "ACCEPTED" and not c.armed
     assert c.arm(True) == "ACCEPTED"
     assert c.select_mode(Mode.HOLD) == "ACCEPTED"
-    c.update(_state(), 0.5)
+    c.update(_state(), 0.5 + c.cfg.spoolup_s)  # spooled up
     assert c.mode == IDLE and c.landed and c.motor_override() == (c.cfg.idle_thrust_n,) * 4
     assert px4_main_sub(px4_custom_mode(c.nav_state)) == (4, 3)  # AUTO.LOITER, as PX4 on the ground
 
@@ -130,11 +135,21 @@ def test_stick_modes_on_the_ground_idle_until_the_throttle_asks_for_a_takeoff(mo
     assert c.select_mode(mode) == "ACCEPTED" and c.nav_state == mode and not c.armed
     assert c.arm(True) == "ACCEPTED" and c.mode == IDLE and c.nav_state == mode
     c.manual_control(Sticks(throttle=0.6), (255, 190), None)  # above centre + MPC_HOLD_DZ, below 65 %
-    c.update(_state(), 0.5)
+    spooled = c.cfg.spoolup_s + 0.5
+    c.update(_state(), spooled)
     assert c.mode == IDLE and c.motor_override() == (c.cfg.idle_thrust_n,) * 4
     c.manual_control(Sticks(throttle=0.7), (255, 190))
-    c.update(_state(), 0.6)
-    assert c.mode == mode and c.motor_override() is None  # the controller flies the climb
+    c.update(_state(), spooled + 0.1)
+    assert c.mode == mode and c.takeoff_held  # the take-off ramp (MPC_TKO_RAMP_T), on the ground
+    c.manual_control(Sticks(throttle=0.7), (255, 190))
+    c.update(_state(), spooled + 0.2)  # the ramp starts at the first tick after the request
+    c.manual_control(Sticks(throttle=0.7), (255, 190))
+    c.update(_state(), spooled + 0.3)
+    assert c.takeoff_ramp() == pytest.approx(0.1 / c.cfg.takeoff_ramp_s)
+    for k in range(2, 32):
+        c.manual_control(Sticks(throttle=0.7), (255, 190))
+        c.update(_state(), spooled + 0.2 + 0.1 * k)
+    assert c.mode == mode and c.motor_override() is None and c.takeoff_ramp() is None  # the controller flies the climb
     # armed on the ground in HOLD, then POSCTL: the same
     d = Commander()
     d.update(_state(), 0.0)

@@ -133,9 +133,13 @@ def _upload(gcs, items) -> None:
 
 
 def _track(link, commander, gcs, t0_s: float, t1_s: float, dt_s: float = 0.02) -> list:
-    """Fly the setpoint exactly (on the ground at z >= 0) from t0_s to t1_s; what comes out."""
+    """Fly the setpoint exactly (on the ground at z >= 0) from t0_s to t1_s; what comes out.
+    The ground station's heartbeat once a second keeps the datalink failsafe away (a mission
+    from the ground outlasts COM_DL_LOSS_T with the take-off's spool-up and ramp)."""
     out, t = [], t0_s
     while t < t1_s:
+        if round(t / dt_s) % round(1.0 / dt_s) == 0:
+            commander.gcs_heartbeat(t)
         f = commander.sample(t)
         pos = (f.pos_zup_m[0], f.pos_zup_m[1], max(0.0, f.pos_zup_m[2]))
         vel = f.vel_zup_mps if f.pos_zup_m[2] > 0 else (0.0, 0.0, 0.0)

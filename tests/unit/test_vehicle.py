@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from contract.frames import state_from_odometry
+from fcu.autopilot import Autopilot
 from fcu.config import flight_config_from_table
 from fcu.flight import FlightCore
 from fcu.vehicle import (
@@ -74,15 +75,13 @@ def _fly(script, until_s):
     cfg = flight_config_from_table(sc.fcu_table)
     sim, core = Simulation(sc, cfg.inner_period_us), FlightCore(cfg)
     c = Commander(ground_z_m=0.0)
+    ap = Autopilot(core, commander=c)  # the one vehicle tick: with the take-off ramp's motors
     rows = []
     while sim.time_usec * 1e-6 < until_s:
         t = sim.time_usec * 1e-6
         state = state_from_odometry(sim.odometry())
-        c.update(state, t)
         script(c, t)
-        core.set_adaptation_frozen(c.adaptation_frozen)
-        cmd = core.step(state, sim.time_usec, c)
-        motors = c.motor_override() or cmd.motor_thrust_n
+        motors = ap.step(state, sim.time_usec).motor_thrust_n
         r = core.row()
         rows.append((t, *state.euler_zup_rad, *state.pos_zup_m, r[7], r[8], r[9]))
         sim.advance(motors)
@@ -113,16 +112,17 @@ def test_goto_then_offboard_mid_flight_flies_smoothly():
 
 
 def test_takeoff_land_and_auto_disarm():
+    # the climb starts COM_SPOOLUP_TIME + MPC_TKO_RAMP_T (1 + 3 s) after the takeoff at arming
     def script(c, t):
         if abs(t - 0.2) < 5e-4:
             c.arm(True)
             c.takeoff(1.5)
-        if abs(t - 6.0) < 5e-4:
+        if abs(t - 10.0) < 5e-4:
             assert c.land() == "ACCEPTED"
 
-    rows, c = _fly(script, 6.0)
+    rows, c = _fly(script, 10.0)
     assert rows[-1, 6] == pytest.approx(1.5, abs=0.05)
-    rows, c = _fly(script, 16.0)
+    rows, c = _fly(script, 20.0)
     assert not c.armed and c.mode != LANDED  # landed, then disarmed itself
     assert rows[-1, 6] < 0.1
 

@@ -29,8 +29,9 @@ def _lockstep_cols(out: Path) -> dict:
 
 
 def test_scripted_mission_in_process_and_in_lockstep_fly_the_same_trajectory(procs, tmp_path):
-    # GIVEN the demo flight cut at 16 s of sim time: takeoff, two legs and the payload grab
-    path = scenario_file(tmp_path, "demo", duration_s=16.0)
+    # GIVEN the demo flight cut at 20 s of sim time: the spool-up and take-off ramp (4 s),
+    # takeoff, two legs and the payload grab (at 18.3 s)
+    path = scenario_file(tmp_path, "demo", duration_s=20.0)
     steps = load_script(SCRIPT)
     inproc, record = run_ground_inproc(load_scenario(path), steps, stop_when_landed=False)
     assert [r for _, _, r in record.results] == ["MAV_MISSION_ACCEPTED", "MAV_RESULT_ACCEPTED", "MAV_RESULT_ACCEPTED"]

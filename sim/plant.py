@@ -241,6 +241,7 @@ class QuadPlant:
             prm[K.P_GK], prm[K.P_GC], prm[K.P_MU] = ground.stiffness_n_per_m, ground.damping_ns_per_m, ground.friction
             prm[K.P_GSURF] = ground.height_m - ground.leg_height_m
             prm[K.P_LEGS:K.P_LEGS + 12] = [v for foot in ground.feet_flu_m() for v in foot]
+            prm[K.P_GREACH] = max(math.sqrt(sum(v * v for v in foot)) for foot in ground.feet_flu_m())
         elif ground is not None:
             prm[K.P_GROUND_ON], prm[K.P_GROUND_Z] = K.GROUND_RIGID, ground.height_m
         self.set_mass_properties(mass_kg, inertia_kgm2)

@@ -47,7 +47,8 @@ P_GROUND_ON, P_GROUND_Z = 26, 27   # 0 none, 1 rigid, 2 compliant; the ground's 
 P_GK, P_GC, P_MU = 28, 29, 30      # compliant: per-foot stiffness N/m, damping N s/m, friction coefficient
 P_GSURF = 31                       # compliant: the surface's height (zup, m): P_GROUND_Z - the legs' height
 P_LEGS = 32                        # 12: the four feet (x, y, z), FLU body, m, from the CG
-N_PRM = 44
+P_GREACH = 44                      # compliant: the farthest foot's distance from the CG, m
+N_PRM = 45
 N_STATE = 28
 S_ANCHOR = 20                      # 8: the feet's friction anchors (x, y), zup, m
 GROUND_NONE, GROUND_RIGID, GROUND_COMPLIANT = 0.0, 1.0, 2.0
@@ -166,6 +167,8 @@ def contact_add(x, s, prm, out):
     per foot, a normal force N = max(0, k pen - c v_z) and a friction force from a spring
     and damper to the foot's anchor (s[S_ANCHOR:]), capped at mu N (Coulomb); the sum enters
     eq. (1) as F / m and eq. (5) as w3 (R^T sum(lever x F)), about the CG."""
+    if x[2] - prm[P_GSURF] > prm[P_GREACH]:
+        return  # no foot can reach the ground: in the air
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_zyx(x[6], x[7], x[8])
     k, c, mu, zs = prm[P_GK], prm[P_GC], prm[P_MU], prm[P_GSURF]
     fx = fy = fz = 0.0

@@ -147,6 +147,8 @@ class Autopilot:
             cmd = self.core.step(state, now_us, self.reference)
             self._mass_period(state, now_us, cmd.motor_thrust_n, None)
             return cmd
+        if self._sensor_mode and self.estimator is not None:
+            c.position_valid = self.estimator.xy_valid()
         c.update(state, now_us * 1e-6, wall_s)
         self.core.set_adaptation_frozen(c.adaptation_frozen)
         cmd = self.core.step(state, now_us, c)

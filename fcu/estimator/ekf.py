@@ -372,6 +372,16 @@ class Estimator:
             self._state = self._output_state()
         return self._state
 
+    def xy_valid(self) -> bool:
+        """The horizontal position is aided, or dead-reckoned for at most noaid_timeout_s,
+        and its std under healthy_pos_std_m (PX4's COM_POS_FS_EPH with a GPS): what
+        status().xy_valid says, cheaply (the vehicle's failsafe reads it each period)."""
+        t = self._last_xy_aid_usec
+        if not self._initialised or t is None or (self._delayed.t_usec - t) * 1e-6 > self.config.noaid_timeout_s:
+            return False
+        P = self._P
+        return max(P[0, 0], P[1, 1]) < self._src.healthy_pos_std_m ** 2
+
     @property
     def accel_bias_frd_mps2(self) -> Vec3:
         """The estimated accelerometer bias (FRD, m/s^2)."""
@@ -389,8 +399,7 @@ class Estimator:
         t_d = self._delayed.t_usec
         xy_since = math.inf if self._last_xy_aid_usec is None else (t_d - self._last_xy_aid_usec) * 1e-6
         z_since = math.inf if self._last_z_aid_usec is None else (t_d - self._last_z_aid_usec) * 1e-6
-        xy_valid = (self._initialised and finite and xy_since <= cfg.noaid_timeout_s
-                    and math.sqrt(float(max(d[0], d[1]))) < src.healthy_pos_std_m)
+        xy_valid = finite and self.xy_valid()
         z_valid = self._initialised and finite and z_since <= cfg.height_timeout_s
         t3 = lambda a: (float(a[0]), float(a[1]), float(a[2]))  # noqa: E731
         return EstimatorStatus(

@@ -56,6 +56,10 @@ class Commander(Navigator):
         self._mission = MissionRunner()
         self._land = LandDetector(self.cfg)
         self._failsafes = FailsafeHandler(self.cfg)
+        # the estimator's horizontal position is valid (the vehicle tick sets it each period;
+        # the exact state always is): without it the vehicle descends blind (failsafe.py)
+        self.position_valid = True
+        self._intended: tuple[Mode, Mode] | None = None  # (mode, nav_state) a blind descent interrupted
         self._manual = ManualModes()
         self._takeoff = TakeoffHandling()  # the spool-up and take-off ramp (PX4's TakeoffHandling)
 
@@ -326,6 +330,35 @@ class Commander(Navigator):
         p, _ = self.setpoint_now()
         self.fly_to((p[0], p[1], self.ground_z_m - LAND_BELOW_M), speed=self.land_mps)
         self.set_mode(Mode.LAND, nav_state=nav_state, why=why)
+
+    def descend_blind(self) -> None:
+        """The position is lost: down where it is at the landing speed, reported as AUTO.LAND
+        (PX4's Descend), remembering what it was doing. It holds the horizontal estimate it
+        still has (dead-reckoned: it drifts) while the barometer gives the height."""
+        if self._intended is None:
+            self._intended = (self.mode, self.nav_state)
+        self.text("position lost: descend")
+        self.descend(nav_state=Mode.LAND, why="position lost")
+
+    def resume_intended(self) -> None:
+        """The position is valid again: back to the mode the blind descent interrupted, as
+        PX4's mode fallback ends once the user's intended mode can run (a mission goes on
+        from its current item); landed meanwhile, it stays down."""
+        intended, self._intended = self._intended, None
+        if intended is None or not self.armed or self.landed or self.mode != Mode.LAND:
+            return
+        mode, nav_state = intended
+        self.text(f"position regained: back to {nav_state}")
+        if mode == Mode.MISSION:
+            self.start_mission()
+        elif mode == Mode.RTL or nav_state == Mode.RTL:
+            self.rtl()
+        elif mode == Mode.LAND:
+            self.land()
+        elif mode == Mode.OFFBOARD and self.start_offboard() == Result.ACCEPTED:
+            pass
+        else:
+            self.hold()
 
     def rtl(self) -> Result:
         if not self.armed or self.landed:

@@ -2,7 +2,12 @@
 ``commander/failsafe/framework.h``); the Commander applies the action.
 
 Two conditions latch here: the ground link lost (the Commander's LinkTimer decides silence
-on both clocks) and the geofence breached or ahead. Each selects an action; the one with
+on both clocks) and the geofence breached or ahead. A third does not latch: the horizontal
+position lost (the estimator past EKF2_NOAID_TOUT of dead reckoning), which PX4 handles as a
+mode fallback (failsafe.cpp checkModeFallback, framework.cpp's fallthrough Hold -> RTL ->
+Land -> Descend: none of them can fly without a position): DESCEND while it lasts, in every
+mode but ALTCTL (which needs none), cleared the moment the position is valid again, when the
+vehicle goes back to what it was doing (the user's intended mode). Each selects an action; the one with
 the highest precedence wins (``Action`` is ordered). The datalink loss holds first, then
 after COM_FAIL_ACT_T takes NAV_DLL_ACT; it clears when the link is heard again. The fence
 takes GF_ACTION while latched and clears once the vehicle is back inside by
@@ -29,7 +34,8 @@ class Action(IntEnum):
     HOLD = 2
     RTL = 3
     LAND = 4
-    TERMINATE = 5
+    DESCEND = 5  # down at the landing speed without a horizontal position (PX4's Descend)
+    TERMINATE = 6
 
 
 class FailsafeReason(StrEnum):
@@ -37,6 +43,7 @@ class FailsafeReason(StrEnum):
 
     GCS_LINK_LOST = "ground link lost"
     GEOFENCE = "geofence"
+    POSITION_LOST = "position lost"
 
 
 _DL_ACTION = {"off": Action.NONE, "hold": Action.HOLD, "rtl": Action.RTL, "land": Action.LAND}
@@ -88,6 +95,8 @@ class FailsafeFlags:
         Braking now would only stop outside the fence (GF_PREDICT).
     fence_clear : bool
         The vehicle is at least FENCE_CLEAR_M inside the fence.
+    position_lost : bool
+        The estimator's horizontal position is not valid (dead reckoning past its timeout).
     """
 
     in_air: bool = False
@@ -97,6 +106,7 @@ class FailsafeFlags:
     fence_breached: bool = False
     fence_ahead: bool = False
     fence_clear: bool = True
+    position_lost: bool = False
 
 
 def fence_checked(flags: FailsafeFlags, cfg: CommanderConfig) -> bool:
@@ -159,14 +169,18 @@ class Failsafe:
             elif flags.fence_clear:
                 self.fence_s = None
         link, fence = self._link_action(t_s, flags), self._fence_action(flags)
+        position = (Action.DESCEND if flags.position_lost and flags.in_air and flags.mode != Mode.ALTCTL
+                    else Action.NONE)
         # why: of the latched conditions, the one whose action wins (on a tie the later latched)
         latched = []
         if self.link_lost_s is not None:
             latched.append((link, self.link_lost_s, FailsafeReason.GCS_LINK_LOST))
         if self.fence_s is not None:
             latched.append((fence, self.fence_s, FailsafeReason.GEOFENCE))
+        if position != Action.NONE:
+            latched.append((position, t_s, FailsafeReason.POSITION_LOST))
         self.reason = max(latched)[2] if latched else None
-        self.action = max(link, fence)
+        self.action = max(link, fence, position)
         return self.action
 
     def _link_action(self, t_s: float, flags: FailsafeFlags) -> Action:

@@ -63,6 +63,10 @@ class FailsafeVehicle(Protocol):
 
     def land(self) -> Result: ...
 
+    def descend_blind(self) -> None: ...
+
+    def resume_intended(self) -> None: ...
+
 
 class FailsafeHandler:
     """The pure Failsafe, its last flags and action, and the fence's planned stop."""
@@ -89,7 +93,8 @@ class FailsafeHandler:
         in_air = v.armed and not v.landed and v.mode not in GROUND_STATES
         flags = FailsafeFlags(
             in_air=in_air, mode=v.mode, fence_enabled=fence_enabled(cfg),
-            gcs_link_lost=v.gcs_heard.sim_s is not None and v.gcs_heard.silent(t_s, v.wall_s, cfg.dl_loss_s))
+            gcs_link_lost=v.gcs_heard.sim_s is not None and v.gcs_heard.silent(t_s, v.wall_s, cfg.dl_loss_s),
+            position_lost=not v.position_valid)
         if fence_checked(flags, cfg):
             flags = dataclasses.replace(flags, **self._fence_flags(v, state))
         self._run(v, t_s, flags)
@@ -123,7 +128,10 @@ class FailsafeHandler:
             self.fence_breaches += 1
             v.text(f"geofence: {'breached' if flags.fence_breached else 'ahead'}, {cfg.fence_action}")
         if action != self._applied or (new_fence and fs.reason == FailsafeReason.GEOFENCE):
-            self._apply(v, action, fs.reason)
+            if self._applied == Action.DESCEND and action == Action.NONE:
+                v.resume_intended()  # the position is back: what the vehicle was doing
+            else:
+                self._apply(v, action, fs.reason)
         self._applied = action
 
     def _apply(self, v: FailsafeVehicle, action: Action, reason: FailsafeReason | None) -> None:
@@ -144,3 +152,5 @@ class FailsafeHandler:
             v.rtl()
         elif action == Action.LAND:
             v.land()
+        elif action == Action.DESCEND:
+            v.descend_blind()

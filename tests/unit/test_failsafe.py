@@ -136,3 +136,54 @@ def test_the_commander_holds_then_lands_when_the_link_is_lost_and_says_when_it_i
     c.gcs_heartbeat(8.0)
     assert c.failsafe is None and c.events[-1] == ("text", "ground link regained")
     assert c.mode == Mode.LAND
+
+
+def test_position_lost_descends_in_every_mode_but_altctl_and_clears_at_once():
+    # GIVEN the estimator's horizontal position lost in the air (dead reckoning past its timeout)
+    fs = _failsafe()
+    gone = dataclasses.replace(FLYING, position_lost=True)
+    # WHEN updated
+    # THEN DESCEND (PX4's mode fallback: no mode that needs a position can run), at once
+    assert fs.update(1.0, gone) == Action.DESCEND
+    assert fs.reason == FailsafeReason.POSITION_LOST
+    assert Action.LAND < Action.DESCEND < Action.TERMINATE
+    # ... not in ALTCTL (it needs no position), not on the ground
+    assert fs.update(1.1, dataclasses.replace(gone, mode=Mode.ALTCTL)) == Action.NONE
+    assert fs.update(1.2, dataclasses.replace(gone, in_air=False)) == Action.NONE
+    # ... and it clears the moment the position is back (it does not latch)
+    assert fs.update(1.3, gone) == Action.DESCEND
+    assert fs.update(1.4, FLYING) == Action.NONE and fs.reason is None
+
+
+def _flying_commander(mode: str):
+    c = Commander(CommanderConfig(takeoff_alt_m=3.0))
+    s = VehicleState((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    c.update(s, 0.0)
+    c.armed, c.mode = True, Mode.HOLD
+    air = VehicleState((1.0, 2.0, 3.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    c.update(air, 0.1)
+    c.hold()
+    if mode == "RTL":
+        c.rtl()
+    return c, air
+
+
+@pytest.mark.parametrize("mode", ["HOLD", "RTL"])
+def test_the_commander_descends_blind_and_goes_back_to_its_mode(mode):
+    # GIVEN a vehicle flying in HOLD or RTL
+    c, air = _flying_commander(mode)
+    assert c.mode == Mode(mode)
+    # WHEN its position is lost
+    c.position_valid = False
+    c.update(air, 0.2)
+    # THEN it descends where it is, reported as AUTO.LAND (PX4's Descend), and says why
+    assert c.mode == Mode.LAND and c.nav_state == Mode.LAND and c.failsafe == "position lost"
+    target = c._pending[0] if c._pending is not None else c.segment.p1  # (an RTL brakes first)
+    assert target[2] < 0.0
+    texts = [e for k, e in c.events if k == "text"]
+    assert any("position lost" in t for t in texts)
+    # ... and once the position is valid again it goes back to what it was doing
+    c.position_valid = True
+    c.update(air, 1.0)
+    assert c.mode == Mode(mode) and c.failsafe is None
+    assert any(f"back to {mode}" in t for k, t in c.events if k == "text")

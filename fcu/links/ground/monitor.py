@@ -61,6 +61,9 @@ class HealthMonitor:
                                      f"{name} estimate pinned at its bound {t_s - since:.1f} s")
 
     def _carry(self, st) -> None:
+        c = self.link.commander
+        if c is not None and c.adaptation_frozen:
+            return  # on the ground or taking off: the ground carries part of the weight, no verdict
         if st.cannot_carry and not self._overload_told:
             self._overload_told = True
             margin = ("" if st.thrust_margin is None

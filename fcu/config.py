@@ -147,12 +147,113 @@ class AngleGains:
 
 
 @dataclass(frozen=True, slots=True)
+class InertiaIdGains:
+    """The inertia identifier, an option of the rate law (fcu.core.attitude.InertiaIdentifier).
+
+    With it the controller "ours" takes w3_hat (the inertia, kg m^2) from a prediction error
+    instead of eq. (33)'s tracking error: per axis a recursive least-squares fit of
+    I (filtered angular acceleration) = (filtered torque), the torque modelled from the motor
+    commands as sent through a first-order motor model of ``motor_tau_s``. Both sides go
+    through the same band-pass (``highpass_hz`` first order, ``lowpass_hz`` second order),
+    the fit forgets with ``memory_s`` while it runs and runs only while the filtered
+    acceleration's rms over ``excitation_window_s`` exceeds ``excitation_min_radps2`` (a
+    persistence-of-excitation check) and, with ``sweep_only``, while a system-identification
+    sweep (``Sweep``) excites that axis: without excitation the estimate holds. ``p_max``
+    caps the fit's gain P (1/(rad/s^2)^2: P = 1 / sum of phi^2 over the memory) and is where
+    it starts: one sample at the threshold moves the estimate by at most
+    p_max phi^2 / (1 + p_max phi^2) of the way to that sample's own fit (0.2 % at 0.3 rad/s^2).
+    """
+
+    enabled: bool = False
+    motor_tau_s: float = 0.03
+    lowpass_hz: float = 4.0
+    highpass_hz: float = 0.2
+    memory_s: float = 2.0
+    excitation_min_radps2: float = 0.3
+    excitation_window_s: float = 0.5
+    p_max: float = 0.02
+    sweep_only: bool = True
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.enabled, bool):
+            raise ConfigError(f"rate.inertia_id.enabled must be true or false, got {self.enabled!r}")
+        if not isinstance(self.sweep_only, bool):
+            raise ConfigError(f"rate.inertia_id.sweep_only must be true or false, got {self.sweep_only!r}")
+        _positive("rate.inertia_id.motor_tau_s", self.motor_tau_s)
+        _positive("rate.inertia_id.lowpass_hz", self.lowpass_hz)
+        _positive("rate.inertia_id.highpass_hz", self.highpass_hz)
+        if not self.highpass_hz < self.lowpass_hz:
+            raise ConfigError(f"rate.inertia_id.highpass_hz ({self.highpass_hz!r}) must be below "
+                              f"rate.inertia_id.lowpass_hz ({self.lowpass_hz!r})")
+        _positive("rate.inertia_id.memory_s", self.memory_s)
+        _positive("rate.inertia_id.excitation_min_radps2", self.excitation_min_radps2)
+        _positive("rate.inertia_id.excitation_window_s", self.excitation_window_s)
+        _positive("rate.inertia_id.p_max", self.p_max)
+
+
+SWEEP_AXES = ("roll", "pitch", "yaw")
+
+
+@dataclass(frozen=True, slots=True)
+class Sweep:
+    """A system-identification sweep (ArduPilot's SYSTEMID mode and its SID_* parameters):
+    a sine added to one axis' body-rate target (and its derivative to the rate law's
+    feed-forward), dwelling two cycles at ``f_start_hz``, then sweeping exponentially to
+    ``f_stop_hz`` by ``t_record_s`` after its start, faded in over ``t_fade_in_s`` and out
+    over the last ``t_fade_out_s`` (fcu.core.kernel.sweep_sample)."""
+
+    axis: Literal["roll", "pitch", "yaw"] = "roll"
+    magnitude_radps: float = 0.35
+    f_start_hz: float = 0.5
+    f_stop_hz: float = 2.0
+    t_fade_in_s: float = 1.0
+    t_record_s: float = 10.0
+    t_fade_out_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.axis not in SWEEP_AXES:
+            raise ConfigError(f"sysid.axis must be one of {SWEEP_AXES}, got {self.axis!r}")
+        _positive("sysid.magnitude_radps", self.magnitude_radps)
+        _positive("sysid.f_start_hz", self.f_start_hz)
+        _positive("sysid.f_stop_hz", self.f_stop_hz)
+        _non_negative("sysid.t_fade_in_s", self.t_fade_in_s)
+        _non_negative("sysid.t_fade_out_s", self.t_fade_out_s)
+        _positive("sysid.t_record_s", self.t_record_s)
+        if not self.t_record_s > self.dwell_s:
+            raise ConfigError(f"sysid.t_record_s ({self.t_record_s!r}) must exceed the dwell of two cycles at "
+                              f"f_start_hz ({self.dwell_s:g} s)")
+        if self.t_fade_in_s + self.t_fade_out_s > self.t_record_s:
+            raise ConfigError("sysid.t_fade_in_s + t_fade_out_s must not exceed t_record_s")
+
+    @property
+    def dwell_s(self) -> float:
+        """Two cycles at the start frequency (ArduPilot's time_const_freq)."""
+        return 2.0 / self.f_start_hz
+
+    @property
+    def axis_index(self) -> int:
+        return SWEEP_AXES.index(self.axis)
+
+
+@dataclass(frozen=True, slots=True)
+class ScheduledSweep:
+    """A sweep started at sim time ``t_s`` (a scenario's ``[[fcu.excitation]]`` entry)."""
+
+    t_s: float
+    sweep: Sweep
+
+    def __post_init__(self) -> None:
+        _non_negative("excitation.t_s", self.t_s)
+
+
+@dataclass(frozen=True, slots=True)
 class RateGains:
     """Adaptive rate law, Theorem 2 (eq. 32-33), and its practical options.
 
     inertia_bounds_scale: projection of w3_hat to [lo, hi] x nominal inertia (None: none).
     lag_comp_tau_s: invert a first-order motor model of this time constant (None: off).
     lag_comp_boost_max: cap on the compensator's high-frequency gain (mixer.LagCompensator).
+    inertia_id: the inertia identifier (off unless ``inertia_id.enabled``).
     """
 
     k_per_s: Vec3 = (1000.0, 1000.0, 1000.0)
@@ -162,9 +263,12 @@ class RateGains:
     inertia_bounds_scale: tuple[float, float] | None = None
     lag_comp_tau_s: float | None = None
     lag_comp_boost_max: float | None = None  # None: exact one-period inversion
+    inertia_id: InertiaIdGains = field(default_factory=InertiaIdGains)
 
     def __post_init__(self) -> None:
         _positive("rate.k_per_s", *self.k_per_s)
+        if not isinstance(self.inertia_id, InertiaIdGains):
+            raise ConfigError(f"rate.inertia_id must be a table, got {self.inertia_id!r}")
         if self.lag_comp_boost_max is not None and not self.lag_comp_boost_max >= 1.0:
             raise ConfigError(f"rate.lag_comp_boost_max must be >= 1, got {self.lag_comp_boost_max!r}")
         _non_negative("rate.gamma1", *self.gamma1)
@@ -349,8 +453,16 @@ class FlightConfig:
     asmc: AsmcGains = field(default_factory=AsmcGains)
     px4: Px4Gains = field(default_factory=Px4Gains)
     initial: InitialEstimates = field(default_factory=InitialEstimates)
+    # the sweep a ground station starts (MAV_CMD_DO_AUTOTUNE_ENABLE; the QS_SID_* parameters)
+    sysid: Sweep = field(default_factory=Sweep)
+    # sweeps started on sim time by the scenario ([[fcu.excitation]]), sorted by t_s
+    excitation: tuple[ScheduledSweep, ...] = ()
 
     def __post_init__(self) -> None:
+        if not isinstance(self.sysid, Sweep):
+            raise ConfigError(f"sysid must be a table, got {self.sysid!r}")
+        if not all(isinstance(e, ScheduledSweep) for e in self.excitation):
+            raise ConfigError("excitation must be a list of sweeps (scenario [[fcu.excitation]] entries)")
         if self.controller not in CONTROLLERS:
             raise ConfigError(f"controller must be one of {CONTROLLERS}, got {self.controller!r}")
         if self.zeta not in ("eq37", "none"):
@@ -412,6 +524,12 @@ def practical_preset() -> FlightConfig:
     between outer updates. K = 60 and Gamma2 = 1000 maximise the worst case over lags
     0 to 0.05 s at both rate pairs (98.8 %); K = 70 with Gamma2 = 3000 tracks 0.1 point
     better at the nominal lag but rings at 500 Hz with lags near 0.01 s.
+
+    w3_hat (controller "ours") comes from the inertia identifier (``InertiaIdGains``), which
+    moves it only while a system-identification sweep excites its axis; it starts at the
+    nominal inertia. Eq. (33)'s tracking-error law (Gamma3 = 1000, which the CLATC baseline
+    keeps) sat at its projection bounds a third to a half of the time on realistic.toml,
+    driven by rate errors that are not the inertia's (issue 20, item 5).
     """
     m0, g = 2.33, 9.8
     return FlightConfig(
@@ -440,6 +558,7 @@ def practical_preset() -> FlightConfig:
             inertia_bounds_scale=(0.5, 2.0),
             lag_comp_tau_s=0.03,
             lag_comp_boost_max=5.0,
+            inertia_id=InertiaIdGains(enabled=True),
         ),
         asmc=AsmcGains(
             lambda_z_per_s=4.0,
@@ -451,7 +570,7 @@ def practical_preset() -> FlightConfig:
             gamma_rate=(20.0, 20.0, 20.0),
             boundary_layer=0.05,
         ),
-        initial=InitialEstimates(mass_kg=m0, w3_kgm2=(0.08, 0.08, 0.16)),
+        initial=InitialEstimates(mass_kg=m0, w3_kgm2=(0.16, 0.16, 0.32)),
     )
 
 
@@ -535,6 +654,7 @@ def flight_config_from_table(table: dict[str, Any]) -> FlightConfig:
     """
     values = dict(table)
     values.pop("estimator", None)  # [fcu.estimator]: estimator_config_from_table
+    excitation = excitation_from_table(values.pop("excitation", []))
     name = values.pop("preset", "paper")
     if not isinstance(name, str):
         raise ConfigError(f"fcu.preset must be a string, got {name!r}")
@@ -548,7 +668,35 @@ def flight_config_from_table(table: dict[str, Any]) -> FlightConfig:
                               / base.vehicle.mass_nominal_kg)
             values["vehicle"] = {**declared, "motor_thrust_max_n": vehicle.motor_thrust_max_n}
         base = scaled_to_vehicle(base, vehicle)
-    return override(base, values, "fcu.")
+    config = override(base, values, "fcu.")
+    return replace(config, excitation=excitation) if excitation else config
+
+
+def excitation_from_table(entries: Any) -> tuple[ScheduledSweep, ...]:
+    """A scenario's ``[[fcu.excitation]]`` entries (each ``t_s`` and the fields of Sweep:
+    ``axis``, ``magnitude_radps``, ``f_start_hz``, ``f_stop_hz``, ``t_fade_in_s``,
+    ``t_record_s``, ``t_fade_out_s``; the ones left out at Sweep's defaults) -> the schedule,
+    sorted by t_s. Errors name ``fcu.excitation[i].<field>``."""
+    if not isinstance(entries, list):
+        raise ConfigError("fcu.excitation must be an array of tables ([[fcu.excitation]])")
+    out = []
+    for i, entry in enumerate(entries):
+        where = f"fcu.excitation[{i}]."
+        if not isinstance(entry, dict):
+            raise ConfigError(f"fcu.excitation[{i}] must be a table")
+        entry = dict(entry)
+        if "t_s" not in entry:
+            raise ConfigError(f"missing field {where}t_s")
+        t_s = entry.pop("t_s")
+        if isinstance(t_s, bool) or not isinstance(t_s, int | float) or not math.isfinite(t_s) or t_s < 0:
+            raise ConfigError(f"{where}t_s must be a finite number >= 0, got {t_s!r}")
+        try:
+            sweep = override(Sweep(), entry, where, _root="")
+        except ConfigError as exc:  # Sweep names its fields as FlightConfig.sysid's
+            msg = str(exc)
+            raise ConfigError(where + msg.removeprefix("sysid.") if msg.startswith("sysid.") else msg) from None
+        out.append(ScheduledSweep(float(t_s), sweep))
+    return tuple(sorted(out, key=lambda e: e.t_s))
 
 
 def estimator_config_from_table(table: dict[str, Any]):

@@ -25,8 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from contract.frames import VehicleState, euler_from_quat, quat_from_euler
-from fcu.config import FlightConfig
-from fcu.core.attitude import AngleLoop, RateStatus
+from fcu.config import FlightConfig, Sweep
+from fcu.core.attitude import AdaptiveRateLaw, AngleLoop, InertiaIdentifier, RateStatus, sweep_params
 from fcu.core.baselines import build_laws
 from fcu.core.kernel import OVERLOAD_HOLD_S, RAISE_HOVER_FRACTION  # noqa: F401 - re-exported
 from fcu.core.mixer import UNSATURATED, LagCompensator, QuadXMixer, Saturation
@@ -51,6 +51,8 @@ HOVER_FRACTION_MAX = 0.9
 # vehicle still brakes at g / 2 (level) when the z loop asks for less (PX4 without airmode
 # never raises it; raising it to 4 T_max climbed away 2.6 m after an overload was dropped).
 
+
+_NEVER_US = 1 << 62  # no scheduled sweep is due
 
 # One row per control period of what the fcu knows and commands (zup, SI); `t_s` is the
 # time_usec of the state it answered, so it joins with the sim's rows.
@@ -127,6 +129,11 @@ class FlightCore:
         self.position = PositionLoop(config.position, v.gravity_mps2)
         self.angle = AngleLoop(config.angle)
         self.thrust_law, self.rate_law = build_laws(config)
+        # the inertia identifier: for the rate law that hands it w3_hat (ours); it runs only
+        # while config.rate.inertia_id.enabled
+        self.inertia_id = (InertiaIdentifier(config.rate.inertia_id)
+                           if isinstance(self.rate_law, AdaptiveRateLaw) and self.rate_law.identifies_inertia
+                           else None)
         self.mixer = QuadXMixer(v.arm_length_m, v.yaw_moment_per_thrust_m)
         self.lag_comp = (
             LagCompensator(config.rate.lag_comp_tau_s, v.motor_thrust_max_n,
@@ -168,6 +175,8 @@ class FlightCore:
             laws += [(self.thrust_law, K.X_T, K.N_XT, K.P_T, K.N_PT), (self.rate_law, K.X_R, K.N_XR, K.P_R, K.N_PR)]
         if self.lag_comp is not None:
             laws.append((self.lag_comp, K.X_L, K.N_XL, K.P_L, K.N_PL))
+        if self.inertia_id is not None:
+            laws.append((self.inertia_id, K.X_ID, K.N_XID, K.P_ID, K.N_PID))
         for law, xo, xn, po, pn in laws:
             x[xo:xo + xn] = law._s
             p[po:po + pn] = law._p
@@ -194,6 +203,7 @@ class FlightCore:
         p[K.P_ZETA] = 1.0 if cfg.zeta == "eq37" else 0.0
         p[K.P_LAG_ON] = 0.0 if self.lag_comp is None else 1.0
         p[K.P_HALF] = 0.5
+        self._schedule = [(round(e.t_s * 1e6), e.sweep) for e in cfg.excitation]
 
     def reset(self) -> None:
         self.thrust_law.reset()
@@ -202,6 +212,12 @@ class FlightCore:
         self.position.reset()
         if self.lag_comp is not None:
             self.lag_comp.reset()
+        if self.inertia_id is not None:
+            self.inertia_id.reset()
+        self._sweep: tuple[Sweep, int] | None = None  # the sweep flown (or last flown) and its start, us
+        self._p[self._K.P_SID:self._K.P_SID + self._K.N_PSID] = 0.0
+        self._next_scheduled = 0  # the schedule's entries before this one have started
+        self._sweep_due_us = self._schedule[0][0] if self._schedule else _NEVER_US
         K, x, ti = self._K, self._x, self._i
         x[K.C_REF:] = 0.0
         x[K.C_SAT:K.C_SAT + 4] = (1.0, 0.0, 1.0, 0.0)  # UNSATURATED
@@ -223,7 +239,8 @@ class FlightCore:
         """Take new gains between ticks (a PARAM_SET); every estimate and the loop timing are
         kept. Rates, delay and the airframe model need a restart (fcu.params marks them)."""
         old = self.config
-        for name in ("inner_rate_hz", "outer_rate_hz", "delay_steps", "vehicle", "controller", "initial"):
+        for name in ("inner_rate_hz", "outer_rate_hz", "delay_steps", "vehicle", "controller", "initial",
+                     "excitation"):
             if getattr(config, name) != getattr(old, name):
                 raise ValueError(f"{name} changes only with a restart")
         self.config = config
@@ -234,6 +251,8 @@ class FlightCore:
             self.thrust_law.set_gains(config.thrust)
         if hasattr(self.rate_law, "set_gains"):
             self.rate_law.set_gains(config.rate)
+        if self.inertia_id is not None:
+            self.inertia_id.gains = config.rate.inertia_id
         if self._px4_pos is not None:
             self._px4_pos.gains = self._px4_att.gains = config.px4
             self.thrust_law.gains = self.thrust_law.ekf.gains = self.rate_law.gains = config.px4
@@ -262,9 +281,39 @@ class FlightCore:
         else:
             self._p[K.P_REF_KIND] = K.REF_PYTHON
 
+    # --- system-identification sweeps (ArduPilot's SYSTEMID; kernel.sweep_sample) ---------------
+
+    def start_sweep(self, sweep: Sweep, start_us: int) -> None:
+        """Fly ``sweep`` on its axis' rate target from sim time ``start_us`` on (in place of
+        any sweep running). The shell decides when (fcu.vehicle.Commander: armed, in air)."""
+        self._sweep = (sweep, start_us)
+        self._p[self._K.P_SID:self._K.P_SID + self._K.N_PSID] = sweep_params(sweep, start_us * 1e-6)
+
+    def stop_sweep(self) -> None:
+        """End the sweep now (the rate target goes back to the angle loop's at once)."""
+        self._p[self._K.P_SID] = 0.0
+        self._sweep = None
+
+    def sweep_running(self, now_us: int) -> Sweep | None:
+        """The sweep on at sim time ``now_us`` (started, not past its record time), or None."""
+        if self._sweep is None or self._p[self._K.P_SID] == 0.0:
+            return None
+        sweep, start_us = self._sweep
+        return sweep if start_us <= now_us <= start_us + round(sweep.t_record_s * 1e6) else None
+
+    def _start_scheduled(self, now_us: int) -> None:
+        while self._next_scheduled < len(self._schedule) and self._schedule[self._next_scheduled][0] <= now_us:
+            start_us, sweep = self._schedule[self._next_scheduled]
+            self._next_scheduled += 1
+            self.start_sweep(sweep, start_us)
+        i = self._next_scheduled
+        self._sweep_due_us = self._schedule[i][0] if i < len(self._schedule) else _NEVER_US
+
     def step(self, state: VehicleState, now_us: int, reference: Reference) -> ActuatorCommand:
         self.last_state = state
         self._now_us = now_us  # == _i[I_NOW] after the step, as the int it was given
+        if now_us >= self._sweep_due_us:
+            self._start_scheduled(now_us)
         if reference is not self._ref_src:
             self._set_reference(reference)
         if self._px4_pos is not None:

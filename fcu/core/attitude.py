@@ -23,11 +23,12 @@ w3_hat estimates the inertia I_M itself (w3_tilde = w3_hat - w3^-1), f = (qr, pr
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from fcu.config import AngleGains, RateGains
+from fcu.config import AngleGains, InertiaIdGains, RateGains, Sweep
 from fcu.core.position import AttitudeTarget
 
 Vec3 = tuple[float, float, float]
@@ -124,19 +125,24 @@ class AdaptiveRateLaw:
     """Theorem 2 with the practical options (projection of w3_hat, freeze).
 
     ``use_disturbance = False`` drops w2_hat (the CLATC baseline of ref. [34]);
-    ``adaptive = False`` holds every estimate (the fixed-gain PD baseline). The arithmetic
+    ``adaptive = False`` holds every estimate (the fixed-gain PD baseline);
+    ``identifies_inertia = True`` (the controller "ours") hands w3_hat to the inertia
+    identifier while ``gains.inertia_id.enabled``: eq. (33)'s w3_hat line is then off
+    (Gamma3 written as 0 into the kernel's gains) and InertiaIdentifier moves w3_hat. The arithmetic
     is fcu.core.kernel.rate_update; the estimates, bound flags and freeze live in ``_s``
     (kernel.X_R layout: w1, w2, w3 are views of it), the gains in ``_p``.
     """
 
     def __init__(self, gains: RateGains, inertia_nominal_kgm2: Vec3, w1_0: Vec3, w2_0: Vec3,
-                 w3_0: Vec3, *, use_disturbance: bool = True, adaptive: bool = True) -> None:
+                 w3_0: Vec3, *, use_disturbance: bool = True, adaptive: bool = True,
+                 identifies_inertia: bool = False) -> None:
         K = _kernel()
         self._K = K
         self._s = np.zeros(K.N_XR)
         self._p = np.zeros(K.N_PR)
         self.use_disturbance = use_disturbance
         self.adaptive = adaptive
+        self.identifies_inertia = identifies_inertia and adaptive
         self._inertia_nominal = tuple(inertia_nominal_kgm2)
         self._init = (tuple(w1_0), tuple(w2_0) if use_disturbance else (0.0, 0.0, 0.0), tuple(w3_0))
         self.set_gains(gains)
@@ -159,10 +165,16 @@ class AdaptiveRateLaw:
             self._w3_hi = tuple(hi * i for i in self._inertia_nominal)
         else:
             self._w3_lo = self._w3_hi = None
-        self._p[:] = (self._K.RATE_ADAPTIVE, *gains.k_per_s, *gains.gamma1, *gains.gamma2, *gains.gamma3,
+        gamma3 = (0.0, 0.0, 0.0) if self.inertia_identified else gains.gamma3
+        self._p[:] = (self._K.RATE_ADAPTIVE, *gains.k_per_s, *gains.gamma1, *gains.gamma2, *gamma3,
                       1.0 if self.adaptive else 0.0, 1.0 if self.use_disturbance else 0.0,
                       0.0 if self._w3_lo is None else 1.0, *(self._w3_lo or (0.0,) * 3),
                       *(self._w3_hi or (0.0,) * 3), 0.0, 0.0)
+
+    @property
+    def inertia_identified(self) -> bool:
+        """w3_hat is the inertia identifier's (not eq. 33's) under the current gains."""
+        return self.identifies_inertia and self.gains.inertia_id.enabled
 
     def reset(self) -> None:
         w1, w2, w3 = (list(v) for v in self._init)
@@ -194,3 +206,80 @@ class AdaptiveRateLaw:
                 v += 0.5 * (self.w2[i] - w2_true[i]) ** 2 / g2[i]
             v += 0.5 * (self.w3[i] - inertia_true[i]) ** 2 / (g3[i] * inertia_true[i])
         return v
+
+
+@dataclass(frozen=True, slots=True)
+class InertiaIdStatus:
+    """The inertia identifier's state per axis (p, q, r): whether the fit ran in the last
+    period (the excitation above its threshold), the excitation measure (rms filtered
+    angular acceleration, rad/s^2) and the fit's gain P."""
+
+    identifying: tuple[bool, bool, bool]
+    excitation_radps2: Vec3
+    gain: Vec3
+
+
+class InertiaIdentifier:
+    """The rate law's inertia identifier (fcu.core.kernel.inertia_id_update): w3_hat, the
+    inertia estimate of eq. (32), from a prediction error that includes the motor model.
+
+    Why (issue 20, item 5): eq. (33)'s w3_hat' = Gamma3 e v is driven by whatever makes the
+    rate error e, and on a real airframe that is seldom the inertia: the attitude target's
+    derivatives predicted from the thrust alone while the rotors' drag also pushes (the
+    feed-forward nu2_d' off by about 1 rad/s^2, which K e then cancels), and sensor noise,
+    whose K e^2 only ever pushes w3_hat up; at Gamma3 = 1000 these move w3_hat across its
+    whole projection range in tens of milliseconds. The identifier instead fits
+    I * (angular acceleration) = (torque), both measured, so what the feed-forward gets
+    wrong does not enter, and it fits only while there is something to fit (an excitation
+    check): without excitation it holds. Its state is ``_s`` (kernel.X_ID layout), its
+    parameters ``_p`` (kernel.P_ID layout); FlightCore binds both to its buffers and runs it
+    each inner period before the rate law, on the motor commands as sent.
+    """
+
+    def __init__(self, gains: InertiaIdGains) -> None:
+        K = _kernel()
+        self._K = K
+        self._s = np.zeros(K.N_XID)
+        self._p = np.zeros(K.N_PID)
+        self.gains = gains
+        self.reset()
+
+    @property
+    def gains(self) -> InertiaIdGains:
+        return self._gains
+
+    @gains.setter
+    def gains(self, gains: InertiaIdGains) -> None:
+        was = getattr(self, "_gains", None)
+        self._gains = gains
+        self._p[:] = (1.0 if gains.enabled else 0.0, gains.motor_tau_s, gains.lowpass_hz, gains.highpass_hz,
+                      gains.memory_s, gains.excitation_min_radps2, gains.excitation_window_s, gains.p_max,
+                      gains.p_max, 1.0 if gains.sweep_only else 0.0)
+        if was is not None and was.enabled != gains.enabled:
+            self.reset()  # switched on: its filters start from the present, not from when it was last on
+
+    @property
+    def enabled(self) -> bool:
+        return self._gains.enabled
+
+    def reset(self) -> None:
+        self._s[:] = 0.0
+
+    def status(self) -> InertiaIdStatus:
+        K, s = self._K, self._s.tolist()
+        e = tuple(math.sqrt(max(s[8 * i + K.ID_E], 0.0)) for i in range(3))
+        return InertiaIdStatus(tuple(bool(s[K.ID_GATE + i]) for i in range(3)), e,
+                               tuple(s[8 * i + K.ID_P] for i in range(3)))
+
+
+def sweep_params(sweep: Sweep, start_s: float) -> tuple[float, ...]:
+    """The kernel's P_SID block for ``sweep`` started at sim time ``start_s``."""
+    tau = 2.0 * math.pi
+    return (1.0, float(sweep.axis_index), sweep.magnitude_radps, tau * sweep.f_start_hz, tau * sweep.f_stop_hz,
+            sweep.t_fade_in_s, sweep.dwell_s, sweep.t_record_s, sweep.t_fade_out_s, start_s)
+
+
+def sweep_sample(sweep: Sweep, start_s: float, t_s: float) -> tuple[float, float]:
+    """The sweep's rate offset (rad/s) and its derivative (rad/s^2) at ``t_s``
+    (fcu.core.kernel.sweep_sample)."""
+    return _kernel().sweep_sample(np.array(sweep_params(sweep, start_s)), float(t_s))

@@ -119,7 +119,7 @@ def build_laws(config: FlightConfig):
     if config.controller == "ours":
         thrust = AdaptiveThrust(config.thrust, v.mass_nominal_kg, v.gravity_mps2, init.mass_kg)
         rate = AdaptiveRateLaw(config.rate, v.inertia_nominal_kgm2, init.w1, init.w2_radps2,
-                               init.w3_kgm2)
+                               init.w3_kgm2, identifies_inertia=True)
     elif config.controller == "clatc":
         thrust = FixedMassThrust(config.thrust, v.mass_nominal_kg, v.gravity_mps2)
         rate = AdaptiveRateLaw(config.rate, v.inertia_nominal_kgm2, init.w1, init.w2_radps2,

@@ -60,8 +60,14 @@ C_OUT = 103     # 4: the command as sent (after the delay line)
 C_TOP_VZ0 = 107
 C_OVERLOADED = 108
 C_SHELL_FROZEN = 109
-C_DELAY = 110   # 4 (delay_steps + 1): the delay line's ring
-N_X0 = 110
+# the rate law's inertia identifier (attitude.InertiaIdentifier), per axis p, q, r 8 slots
+# (ID_*: the filters of the angular rate and of the modelled torque, the RLS gain P, the
+# excitation measure), then the motor model (4), its set flag and the gate flags (3)
+X_ID, N_XID = 110, 32
+ID_W_HP, ID_W_L1, ID_W_L2, ID_T_HP, ID_T_L1, ID_T_L2, ID_P, ID_E = 0, 1, 2, 3, 4, 5, 6, 7
+ID_MOTORS, ID_SET, ID_GATE = 24, 28, 29
+C_DELAY = 142   # 4 (delay_steps + 1): the delay line's ring
+N_X0 = 142
 
 # --- the integer state ti (int64) -------------------------------------------------------------
 I_STARTED, I_NEXT_OUTER, I_NEXT_INNER = 0, 1, 2
@@ -98,7 +104,14 @@ P_DRAG_ON, P_DRAG_KD, P_DRAG_KZ = 71, 72, 73
 P_EXTRAPOLATE, P_ZETA, P_REF_KIND, P_LAG_ON = 74, 75, 76, 77
 P_TRAJ, N_PTRAJ = 78, 8    # PaperTrajectory's 7 fields, then 2.0 (P2 below)
 P_HALF = 86                # 0.5, for pow (module docstring)
-N_P = 87
+# inertia identifier, 10: on, motor model tau (s), low-pass (Hz), high-pass (Hz), memory (s),
+# excitation threshold (rad/s^2), excitation window (s), P max, P initial, sweep only
+P_ID, N_PID = 87, 10
+# system-identification sweep (attitude.sweep_sample), 10: on, axis (0 p, 1 q, 2 r),
+# magnitude (rad/s), w_start, w_stop (rad/s), fade in (s), dwell at w_start (s), record (s),
+# fade out (s), start (s)
+P_SID, N_PSID = 97, 10
+N_P = 107
 REF_PYTHON, REF_PAPER = 0.0, 1.0
 TRAJ_P2 = 7                # in a trajectory parameter vector: 2.0, for pow
 
@@ -499,6 +512,107 @@ def rate_update(s, p, rp, rq, rr, nd0, nd1, nd2, ndd0, ndd1, ndd2, z0, z1, z2, d
     return tau0, tau1, tau2
 
 
+@njit(cache=True)
+def sweep_sample(q, t_s):
+    """The system-identification sweep at sim time t_s and its derivative (rad/s, rad/s^2):
+    ArduPilot's SYSTEMID waveform (ArduCopter mode_systemid.cpp, AP_Math chirp): a sine
+    that dwells two cycles at w_start, then sweeps exponentially to w_stop by the end of
+    the record, in a raised-cosine window that fades in and out. q: the P_SID block."""
+    t = t_s - q[9]
+    rec = q[7]
+    if t <= 0.0 or t > rec:
+        return 0.0, 0.0
+    mag, w0, w1, t_in, t_c, t_out = q[2], q[3], q[4], q[5], q[6], q[8]
+    if t <= t_in:
+        win = 0.5 - 0.5 * math.cos(math.pi * t / t_in)
+        dwin = 0.5 * math.pi / t_in * math.sin(math.pi * t / t_in)
+    elif t <= rec - t_out:
+        win, dwin = 1.0, 0.0
+    else:
+        a = math.pi * (t - (rec - t_out)) / t_out + math.pi
+        win = 0.5 - 0.5 * math.cos(a)
+        dwin = 0.5 * math.pi / t_out * math.sin(a)
+    if t <= t_c:
+        ph, w = w0 * t - w0 * t_c, w0
+    elif w1 == w0:
+        ph, w = w0 * t, w0
+    else:
+        b = math.log(w1 / w0)
+        g = math.exp(b * (t - t_c) / (rec - t_c))
+        ph, w = w0 * (rec - t_c) / b * (g - 1.0), w0 * g
+    sn, cs = math.sin(ph), math.cos(ph)
+    return mag * win * sn, mag * (dwin * sn + win * w * cs)
+
+
+@njit(cache=True)
+def inertia_id_update(s, q, w3, pr, sid, rp, rq, rr, motors, d, c, frozen, t_s, dt):
+    """One period of the inertia identifier (attitude.InertiaIdentifier) in s (N_XID), q (the
+    P_ID block): a recursive least-squares fit per axis of I (filtered angular acceleration)
+    = (filtered modelled torque), written into w3 (the rate law's w3_hat, projected to its
+    bounds as the rate law does with pr, the P_R block); sid is the P_SID block.
+
+    The torque is modelled from the motor commands as sent (``motors``, applied since the
+    last period) through a first-order motor model; the body rates and the torque go
+    through the same band-pass (a first-order high-pass, then two first-order low-passes),
+    so neither is differentiated unfiltered and constant torques (trim, a CG offset) drop
+    out. The fit runs only while the excitation (a low-pass of the filtered acceleration's
+    square) exceeds its threshold, with ``sweep only`` while a sweep runs on the axis (the
+    excitation then comes from outside the loop), and the shell has not frozen adaptation;
+    it forgets old data with the memory time constant while it runs."""
+    if s[ID_SET] == 0.0:
+        for j in range(4):
+            s[ID_MOTORS + j] = motors[j]
+    am = 1.0 - math.exp(-dt / q[1])
+    for j in range(4):
+        s[ID_MOTORS + j] += (motors[j] - s[ID_MOTORS + j]) * am
+    m = s[ID_MOTORS:ID_MOTORS + 4]
+    _, t0, t1, t2 = wrench(d, c, m[0], m[1], m[2], m[3])
+    rates = (rp, rq, rr)
+    torques = (t0, t1, t2)
+    if s[ID_SET] == 0.0:
+        for i in range(3):
+            b = 8 * i
+            s[b + ID_W_HP], s[b + ID_T_HP] = rates[i], torques[i]
+            s[b + ID_P] = q[8]
+        s[ID_SET] = 1.0
+    a_lp = 1.0 - math.exp(-2.0 * math.pi * q[2] * dt)
+    a_hp = 1.0 - math.exp(-2.0 * math.pi * q[3] * dt)
+    rho = math.exp(-dt / q[4])
+    a_e = 1.0 - math.exp(-dt / q[6])
+    e_min = q[5] * q[5]
+    p_max = q[7]
+    swept = -1.0  # the axis a sweep runs on now
+    if sid[0] != 0.0 and 0.0 < t_s - sid[9] <= sid[7]:
+        swept = sid[1]
+    for i in range(3):
+        b = 8 * i
+        s[b + ID_W_HP] += (rates[i] - s[b + ID_W_HP]) * a_hp
+        s[b + ID_W_L1] += (rates[i] - s[b + ID_W_HP] - s[b + ID_W_L1]) * a_lp
+        dw = (s[b + ID_W_L1] - s[b + ID_W_L2]) * a_lp
+        s[b + ID_W_L2] += dw
+        phi = dw / dt  # the filtered angular acceleration over the period (rad/s^2)
+        s[b + ID_T_HP] += (torques[i] - s[b + ID_T_HP]) * a_hp
+        s[b + ID_T_L1] += (torques[i] - s[b + ID_T_HP] - s[b + ID_T_L1]) * a_lp
+        dtq = (s[b + ID_T_L1] - s[b + ID_T_L2]) * a_lp
+        y = s[b + ID_T_L2] + 0.5 * dtq  # the filtered torque at mid-period (N m)
+        s[b + ID_T_L2] += dtq
+        s[b + ID_E] += (phi * phi - s[b + ID_E]) * a_e
+        gate = s[b + ID_E] > e_min and frozen == 0.0 and (q[9] == 0.0 or swept == i)
+        s[ID_GATE + i] = 1.0 if gate else 0.0
+        if not gate:
+            continue
+        pp = s[b + ID_P]
+        k = pp * phi / (rho + phi * phi * pp)
+        w = w3[i] + k * (y - w3[i] * phi)
+        s[b + ID_P] = _min((pp - k * phi * pp) / rho, p_max)
+        if pr[15] != 0.0:
+            if w < pr[16 + i]:
+                w = pr[16 + i]
+            elif w > pr[19 + i]:
+                w = pr[19 + i]
+        w3[i] = w
+
+
 # --- mixer and lag compensator ----------------------------------------------------------------
 
 @njit(cache=True)
@@ -747,9 +861,23 @@ def inner(x, ti, p, eul, rate, vz, t_s, dt):
                                              itgt[0], itgt[1], itgt[2], itgt[3], itgt[4], itgt[5],
                                              itgt[6], itgt[7], itgt[8], dt)
     x[C_RATE_D], x[C_RATE_D + 1], x[C_RATE_D + 2] = n0, n1, n2
+    if p[P_SID] != 0.0:  # the system-identification sweep rides on one axis' rate target
+        c, dc = sweep_sample(p[P_SID:P_SID + N_PSID], t_s)
+        axis = p[P_SID + 1]
+        if axis == 0.0:
+            n0, nd0 = n0 + c, nd0 + dc
+        elif axis == 1.0:
+            n1, nd1 = n1 + c, nd1 + dc
+        else:
+            n2, nd2 = n2 + c, nd2 + dc
+        x[C_RATE_D], x[C_RATE_D + 1], x[C_RATE_D + 2] = n0, n1, n2
     z0, z1, z2 = 0.0, 0.0, 0.0
     if p[P_ZETA] == 1.0:
         z0, z1, z2 = zeta_eq37(t_s)
+    if p[P_ID] != 0.0:  # before the rate law: w3_hat as identified up to now, this period's torque
+        inertia_id_update(x[X_ID:X_ID + N_XID], p[P_ID:P_ID + N_PID], x[X_R + 6:X_R + 9], p[P_R:P_R + N_PR],
+                          p[P_SID:P_SID + N_PSID], rp, rq, rr, x[C_OUT:C_OUT + 4], p[P_D], p[P_C],
+                          x[C_SHELL_FROZEN], t_s, dt)
     t0, t1, t2 = rate_update(x[X_R:X_R + N_XR], p[P_R:P_R + N_PR], rp, rq, rr, n0, n1, n2, nd0, nd1, nd2,
                              z0, z1, z2, dt)
     x[C_TORQUE], x[C_TORQUE + 1], x[C_TORQUE + 2] = t0, t1, t2

@@ -8,6 +8,13 @@ difference starts.
 
 tests/unit/data/core_golden.json was written by ``python -m tests.unit.test_core_equivalence``
 from the code before the change; regenerate it only for an intended change of the laws.
+
+Regenerated once since, for issue 20 item 5 (the practical preset's w3_hat from the inertia
+identifier, starting at the nominal inertia): practical-ours and practical-clatc changed,
+every other run kept its bytes. The "-old-w3" runs fly the practical preset with the
+identifier off and the former initial w3_hat: their golden values are the former
+practical-ours and practical-clatc ones, unchanged, so the option off is the old law bit
+for bit.
 """
 
 from __future__ import annotations
@@ -24,9 +31,12 @@ from gcs_tools.inproc import _fly, run_inproc, scenario_config  # noqa: F401
 from sim.scenario import loads_scenario, scenario_variant
 
 GOLDEN = Path(__file__).with_name("data") / "core_golden.json"
-# (scenario, controller, sim seconds): a few thousand periods each
+# (scenario, controller, sim seconds[, scenario changes]): a few thousand periods each
+OLD_W3 = {"fcu.rate.inertia_id.enabled": False, "fcu.initial.w3_kgm2": [0.08, 0.08, 0.16]}
 RUNS = {
     "practical-ours": ("practical", "ours", 1.0),
+    "practical-ours-old-w3": ("practical", "ours", 1.0, OLD_W3),
+    "practical-clatc-old-w3": ("practical", "clatc", 0.5, OLD_W3),
     "paper-ours": ("paper", "ours", 0.2),
     "paper-asmc": ("paper", "asmc", 0.1),
     "practical-clatc": ("practical", "clatc", 0.5),
@@ -36,14 +46,14 @@ RUNS = {
 EXCERPT_ROWS = 3
 
 
-def _fly_rows(scenario_name: str, controller: str, duration_s: float):
+def _fly_rows(scenario_name: str, controller: str, duration_s: float, changes: dict | None = None):
     from contract.frames import state_from_odometry
     from fcu.autopilot import Autopilot
     from fcu.flight import FlightCore
     from sim.simulation import Simulation
 
     text = scenario_variant(scenario_name, duration_s=duration_s,
-                            **{"metrics.fitness_window_s": [0.0, duration_s]})
+                            **{"metrics.fitness_window_s": [0.0, duration_s], **(changes or {})})
     scenario = loads_scenario(text, scenario_name)
     config, reference = scenario_config(scenario, controller=controller)
     sim = Simulation(scenario, config.inner_period_us)

@@ -43,7 +43,7 @@ def test_the_crazyflie_toml_scales_gains_bounds_and_the_initial_mass():
     assert cfg.thrust.ka_n_per_m == pytest.approx(base.thrust.ka_n_per_m * km, rel=1e-12)
     assert cfg.thrust.kb_ns_per_m == pytest.approx(base.thrust.kb_ns_per_m * km, rel=1e-12)
     assert cfg.thrust.gamma == pytest.approx(base.thrust.gamma * km, rel=1e-12)
-    assert cfg.initial.w3_kgm2 == pytest.approx((0.5 * 1.43e-5, 0.5 * 1.43e-5, 0.5 * 2.89e-5), rel=1e-12)
+    assert cfg.initial.w3_kgm2 == pytest.approx((1.43e-5, 1.43e-5, 2.89e-5), rel=1e-12)  # the nominal inertia
     assert cfg.rate.gamma3[2] == pytest.approx(base.rate.gamma3[2] * 2.89e-5 / 0.32, rel=1e-12)
     # per unit mass or inertia: unchanged
     assert cfg.position == base.position and cfg.rate.k_per_s == base.rate.k_per_s

@@ -249,9 +249,12 @@ def _xyz(prefix: str, v, unit: str) -> dict:
     return dict(zip(_names(prefix, "xyz", unit), map(float, v), strict=True))
 
 
-def adaptation_payload(status, config) -> dict:
+def adaptation_payload(status, config, inertia_id=None, sweep=None) -> dict:
+    """The adaptation states; with ``inertia_id`` (the inertia identifier's status, when it
+    is on) whether it fits each axis now and the excitation it measures, and ``sweep_axis``:
+    the axis a system-identification sweep (``sweep``, fcu.config.Sweep) excites, or null."""
     th, rl = status.thrust_law, status.rate_law
-    return {
+    out = {
         "time_usec": status.time_usec, "t_s": status.time_usec * 1e-6,
         "controller": config.controller, "mass_law": config.thrust.mass_law,
         "mass_est_kg": float(th.mass_est_kg), "mass_at_bound": bool(th.at_bound),
@@ -259,7 +262,12 @@ def adaptation_payload(status, config) -> dict:
         **_axes("w3_hat", rl.w3_hat_kgm2, "kgm2"),
         **{f"w3_at_bound_{a}": bool(b) for a, b in zip("pqr", rl.w3_at_bound, strict=True)},
         "frozen": bool(th.frozen or rl.frozen),
+        "sweep_axis": None if sweep is None else sweep.axis,
     }
+    if inertia_id is not None:
+        out.update({f"w3_identifying_{a}": bool(b) for a, b in zip("pqr", inertia_id.identifying, strict=True)})
+        out.update(_axes("w3_excitation", inertia_id.excitation_radps2, "radps2"))
+    return out
 
 
 def tracking_payload(status, state) -> dict:

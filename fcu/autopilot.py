@@ -6,7 +6,9 @@ in-process runner, the benches and the tests used to write out each on their own
 
 1. the Commander's update (flown from the ground: modes, setpoints, failsafes, landing), or
    nothing for a scripted reference;
-2. the adaptation freeze the shell decides (disarmed or landed; the core adds saturation);
+2. a system-identification request of the Commander handed to the core (sweeps started or
+   stopped; the Commander is told when the last one ends), then the adaptation freeze the
+   shell decides (disarmed or landed; the core adds saturation);
 3. FlightCore's step (the cascade of the paper's laws, on the Commander or the reference);
 4. the motor override (disarmed: zero; armed on the ground: idle thrust);
 5. the gripper channel (+1 grab, -1 release, 0 nothing) for the sim's payload events.
@@ -51,6 +53,8 @@ class Autopilot:
             raise ValueError("an Autopilot flies either a scripted reference or a commander, not both")
         self.core = core
         self.commander = commander
+        if commander is not None:
+            commander.sweeps_supported = core.sweeps_supported
         self.reference = commander if commander is not None else reference
         # fcu.estimator.Estimator for sensor mode; None: one with the default configuration
         # is made when the first measurements arrive (the wire says which mode it is).
@@ -119,10 +123,34 @@ class Autopilot:
         if c is None:
             return self.core.step(state, now_us, self.reference)
         c.update(state, now_us * 1e-6, wall_s)
+        request = c.take_sysid_request()
+        if request is not None:
+            self._sysid(request, now_us)
         self.core.set_adaptation_frozen(c.adaptation_frozen)
         cmd = self.core.step(state, now_us, c)
+        if c.sysid_active and not self.core.sweeps_pending(now_us):
+            c.sysid_finished()
         self._override = c.motor_override()
         return actuator_command(now_us, self._override or cmd.motor_thrust_n, c.gripper)
+
+    def inertia_id_status(self):
+        """The core's inertia identifier status (None while it is off)."""
+        return self.core.inertia_id_status()
+
+    def sweep_running(self, now_us: int):
+        """The system-identification sweep the core flies at ``now_us``, or None."""
+        return self.core.sweep_running(now_us)
+
+    def _sysid(self, request, now_us: int) -> None:
+        """The Commander's sweep request to the core: the QS_SID_* sweep on each axis asked
+        (the configured one by default), one after another from now on; or stop."""
+        core = self.core
+        if not request.start:
+            core.stop_sweep()
+            return
+        sweep = core.config.sysid
+        axes = request.axes or (sweep.axis,)
+        core.start_sweeps([dataclasses.replace(sweep, axis=a) for a in axes], now_us)
 
     def row(self) -> tuple:
         """The last step in FCU_COLUMNS order, with what was sent to the motors (awaiting

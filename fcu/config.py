@@ -203,11 +203,11 @@ class Sweep:
     over the last ``t_fade_out_s`` (fcu.core.kernel.sweep_sample)."""
 
     axis: Literal["roll", "pitch", "yaw"] = "roll"
-    magnitude_radps: float = 0.35
-    f_start_hz: float = 0.5
+    magnitude_radps: float = 0.5
+    f_start_hz: float = 0.7
     f_stop_hz: float = 2.0
     t_fade_in_s: float = 1.0
-    t_record_s: float = 10.0
+    t_record_s: float = 8.0
     t_fade_out_s: float = 1.0
 
     def __post_init__(self) -> None:
@@ -521,15 +521,18 @@ def practical_preset() -> FlightConfig:
     at 5 (an exact inversion rings when the true lag is short); the z loop places its three
     poles (PD + mass adaptation) near -15 rad/s at the nominal mass, so m_hat settles within
     2 % in about 0.3 s after a +50 % step; the inner loop extrapolates the attitude target
-    between outer updates. K = 60 and Gamma2 = 1000 maximise the worst case over lags
-    0 to 0.05 s at both rate pairs (98.8 %); K = 70 with Gamma2 = 3000 tracks 0.1 point
-    better at the nominal lag but rings at 500 Hz with lags near 0.01 s.
+    between outer updates.
 
     w3_hat (controller "ours") comes from the inertia identifier (``InertiaIdGains``), which
     moves it only while a system-identification sweep excites its axis; it starts at the
     nominal inertia. Eq. (33)'s tracking-error law (Gamma3 = 1000, which the CLATC baseline
     keeps) sat at its projection bounds a third to a half of the time on realistic.toml,
-    driven by rate errors that are not the inertia's (issue 20, item 5).
+    driven by rate errors that are not the inertia's (issue 20, item 5). K was tuned
+    against that law (K = 60, whose w3_hat drifted up to twice the inertia under lag and so
+    raised the loop gain with it): with w3_hat the inertia the loop gain is K itself, and
+    K = 100 on roll and pitch (yaw 60, Gamma2 = 1000) brings the worst case over lags 0 to
+    0.05 s at both rate pairs back to 98.75 % (K = 60: 98.19 %); K = 120 gives 98.93 % but
+    K = 140 rings at 500 Hz without lag, and 100 keeps a margin of 1.4 to it.
     """
     m0, g = 2.33, 9.8
     return FlightConfig(
@@ -551,7 +554,7 @@ def practical_preset() -> FlightConfig:
         ),
         angle=AngleGains(k_eta_per_s=(6.0, 6.0, 6.0), target_hold="extrapolate"),
         rate=RateGains(
-            k_per_s=(60.0, 60.0, 60.0),
+            k_per_s=(100.0, 100.0, 60.0),
             gamma1=(100.0, 100.0, 100.0),
             gamma2=(1000.0, 1000.0, 1000.0),
             gamma3=(1000.0, 1000.0, 1000.0),

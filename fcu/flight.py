@@ -26,7 +26,7 @@ import numpy as np
 
 from contract.frames import VehicleState, euler_from_quat, quat_from_euler
 from fcu.config import FlightConfig, Sweep
-from fcu.core.attitude import AdaptiveRateLaw, AngleLoop, InertiaIdentifier, RateStatus, sweep_params
+from fcu.core.attitude import AdaptiveRateLaw, AngleLoop, InertiaIdentifier, InertiaIdStatus, RateStatus, sweep_params
 from fcu.core.baselines import build_laws
 from fcu.core.kernel import OVERLOAD_HOLD_S, RAISE_HOVER_FRACTION  # noqa: F401 - re-exported
 from fcu.core.mixer import UNSATURATED, LagCompensator, QuadXMixer, Saturation
@@ -52,7 +52,8 @@ HOVER_FRACTION_MAX = 0.9
 # never raises it; raising it to 4 T_max climbed away 2.6 m after an overload was dropped).
 
 
-_NEVER_US = 1 << 62  # no scheduled sweep is due
+_NEVER_US = 1 << 62  # no sweep is due
+SWEEP_GAP_S = 0.5  # between the sweeps of one request (each axis in turn)
 
 # One row per control period of what the fcu knows and commands (zup, SI); `t_s` is the
 # time_usec of the state it answered, so it joins with the sim's rows.
@@ -203,7 +204,6 @@ class FlightCore:
         p[K.P_ZETA] = 1.0 if cfg.zeta == "eq37" else 0.0
         p[K.P_LAG_ON] = 0.0 if self.lag_comp is None else 1.0
         p[K.P_HALF] = 0.5
-        self._schedule = [(round(e.t_s * 1e6), e.sweep) for e in cfg.excitation]
 
     def reset(self) -> None:
         self.thrust_law.reset()
@@ -216,8 +216,9 @@ class FlightCore:
             self.inertia_id.reset()
         self._sweep: tuple[Sweep, int] | None = None  # the sweep flown (or last flown) and its start, us
         self._p[self._K.P_SID:self._K.P_SID + self._K.N_PSID] = 0.0
-        self._next_scheduled = 0  # the schedule's entries before this one have started
-        self._sweep_due_us = self._schedule[0][0] if self._schedule else _NEVER_US
+        # sweeps to start, (start us, sweep) by time: the scenario's, or a ground station's
+        self._queue = [(round(e.t_s * 1e6), e.sweep) for e in self.config.excitation]
+        self._sweep_due_us = self._queue[0][0] if self._queue else _NEVER_US
         K, x, ti = self._K, self._x, self._i
         x[K.C_REF:] = 0.0
         x[K.C_SAT:K.C_SAT + 4] = (1.0, 0.0, 1.0, 0.0)  # UNSATURATED
@@ -284,15 +285,27 @@ class FlightCore:
     # --- system-identification sweeps (ArduPilot's SYSTEMID; kernel.sweep_sample) ---------------
 
     def start_sweep(self, sweep: Sweep, start_us: int) -> None:
-        """Fly ``sweep`` on its axis' rate target from sim time ``start_us`` on (in place of
-        any sweep running). The shell decides when (fcu.vehicle.Commander: armed, in air)."""
-        self._sweep = (sweep, start_us)
-        self._p[self._K.P_SID:self._K.P_SID + self._K.N_PSID] = sweep_params(sweep, start_us * 1e-6)
+        """Fly ``sweep`` on its axis' rate target from sim time ``start_us`` on, in place of any
+        sweep running or queued. The shell decides when (fcu.vehicle.Commander: armed, in air)."""
+        self.start_sweeps((sweep,), start_us)
+
+    def start_sweeps(self, sweeps, start_us: int, gap_s: float = SWEEP_GAP_S) -> None:
+        """Fly ``sweeps`` one after another from ``start_us`` on, ``gap_s`` apart, in place of
+        any sweep running or queued."""
+        self.stop_sweep()
+        t_us = start_us
+        for sweep in sweeps:
+            self._queue.append((t_us, sweep))
+            t_us += round((sweep.t_record_s + gap_s) * 1e6)
+        self._sweep_due_us = self._queue[0][0] if self._queue else _NEVER_US
 
     def stop_sweep(self) -> None:
-        """End the sweep now (the rate target goes back to the angle loop's at once)."""
+        """End the sweep now (the rate target goes back to the angle loop's at once) and drop
+        the ones queued."""
         self._p[self._K.P_SID] = 0.0
         self._sweep = None
+        self._queue = []
+        self._sweep_due_us = _NEVER_US
 
     def sweep_running(self, now_us: int) -> Sweep | None:
         """The sweep on at sim time ``now_us`` (started, not past its record time), or None."""
@@ -301,19 +314,32 @@ class FlightCore:
         sweep, start_us = self._sweep
         return sweep if start_us <= now_us <= start_us + round(sweep.t_record_s * 1e6) else None
 
-    def _start_scheduled(self, now_us: int) -> None:
-        while self._next_scheduled < len(self._schedule) and self._schedule[self._next_scheduled][0] <= now_us:
-            start_us, sweep = self._schedule[self._next_scheduled]
-            self._next_scheduled += 1
-            self.start_sweep(sweep, start_us)
-        i = self._next_scheduled
-        self._sweep_due_us = self._schedule[i][0] if i < len(self._schedule) else _NEVER_US
+    def inertia_id_status(self) -> InertiaIdStatus | None:
+        """The inertia identifier's status while it is on, else None (kept out of FlightStatus,
+        whose repr the golden flights pin)."""
+        return self.inertia_id.status() if self.inertia_id is not None and self.inertia_id.enabled else None
+
+    @property
+    def sweeps_supported(self) -> bool:
+        """Sweeps ride on the rate target of every controller but "px4" (its rate loop is PX4's)."""
+        return self._px4_pos is None
+
+    def sweeps_pending(self, now_us: int) -> bool:
+        """A sweep runs at ``now_us`` or one is queued."""
+        return bool(self._queue) or self.sweep_running(now_us) is not None
+
+    def _start_due_sweep(self, now_us: int) -> None:
+        while self._queue and self._queue[0][0] <= now_us:
+            start_us, sweep = self._queue.pop(0)
+            self._sweep = (sweep, start_us)
+            self._p[self._K.P_SID:self._K.P_SID + self._K.N_PSID] = sweep_params(sweep, start_us * 1e-6)
+        self._sweep_due_us = self._queue[0][0] if self._queue else _NEVER_US
 
     def step(self, state: VehicleState, now_us: int, reference: Reference) -> ActuatorCommand:
         self.last_state = state
         self._now_us = now_us  # == _i[I_NOW] after the step, as the int it was given
         if now_us >= self._sweep_due_us:
-            self._start_scheduled(now_us)
+            self._start_due_sweep(now_us)
         if reference is not self._ref_src:
             self._set_reference(reference)
         if self._px4_pos is not None:

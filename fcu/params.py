@@ -60,10 +60,15 @@ def _axes(prefix: str, path: str, unit: str, lo: float, hi: float, names: str = 
 # relative to the preset's own airframe (range_of). The airframe description (QS_MASS_NOM,
 # QS_INERTIA_NOM_*, QS_MOT_TMAX; restart-only) is not a gain: it keeps wide absolute ranges,
 # a Crazyflie (0.03 kg, 1.43e-5 kg m^2, 0.14 N) to a heavy lifter, unswept.
+# Swept again for issue 20 item 5 (w3_hat from the inertia identifier, K = 100 on roll and
+# pitch): the rate gains' ranges shrank (QS_RATE_K_R/P 2 -> 2.5 at the bottom, QS_RATE_K_Y
+# [0.06, 600] -> [1, 400]: eq. 33's w3_hat had moved the loop gain back from an extreme K),
+# and QS_POS_KD_X/Y 40 -> 15, QS_ANG_K_Y 30 -> 25 (saturation above 15 % of the periods at
+# the old ends with the stiffer rate loop); the others held.
 PARAMS: tuple[ParamSpec, ...] = (
     *_axes("QS_POS_KP", "position.kp_per_s2", "1/s^2", 2.0, 20.0, "XY"),
     _one("QS_POS_KP_Z", "position.kp_per_s2", "1/s^2", 0.02, 2000.0, 2),  # z flies on QS_THR_*
-    *_axes("QS_POS_KD", "position.kd_per_s", "1/s", 0.6, 40.0, "XY"),
+    *_axes("QS_POS_KD", "position.kd_per_s", "1/s", 0.6, 15.0, "XY"),
     _one("QS_POS_KD_Z", "position.kd_per_s", "1/s", 0.01, 250.0, 2),
     _one("QS_TILT_MAX", "position.tilt_max_rad", "deg", 8.0, 80.0, scale=180.0 / math.pi),
     _one("QS_THR_KA", "thrust.ka_n_per_m", "N/m", 300.0, 1e4, scales="mass"),
@@ -75,15 +80,34 @@ PARAMS: tuple[ParamSpec, ...] = (
     _one("QS_MASS_MIN", "thrust.mass_bounds_kg", "kg", 0.25, 2.0, 0, scales="mass"),
     _one("QS_MASS_MAX", "thrust.mass_bounds_kg", "kg", 2.5, 10.0, 1, scales="mass"),
     *_axes("QS_ANG_K", "angle.k_eta_per_s", "1/s", 0.3, 8.0, "RP"),
-    _one("QS_ANG_K_Y", "angle.k_eta_per_s", "1/s", 0.01, 30.0, 2),
-    *_axes("QS_RATE_K", "rate.k_per_s", "1/s", 2.0, 150.0, "RP"),
-    _one("QS_RATE_K_Y", "rate.k_per_s", "1/s", 0.06, 600.0, 2),
+    _one("QS_ANG_K_Y", "angle.k_eta_per_s", "1/s", 0.01, 25.0, 2),
+    *_axes("QS_RATE_K", "rate.k_per_s", "1/s", 2.5, 150.0, "RP"),
+    _one("QS_RATE_K_Y", "rate.k_per_s", "1/s", 1.0, 400.0, 2),
     *_axes("QS_RATE_G1", "rate.gamma1", "", 0.0, 1e5),
     *_axes("QS_RATE_G2", "rate.gamma2", "", 0.0, 6000.0, "RP"),
     _one("QS_RATE_G2_Y", "rate.gamma2", "", 0.0, 1e4, 2),
     *_axes("QS_RATE_G3", "rate.gamma3", "", 0.0, 1e6, scales="inertia"),
     _one("QS_LAG_TAU", "rate.lag_comp_tau_s", "s", 1e-4, 0.1, needs="lag_comp"),
     _one("QS_LAG_BOOST", "rate.lag_comp_boost_max", "", 1.0, 100.0, needs="lag_comp"),
+    # The inertia identifier (fcu.config.InertiaIdGains) and the system-identification sweep a
+    # ground station starts (MAV_CMD_DO_AUTOTUNE_ENABLE; fcu.config.Sweep, after ArduPilot's
+    # SID_* parameters). Not from the sweep of gcs_tools.param_sweep: they act only while a
+    # sweep runs; the ranges are ArduPilot's SID_* ranges where it has them, else what the
+    # identifier's filters and fit stay meaningful at (issue 20 item 5).
+    _one("QS_INID_ON", "rate.inertia_id.enabled", "enum", 0, 1, choices=(False, True), needs="inertia_id"),
+    _one("QS_INID_SWEEP", "rate.inertia_id.sweep_only", "enum", 0, 1, choices=(False, True), needs="inertia_id"),
+    _one("QS_INID_TAU", "rate.inertia_id.motor_tau_s", "s", 0.002, 0.2, needs="inertia_id"),
+    _one("QS_INID_LP", "rate.inertia_id.lowpass_hz", "Hz", 0.5, 50.0, needs="inertia_id"),
+    _one("QS_INID_HP", "rate.inertia_id.highpass_hz", "Hz", 0.01, 5.0, needs="inertia_id"),
+    _one("QS_INID_MEM", "rate.inertia_id.memory_s", "s", 0.2, 60.0, needs="inertia_id"),
+    _one("QS_INID_EXC", "rate.inertia_id.excitation_min_radps2", "rad/s^2", 0.01, 10.0, needs="inertia_id"),
+    _one("QS_SID_AXIS", "sysid.axis", "enum", 0, 2, choices=("roll", "pitch", "yaw")),
+    _one("QS_SID_MAGNITUDE", "sysid.magnitude_radps", "deg/s", 0.5, 180.0, scale=180.0 / math.pi),
+    _one("QS_SID_F_START", "sysid.f_start_hz", "Hz", 0.01, 100.0),
+    _one("QS_SID_F_STOP", "sysid.f_stop_hz", "Hz", 0.01, 100.0),
+    _one("QS_SID_T_FADE_IN", "sysid.t_fade_in_s", "s", 0.0, 20.0),
+    _one("QS_SID_T_REC", "sysid.t_record_s", "s", 0.1, 255.0),
+    _one("QS_SID_T_FADEOUT", "sysid.t_fade_out_s", "s", 0.0, 5.0),
     # the airframe description (restart-only, absolute; the practical vehicle is not protected
     # by these: below its 2.5 m0 g / 4 = 14.27 N the controller limits itself short of the motors)
     _one("QS_MASS_NOM", "vehicle.mass_nominal_kg", "kg", 0.01, 100.0, live=False),

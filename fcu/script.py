@@ -24,7 +24,10 @@ Script file (TOML)::
     do = "mission_start"
 
 Other steps: ``do = "takeoff"`` with ``alt_m`` (relative to home), ``do = "gripper"`` with
-``grab = true|false``, ``do = "mode"`` with ``mode = "HOLD"|"RTL"|"LAND"|"MISSION"|...``.
+``grab = true|false``, ``do = "mode"`` with ``mode = "HOLD"|"RTL"|"LAND"|"MISSION"|...``,
+``do = "param"`` with ``name`` and ``value`` (a PARAM_SET), ``do = "sysid"`` with ``axes``
+(roll, pitch, yaw in turn; left out: QS_SID_AXIS) and ``enable = false`` to stop
+(MAV_CMD_DO_AUTOTUNE_ENABLE).
 """
 
 from __future__ import annotations
@@ -41,7 +44,9 @@ from fcu.vehicle import PX4_MODE
 
 GCS_SYSTEM_ID, GCS_COMPONENT_ID = 255, 190  # QGroundControl's ids
 ADDR = ("127.0.0.1", 9)  # the scripted station's address as the link sees it (never sent to)
-ACTIONS = ("upload", "arm", "disarm", "takeoff", "land", "rtl", "hold", "mission_start", "gripper", "mode")
+ACTIONS = ("upload", "arm", "disarm", "takeoff", "land", "rtl", "hold", "mission_start", "gripper", "mode",
+           "param", "sysid")
+SYSID_AXES = {"roll": 1, "pitch": 2, "yaw": 4}  # MAV_AUTOTUNE_AXIS
 
 
 class ScriptError(ValueError):
@@ -56,6 +61,10 @@ class Step:
     grab: bool | None = None  # gripper
     mode: str | None = None  # mode: a Mode name
     mission: tuple[Item, ...] = ()  # upload: the items, read when the script is loaded
+    name: str | None = None  # param: its id
+    value: float | None = None  # param: its value (the parameter's unit)
+    axes: tuple[str, ...] = ()  # sysid: the axes in turn; (): the configured one
+    enable: bool = True  # sysid: False stops it
 
 
 def load_script(path: str | Path) -> list[Step]:
@@ -78,7 +87,7 @@ def steps_from_table(raw, source: str, base: Path) -> list[Step]:
         where = f"{source}: step {i}"
         if not isinstance(t, dict):
             raise ScriptError(f"{where}: not a table")
-        unknown = set(t) - {"t_s", "do", "alt_m", "grab", "mode", "mission"}
+        unknown = set(t) - {"t_s", "do", "alt_m", "grab", "mode", "mission", "name", "value", "axes", "enable"}
         if unknown:
             raise ScriptError(f"{where}: unknown field {sorted(unknown)[0]!r}")
         t_s, do = t.get("t_s"), t.get("do")
@@ -104,6 +113,20 @@ def steps_from_table(raw, source: str, base: Path) -> list[Step]:
             if t.get("mode") not in {str(m) for m in PX4_MODE}:
                 raise ScriptError(f"{where}.mode: one of {', '.join(str(m) for m in PX4_MODE)}, got {t.get('mode')!r}")
             kw["mode"] = t["mode"]
+        elif do == "param":
+            name, value = t.get("name"), t.get("value")
+            if not isinstance(name, str) or not 0 < len(name) <= 16:
+                raise ScriptError(f"{where}.name: a parameter id of 1 to 16 characters, got {name!r}")
+            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+                raise ScriptError(f"{where}.value: a finite number, got {value!r}")
+            kw["name"], kw["value"] = name, float(value)
+        elif do == "sysid":
+            axes = t.get("axes", [])
+            if not isinstance(axes, list) or any(a not in SYSID_AXES for a in axes) or len(set(axes)) != len(axes):
+                raise ScriptError(f"{where}.axes: a list of distinct {', '.join(SYSID_AXES)}, got {axes!r}")
+            if not isinstance(t.get("enable", True), bool):
+                raise ScriptError(f"{where}.enable: true or false")
+            kw["axes"], kw["enable"] = tuple(axes), t.get("enable", True)
         steps.append(Step(float(t_s), do, **kw))
     return steps
 
@@ -142,8 +165,12 @@ class ScriptedGround:
         while self.next < len(self.steps) and self.steps[self.next].t_s <= t_s + 1e-9:
             step = self.steps[self.next]
             self.next += 1
-            result = self._upload(link, step, now_us, wall_s) if step.do == "upload" else \
-                self._command(link, step, now_us, wall_s)
+            if step.do == "upload":
+                result = self._upload(link, step, now_us, wall_s)
+            elif step.do == "param":
+                result = self._param(link, step, now_us, wall_s)
+            else:
+                result = self._command(link, step, now_us, wall_s)
             self.record.results.append((t_s, step.do, result))
             self.log(f"fcu: script t = {t_s:.3f} s: {step.do}: {result}")
 
@@ -167,14 +194,30 @@ class ScriptedGround:
             cmd, p = M.MAV_CMD_MISSION_START, [0.0] * 7
         elif step.do == "gripper":
             cmd, p = M.MAV_CMD_DO_GRIPPER, [1.0, 1.0 if step.grab else 0.0] + [0.0] * 5
+        elif step.do == "sysid":
+            bits = sum(SYSID_AXES[a] for a in step.axes)
+            cmd, p = M.MAV_CMD_DO_AUTOTUNE_ENABLE, [1.0 if step.enable else 0.0, float(bits)] + [0.0] * 5
         else:  # hold and mode: DO_SET_MODE in PX4's custom-mode encoding
             main, sub = PX4_MODE[step.mode or "HOLD"]
             cmd, p = M.MAV_CMD_DO_SET_MODE, [float(M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(main), float(sub)] + [0.0] * 4
         msg = self.codec.mav.command_long_encode(self.target, 1, cmd, 0, *p)
+        result = "NO_ACK"
         for m in self._send(link, msg, now_us, wall_s):
             if m.get_type() == "COMMAND_ACK" and m.command == cmd:
-                return M.enums["MAV_RESULT"][m.result].name
-        return "NO_ACK"
+                result = M.enums["MAV_RESULT"][m.result].name
+            elif m.get_type() == "STATUSTEXT":  # the why of a refusal comes with its ACK
+                self.record.texts.append((now_us * 1e-6, m.text))
+        return result
+
+    def _param(self, link, step: Step, now_us: int, wall_s: float | None) -> str:
+        """PARAM_SET: "ACCEPTED" if the PARAM_VALUE that answers carries the value, else
+        "REFUSED" (the link kept the old value and said why in a STATUSTEXT)."""
+        msg = self.codec.mav.param_set_encode(self.target, 1, step.name.encode(), step.value,
+                                              M.MAV_PARAM_TYPE_REAL32)
+        for m in self._send(link, msg, now_us, wall_s):
+            if m.get_type() == "PARAM_VALUE" and m.param_id == step.name:
+                return "ACCEPTED" if math.isclose(m.param_value, step.value, rel_tol=1e-6) else "REFUSED"
+        return "NO_REPLY"
 
     def _upload(self, link, step: Step, now_us: int, wall_s: float | None) -> str:
         mav, items = self.codec.mav, step.mission

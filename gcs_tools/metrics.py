@@ -88,3 +88,35 @@ def payload_event_metrics(cols: dict[str, np.ndarray], times_s) -> list[dict]:
         events.append({"t_s": te, "mass_true_kg": mt, "kind": "grab" if mt >= before else "release",
                        "z_dip_mm": dip, "settle_s": settle, "mhat_err_pct": err, "mhat_std_pct": std})
     return events
+
+
+INERTIA_TOL = 0.15  # w3_hat within 15 % of the true inertia
+
+
+def sweep_metrics(cols: dict[str, np.ndarray], sweeps, payload_times_s=(), tol: float = INERTIA_TOL) -> list[dict]:
+    """Per system-identification sweep (``sweeps``: fcu.config.ScheduledSweep) on axis a
+    (p, q, r for roll, pitch, yaw) started at t_s: its window runs to the next payload event
+    (or the run's end), since the inertia it identifies holds until then. ``err_end_pct``:
+    w3_hat_a's error against the true inertia at the end of the sweep's record and at the
+    window's end (``err_window_end_pct``), % of the truth; ``settle_s``: from t_s until
+    |error| <= tol for the rest of the window (None: not by then). Sweeps after the run's
+    end are left out."""
+    t = cols["t_s"]
+    events = sorted(payload_times_s)
+    out = []
+    for e in sweeps:
+        if e.t_s >= t[-1]:
+            continue
+        a = "pqr"[("roll", "pitch", "yaw").index(e.sweep.axis)]
+        est, true = cols[f"w3_hat_{a}"], cols[f"inertia_true_{a}"]
+        t_end = next((te for te in events if te > e.t_s), float(t[-1]) + 1e-9)
+        cut = t < t_end - 1e-9
+        k_rec = min(int(np.searchsorted(t, e.t_s + e.sweep.t_record_s)), int(cut.sum()) - 1)
+        k_win = int(cut.sum()) - 1
+        out.append({
+            "t_s": e.t_s, "axis": e.sweep.axis, "inertia_true_kgm2": float(true[k_rec]),
+            "w3_hat_kgm2": float(est[k_rec]), "err_end_pct": float((est[k_rec] / true[k_rec] - 1.0) * 100.0),
+            "err_window_end_pct": float((est[k_win] / true[k_win] - 1.0) * 100.0),
+            "settle_s": settle_time_s(t[cut], est[cut], true[cut], e.t_s, tol),
+        })
+    return out

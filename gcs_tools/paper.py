@@ -25,6 +25,7 @@ from gcs_tools.metrics import (
     fitness_table,
     payload_event_metrics,
     settle_time_s,
+    sweep_metrics,
 )
 from sim.scenario import Scenario
 
@@ -98,6 +99,7 @@ def summarise(result: RunResult, scenario: Scenario) -> dict:
         "mass_true_final_kg": float(c["mass_true_kg"][-1]),
         "z_offset_after_step_m": z_offset,
         "w3_hat_final_kgm2": [float(c[f"w3_hat_{a}"][-1]) for a in "pqr"],
+        "sweeps": sweep_metrics(c, result.config.excitation, steps) if ok else [],
         "saturated_fraction": float(np.mean(c["saturated"])),
         "diverged_at_s": result.diverged_at_s,
         "wall_s": result.wall_s,
@@ -154,6 +156,14 @@ def format_tables(summary: dict) -> str:
                      if e["mhat_err_pct"] is not None else "")
             lines.append(f"      {e['kind']} at {e['t_s']:.2f} s (true {e['mass_true_kg']:.3f} kg): {st}{stats}, "
                          f"z dip {e['z_dip_mm']:+.1f} mm")
+    if any(r.get("sweeps") for r in runs):
+        lines += ["", "Inertia estimate after each system-identification sweep (within 15 % for good)"]
+        for r in runs:
+            for e in r.get("sweeps") or ():
+                st = (f"within 15 % {e['settle_s']:.2f} s after its start" if e["settle_s"] is not None
+                      else "not within 15 % by the next payload event")
+                lines.append(f"  {r['run']:<14} {e['axis']:<5} at {e['t_s']:6.2f} s: w3_hat {e['w3_hat_kgm2']:.4f} kg m^2 "
+                             f"(true {e['inertia_true_kgm2']:.4f}, {e['err_end_pct']:+.1f} %), {st}")
     return "\n".join(lines)
 
 

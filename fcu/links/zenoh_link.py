@@ -75,7 +75,8 @@ class FcuMonitor(QueuedPublishing):
             self.config = core.config
             self._snapshot = {"params": params_payload(self.config), "latest": self._snapshot["latest"]}
         msgs = {
-            "adaptation": adaptation_payload(st, self.config),
+            "adaptation": adaptation_payload(st, self.config, core.inertia_id_status(),
+                                             core.sweep_running(time_usec)),
             "tracking": tracking_payload(st, core.last_state),
             "control": control_payload(st),
         }

@@ -31,6 +31,7 @@ from fcu.vehicle.navigator import Navigator
 from fcu.vehicle.offboard import OffboardInput
 from fcu.vehicle.results import Result
 from fcu.vehicle.setpoints import VelocityFollower
+from fcu.vehicle.sysid import SysIdRequest, SysIdRequests
 
 Vec3 = tuple[float, float, float]
 
@@ -51,6 +52,8 @@ class Commander(Navigator):
         self._land = LandDetector(self.cfg)
         self._failsafes = FailsafeHandler(self.cfg)
         self._manual = ManualModes()
+        self._sysid = SysIdRequests()
+        self.sweeps_supported = True  # the vehicle tick says whether its FlightCore takes sweeps
 
     # -- state others read or set ------------------------------------------------------
     @property
@@ -144,6 +147,7 @@ class Commander(Navigator):
         handler = _MODE_HANDLERS.get(self.mode)
         if handler is not None:
             handler(self, state, t_s)
+        self._sysid.on_tick(self)
 
     def _arrived(self, state, t_s: float) -> bool:
         seg = self.segment
@@ -251,6 +255,27 @@ class Commander(Navigator):
         self.fly_to((p[0], p[1], self.ground_z_m + alt), speed=self.climb_mps)
         self.set_mode(Mode.TAKEOFF)
         return Result.ACCEPTED
+
+    def start_sysid(self, axes: tuple[str, ...] | None = None) -> Result:
+        """System-identification sweeps on ``axes`` in turn (None: the configured axis,
+        QS_SID_AXIS), shaped by the QS_SID_* parameters; armed and in the air only."""
+        return self._sysid.start(self, axes, self.sweeps_supported)
+
+    def stop_sysid(self) -> Result:
+        return self._sysid.stop(self)
+
+    @property
+    def sysid_active(self) -> bool:
+        """Sweeps were started and have not finished or been stopped."""
+        return self._sysid.active
+
+    def take_sysid_request(self) -> SysIdRequest | None:
+        """The sweep request for the vehicle tick to hand to FlightCore (once), or None."""
+        return self._sysid.take()
+
+    def sysid_finished(self) -> None:
+        """The vehicle tick saw the last sweep end."""
+        self._sysid.finished(self)
 
     def land(self) -> Result:
         if not self.armed or self.landed:

@@ -10,11 +10,11 @@ tests/unit/data/core_golden.json was written by ``python -m tests.unit.test_core
 from the code before the change; regenerate it only for an intended change of the laws.
 
 Regenerated once since, for issue 20 item 5 (the practical preset's w3_hat from the inertia
-identifier, starting at the nominal inertia): practical-ours and practical-clatc changed,
-every other run kept its bytes. The "-old-w3" runs fly the practical preset with the
-identifier off and the former initial w3_hat: their golden values are the former
-practical-ours and practical-clatc ones, unchanged, so the option off is the old law bit
-for bit.
+identifier, starting at the nominal inertia, K = 100 on roll and pitch): practical-ours and
+practical-clatc changed, every other run kept its bytes. The "-old-w3" runs fly the
+practical preset with the identifier off, the former initial w3_hat and the former K = 60:
+their golden values are the former practical-ours and practical-clatc ones, unchanged, so
+the option off is the old law bit for bit.
 """
 
 from __future__ import annotations
@@ -32,7 +32,8 @@ from sim.scenario import loads_scenario, scenario_variant
 
 GOLDEN = Path(__file__).with_name("data") / "core_golden.json"
 # (scenario, controller, sim seconds[, scenario changes]): a few thousand periods each
-OLD_W3 = {"fcu.rate.inertia_id.enabled": False, "fcu.initial.w3_kgm2": [0.08, 0.08, 0.16]}
+OLD_W3 = {"fcu.rate.inertia_id.enabled": False, "fcu.initial.w3_kgm2": [0.08, 0.08, 0.16],
+          "fcu.rate.k_per_s": [60.0, 60.0, 60.0]}
 RUNS = {
     "practical-ours": ("practical", "ours", 1.0),
     "practical-ours-old-w3": ("practical", "ours", 1.0, OLD_W3),

@@ -76,11 +76,18 @@ def test_noise_scale_and_wind_reach_the_scenario():
     assert sc.wind.turbulence == "moderate" and sc.wind.steady_zup_mps == base.wind.steady_zup_mps
 
 
+# the practical preset's rate law before issue 20 item 5 (eq. 33's w3_hat from its lower
+# bound, K = 60), which absurd Gamma1 and Gamma2 flip within 2 s (the identifier's does not)
+FORMER_RATE_LAW = {"fcu.rate.inertia_id.enabled": False, "fcu.initial.w3_kgm2": [0.08, 0.08, 0.16],
+                   "fcu.rate.k_per_s": [60.0, 60.0, 60.0]}
+
+
 def test_lost_and_raising_runs_are_recorded_not_raised():
     short = {**SHORT, "duration_s": 2.0, "metrics.fitness_window_s": [0.5, 2.0],
              "payload": [{"t_s": 1.0, "mass_kg": 3.13, "inertia_kgm2": [0.19, 0.19, 0.37]}]}
     s = rb.run_robustness("realistic", "ours", "0", "none", workers=1, progress=False,
-                          changes={**short, "fcu.rate.gamma1": [1e12] * 3, "fcu.rate.gamma2": [1e12] * 3})
+                          changes={**short, "fcu.rate.gamma1": [1e12] * 3, "fcu.rate.gamma2": [1e12] * 3,
+                                   **FORMER_RATE_LAW})
     (r,) = s["runs"]
     assert r["diverged"] and r["diverged_at_s"] < 2.0 and r["diverged_reason"] and s["n_diverged"] == 1
     s = rb.run_robustness("realistic", "pd", "0", "none", workers=1, progress=False,

@@ -17,7 +17,8 @@ from fcu.core.trajectory import PaperTrajectory
 from fcu.flight import FlightCore
 
 UNIT = re.compile(r"_(m|mps|rad|radps|radps2|kg|kgm2|n|nm|s|usec)$")
-UNITLESS = re.compile(r"^(w1_hat_[pqr]|w3_at_bound_[pqr]|mass_at_bound|frozen|saturated|controller|mass_law)$")
+UNITLESS = re.compile(r"^(w1_hat_[pqr]|w3_at_bound_[pqr]|w3_identifying_[pqr]|mass_at_bound|frozen|saturated|"
+                      r"controller|mass_law|sweep_axis)$")
 
 
 def test_payloads_name_their_units_and_round_trip_through_json():
@@ -27,7 +28,8 @@ def test_payloads_name_their_units_and_round_trip_through_json():
         core.step(s, k * 1000, PaperTrajectory())
     st = core.status()
     for payload in (adaptation_payload(st, core.config), tracking_payload(st, core.last_state),
-                    control_payload(st)):
+                    control_payload(st), adaptation_payload(st, core.config, core.inertia_id_status(),
+                                                            core.config.sysid)):
         assert payload["time_usec"] == 9000
         for name in payload:
             assert UNIT.search(name) or UNITLESS.match(name), name

@@ -5,7 +5,7 @@ registered object with a ``handle_cmd_<mav_cmd_lower>(cmd) -> MAV_RESULT``; it s
 COMMAND_ACK. A repeat (COMMAND_LONG with confirmation > 0 within 2 s, the same COMMAND_INT
 within 0.5 s) is acknowledged again from the cache, not executed twice. ``VehicleCommands``
 holds the Commander's commands (arming, modes, takeoff, land, RTL, reposition, mission,
-gripper).
+gripper, system identification).
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from contract.codec import mavlink
 from contract.frames import euler_ned_to_zup
 from fcu.vehicle.modes import PX4_CUSTOM_MAIN_MODE_AUTO, Mode, mode_from_px4
+from fcu.vehicle.sysid import axes_from_bits
 
 M = mavlink
 # The Commander answers with its result's string value (a StrEnum or a str): both compare so.
@@ -196,6 +197,23 @@ class VehicleCommands:
         if mode is None:
             return M.MAV_RESULT_UNSUPPORTED
         return mav_result(self.commander.select_mode(mode))
+
+    def handle_cmd_do_autotune_enable(self, cmd) -> int:
+        """System identification (ArduPilot's SYSTEMID as a command; PX4's autotune command
+        is the standard one that excites the airframe to identify it): param1 1 starts a sweep
+        shaped by the QS_SID_* parameters, on each axis of the MAV_AUTOTUNE_AXIS bitmask in
+        param2 in turn (roll 1, pitch 2, yaw 4; 0: QS_SID_AXIS), 0 stops it. Accepted armed and
+        in the air only (DENIED and a STATUSTEXT otherwise)."""
+        enable, bits = cmd.params[0], cmd.params[1]
+        if enable == 0.0:
+            return mav_result(self.commander.stop_sysid())
+        if enable != 1.0 or not math.isfinite(bits) or bits != int(bits):
+            return M.MAV_RESULT_DENIED
+        try:
+            axes = axes_from_bits(int(bits))
+        except ValueError:
+            return M.MAV_RESULT_DENIED
+        return mav_result(self.commander.start_sysid(axes))
 
     def handle_cmd_do_land_start(self, cmd) -> int:
         """Continue the mission from its DO_LAND_START item; without one, land here."""

@@ -158,7 +158,9 @@ class InertiaIdGains:
     the fit forgets with ``memory_s`` while it runs and runs only while the filtered
     acceleration's rms over ``excitation_window_s`` exceeds ``excitation_min_radps2`` (a
     persistence-of-excitation check) and, with ``sweep_only``, while a system-identification
-    sweep (``Sweep``) excites that axis: without excitation the estimate holds. ``p_max``
+    sweep (``Sweep``) excites that axis: without excitation the estimate holds. It stops
+    while the shell freezes adaptation (disarmed, landed), not on saturation: the torque it
+    fits is the one the motors were sent, limits included. ``p_max``
     caps the fit's gain P (1/(rad/s^2)^2: P = 1 / sum of phi^2 over the memory) and is where
     it starts: one sample at the threshold moves the estimate by at most
     p_max phi^2 / (1 + p_max phi^2) of the way to that sample's own fit (0.2 % at 0.3 rad/s^2).
@@ -463,6 +465,8 @@ class FlightConfig:
             raise ConfigError(f"sysid must be a table, got {self.sysid!r}")
         if not all(isinstance(e, ScheduledSweep) for e in self.excitation):
             raise ConfigError("excitation must be a list of sweeps (scenario [[fcu.excitation]] entries)")
+        if self.excitation and self.controller == "px4":
+            raise ConfigError("excitation: the px4 controller's rate loop (PX4's) takes no sweep")
         if self.controller not in CONTROLLERS:
             raise ConfigError(f"controller must be one of {CONTROLLERS}, got {self.controller!r}")
         if self.zeta not in ("eq37", "none"):

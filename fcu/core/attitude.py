@@ -19,6 +19,12 @@ Rate law, Theorem 2 (eq. 32-33), all matrices diagonal so every product is per a
     tau = -w3_hat v                                                    (32)
     w1_hat' = Gamma1 F E,  w2_hat' = Gamma2 Z E,  w3_hat' = Gamma3 E v  (33)
 w3_hat estimates the inertia I_M itself (w3_tilde = w3_hat - w3^-1), f = (qr, pr, pq).
+
+Inertia identifier (an option, the practical preset's; issue 20 item 5): w3_hat from the
+prediction error of I (angular acceleration) = (torque) instead of eq. (33)'s tracking
+error, both sides band-passed, the torque modelled from the motor commands as sent; it fits
+only while a system-identification sweep (ArduPilot SYSTEMID's chirp, ``sweep_sample``)
+excites the axis, and holds otherwise (``InertiaIdentifier``).
 """
 
 from __future__ import annotations
@@ -257,6 +263,7 @@ class InertiaIdentifier:
                       gains.p_max, 1.0 if gains.sweep_only else 0.0)
         if was is not None and was.enabled != gains.enabled:
             self.reset()  # switched on: its filters start from the present, not from when it was last on
+        self._s[self._K.ID_DT] = 0.0  # the filter coefficients follow the new gains
 
     @property
     def enabled(self) -> bool:

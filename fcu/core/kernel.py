@@ -1,5 +1,6 @@
 """The flight core's arithmetic (the paper reference, eq. 9/19, Theorem 1, the angle loop,
-Theorem 2, the ASMC baseline, the mixer, the lag compensator and the cascade of FlightCore)
+Theorem 2, the inertia identifier and the system-identification sweep, the ASMC baseline,
+the mixer, the lag compensator and the cascade of FlightCore)
 as functions of floats and float64 arrays, compiled by numba. sim/plant_kernel.py is the
 pattern.
 
@@ -62,12 +63,13 @@ C_OVERLOADED = 108
 C_SHELL_FROZEN = 109
 # the rate law's inertia identifier (attitude.InertiaIdentifier), per axis p, q, r 8 slots
 # (ID_*: the filters of the angular rate and of the modelled torque, the RLS gain P, the
-# excitation measure), then the motor model (4), its set flag and the gate flags (3)
-X_ID, N_XID = 110, 32
+# excitation measure), then the motor model (4), its set flag, the gate flags (3), and the
+# filter coefficients for the dt they were computed for (dt + 5)
+X_ID, N_XID = 110, 38
 ID_W_HP, ID_W_L1, ID_W_L2, ID_T_HP, ID_T_L1, ID_T_L2, ID_P, ID_E = 0, 1, 2, 3, 4, 5, 6, 7
-ID_MOTORS, ID_SET, ID_GATE = 24, 28, 29
-C_DELAY = 142   # 4 (delay_steps + 1): the delay line's ring
-N_X0 = 142
+ID_MOTORS, ID_SET, ID_GATE, ID_DT = 24, 28, 29, 32
+C_DELAY = 148   # 4 (delay_steps + 1): the delay line's ring
+N_X0 = 148
 
 # --- the integer state ti (int64) -------------------------------------------------------------
 I_STARTED, I_NEXT_OUTER, I_NEXT_INNER = 0, 1, 2
@@ -562,7 +564,14 @@ def inertia_id_update(s, q, w3, pr, sid, rp, rq, rr, motors, d, c, frozen, t_s, 
     if s[ID_SET] == 0.0:
         for j in range(4):
             s[ID_MOTORS + j] = motors[j]
-    am = 1.0 - math.exp(-dt / q[1])
+    if s[ID_DT] != dt:  # the coefficients for this period (the same dt period after period)
+        s[ID_DT] = dt
+        s[ID_DT + 1] = 1.0 - math.exp(-dt / q[1])
+        s[ID_DT + 2] = 1.0 - math.exp(-2.0 * math.pi * q[2] * dt)
+        s[ID_DT + 3] = 1.0 - math.exp(-2.0 * math.pi * q[3] * dt)
+        s[ID_DT + 4] = math.exp(-dt / q[4])
+        s[ID_DT + 5] = 1.0 - math.exp(-dt / q[6])
+    am, a_lp, a_hp, rho, a_e = s[ID_DT + 1], s[ID_DT + 2], s[ID_DT + 3], s[ID_DT + 4], s[ID_DT + 5]
     for j in range(4):
         s[ID_MOTORS + j] += (motors[j] - s[ID_MOTORS + j]) * am
     m = s[ID_MOTORS:ID_MOTORS + 4]
@@ -575,10 +584,6 @@ def inertia_id_update(s, q, w3, pr, sid, rp, rq, rr, motors, d, c, frozen, t_s, 
             s[b + ID_W_HP], s[b + ID_T_HP] = rates[i], torques[i]
             s[b + ID_P] = q[8]
         s[ID_SET] = 1.0
-    a_lp = 1.0 - math.exp(-2.0 * math.pi * q[2] * dt)
-    a_hp = 1.0 - math.exp(-2.0 * math.pi * q[3] * dt)
-    rho = math.exp(-dt / q[4])
-    a_e = 1.0 - math.exp(-dt / q[6])
     e_min = q[5] * q[5]
     p_max = q[7]
     swept = -1.0  # the axis a sweep runs on now

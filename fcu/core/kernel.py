@@ -578,10 +578,11 @@ def inertia_id_update(s, q, w3, pr, sid, rp, rq, rr, motors, d, c, frozen, t_s, 
     _, t0, t1, t2 = wrench(d, c, m[0], m[1], m[2], m[3])
     rates = (rp, rq, rr)
     torques = (t0, t1, t2)
-    if s[ID_SET] == 0.0:
+    if s[ID_SET] == 0.0:  # a fresh start: each filter from the present, the fit's gain at its start
         for i in range(3):
             b = 8 * i
             s[b + ID_W_HP], s[b + ID_T_HP] = rates[i], torques[i]
+            s[b + ID_W_L1] = s[b + ID_W_L2] = s[b + ID_T_L1] = s[b + ID_T_L2] = s[b + ID_E] = 0.0
             s[b + ID_P] = q[8]
         s[ID_SET] = 1.0
     e_min = q[5] * q[5]
@@ -616,6 +617,17 @@ def inertia_id_update(s, q, w3, pr, sid, rp, rq, rr, motors, d, c, frozen, t_s, 
             elif w > pr[19 + i]:
                 w = pr[19 + i]
         w3[i] = w
+
+
+@njit(cache=True)
+def inertia_id_idle(s):
+    """The identifier between sweeps (``sweep only``): nothing to fit, nothing run; the next
+    sweep starts it afresh (inertia_id_update's set flag), and its status says so."""
+    if s[ID_SET] != 0.0:
+        s[ID_SET] = 0.0
+        for i in range(3):
+            s[8 * i + ID_E] = 0.0
+            s[ID_GATE + i] = 0.0
 
 
 # --- mixer and lag compensator ----------------------------------------------------------------
@@ -880,9 +892,12 @@ def inner(x, ti, p, eul, rate, vz, t_s, dt):
     if p[P_ZETA] == 1.0:
         z0, z1, z2 = zeta_eq37(t_s)
     if p[P_ID] != 0.0:  # before the rate law: w3_hat as identified up to now, this period's torque
-        inertia_id_update(x[X_ID:X_ID + N_XID], p[P_ID:P_ID + N_PID], x[X_R + 6:X_R + 9], p[P_R:P_R + N_PR],
-                          p[P_SID:P_SID + N_PSID], rp, rq, rr, x[C_OUT:C_OUT + 4], p[P_D], p[P_C],
-                          x[C_SHELL_FROZEN], t_s, dt)
+        if p[P_ID + 9] == 0.0 or (p[P_SID] != 0.0 and 0.0 < t_s - p[P_SID + 9] <= p[P_SID + 7]):
+            inertia_id_update(x[X_ID:X_ID + N_XID], p[P_ID:P_ID + N_PID], x[X_R + 6:X_R + 9], p[P_R:P_R + N_PR],
+                              p[P_SID:P_SID + N_PSID], rp, rq, rr, x[C_OUT:C_OUT + 4], p[P_D], p[P_C],
+                              x[C_SHELL_FROZEN], t_s, dt)
+        else:
+            inertia_id_idle(x[X_ID:X_ID + N_XID])
     t0, t1, t2 = rate_update(x[X_R:X_R + N_XR], p[P_R:P_R + N_PR], rp, rq, rr, n0, n1, n2, nd0, nd1, nd2,
                              z0, z1, z2, dt)
     x[C_TORQUE], x[C_TORQUE + 1], x[C_TORQUE + 2] = t0, t1, t2

@@ -162,8 +162,9 @@ class InertiaIdGains:
     while the shell freezes adaptation (disarmed, landed), not on saturation: the torque it
     fits is the one the motors were sent, limits included. ``p_max``
     caps the fit's gain P (1/(rad/s^2)^2: P = 1 / sum of phi^2 over the memory) and is where
-    it starts (with ``sweep_only``, at each sweep: between sweeps nothing runs, and each
-    sweep is a fresh experiment from the current estimate): one sample at the threshold
+    it starts (with ``sweep_only``, at each sweep: each sweep is a fresh experiment from the
+    current estimate; the filters run all along, so none starts on a transient): one sample
+    at the threshold
     moves the estimate by at most
     p_max phi^2 / (1 + p_max phi^2) of the way to that sample's own fit (0.2 % at 0.3 rad/s^2).
     """

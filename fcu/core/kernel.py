@@ -63,13 +63,14 @@ C_OVERLOADED = 108
 C_SHELL_FROZEN = 109
 # the rate law's inertia identifier (attitude.InertiaIdentifier), per axis p, q, r 8 slots
 # (ID_*: the filters of the angular rate and of the modelled torque, the RLS gain P, the
-# excitation measure), then the motor model (4), its set flag, the gate flags (3), and the
-# filter coefficients for the dt they were computed for (dt + 5)
-X_ID, N_XID = 110, 38
+# excitation measure), then the motor model (4), its set flag, the gate flags (3), the
+# filter coefficients for the dt they were computed for (dt + 5) and the start of the sweep
+# the fit last started on (s)
+X_ID, N_XID = 110, 39
 ID_W_HP, ID_W_L1, ID_W_L2, ID_T_HP, ID_T_L1, ID_T_L2, ID_P, ID_E = 0, 1, 2, 3, 4, 5, 6, 7
-ID_MOTORS, ID_SET, ID_GATE, ID_DT = 24, 28, 29, 32
-C_DELAY = 148   # 4 (delay_steps + 1): the delay line's ring
-N_X0 = 148
+ID_MOTORS, ID_SET, ID_GATE, ID_DT, ID_SWEEP = 24, 28, 29, 32, 38
+C_DELAY = 149   # 4 (delay_steps + 1): the delay line's ring
+N_X0 = 149
 
 # --- the integer state ti (int64) -------------------------------------------------------------
 I_STARTED, I_NEXT_OUTER, I_NEXT_INNER = 0, 1, 2
@@ -578,11 +579,10 @@ def inertia_id_update(s, q, w3, pr, sid, rp, rq, rr, motors, d, c, frozen, t_s, 
     _, t0, t1, t2 = wrench(d, c, m[0], m[1], m[2], m[3])
     rates = (rp, rq, rr)
     torques = (t0, t1, t2)
-    if s[ID_SET] == 0.0:  # a fresh start: each filter from the present, the fit's gain at its start
+    if s[ID_SET] == 0.0:  # the first period: each filter from the present
         for i in range(3):
             b = 8 * i
             s[b + ID_W_HP], s[b + ID_T_HP] = rates[i], torques[i]
-            s[b + ID_W_L1] = s[b + ID_W_L2] = s[b + ID_T_L1] = s[b + ID_T_L2] = s[b + ID_E] = 0.0
             s[b + ID_P] = q[8]
         s[ID_SET] = 1.0
     e_min = q[5] * q[5]
@@ -590,6 +590,10 @@ def inertia_id_update(s, q, w3, pr, sid, rp, rq, rr, motors, d, c, frozen, t_s, 
     swept = -1.0  # the axis a sweep runs on now
     if sid[0] != 0.0 and 0.0 < t_s - sid[9] <= sid[7]:
         swept = sid[1]
+        if q[9] != 0.0 and s[ID_SWEEP] != sid[9]:  # a new sweep, a new experiment: the fit's gain restarts
+            s[ID_SWEEP] = sid[9]
+            for i in range(3):
+                s[8 * i + ID_P] = q[8]
     for i in range(3):
         b = 8 * i
         s[b + ID_W_HP] += (rates[i] - s[b + ID_W_HP]) * a_hp
@@ -617,17 +621,6 @@ def inertia_id_update(s, q, w3, pr, sid, rp, rq, rr, motors, d, c, frozen, t_s, 
             elif w > pr[19 + i]:
                 w = pr[19 + i]
         w3[i] = w
-
-
-@njit(cache=True)
-def inertia_id_idle(s):
-    """The identifier between sweeps (``sweep only``): nothing to fit, nothing run; the next
-    sweep starts it afresh (inertia_id_update's set flag), and its status says so."""
-    if s[ID_SET] != 0.0:
-        s[ID_SET] = 0.0
-        for i in range(3):
-            s[8 * i + ID_E] = 0.0
-            s[ID_GATE + i] = 0.0
 
 
 # --- mixer and lag compensator ----------------------------------------------------------------
@@ -892,12 +885,9 @@ def inner(x, ti, p, eul, rate, vz, t_s, dt):
     if p[P_ZETA] == 1.0:
         z0, z1, z2 = zeta_eq37(t_s)
     if p[P_ID] != 0.0:  # before the rate law: w3_hat as identified up to now, this period's torque
-        if p[P_ID + 9] == 0.0 or (p[P_SID] != 0.0 and 0.0 < t_s - p[P_SID + 9] <= p[P_SID + 7]):
-            inertia_id_update(x[X_ID:X_ID + N_XID], p[P_ID:P_ID + N_PID], x[X_R + 6:X_R + 9], p[P_R:P_R + N_PR],
-                              p[P_SID:P_SID + N_PSID], rp, rq, rr, x[C_OUT:C_OUT + 4], p[P_D], p[P_C],
-                              x[C_SHELL_FROZEN], t_s, dt)
-        else:
-            inertia_id_idle(x[X_ID:X_ID + N_XID])
+        inertia_id_update(x[X_ID:X_ID + N_XID], p[P_ID:P_ID + N_PID], x[X_R + 6:X_R + 9], p[P_R:P_R + N_PR],
+                          p[P_SID:P_SID + N_PSID], rp, rq, rr, x[C_OUT:C_OUT + 4], p[P_D], p[P_C],
+                          x[C_SHELL_FROZEN], t_s, dt)
     t0, t1, t2 = rate_update(x[X_R:X_R + N_XR], p[P_R:P_R + N_PR], rp, rq, rr, n0, n1, n2, nd0, nd1, nd2,
                              z0, z1, z2, dt)
     x[C_TORQUE], x[C_TORQUE + 1], x[C_TORQUE + 2] = t0, t1, t2

@@ -72,21 +72,22 @@ def test_the_tracking_error_law_bangs_between_its_bounds_on_the_same_flight():
     assert p > 30.0 and q > 30.0
 
 
-def _sweeps_flight(truth: bool, duration_s: float):
+def _sweeps_flight(truth: bool, duration_s: float, still: bool):
     # from half the inertia (the projection's lower bound): the sweeps must find it
-    return _fly("sysid", duration_s=duration_s, **{"sensors.truth": truth, **STILL,
+    return _fly("sysid", duration_s=duration_s, **{"sensors.truth": truth, **(STILL if still else {}),
                                                    "metrics.fitness_window_s": [2.0, duration_s],
                                                    "fcu.initial.w3_kgm2": [0.08, 0.08, 0.16]})
 
 
-@pytest.mark.parametrize(("truth", "duration_s"), [
-    pytest.param(True, 79.0, id="truth-grab-and-release"),
-    pytest.param(False, 53.0, id="sensors-grab"),
+@pytest.mark.parametrize(("truth", "duration_s", "still"), [
+    pytest.param(True, 79.0, True, id="truth-still-air-grab-and-release"),
+    pytest.param(False, 53.0, True, id="sensors-still-air-grab"),
+    pytest.param(True, 79.0, False, id="truth-turbulence-grab-and-release"),
 ])
-def test_sweeps_identify_the_inertia_before_and_after_a_payload_event(truth, duration_s):
-    # GIVEN sysid.toml in still air: roll, pitch and yaw sweeps, then the grab (inertia
-    # 0.16/0.16/0.32 -> 0.19/0.19/0.37 kg m^2), the sweeps again (and the release, again)
-    sc, cfg, c = _sweeps_flight(truth, duration_s)
+def test_sweeps_identify_the_inertia_before_and_after_a_payload_event(truth, duration_s, still):
+    # GIVEN sysid.toml: roll, pitch and yaw sweeps, then the grab (inertia 0.16/0.16/0.32 ->
+    # 0.19/0.19/0.37 kg m^2), the sweeps again (and the release, the sweeps again)
+    sc, cfg, c = _sweeps_flight(truth, duration_s, still)
     # WHEN each sweep's estimate is read against the truth up to the next payload event
     events = sweep_metrics(c, cfg.excitation, sc.payload_step_times_s())
     assert len(events) == (9 if duration_s > 53.5 else 6)
@@ -96,8 +97,15 @@ def test_sweeps_identify_the_inertia_before_and_after_a_payload_event(truth, dur
         assert abs(e["err_end_pct"]) < 100.0 * INERTIA_TOL, e
         assert abs(e["err_window_end_pct"]) < 100.0 * INERTIA_TOL, e
         assert e["settle_s"] is not None and e["settle_s"] <= SETTLE_MAX_S, e
-    # AND between the last sweep and the grab (no excitation) every estimate holds exactly
+    # AND once its axis has been identified, no estimate touches a projection bound again
     t = c["t_s"]
+    lo, hi = cfg.rate.inertia_bounds_scale
+    for e in events[:3]:
+        i = ("roll", "pitch", "yaw").index(e["axis"])
+        a, nom = "pqr"[i], cfg.vehicle.inertia_nominal_kgm2[i]
+        later = t >= e["t_s"] + e["settle_s"]
+        assert np.all((c[f"w3_hat_{a}"][later] > lo * nom) & (c[f"w3_hat_{a}"][later] < hi * nom)), a
+    # AND between the last sweep and the grab (no excitation) every estimate holds exactly
     quiet = (t > 18.0 + 8.0 + 0.3) & (t < 27.5)
     for a in "pqr":
         assert np.ptp(c[f"w3_hat_{a}"][quiet]) == 0.0

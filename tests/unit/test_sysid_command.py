@@ -128,13 +128,13 @@ def test_a_ground_script_identifies_the_inertia_through_the_command():
         {"t_s": 0.2, "do": "sysid", "axes": ["pitch"]},
         {"t_s": 0.5, "do": "arm"},
         {"t_s": 0.6, "do": "takeoff", "alt_m": 1.5},
-        {"t_s": 3.5, "do": "param", "name": "QS_SID_T_REC", "value": 6.0},
-        {"t_s": 4.0, "do": "sysid", "axes": ["pitch"]},
-        {"t_s": 11.0, "do": "land"},
+        {"t_s": 7.5, "do": "param", "name": "QS_SID_T_REC", "value": 6.0},
+        {"t_s": 8.0, "do": "sysid", "axes": ["pitch"]},  # airborne: after the spool-up and the ramp (4 s)
+        {"t_s": 15.0, "do": "land"},
     ]
     steps = steps_from_table(raw, "test", Path("."))
-    sc = loads_scenario(scenario_variant("demo", duration_s=16.0, **{
-        "metrics.fitness_window_s": [0.0, 16.0], "fcu.initial.w3_kgm2": [0.08, 0.08, 0.16]}), "demo-sysid")
+    sc = loads_scenario(scenario_variant("demo", duration_s=20.0, **{
+        "metrics.fitness_window_s": [0.0, 20.0], "fcu.initial.w3_kgm2": [0.08, 0.08, 0.16]}), "demo-sysid")
     # WHEN it flies in process through the ground link's protocol
     run, record = run_ground_inproc(sc, steps)
     results = [(step, res) for _, step, res in record.results]
@@ -145,7 +145,7 @@ def test_a_ground_script_identifies_the_inertia_through_the_command():
     assert "SystemID finished" in texts
     # AND the pitch inertia is identified (within 15 %), the others left where they were
     c = run.cols
-    k = int(10.5 * 1000)
+    k = int(14.5 * 1000)
     assert abs(c["w3_hat_q"][k] / c["inertia_true_q"][k] - 1.0) < 0.15
     assert c["w3_hat_p"][k] == 0.08 and c["w3_hat_r"][k] == 0.16
 

@@ -25,6 +25,7 @@ import collections
 import dataclasses
 import functools
 import json
+import math
 import sys
 import threading
 from dataclasses import dataclass
@@ -249,10 +250,12 @@ def _xyz(prefix: str, v, unit: str) -> dict:
     return dict(zip(_names(prefix, "xyz", unit), map(float, v), strict=True))
 
 
-def adaptation_payload(status, config, inertia_id=None, sweep=None) -> dict:
+def adaptation_payload(status, config, inertia_id=None, sweep=None, mass=None) -> dict:
     """The adaptation states; with ``inertia_id`` (the inertia identifier's status, when it
     is on) whether it fits each axis now and the excitation it measures, and ``sweep_axis``:
-    the axis a system-identification sweep (``sweep``, fcu.config.Sweep) excites, or null."""
+    the axis a system-identification sweep (``sweep``, fcu.config.Sweep) excites, or null;
+    with ``mass`` (fcu.core.payload_mass.MassEstimate) the mass since the last payload event
+    and its std (null before a measurement)."""
     th, rl = status.thrust_law, status.rate_law
     out = {
         "time_usec": status.time_usec, "t_s": status.time_usec * 1e-6,
@@ -267,7 +270,18 @@ def adaptation_payload(status, config, inertia_id=None, sweep=None) -> dict:
     if inertia_id is not None:
         out.update({f"w3_identifying_{a}": bool(b) for a, b in zip("pqr", inertia_id.identifying, strict=True)})
         out.update(_axes("w3_excitation", inertia_id.excitation_radps2, "radps2"))
+    if mass is not None:
+        out.update({
+            "mass_segment_kg": _finite(mass.mass_kg), "mass_segment_std_kg": _finite(mass.std_kg),
+            "mass_segment_since_s": float(mass.since_event_s), "mass_segment_start_s": float(mass.event_t_s),
+            "mass_events": int(mass.events), "mass_event_detected": bool(mass.detected),
+            "mass_disturbance_std_rel": float(mass.disturbance_std_rel),
+            "mass_disturbance_tau_s": float(mass.disturbance_tau_s)})
     return out
+
+
+def _finite(v: float) -> float | None:
+    return float(v) if math.isfinite(v) else None
 
 
 def tracking_payload(status, state) -> dict:
@@ -317,6 +331,11 @@ def estimator_payload(est, time_usec: int) -> dict:
         "fixes_late": int(est.fixes_late), "position_resets": int(est.position_resets),
         "accel_clipped_samples": int(est.accel_clipped_samples),
         "innov_mag_heading_rad": float(est.innov_mag_heading_rad), "mag_fused": int(est.mag_fused),
+        "xy_valid": bool(est.xy_valid), "z_valid": bool(est.z_valid), "dead_reckoning": bool(est.dead_reckoning),
+        "gps_checks_passed": bool(est.gps_checks_passed), "gps_fixes_failed_checks": int(est.gps_fixes_failed_checks),
+        "baro_bias_m": float(est.baro_bias_m), "baro_fused": int(est.baro_fused),
+        "output_offset_m": float(est.output_offset_m),
+        **({} if est.origin_ned_m is None else _names_values("origin", "ned_m", est.origin_ned_m, "ned")),
     }
 
 

@@ -71,6 +71,7 @@ class Autopilot:
         self._now_us = 0
         # the mass since the last payload event (fcu.core.payload_mass), fed in blocks
         self.mass = PayloadMass()
+        core.payload_mass = self.mass
         self._mass_estimate: MassEstimate = self.mass.estimate()
         self._block: list | None = None  # [t0_us, periods, thrust sum (N), accel sum FRD (3), samples, vz0]
         self._accel_frd: tuple | None = None  # this period's accelerometer (sensor mode)

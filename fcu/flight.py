@@ -26,7 +26,14 @@ import numpy as np
 
 from contract.frames import VehicleState, euler_from_quat, quat_from_euler
 from fcu.config import FlightConfig, Sweep
-from fcu.core.attitude import AdaptiveRateLaw, AngleLoop, InertiaIdentifier, InertiaIdStatus, RateStatus, sweep_params
+from fcu.core.attitude import (
+    AdaptiveRateLaw,
+    AngleLoop,
+    InertiaIdentifier,
+    InertiaIdStatus,
+    RateStatus,
+    sweep_params,
+)
 from fcu.core.baselines import build_laws
 from fcu.core.kernel import OVERLOAD_HOLD_S, RAISE_HOVER_FRACTION  # noqa: F401 - re-exported
 from fcu.core.mixer import UNSATURATED, LagCompensator, QuadXMixer, Saturation
@@ -239,6 +246,9 @@ class FlightCore:
         self._now_us = 0
         self._apply_freeze()
         self.last_state: VehicleState | None = None
+        # the vehicle tick's mass since the last payload event (fcu.core.payload_mass.PayloadMass,
+        # set by the Autopilot; the ground link and the Zenoh monitor read its estimate())
+        self.payload_mass = getattr(self, "payload_mass", None)
         # what made last_state: None for the sim's exact state, else the estimator (set by the
         # vehicle tick). Readers take its origin_ned_m (where last_state's frame has its origin,
         # NED m in the configured home's frame: a GPS's first fix, EKF2's global origin) and

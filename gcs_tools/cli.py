@@ -282,9 +282,12 @@ def _ground(sub) -> None:
 
 def _bench(sub) -> None:
     p = sub.add_parser("bench", help="benchmarks (speed and memory; not tests) and the robustness grid")
-    p.add_argument("what", choices=["inproc", "lockstep", "soak", "robustness", "campaign", "all"],
+    p.add_argument("what", choices=["inproc", "lockstep", "soak", "robustness", "turbulence", "campaign", "all"],
                    help="which benchmark; robustness: controllers x sensor noise x wind on one scenario, in "
-                        "process, a table of fitness, z dip, m_hat settling and error, tilt and effort; all: "
+                        "process, a table of fitness, z dip, m_hat settling and error, tilt and effort; "
+                        "turbulence: m_hat and the mass since each payload event with its std over many wind "
+                        "seeds of a turbulent scenario (mean error, 2-sigma coverage, sigma against the "
+                        "disturbance's bound); all: "
                         "every speed figure in one run (in process, lockstep against its floor, Zenoh's cost, "
                         "the demo's wall time, cold start, RSS); campaign: runs/s of a campaign with 1 and 2 workers, Dask's "
                         "per-task overhead and a cluster estimate")
@@ -294,8 +297,11 @@ def _bench(sub) -> None:
                    help="soak: sim time to fly in lockstep at full speed with a ground script (s; default: %(default)s)")
     p.add_argument("--rate-hz", type=float,
                    help="soak: inner loop rate, the outer at half of it (Hz; default: the demo's, 1000)")
-    p.add_argument("--scenario", help="inproc, robustness: scenario name or file (default: paper for inproc, "
-                                      "realistic for robustness); campaign: the SPEC (default: payload_sweep)")
+    p.add_argument("--scenario", help="inproc, robustness, turbulence: scenario name or file (default: paper for "
+                                      "inproc, realistic for robustness and turbulence); campaign: the SPEC "
+                                      "(default: payload_sweep)")
+    p.add_argument("--seeds", type=int, default=40,
+                   help="turbulence: flights, each with its own wind and sensors seed (default: %(default)s)")
     p.add_argument("--samples", type=int, default=40,
                    help="campaign: samples flown per worker count (default: %(default)s)")
     p.add_argument("--duration", type=float,
@@ -313,9 +319,9 @@ def _bench(sub) -> None:
                         "steady wind either; the others keep the scenario's steady wind (default: %(default)s)")
     p.add_argument("--seed", type=int, default=None,
                    help="robustness: the sensors' seed in every run, the wind's seed + 1 (default: the "
-                        "scenario's seeds)")
+                        "scenario's seeds); turbulence: the seeds are this + 1 .. + --seeds (default: 0)")
     p.add_argument("--workers", type=int, default=2,
-                   help="robustness: runs in parallel, one process each (default: %(default)s)")
+                   help="robustness, turbulence: runs in parallel, one process each (default: %(default)s)")
     p.add_argument("--markdown", metavar="FILE",
                    help="robustness: also write the table as Markdown to this file (default: none)")
     p.add_argument("--no-progress", action="store_true", help="robustness: no progress bar (default: shown)")

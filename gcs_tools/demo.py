@@ -93,6 +93,20 @@ HOVER_SPEED_MPS = 0.05  # a setpoint moving slower than this is a hover (the tra
 SETTLE_WINDOW_S = 1.0  # m_hat is judged from this long after an event (issue 20: within 1.0 s)
 
 
+def _segment_mass(cols, t, i: int, j: int, t_at: float) -> dict:
+    """The mass since the event (fcu.core.payload_mass) and its std at t_at (the end of the
+    hover after it), and at the segment's end; None without a measurement."""
+    if "mass_seg_kg" not in cols:
+        return {}
+    out = {}
+    for key, tt in (("hover", t_at), ("end", t[j - 1])):
+        k = min(j - 1, max(i, int(np.searchsorted(t, tt)) - 1))
+        m, s = float(cols["mass_seg_kg"][k]), float(cols["mass_seg_std_kg"][k])
+        out[f"mass_seg_{key}_kg"] = m if np.isfinite(m) else None
+        out[f"mass_seg_{key}_std_kg"] = s if np.isfinite(s) else None
+    return out
+
+
 def _setpoint_speed(cols) -> np.ndarray:
     t = cols["t_s"]
     if len(t) < 3:
@@ -146,6 +160,7 @@ def summarise_flight(cols, flight) -> dict:
             "max_altitude_dip_m": float(np.max(cols["z_m_d"][dip_sel] - z[dip_sel]) - offset),
             "mass_est_max_error_hover_pct": float(100 * np.max(hover_err)),
             "hover_s": float(hover_end - t[i]),
+            **_segment_mass(cols, t, i, j, hover_end),
         })
     legs = []
     marks = [(seq, ts) for seq, ts in flight.reached]
@@ -218,6 +233,10 @@ def format_summary(s: dict) -> str:
             if "mass_est_max_error_hover_pct" in e:
                 lines.append(f"      from 1 s on while it holds the point ({e['hover_s']:.1f} s): max |error| "
                              f"{e['mass_est_max_error_hover_pct']:.2f} %")
+            if e.get("mass_seg_hover_kg") is not None:
+                lines.append(f"      the mass since the event: {e['mass_seg_hover_kg']:.3f} ± "
+                             f"{e['mass_seg_hover_std_kg']:.3f} kg (1 sigma) at the end of that hold, "
+                             f"{e['mass_seg_end_kg']:.3f} ± {e['mass_seg_end_std_kg']:.3f} kg at the next event")
     tr = s.get("tracking") or {}
     if tr.get("nav_rms_m") is not None:
 

@@ -48,7 +48,7 @@ COLUMNS = (
     "motor1_n", "motor2_n", "motor3_n", "motor4_n",
     "saturated",
     "x_m_est", "y_m_est", "z_m_est", "x_m_origin", "y_m_origin", "z_m_origin",
-    "gps_err_x_m", "gps_err_y_m", "gps_err_z_m", "mass_seg_kg", "mass_seg_std_kg",
+    "gps_err_x_m", "gps_err_y_m", "gps_err_z_m", "dist_force_z_n", "mass_seg_kg", "mass_seg_std_kg",
 )
 
 

@@ -60,11 +60,14 @@ def payload_event_metrics(cols: dict[str, np.ndarray], times_s) -> list[dict]:
     """Per payload event at t_e (the next at t_n, or the run's end): ``kind`` (grab or
     release), ``mass_true_kg`` after it, ``z_dip_mm`` (the extreme of z - z_d over
     [t_e, t_e + 1 s) in the direction the event pushes: the minimum after a grab, the maximum
-    after a release), ``settle_s`` (until m_hat stays within 2 % up to t_n; None: not by
+    after a release, against its mean over the 0.5 s before), ``settle_s`` (until m_hat stays within 2 % up to t_n; None: not by
     then), ``mhat_err_pct`` and ``mhat_std_pct`` (m_hat's mean error and spread over
-    [t_e + 1 s, t_n), % of the true mass). Events after the run's end are left out."""
+    [t_e + 1 s, t_n), % of the true mass), ``mseg_kg``, ``mseg_std_kg``, ``mseg_err_pct`` (the
+    mass since the event and its std, fcu.core.payload_mass, just before t_n; None without).
+    Events after the run's end are left out."""
     t = cols["t_s"]
-    ez = cols["z_m"] - cols["z_m_d"]
+    # the truth in the setpoints' frame (a GPS estimator moves its origin to its first fix)
+    ez = cols["z_m"] - cols.get("z_m_origin", 0.0) - cols["z_m_d"]
     m_hat, m_true = cols["mass_est_kg"], cols["mass_true_kg"]
     times = [te for te in sorted(times_s) if te < t[-1]]  # within the run
     events = []
@@ -74,9 +77,13 @@ def payload_event_metrics(cols: dict[str, np.ndarray], times_s) -> list[dict]:
         k_after = min(len(t) - 1, int(np.searchsorted(t, te + 0.01)))
         mt = float(m_true[k_after])
         seg = (t >= te - 1e-9) & (t < te + DIP_WINDOW_S)
+        # against the altitude error's mean over the 0.5 s before: the dip the event caused
+        # (on a GPS the truth sits a constant height off the setpoints' frame)
+        pre = (t >= te - 0.5) & (t < te - 1e-9)
+        offset = float(np.mean(ez[pre])) if pre.any() else 0.0
         dip = None
         if seg.any():
-            dip = float(ez[seg].min() if mt >= before else ez[seg].max()) * 1e3
+            dip = float((ez[seg].min() if mt >= before else ez[seg].max()) - offset) * 1e3
         cut = t < tn - 1e-9
         settle = settle_time_s(t[cut], m_hat[cut], m_true[cut], te, SETTLE_TOL)
         win = (t >= te + SETTLED_AFTER_S - 1e-9) & (t < tn - 1e-9)
@@ -85,8 +92,16 @@ def payload_event_metrics(cols: dict[str, np.ndarray], times_s) -> list[dict]:
             m = m_hat[win]
             err = float((m.mean() / mt - 1.0) * 100.0)
             std = float(m.std() / mt * 100.0)
+        # the mass since the event with its std (fcu.core.payload_mass) at the segment's end
+        seg_kg = seg_std = seg_err = None
+        if "mass_seg_kg" in cols:
+            k_end = max(0, int(np.searchsorted(t, tn - 1e-9)) - 1)
+            if t[k_end] >= te and np.isfinite(cols["mass_seg_kg"][k_end]):
+                seg_kg, seg_std = float(cols["mass_seg_kg"][k_end]), float(cols["mass_seg_std_kg"][k_end])
+                seg_err = (seg_kg / mt - 1.0) * 100.0
         events.append({"t_s": te, "mass_true_kg": mt, "kind": "grab" if mt >= before else "release",
-                       "z_dip_mm": dip, "settle_s": settle, "mhat_err_pct": err, "mhat_std_pct": std})
+                       "z_dip_mm": dip, "settle_s": settle, "mhat_err_pct": err, "mhat_std_pct": std,
+                       "mseg_kg": seg_kg, "mseg_std_kg": seg_std, "mseg_err_pct": seg_err})
     return events
 
 

@@ -270,14 +270,16 @@ class QuadPlant:
         prm[K.P_W1:K.P_W1 + 3] = self.w1
         prm[K.P_W3:K.P_W3 + 3] = self.w3
 
-    def drag_force_zup_n(self) -> Vec3:
-        """The drag force on the current state and thrust, zup, N (zero without drag)."""
+    def drag_force_zup_n(self, wind_zup_mps: Vec3 | None = None) -> Vec3:
+        """The drag force on the current state and thrust, zup, N (zero without drag), in the
+        current wind or in ``wind_zup_mps``."""
         if self.drag is None:
             return (0.0, 0.0, 0.0)
         K = self._K
-        self._prm[K.P_WIND:K.P_WIND + 3] = self.wind_zup_mps
+        self._prm[K.P_WIND:K.P_WIND + 3] = self.wind_zup_mps if wind_zup_mps is None else wind_zup_mps
         f = K.drag_force_zup(np.array(self.x, dtype=float), float(self.actuators.wrench_at(0.0)[0]),
                              self._prm)
+        self._prm[K.P_WIND:K.P_WIND + 3] = self.wind_zup_mps
         return (float(f[0]), float(f[1]), float(f[2]))
 
     def step(self, motor_cmd_n, t_s: float, dt_s: float, substeps: int,

@@ -30,6 +30,9 @@ SIM_COLUMNS = (
     "motor1_n", "motor2_n", "motor3_n", "motor4_n",
     # the last GPS fix's error (fix - truth when it was taken, zup, m); NaN without a GPS
     "gps_err_x_m", "gps_err_y_m", "gps_err_z_m",
+    # the vertical force the turbulence makes (the drag in the wind now less the drag in the
+    # steady wind alone, zup, N): what no model knows; 0 without turbulence or drag
+    "dist_force_z_n",
 )
 # the columns the flight core's golden rows were frozen with (tests/unit/test_core_equivalence.py)
 SIM_LAW_COLUMNS = SIM_COLUMNS[:SIM_COLUMNS.index("motor4_n") + 1]
@@ -163,7 +166,17 @@ class Simulation:
             t_s, x[0], x[1], x[2], x[6], x[7], x[8], x[9], x[10], x[11],
             p.mass_kg, *p.w1, *p.w2_at(t_s), *p.inertia_kgm2, *self.actuators.motor_thrust_n,
             *(self.sensors.gps_error_zup_m if self.sensors is not None else _NAN3),
+            self.turbulence_force_z_n(),
         )
+
+    def turbulence_force_z_n(self) -> float:
+        """The vertical drag force of the turbulence and gusts (N, zup): the drag in the wind
+        of this period less the drag in the steady wind alone."""
+        if self.wind is None or self.plant.drag is None or not self.wind.turbulent:
+            return 0.0
+        now = self.plant.drag_force_zup_n()
+        steady = self.plant.drag_force_zup_n(self.wind.steady)
+        return now[2] - steady[2]
 
     def advance(self, motor_cmd_n) -> None:
         """Apply the command over one period and move the clock by ``step_us``."""

@@ -238,6 +238,8 @@ class Wind:
         # Turbulence axes in zup: u along the horizontal steady wind, w up, v = w x u.
         self._axes = ((ux, uy, 0.0), (-uy, ux, 0.0), (0.0, 0.0, 1.0))
         self.filter = DrydenFilter(self.rng) if config.turbulence != "none" else None
+        # anything beyond the steady wind (turbulence or gusts)
+        self.turbulent = self.filter is not None or bool(config.gusts)
         self._t_last_s: float | None = None
         self._params: tuple[Vec3, Vec3] | None = None  # (sigma, T) of the last sample
 

@@ -32,8 +32,10 @@ variance sigma_y^2 and correlation time tau, the mean of a window T has the vari
 sigma_F / (m g) sqrt(2 tau / T)). sigma_y and tau are measured from the data: the blocks'
 deviations from their own segment's mean over the last HISTORY_S (pooled across segments:
 the air, not the payload, sets them), their lag-STATS_LAG_S autocorrelation giving tau, both
-corrected for the segments' finite length (the same g). Until there is enough history a
-prior of PRIOR_STD relative per block and PRIOR_TAU_S stands in.
+corrected for the segments' finite length (the same g), and the std reported widened by the
+statistics' own uncertainty, sqrt(1 + 2 / N_eff) with N_eff = T_history / (2 tau) the
+independent samples they come from. Until there is enough history a prior of PRIOR_STD
+relative per block and PRIOR_TAU_S stands in.
 
 Not modelled: a thrust model error (the thrust is the command; a propeller that gives less
 than the model says biases y and m_hat alike) and the drag model's own error (realistic
@@ -54,12 +56,19 @@ STATS_LAG_S = 0.2       # the lag whose autocorrelation gives tau
 MIN_SEGMENT_S = 0.3     # shorter segments give no statistics
 MIN_STATS_S = 2.0       # this much history before the measured statistics replace the prior
 PRIOR_STD = 0.05        # relative std of a block before any statistics (conservative)
-PRIOR_TAU_S = 0.5
+PRIOR_TAU_S = 1.0       # the correlation time the statistics are drawn towards ...
+PRIOR_WEIGHT = 4.0      # ... as if it were this many independent samples (log tau)
 DETECT_S = 0.1          # the window whose mean a step in mass is detected by
 DETECT_MIN_STEP = 0.08  # the smallest relative step detected
 DETECT_SIGMAS = 3.0     # ... and at least this many sigma_y
 MIN_SPECIFIC_FORCE_MPS2 = 3.0  # blocks with less vertical specific force (free fall) are left out
 TAU_RANGE_S = (0.02, 30.0)
+
+
+def _t975(nu: float) -> float:
+    """The 97.5 % quantile of Student's t with nu degrees of freedom (a Cornish-Fisher
+    expansion, good to a few per cent from nu = 3; 1.96 for nu = inf)."""
+    return 1.959964 + 2.37 / nu + 2.8 / (nu * nu)
 
 
 def mean_variance_factor(x: float) -> float:
@@ -112,6 +121,7 @@ class PayloadMass:
         self._pending_event: float | None = None
         self._sigma_rel = PRIOR_STD
         self._tau = PRIOR_TAU_S
+        self._inflate = 1.0  # the statistics' own uncertainty (their sample's size)
         self._stats_t: float | None = None
         self._t = 0.0
 
@@ -221,8 +231,16 @@ class PayloadMass:
             var = s2 / max(1e-3, 1.0 - gbar)
             rho = min(0.999, max(1e-3, c_l / var + gbar))
             tau = min(TAU_RANGE_S[1], max(TAU_RANGE_S[0], -lag * BLOCK_S / math.log(rho)))
+        # a few seconds of history are few independent samples, N_eff = T / (2 tau): tau is
+        # drawn towards PRIOR_TAU_S as if it were PRIOR_WEIGHT more of them (in log), and the
+        # std reported is widened so that 2 std is the two-sided 95 % of a Student t with
+        # N_eff degrees of freedom (what a variance measured on them leaves)
+        n_eff = n_total * BLOCK_S / (2.0 * tau)
+        tau = math.exp((n_eff * math.log(tau) + PRIOR_WEIGHT * math.log(PRIOR_TAU_S)) / (n_eff + PRIOR_WEIGHT))
+        n_eff = n_total * BLOCK_S / (2.0 * tau)
         self._sigma_rel = math.sqrt(var)
         self._tau = tau
+        self._inflate = _t975(max(n_eff, 1.0)) / _t975(math.inf)
 
     # -- output ----------------------------------------------------------------------------
     def estimate(self) -> MassEstimate:
@@ -233,5 +251,5 @@ class PayloadMass:
             return MassEstimate(nan, nan, since, t0, self._events, self._detected, self._sigma_rel, self._tau)
         mean = self._seg_sum / self._seg_n
         window = self._seg_n * BLOCK_S
-        std = mean * self._sigma_rel * math.sqrt(mean_variance_factor(window / self._tau))
+        std = mean * self._sigma_rel * self._inflate * math.sqrt(mean_variance_factor(window / self._tau))
         return MassEstimate(mean, std, since, t0, self._events, self._detected, self._sigma_rel, self._tau)

@@ -320,6 +320,11 @@ class Estimator:
         # EKF2 sets its global origin there (the local position starts at zero); None: the
         # fixes' own frame (mocap's frame is the local frame)
         self.origin_ned_m: Vec3 | None = None
+        # the receiver's last fix as it came (the fixes' frame, checks passed or not) and when
+        # it arrived (us): what GPS_RAW_INT reports
+        self.last_gps: PositionFix | None = None
+        self._last_gps_ok = False
+        self.last_gps_arrival_usec: int | None = None
 
     def update(self, meas: Measurements) -> VehicleState | None:
         """Take one control step's measurements; the state at the newest IMU sample.
@@ -345,6 +350,7 @@ class Estimator:
                 continue
             gps_origin = None
             if fix.source is PositionSource.GPS:
+                self.last_gps, self.last_gps_arrival_usec = fix, meas.time_usec
                 if not self._gps_checks(fix):
                     continue
                 gps_origin = self.origin_ned_m if self._initialised else fix.pos_ned_m
@@ -371,6 +377,10 @@ class Estimator:
         if self._initialised and (meas.imu or n_before != self._n_updates):
             self._state = self._output_state()
         return self._state
+
+    def status_gps_ok(self) -> bool:
+        """The last GPS fix passed the quality checks, and they have held (gps_checks_passed)."""
+        return self._gps_checks_passed and self.last_gps is not None and self._last_gps_ok
 
     def xy_valid(self) -> bool:
         """The horizontal position is aided, or dead-reckoned for at most noaid_timeout_s,
@@ -805,6 +815,7 @@ class Estimator:
               and not (m & 4 and fix.pos_std_m[0] > cfg.gps_req_eph_m)
               and not (m & 8 and fix.pos_std_m[2] > cfg.gps_req_epv_m)
               and not (m & 16 and fix.vel_std_mps is not None and max(fix.vel_std_mps) > cfg.gps_req_sacc_mps))
+        self._last_gps_ok = ok
         if not ok:
             self._n_gps_failed += 1
             if not self._gps_checks_passed:

@@ -76,7 +76,7 @@ class FcuMonitor(QueuedPublishing):
             self._snapshot = {"params": params_payload(self.config), "latest": self._snapshot["latest"]}
         msgs = {
             "adaptation": adaptation_payload(st, self.config, core.inertia_id_status(),
-                                             core.sweep_running(time_usec)),
+                                             core.sweep_running(time_usec), _mass(core)),
             "tracking": tracking_payload(st, core.last_state),
             "control": control_payload(st),
         }
@@ -94,3 +94,9 @@ class FcuMonitor(QueuedPublishing):
                 undeclare.undeclare()
             except Exception:  # noqa: BLE001 - closing is best effort; the session closes anyway
                 pass
+
+
+def _mass(core):
+    """The vehicle tick's mass since the last payload event (None without one)."""
+    pm = getattr(core, "payload_mass", None)
+    return pm.estimate() if pm is not None else None

@@ -36,8 +36,8 @@ from fcu.vehicle.navigator import Navigator
 from fcu.vehicle.offboard import OffboardInput
 from fcu.vehicle.results import Result
 from fcu.vehicle.setpoints import VelocityFollower
-from fcu.vehicle.takeoff import TakeoffHandling, TakeoffState
 from fcu.vehicle.sysid import SysIdRequest, SysIdRequests
+from fcu.vehicle.takeoff import TakeoffHandling, TakeoffState
 
 Vec3 = tuple[float, float, float]
 

@@ -32,6 +32,10 @@ def cmd_bench(args) -> int:
         from gcs_tools.bench.robustness import cmd_robustness
 
         return cmd_robustness(args)
+    if args.what == "turbulence":
+        from gcs_tools.bench.turbulence import cmd_turbulence
+
+        return cmd_turbulence(args)
     if args.what == "all":
         from gcs_tools.bench.report import bench_all, format_all
 

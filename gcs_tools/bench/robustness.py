@@ -6,8 +6,8 @@ the same seeds, changed only by:
 * the controller (``ours`` with the scenario's mass law, ``px4``, ``pd``, ``clatc``, ``asmc``);
 * the sensor-noise scale ``k``: every noise figure of the scenario's ``[sensors]`` is
   multiplied by ``k`` -- the IMU's noise densities, bias random walks and turn-on bias sigmas,
-  the barometer's noise std, the mocap's position and attitude std, the GPS's position,
-  altitude and velocity std. Rates, latencies and dropouts are kept: ``k = 0`` is the noise
+  the barometer's noise std, the mocap's position and attitude std, the GPS's noise scale
+  (its model's every noise figure and the accuracies it reports). Rates, latencies and dropouts are kept: ``k = 0`` is the noise
   off on the same sensor path (the same IMU and position rates, the same 10 ms mocap latency,
   the same estimator), not the truth;
 * the wind: ``none`` is still air (the ``[wind]`` table removed: no steady wind, no
@@ -65,7 +65,6 @@ LOST_POS_ERR_M = 5.0  # a run the sim did not stop but this far from its referen
 _IMU_NOISE = ("gyro_noise_density_radps_rthz", "gyro_random_walk_radps2_rthz", "gyro_turn_on_bias_sigma_radps",
               "accel_noise_density_mps2_rthz", "accel_random_walk_mps3_rthz", "accel_turn_on_bias_sigma_mps2")
 _MOCAP_NOISE = ("pos_std_m", "att_std_rad")
-_GPS_NOISE = ("pos_std_m", "alt_std_m", "vel_std_mps")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -119,8 +118,8 @@ def noise_changes(scenario, scale: float) -> dict:
                     for f in ("noise_density_gauss_rthz", "random_walk_gauss_ps_rthz", "turn_on_bias_sigma_gauss")})
     if s.position == "mocap":
         out.update({f"sensors.mocap.{f}": getattr(s.mocap, f) * scale for f in _MOCAP_NOISE})
-    elif s.position == "gps":
-        out.update({f"sensors.gps.{f}": getattr(s.gps, f) * scale for f in _GPS_NOISE})
+    elif s.position == "gps":  # the receiver's model scaled as a whole (and what it reports)
+        out["sensors.gps.noise_scale"] = s.gps.noise_scale * scale
     return out
 
 

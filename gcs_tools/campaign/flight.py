@@ -14,6 +14,8 @@ The metrics are those of `quadsitl bench robustness` (gcs_tools.bench.robustness
   ``z_dip_mm`` the extreme of z - z_d over the second after it, ``settle_s`` the time until
   m_hat stays within 2 % of the true mass up to the next event (None: never),
   ``mhat_err_pct``/``mhat_std_pct`` m_hat's mean error and spread from 1 s after it;
+  ``mseg_kg``/``mseg_std_kg``/``mseg_err_pct`` the mass since the event with its std
+  (fcu.core.payload_mass) just before the next event, and its error;
 * ``peak_tilt_deg``, ``saturated_s`` (time with a motor at its limit), ``effort_u``,
   ``effort_tau`` (Table 3's integrals of u^2 and of the torques' squares);
 * ``status``: ``ok``; ``diverged`` (the plant left its envelope, or the run is lost: a
@@ -45,14 +47,17 @@ ROW_FIELDS = (
     ("fitness_avg_pct", "float"),
     ("grab_t_s", "float"), ("grab_z_dip_mm", "float"), ("grab_settle_s", "float"),
     ("grab_mhat_err_pct", "float"), ("grab_mhat_std_pct", "float"),
+    ("grab_mseg_kg", "float"), ("grab_mseg_std_kg", "float"), ("grab_mseg_err_pct", "float"),
     ("release_t_s", "float"), ("release_z_dip_mm", "float"), ("release_settle_s", "float"),
     ("release_mhat_err_pct", "float"), ("release_mhat_std_pct", "float"),
+    ("release_mseg_kg", "float"), ("release_mseg_std_kg", "float"), ("release_mseg_err_pct", "float"),
     ("final_pos_err_m", "float"), ("mhat_settled", "bool"), ("peak_tilt_deg", "float"), ("saturated_s", "float"), ("effort_u", "float"), ("effort_tau", "float"),
     ("sim_t_end_s", "float"), ("steps", "int"), ("wall_s", "float"), ("worker", "str"),
 )
 SUCCESS_POS_ERR_M = 0.25  # m: a vehicle holding its reference, not one sinking or lost
 FINAL_WINDOW_S = 1.0
-EVENT_KEYS = ("t_s", "z_dip_mm", "settle_s", "mhat_err_pct", "mhat_std_pct")
+EVENT_KEYS = ("t_s", "z_dip_mm", "settle_s", "mhat_err_pct", "mhat_std_pct", "mseg_kg", "mseg_std_kg",
+              "mseg_err_pct")
 
 
 def _finite(v):

@@ -117,7 +117,7 @@ def test_parameters_list_set_and_refuse(flying):
             seen[p.param_id] = p
             assert p.param_count == len(specs)
     assert set(seen) == {p.id for p in specs}
-    assert seen["QS_RATE_K_R"].param_value == 60.0
+    assert seen["QS_RATE_K_R"].param_value == 100.0  # the practical preset's (its inertia identified, not drifted)
     assert seen["QS_INERTIA_NOM_X"].param_value == pytest.approx(0.16)  # a 16-char id, no NUL
 
     def set_and_read(pid, value):

@@ -206,6 +206,28 @@ def _clamp16(v: float) -> int:
     return max(-32767, min(32767, round(v)))
 
 
+GPS_STALE_US = 1_000_000  # a receiver silent this long is reported without a fix
+
+
+def encode_gps_raw_int(mav, fix, earth, time_usec: int, arrival_usec: int):
+    """GPS_RAW_INT of the receiver's last fix (contract.sensors.PositionFix, NED around the
+    FlatEarth ``earth``): its fix type (NO_FIX once it is GPS_STALE_US old), lat/lon/alt,
+    eph/epv (cm), ground speed and course, satellites."""
+    lat, lon, alt = earth.geodetic_from_ned(fix.pos_ned_m)
+    vn, ve, _ = fix.vel_ned_mps if fix.vel_ned_mps is not None else (0.0, 0.0, 0.0)
+    stale = time_usec - arrival_usec > GPS_STALE_US
+    ground_cmps = round(math.hypot(vn, ve) * 100)
+    cog_cdeg = round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100) % 36000 if ground_cmps > 10 else 65535
+
+    def cm(m):
+        return min(65534, max(0, round(m * 100)))
+
+    return mav.gps_raw_int_encode(time_usec, M.GPS_FIX_TYPE_NO_FIX if stale else int(fix.fix_type),
+                                  round(lat * 1e7), round(lon * 1e7), round(alt * 1000), cm(fix.pos_std_m[0]),
+                                  cm(fix.pos_std_m[2]), min(ground_cmps, 65534), cog_cdeg,
+                                  0 if stale else int(fix.satellites))
+
+
 def encode_state(mav, name: str, state, origin, time_usec: int) -> list:
     """ATTITUDE, ATTITUDE_QUATERNION, LOCAL_POSITION_NED, GLOBAL_POSITION_INT or
     GPS_RAW_INT from a VehicleState (z-up frames), flat earth around ``origin``."""

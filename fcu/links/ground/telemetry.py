@@ -16,6 +16,7 @@ from fcu.links.ground.encoders import (  # noqa: F401 - re-exported: link, __ini
     AUTOPILOTS,
     CAPABILITIES,
     DEFAULT_RATES_HZ,
+    GPS_STALE_US,
     MSG_ID_PROTOCOL_VERSION,
     NO_MISSION_TOTAL,
     ONE_SHOTS,
@@ -34,6 +35,7 @@ from fcu.links.ground.encoders import (  # noqa: F401 - re-exported: link, __ini
     encode_autopilot_version,
     encode_battery_status,
     encode_extended_sys_state,
+    encode_gps_raw_int,
     encode_heartbeat,
     encode_home_position,
     encode_mission_current,
@@ -88,6 +90,13 @@ class Telemetry:
         elif name == "NAMED_VALUE_FLOAT":
             mass = self.core.status().thrust_law.mass_est_kg
             msgs = [encode_named_value_float(mav, now_us // 1000, b"MASS_EST", mass)]
+            # the mass since the last payload event and its std (fcu.core.payload_mass), kg,
+            # once it has a measurement
+            pm = getattr(self.core, "payload_mass", None)
+            seg = pm.estimate() if pm is not None else None
+            if seg is not None and math.isfinite(seg.mass_kg) and math.isfinite(seg.std_kg):
+                msgs += [encode_named_value_float(mav, now_us // 1000, b"MASS_SEG", seg.mass_kg),
+                         encode_named_value_float(mav, now_us // 1000, b"MASS_STD", seg.std_kg)]
         elif name == "PROTOCOL_VERSION":
             msgs = [encode_protocol_version(mav)]
         elif name == "MISSION_CURRENT":
@@ -98,6 +107,9 @@ class Telemetry:
             return []  # no state yet: nothing to say about attitude or position
         elif name in ("VFR_HUD", "ALTITUDE"):
             msgs = [self._vfr_hud() if name == "VFR_HUD" else self._altitude()]
+        elif name == "GPS_RAW_INT" and getattr(self.core.state_source, "last_gps", None) is not None:
+            src = self.core.state_source  # on a GPS: the receiver's own last fix, as PX4 reports it
+            msgs = [encode_gps_raw_int(mav, src.last_gps, self.origin.home, now_us, src.last_gps_arrival_usec)]
         else:
             msgs = encode_state(mav, name, self.core.last_state, self.origin, now_us)
         return [m.pack(mav) for m in msgs]
@@ -171,6 +183,12 @@ class Telemetry:
             enabled |= M.MAV_SYS_STATUS_GEOFENCE
         if c is None or c.failsafe != "geofence":
             health |= M.MAV_SYS_STATUS_GEOFENCE
+        gps = getattr(self.core.state_source, "last_gps", None)
+        if gps is not None:  # on a GPS: healthy while its checks pass and it speaks
+            src = self.core.state_source
+            fresh = self.link.now_us - src.last_gps_arrival_usec <= GPS_STALE_US
+            if not (fresh and src.status_gps_ok()):
+                health &= ~M.MAV_SYS_STATUS_SENSOR_GPS
         if self.link.sim_lost:
             health &= ~SIM_SENSORS
         return encode_sys_status(self.link.codec.mav, present, enabled, health, self.link.rejected_total())

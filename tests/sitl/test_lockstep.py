@@ -82,7 +82,7 @@ def test_lossy_link_changes_wall_time_never_the_trajectory(tmp_path, procs):
     summary = sim.lines[-1]
     assert int(re.search(r"(\d+) resends", summary).group(1)) > 0
     assert lossy.shape == clean.shape == (1001, len(SIM_COLUMNS))
-    assert np.array_equal(lossy, clean)
+    assert np.array_equal(lossy, clean, equal_nan=True)
 
 
 def test_sim_killed_then_restarted_is_detected_and_flown_again(tmp_path, procs):

@@ -79,6 +79,10 @@ class Autopilot:
         self._airborne = False
         # a core without laws (the lockstep bench's floor) has no mass to estimate
         self._mass_on = hasattr(core, "thrust_law")
+        self._motor_model_n: float | None = None
+        tau_m = core.config.rate.lag_comp_tau_s if self._mass_on else None
+        dt = core.config.inner_period_us * 1e-6 if self._mass_on else 0.0
+        self._motor_alpha = 1.0 if not tau_m else 1.0 - math.exp(-dt / tau_m)
 
     @property
     def config(self):
@@ -109,6 +113,7 @@ class Autopilot:
         self.mass.reset()
         self._mass_estimate = self.mass.estimate()
         self._block = None
+        self._motor_model_n = None
         self._gripper = 0.0
         self._airborne = False
 
@@ -196,6 +201,7 @@ class Autopilot:
             airborne = self._airborne
         if not airborne:
             self._block = None
+            self._motor_model_n = None
             return
         b = self._block
         a = self._accel_frd
@@ -212,7 +218,13 @@ class Autopilot:
             self._block = [now_us, 0, 0.0, 0.0, 0.0, 0.0, 0, state.vel_zup_mps[2]]
             b = self._block
         b[1] += 1
-        b[2] += motors[0] + motors[1] + motors[2] + motors[3]
+        # the thrust the motors give: the commands through the fcu's motor model (the lag
+        # compensator's; the commands themselves without one): the motors filter what the
+        # compensator boosts, and the accelerometer sees their thrust
+        t = motors[0] + motors[1] + motors[2] + motors[3]
+        tm = self._motor_model_n
+        self._motor_model_n = t if tm is None else tm + self._motor_alpha * (t - tm)
+        b[2] += self._motor_model_n
 
     def _mass_block(self, state: VehicleState, now_us: int, b: list) -> None:
         g = self.config.vehicle.gravity_mps2

@@ -8,8 +8,8 @@ The measurement. Over each block the vehicle's vertical force balance is
 
     m (z'' + g) = T cos(phi) cos(theta) + D_z + F
 
-with T the collective thrust (the commands sent, averaged over the block: the motors' lag
-averages out over a segment), D_z the vertical drag the airframe's identified model
+with T the collective thrust (the commands sent through the fcu's own first-order motor model,
+the lag compensator's time constant, averaged over the block), D_z the vertical drag the airframe's identified model
 predicts (kernel.drag_force_z, the thrust law's own), z'' + g the vertical specific force
 (the accelerometer, bias-corrected, rotated to the world; on the exact state the velocity's
 difference over the block) and F what no model knows: the vertical gusts through the rotors'
@@ -18,24 +18,25 @@ error is F / (z'' + g): independent of the adaptive law and with no transient of
 after an event but the motors' response (GUARD_S left out).
 
 The segment. A payload event starts a new segment: the gripper channel changing (the fcu
-knows when it grabs or releases), or a step in y (a payload the fcu was not told of: the
-mean of the last DETECT_S differs from the segment's by more than max(DETECT_MIN_STEP,
-DETECT_SIGMAS sigma_y) relative, the change dated to the first block of that window). The
-estimate is the mean of y over the segment since the event (after GUARD_S).
+knows when it grabs or releases), or a jump in y (a payload the fcu was not told of:
+``PayloadMass._detect_step``, the means of DETECT_S before and after against how fast the
+disturbance itself changes). The estimate is the mean of y over the
+segment since the event (after GUARD_S).
 
-Its uncertainty. F is a correlated process: taken as first-order (Ornstein-Uhlenbeck) of
-variance sigma_y^2 and correlation time tau, the mean of a window T has the variance
+Its uncertainty. The disturbance in y is taken as a first-order (Ornstein-Uhlenbeck) process
+of variance sigma_c^2 and correlation time tau (the gusts) plus white noise sigma_w^2 per block
+(the accelerometer, what the thrust model misses). The mean of N blocks (a window T) has
 
-    var = sigma_y^2 g(T / tau),   g(x) = 2 (x - 1 + e^-x) / x^2
+    var = sigma_c^2 g(T / tau) + sigma_w^2 / N,   g(x) = 2 (x - 1 + e^-x) / x^2
 
-(-> sigma_y^2 for T << tau, -> sigma_y^2 2 tau / T for T >> tau: the bound
-sigma_F / (m g) sqrt(2 tau / T)). sigma_y and tau are measured from the data: the blocks'
-deviations from their own segment's mean over the last HISTORY_S (pooled across segments:
-the air, not the payload, sets them), their lag-STATS_LAG_S autocorrelation giving tau, both
-corrected for the segments' finite length (the same g), and the std reported widened by the
-statistics' own uncertainty, sqrt(1 + 2 / N_eff) with N_eff = T_history / (2 tau) the
-independent samples they come from. Until there is enough history a prior of PRIOR_STD
-relative per block and PRIOR_TAU_S stands in.
+(g -> 1 for T << tau, -> 2 tau / T for T >> tau: the bound sigma_F / (m g) sqrt(2 tau / T)).
+sigma_c, tau and sigma_w are measured from the data: the blocks' deviations from their own
+segment's mean over the last HISTORY_S (pooled across segments: the air, not the payload, sets
+them), their autocovariances at the lags STATS_LAGS_S (the white part has none) giving tau and
+sigma_c, their variance sigma_w; each corrected for the segments' finite length (the same g).
+A few seconds of history are few independent samples: tau is drawn towards PRIOR_TAU_S and the
+std reported is widened to the Student t of those samples (``_update_statistics``). Until
+there is enough history a prior of PRIOR_STD relative per block and PRIOR_TAU_S stands in.
 
 Not modelled: a thrust model error (the thrust is the command; a propeller that gives less
 than the model says biases y and m_hat alike) and the drag model's own error (realistic
@@ -52,15 +53,16 @@ BLOCK_S = 0.02          # measurements are averaged over blocks of this length
 GUARD_S = 0.1           # after an event, this long of the motors' response is left out
 HISTORY_S = 60.0        # the disturbance statistics come from this much of the past
 STATS_EVERY_S = 0.5     # and are recomputed this often
-STATS_LAG_S = 0.2       # the lag whose autocorrelation gives tau
+STATS_LAGS_S = (0.1, 0.4)  # the lags whose autocovariances give tau and sigma_c
 MIN_SEGMENT_S = 0.3     # shorter segments give no statistics
 MIN_STATS_S = 2.0       # this much history before the measured statistics replace the prior
 PRIOR_STD = 0.05        # relative std of a block before any statistics (conservative)
 PRIOR_TAU_S = 1.0       # the correlation time the statistics are drawn towards ...
 PRIOR_WEIGHT = 4.0      # ... as if it were this many independent samples (log tau)
-DETECT_S = 0.1          # the window whose mean a step in mass is detected by
+DETECT_S = 0.1          # the two windows before and after a step in mass
 DETECT_MIN_STEP = 0.08  # the smallest relative step detected
-DETECT_SIGMAS = 3.0     # ... and at least this many sigma_y
+DETECT_SIGMAS = 3.0     # ... and at least this many sigma of the disturbance's change over DETECT_S
+MIN_DETECT_SEGMENT_S = 0.5  # a segment this long before a step in it is looked for
 MIN_SPECIFIC_FORCE_MPS2 = 3.0  # blocks with less vertical specific force (free fall) are left out
 TAU_RANGE_S = (0.02, 30.0)
 
@@ -118,9 +120,12 @@ class PayloadMass:
         self._seg_recent: deque[tuple[float, float]] = deque()  # (t, y) of the last DETECT_S
         self._events = 0
         self._detected = False
-        self._pending_event: float | None = None
+
         self._sigma_rel = PRIOR_STD
         self._tau = PRIOR_TAU_S
+        self._sigma_w_rel = 0.0  # the white part of the disturbance (relative, per block)
+        # the RMS difference of two adjacent DETECT_S means of the disturbance alone (relative)
+        self._jump_rel = PRIOR_STD * math.sqrt(2.0 * (1.0 - math.exp(-DETECT_S / PRIOR_TAU_S)))
         self._inflate = 1.0  # the statistics' own uncertainty (their sample's size)
         self._stats_t: float | None = None
         self._t = 0.0
@@ -164,25 +169,31 @@ class PayloadMass:
         self._detected = detected
 
     def _detect_step(self, t_s: float, y: float) -> bool:
-        """A step in y against the segment's mean: True if a new segment started. The change
-        is dated to the window's first block that already sits past half the step; the
-        blocks before it stay in the old segment, those after it (past GUARD_S) start the new."""
+        """A jump in y: True if a new segment started with this block (this block and the
+        DETECT_S before it are its first, past GUARD_S).
+
+        A payload's mass changes y at once, a gust only as fast as the disturbance changes: the
+        means of the two DETECT_S windows before and after a block boundary differ, for the
+        disturbance alone, by what the history's same differences measure (their RMS,
+        ``_jump_rel``); a difference past DETECT_SIGMAS of that, and at least DETECT_MIN_STEP of
+        the mass, is an event, dated to the boundary."""
         recent = self._seg_recent
         recent.append((t_s, y))
-        while recent and recent[0][0] <= t_s - DETECT_S:
-            recent.popleft()
         n_win = round(DETECT_S / BLOCK_S)
-        if self._seg_n < 2 * n_win or len(recent) < n_win:
-            return False
-        mean = self._seg_sum / self._seg_n
-        win = sum(v for _, v in recent) / len(recent)
-        threshold = max(DETECT_MIN_STEP, DETECT_SIGMAS * self._sigma_rel) * mean
-        if abs(win - mean) <= threshold:
+        while len(recent) > 2 * n_win:
+            recent.popleft()
+        if self._seg_n * BLOCK_S < MIN_DETECT_SEGMENT_S or len(recent) < 2 * n_win:
             return False
         window = list(recent)
-        step = win - mean
-        j = next(i for i, (_, v) in enumerate(window) if (v - mean) * step > 0.5 * step * step)
-        # the blocks from j on went into the old segment's mean (all but this one): out again
+        before = sum(v for _, v in window[:n_win]) / n_win
+        after = sum(v for _, v in window[n_win:]) / n_win
+        mean = self._seg_sum / self._seg_n
+        if abs(after - before) <= max(DETECT_MIN_STEP, DETECT_SIGMAS * self._jump_rel) * mean:
+            return False
+        # dated to the after-window's first block past half the jump; the blocks from there
+        # went into the old segment (all but this one): out again
+        jump = after - before
+        j = n_win + next(i for i, (_, v) in enumerate(window[n_win:]) if (v - before) * jump > 0.5 * jump * jump)
         for _, v in window[j:-1]:
             self._seg_n -= 1
             self._seg_sum -= v
@@ -200,37 +211,52 @@ class PayloadMass:
 
     # -- the disturbance's statistics ------------------------------------------------------
     def _update_statistics(self) -> None:
-        """sigma_y (relative) and tau from the history's within-segment deviations, corrected
-        for the segments' finite lengths (module docstring)."""
+        """The disturbance as a first-order correlated process (sigma_c, tau) plus white
+        noise (sigma_w: the accelerometer's, what the thrust model misses) from the history's
+        within-segment deviations: its autocovariances at lags STATS_LAGS_S give tau and
+        sigma_c (the white part has none), the variance sigma_w; each corrected for the
+        segments' finite length (their mean removed: - sigma_c^2 g(T / tau))."""
         segs: dict[int, list[float]] = {}
         for sid, y in self._hist:
             segs.setdefault(sid, []).append(y)
-        lag = max(1, round(STATS_LAG_S / BLOCK_S))
-        min_n = max(lag + 2, round(MIN_SEGMENT_S / BLOCK_S))
+        l1, l2 = (max(1, round(lag / BLOCK_S)) for lag in STATS_LAGS_S)
+        min_n = max(l2 + 2, round(MIN_SEGMENT_S / BLOCK_S))
         usable = [v for v in segs.values() if len(v) >= min_n]
         n_total = sum(len(v) for v in usable)
         if n_total * BLOCK_S < MIN_STATS_S:
             return
-        ss = sl = 0.0
-        n_ss = n_sl = 0
+        sums = [0.0, 0.0, 0.0]
+        counts = [0, 0, 0]
         lengths = []
+        n_win = round(DETECT_S / BLOCK_S)
+        jump_ss, jump_n = 0.0, 0
         for v in usable:
             m = sum(v) / len(v)
             d = [(x - m) / m for x in v]
-            ss += sum(x * x for x in d)
-            sl += sum(d[i] * d[i + lag] for i in range(len(d) - lag))
-            n_ss += len(d)
-            n_sl += len(d) - lag
+            c = [0.0]
+            for x in d:
+                c.append(c[-1] + x)
+            for k in range(len(d) - 2 * n_win + 1):  # adjacent window means' differences
+                jd = (c[k + 2 * n_win] - 2.0 * c[k + n_win] + c[k]) / n_win
+                jump_ss += jd * jd
+                jump_n += 1
+            for k, lag in enumerate((0, l1, l2)):
+                sums[k] += sum(d[i] * d[i + lag] for i in range(len(d) - lag))
+                counts[k] += len(d) - lag
             lengths.append(len(d) * BLOCK_S)
-        s2 = ss / n_ss
-        c_l = sl / n_sl
-        tau = self._tau
-        var = s2
-        for _ in range(4):  # the finite segments' mean removal, corrected with the current tau
+        c0, c1, c2 = (s_ / n for s_, n in zip(sums, counts, strict=True))
+        tau, var_c = self._tau, max(c1, 1e-12)
+        t1, t2 = l1 * BLOCK_S, l2 * BLOCK_S
+        for _ in range(6):  # the segments' mean removal, corrected with the current tau
             gbar = sum(n * mean_variance_factor(n / tau) for n in lengths) / sum(lengths)
-            var = s2 / max(1e-3, 1.0 - gbar)
-            rho = min(0.999, max(1e-3, c_l / var + gbar))
-            tau = min(TAU_RANGE_S[1], max(TAU_RANGE_S[0], -lag * BLOCK_S / math.log(rho)))
+            a1, a2 = c1 + var_c * gbar, c2 + var_c * gbar
+            if a1 <= 0.0:
+                break
+            rho = min(0.999, max(1e-3, a2 / a1))
+            tau = min(TAU_RANGE_S[1], max(TAU_RANGE_S[0], (t2 - t1) / -math.log(rho)))
+            var_c = a1 * math.exp(t1 / tau)
+        gbar = sum(n * mean_variance_factor(n / tau) for n in lengths) / sum(lengths)
+        var_w = max(0.0, c0 + var_c * gbar - var_c)
         # a few seconds of history are few independent samples, N_eff = T / (2 tau): tau is
         # drawn towards PRIOR_TAU_S as if it were PRIOR_WEIGHT more of them (in log), and the
         # std reported is widened so that 2 std is the two-sided 95 % of a Student t with
@@ -238,9 +264,18 @@ class PayloadMass:
         n_eff = n_total * BLOCK_S / (2.0 * tau)
         tau = math.exp((n_eff * math.log(tau) + PRIOR_WEIGHT * math.log(PRIOR_TAU_S)) / (n_eff + PRIOR_WEIGHT))
         n_eff = n_total * BLOCK_S / (2.0 * tau)
-        self._sigma_rel = math.sqrt(var)
+        self._sigma_rel = math.sqrt(var_c)
+        self._sigma_w_rel = math.sqrt(var_w)
+        if jump_n:
+            self._jump_rel = math.sqrt(jump_ss / jump_n)
         self._tau = tau
         self._inflate = _t975(max(n_eff, 1.0)) / _t975(math.inf)
+
+    def _mean_std_rel(self, n_blocks: int) -> float:
+        """The relative std of a mean of n_blocks of the disturbance (module docstring)."""
+        var = (self._sigma_rel ** 2 * mean_variance_factor(n_blocks * BLOCK_S / self._tau)
+               + self._sigma_w_rel ** 2 / max(1, n_blocks))
+        return self._inflate * math.sqrt(var)
 
     # -- output ----------------------------------------------------------------------------
     def estimate(self) -> MassEstimate:
@@ -250,6 +285,5 @@ class PayloadMass:
         if self._seg_n == 0:
             return MassEstimate(nan, nan, since, t0, self._events, self._detected, self._sigma_rel, self._tau)
         mean = self._seg_sum / self._seg_n
-        window = self._seg_n * BLOCK_S
-        std = mean * self._sigma_rel * self._inflate * math.sqrt(mean_variance_factor(window / self._tau))
+        std = mean * self._mean_std_rel(self._seg_n)
         return MassEstimate(mean, std, since, t0, self._events, self._detected, self._sigma_rel, self._tau)

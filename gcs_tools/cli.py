@@ -44,6 +44,9 @@ def _demo(sub) -> None:
                         "as two processes in lockstep)")
     p.add_argument("--compare", action="store_true",
                    help="also the in-process comparison with the baselines (default: off)")
+    p.add_argument("--controller", choices=CONTROLLERS,
+                   help="fly the mission with this control law (px4: PX4's cascade) instead of the "
+                        "scenario's (default: the scenario's, ours)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (default: shown)")
     p.set_defaults(func="gcs_tools.demo:cmd_demo")
 

@@ -233,10 +233,11 @@ def format_summary(s: dict) -> str:
             if "mass_est_max_error_hover_pct" in e:
                 lines.append(f"      from 1 s on while it holds the point ({e['hover_s']:.1f} s): max |error| "
                              f"{e['mass_est_max_error_hover_pct']:.2f} %")
-            if e.get("mass_seg_hover_kg") is not None:
-                lines.append(f"      the mass since the event: {e['mass_seg_hover_kg']:.3f} ± "
-                             f"{e['mass_seg_hover_std_kg']:.3f} kg (1 sigma) at the end of that hold, "
-                             f"{e['mass_seg_end_kg']:.3f} ± {e['mass_seg_end_std_kg']:.3f} kg at the next event")
+            parts = [f"{e[f'mass_seg_{k}_kg']:.3f} ± {e[f'mass_seg_{k}_std_kg']:.3f} kg {where}"
+                     for k, where in (("hover", "at the end of that hold"), ("end", "at the next event"))
+                     if e.get(f"mass_seg_{k}_kg") is not None and e.get(f"mass_seg_{k}_std_kg") is not None]
+            if parts:
+                lines.append(f"      the mass since the event (1 sigma): {', '.join(parts)}")
     tr = s.get("tracking") or {}
     if tr.get("nav_rms_m") is not None:
 
@@ -300,6 +301,15 @@ def cmd_demo(args) -> int:
               f"--scenario or quadsitl up --scenario", file=sys.stderr)
         return 2
     out = Path(args.out) if args.out else Path("runs") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    controller = getattr(args, "controller", None)
+    if controller is not None:  # the scenario with that law, a file in the run's directory
+        from sim.scenario import scenario_variant
+
+        out.mkdir(parents=True, exist_ok=True)
+        variant = out / f"{sc.name}-{controller}.toml"
+        variant.write_text(scenario_variant(path, **{"fcu.controller": controller}))
+        path = str(variant)
+        args.scenario = path
     if args.in_process:
         from gcs_tools.demo_inproc import run_demo_inprocess
 

@@ -935,7 +935,10 @@ class Estimator:
         nav = self._delayed
         nav.t_usec = fix.time_usec
         nav.p[:] = fix.pos_ned_m
-        nav.v[:] = fix.vel_ned_mps if fix.vel_ned_mps is not None else _Z3
+        # a GPS starts from rest (as EKF2's alignment; a receiver's velocity noise, 0.2 m/s
+        # and more, would start the vehicle on the ground rising or sinking), its velocity
+        # fused from the next fix on; mocap brings none
+        nav.v[:] = fix.vel_ned_mps if fix.vel_ned_mps is not None and fix.source is not PositionSource.GPS else _Z3
         nav.q[:] = q
         nav.prev = None
         while self._imu and self._imu[0].time_usec <= fix.time_usec:

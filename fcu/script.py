@@ -149,6 +149,9 @@ class FlightRecord:
     results: list[tuple[float, str, str]] = field(default_factory=list)  # (sim s, step, MAV_RESULT / mission result)
     texts: list[tuple[float, str]] = field(default_factory=list)
     mass: list[tuple[float, float]] = field(default_factory=list)
+    # NAMED_VALUE_FLOAT MASS_SEG / MASS_STD: the mass since the last payload event, its std
+    mass_segment: list[tuple[float, str, float]] = field(default_factory=list)
+    gps_raw: tuple[int, int] | None = None  # the last GPS_RAW_INT's (fix_type, satellites)
     landed_disarmed_s: float | None = None
     armed_seen: bool = False
 
@@ -273,6 +276,10 @@ class ScriptedGround:
                     rec.texts.append((t_s, m.text))
                 elif kind == "NAMED_VALUE_FLOAT" and m.name == "MASS_EST":
                     rec.mass.append((t_s, m.value))
+                elif kind == "NAMED_VALUE_FLOAT" and m.name in ("MASS_SEG", "MASS_STD"):
+                    rec.mass_segment.append((t_s, m.name, m.value))
+                elif kind == "GPS_RAW_INT":
+                    rec.gps_raw = (m.fix_type, m.satellites_visible)
                 elif kind == "HEARTBEAT":
                     armed = bool(m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
                     rec.armed_seen |= armed

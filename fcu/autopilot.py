@@ -31,7 +31,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from contract.frames import VehicleState
+from contract.frames import VehicleState, pos_ned_to_zup
 from fcu.core.payload_mass import BLOCK_S, MassEstimate, PayloadMass
 from fcu.core.trajectory import FlatOutput, Reference
 from fcu.flight import FCU_COLUMNS, ActuatorCommand, FlightCore, FlightStatus, actuator_command
@@ -66,6 +66,7 @@ class Autopilot:
         self.estimator = estimator
         self._sensor_mode = False
         self._awaiting = False  # sensor mode, no estimate yet: motors at zero, no law stepped
+        self._resets_seen = 0  # the estimator's position resets the Commander has followed
         self._override: Vec4 | None = None
         self._ramp: float | None = None  # the take-off ramp's share of the core's command (None: none)
         self._now_us = 0
@@ -108,6 +109,7 @@ class Autopilot:
         if self.estimator is not None:
             self.estimator.reset()
         self._awaiting = False
+        self._resets_seen = 0
         self._override = None
         self._ramp = None
         self.mass.reset()
@@ -159,6 +161,11 @@ class Autopilot:
             return cmd
         if self._sensor_mode and self.estimator is not None:
             c.position_valid = self.estimator.xy_valid()
+            n, d = self.estimator.reset_delta
+            if n != self._resets_seen:
+                if n > self._resets_seen:  # (fewer: the estimator was reset, no step)
+                    c.on_position_reset(pos_ned_to_zup(d))
+                self._resets_seen = n
         c.update(state, now_us * 1e-6, wall_s)
         request = c.take_sysid_request()
         if request is not None:

@@ -208,7 +208,10 @@ class ScriptedGround:
         if step.do in ("arm", "disarm"):
             cmd, p = M.MAV_CMD_COMPONENT_ARM_DISARM, [1.0 if step.do == "arm" else 0.0] + [0.0] * 6
         elif step.do == "takeoff":
-            alt = nan if step.alt_m is None else link.home[2] + step.alt_m
+            # param7 AMSL: the vehicle's home (HOME_POSITION's altitude, as QGroundControl
+            # adds its relative takeoff altitude to), not the configured one: on a GPS home
+            # is where the receiver put the vehicle, metres off the configured altitude
+            alt = nan if step.alt_m is None else link.telemetry.home()[0][2] + step.alt_m
             cmd, p = M.MAV_CMD_NAV_TAKEOFF, [0.0, 0.0, 0.0, nan, nan, nan, alt]
         elif step.do == "land":
             cmd, p = M.MAV_CMD_NAV_LAND, [0.0, 0.0, 0.0, nan, nan, nan, nan]

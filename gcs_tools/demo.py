@@ -216,9 +216,16 @@ def tracking_summary(cols, flight) -> dict:
 
 
 def format_summary(s: dict) -> str:
-    lines = ["Tracking error per leg (|p - p_d|, m)", "  to item   from (s)    to (s)     rms      max"]
+    # on sensors also the flown state's (the estimate's) error: the truth's carries the
+    # estimate's own error, on a GPS metres of it
+    est = any(leg.get("rms_est_error_m") is not None for leg in s["legs"]) and bool((s.get("tracking") or {}).get("nav_rms_m"))
+    lines = ["Tracking error per leg (|p - p_d|, m" + ("; est: the estimate's |p_est - p_d|)" if est else ")"),
+             "  to item   from (s)    to (s)     rms      max" + ("  est rms" if est else "")]
     for leg in s["legs"]:
-        lines.append(f"  {leg['to_seq']:7d} {leg['from_s']:9.2f} {leg['to_s']:9.2f} {leg['rms_error_m']:8.4f} {leg['max_error_m']:8.4f}")
+        row = f"  {leg['to_seq']:7d} {leg['from_s']:9.2f} {leg['to_s']:9.2f} {leg['rms_error_m']:8.4f} {leg['max_error_m']:8.4f}"
+        if est and leg.get("rms_est_error_m") is not None:
+            row += f" {leg['rms_est_error_m']:8.4f}"
+        lines.append(row)
     lines.append("Payload events: m_hat against the true mass")
     for e in s["payload_events"]:
         st = "not within 2 %" if e["settle_2pct_s"] is None else f"within 2 % after {e['settle_2pct_s']:.2f} s"

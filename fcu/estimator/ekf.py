@@ -316,6 +316,11 @@ class Estimator:
         self._baro_last_usec: int | None = None
         self._n_baro = 0
         self._off = [0.0] * 6  # the output's smoothing offset: position (3), its rate (3), NED
+        self._reset_now = False  # a reset in this correction (not smoothed: reported instead)
+        # the position resets the output has shown, and the last one's step (NED, m): EKF2's
+        # xy/z_reset_counter and delta_xy/delta_z, for the setpoints to follow (reset_delta)
+        self._n_output_resets = 0
+        self._reset_delta_ned_m: Vec3 = _Z3
         # the local frame's origin in the fixes' frame (NED, m): a GPS's first fused fix, as
         # EKF2 sets its global origin there (the local position starts at zero); None: the
         # fixes' own frame (mocap's frame is the local frame)
@@ -391,6 +396,13 @@ class Estimator:
             return False
         P = self._P
         return max(P[0, 0], P[1, 1]) < self._src.healthy_pos_std_m ** 2
+
+    @property
+    def reset_delta(self) -> tuple[int, Vec3]:
+        """(how many position resets the output has shown, the last one's step of the output
+        position, NED m): a caller that sees the count change moves its setpoints by the step
+        (PX4: vehicle_local_position's xy/z_reset_counter, delta_xy, delta_z)."""
+        return self._n_output_resets, self._reset_delta_ned_m
 
     @property
     def accel_bias_frd_mps2(self) -> Vec3:
@@ -589,8 +601,18 @@ class Estimator:
             self._resync_output()
         else:
             self._transfer_correction(*before)
-        if self._src.output_tau_s > 0.0:  # the output's jump goes into the smoothing offset
-            o = self._off
+        o = self._off
+        if self._reset_now:
+            # a reset is not smoothed: the output steps to it at once (with what was still
+            # being smoothed) and says by how much, as EKF2 publishes its reset deltas and
+            # PX4's flight tasks restart their trajectories there; smoothing it instead
+            # would fly the vehicle across the reset's step (metres after an outage)
+            self._reset_now = False
+            self._reset_delta_ned_m = (out.p[0] - (out_before[0] - o[0]), out.p[1] - (out_before[1] - o[1]),
+                                       out.p[2] - (out_before[2] - o[2]))
+            self._n_output_resets += 1
+            o[:] = [0.0] * 6
+        elif self._src.output_tau_s > 0.0:  # the output's jump goes into the smoothing offset
             now = (out.p[0], out.p[1], out.p[2], out.v[0], out.v[1], out.v[2])
             for i in range(6):
                 o[i] += now[i] - out_before[i]
@@ -888,6 +910,7 @@ class Estimator:
         P[:, 3:6] = 0.0
         P[3, 3], P[4, 4], P[5, 5] = var
         self._n_resets += 1
+        self._reset_now = True
 
     # ------------------------------------------------------------------ init, output
     def _level(self, s: ImuSample) -> None:

@@ -344,8 +344,14 @@ class Commander(Navigator):
         self._sysid.finished(self)
 
     def land(self) -> Result:
-        if not self.armed or self.landed:
+        """AUTO.LAND where it is. On the ground and armed, accepted as PX4 does: idle or
+        landed already, nothing changes (its auto-disarm follows); in a flying mode that
+        ended on the ground (a hold the blind descent brought down) it lands there, and the
+        land detector's LANDED and auto-disarm follow."""
+        if not self.armed:
             return Result.DENIED
+        if self.landed and self.mode in GROUND_STATES:
+            return Result.ACCEPTED
         self.descend()
         return Result.ACCEPTED
 

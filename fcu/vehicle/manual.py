@@ -194,6 +194,11 @@ class AltitudeSetpoint:
     def done(self, t_s: float) -> bool:
         return False
 
+    def shift(self, delta_zup_m: Vec3) -> None:
+        """The estimate was reset: horizontally it tracks the vehicle (``track``) already;
+        the height's follower moves with the step."""
+        self._vz.shift(delta_zup_m)
+
     def retimed(self, t_s: float) -> AltitudeSetpoint:
         """Advanced from t_s on (not sampled while a take-off was held on the ground)."""
         self.t_s = t_s

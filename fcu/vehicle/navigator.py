@@ -12,7 +12,14 @@ from fcu.core.trajectory import FlatOutput
 from fcu.vehicle.config import CommanderConfig
 from fcu.vehicle.modes import GROUND_STATES, NOT_KEPT_AFTER_DISARM, Mode
 from fcu.vehicle.results import Result
-from fcu.vehicle.setpoints import Setpoint, SetpointLimits, plan_leg, stop_segment
+from fcu.vehicle.setpoints import (
+    Converging,
+    Setpoint,
+    SetpointLimits,
+    plan_leg,
+    reset_offset,
+    stop_segment,
+)
 from fcu.vehicle.speeds import SpeedOverrides
 
 Vec3 = tuple[float, float, float]
@@ -165,6 +172,28 @@ class Navigator:
             return
         self._pending = None
         self.segment = leg
+
+    def on_position_reset(self, delta_zup_m: Vec3) -> None:
+        """The position estimate stepped by delta_zup_m (m, an EKF reset): the setpoint steps
+        with it, so the vehicle is not flown across the step; a planned leg then converges
+        back to its plan and target within the limits (PX4's auto flight tasks restarting
+        their trajectory at the reset), a followed one (offboard velocity, the manual modes)
+        keeps the step, as PX4's manual tasks add it to their setpoint. A leg waiting for the
+        brake (_pending) keeps its target; home and the mission are places, not setpoints."""
+        d = tuple(float(x) for x in delta_zup_m)
+        if not any(d):
+            return
+        if self._ground_hold is not None:
+            g = self._ground_hold
+            self._ground_hold = FlatOutput((g.pos_zup_m[0] + d[0], g.pos_zup_m[1] + d[1], g.pos_zup_m[2] + d[2]),
+                                           yaw_zup_rad=g.yaw_zup_rad)
+        seg = self.segment
+        if seg is None:
+            return
+        if hasattr(seg, "shift"):
+            seg.shift(d)
+        else:
+            self.segment = Converging(seg, reset_offset(d, self.t_s, self.speed_mps, self._limits()))
 
     def hold_here(self) -> None:
         """Come to rest where the setpoint is (smoothly, if it is moving)."""

@@ -151,6 +151,12 @@ class VelocityFollower:
     def done(self, t_s: float) -> bool:
         return False
 
+    def shift(self, delta_zup_m: Vec3) -> None:
+        """The estimate was reset by delta_zup_m: the reference moves with it (the velocity
+        command stands), as PX4's manual and velocity setpoints add the reset's step."""
+        for i in range(3):
+            self.p[i] += delta_zup_m[i]
+
     def retimed(self, t_s: float) -> VelocityFollower:
         """Advanced from t_s on (not sampled while a take-off was held on the ground)."""
         self.t_s = t_s
@@ -238,7 +244,53 @@ class SetpointLimits:
     jerk_mps3: float  # peak jerk (vector norm)
 
 
-Setpoint = Segment | Path | VelocityFollower
+@dataclass
+class Converging:
+    """A planned setpoint after the estimate was reset: ``inner`` plus ``offset``, which
+    starts at the reset's step and comes to rest at zero (a rest-to-rest Segment). The
+    reference starts where the estimate now puts the setpoint (nothing steps in what the laws
+    see) and joins the plan it was flying, whose target is kept (PX4's auto flight tasks
+    restart their trajectory at the reset position and fly on to the same waypoint)."""
+
+    inner: Segment | Path | Converging
+    offset: Segment
+
+    def sample(self, t_s: float) -> FlatOutput:
+        f = self.inner.sample(t_s)
+        if self.offset.done(t_s):
+            return f
+        o = self.offset.sample(t_s)
+
+        def add(a: Vec3, b: Vec3) -> Vec3:
+            return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+        return FlatOutput(add(f.pos_zup_m, o.pos_zup_m), add(f.vel_zup_mps, o.vel_zup_mps),
+                          add(f.acc_zup_mps2, o.acc_zup_mps2), add(f.jerk_zup_mps3, o.jerk_zup_mps3),
+                          add(f.snap_zup_mps4, o.snap_zup_mps4), yaw_zup_rad=f.yaw_zup_rad,
+                          yaw_rate_zup_radps=f.yaw_rate_zup_radps, yaw_acc_zup_radps2=f.yaw_acc_zup_radps2)
+
+    def done(self, t_s: float) -> bool:
+        return self.inner.done(t_s) and self.offset.done(t_s)
+
+    def retimed(self, t_s: float) -> Converging:
+        dt = t_s - self.offset.t0_s
+        return Converging(self.inner.retimed(t_s), self.offset.retimed(self.offset.t0_s + dt))
+
+    @property
+    def p1(self) -> Vec3:
+        return self.inner.p1
+
+
+def reset_offset(delta_zup_m: Vec3, t0_s: float, speed_mps: float, limits: SetpointLimits) -> Segment:
+    """The offset a reset adds to a planned setpoint (Converging): from delta_zup_m (m) to
+    zero at rest, as short as the speed, climb, acceleration and jerk limits allow."""
+    dist = _norm(delta_zup_m)
+    T = max(1.0, PEAK_VEL * dist / speed_mps, PEAK_VEL * abs(delta_zup_m[2]) / limits.climb_mps,
+            math.sqrt(PEAK_ACC * dist / limits.accel_mps2), (PEAK_JERK * dist / limits.jerk_mps3) ** (1 / 3))
+    return Segment(tuple(delta_zup_m), (0.0, 0.0, 0.0), 0.0, 0.0, t0_s, T)
+
+
+Setpoint = Segment | Path | VelocityFollower | Converging
 
 
 def _norm(v: Vec3) -> float:

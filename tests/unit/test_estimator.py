@@ -294,6 +294,35 @@ def test_position_resets_on_a_huge_innovation_after_a_long_gap():
     assert abs(pos_zup_to_ned(st.pos_zup_m)[0] - 3.0) < 0.01
 
 
+@pytest.mark.parametrize("output_tau_s", [0.0, 0.5])
+def test_a_reset_steps_the_output_at_once_and_says_by_how_much(output_tau_s):
+    # GIVEN the 3 m jump after a 2 s gap above, with and without the output's smoothing
+    est = Estimator(EstimatorConfig(gravity_mps2=G_MPS2, output_tau_s=output_tau_s))
+    q = (1.0, 0.0, 0.0, 0.0)
+    hover = (0.0, 0.0, -G_MPS2)
+    seen, before = [], None
+    for k in range(1, 4001):
+        t_us = k * 1000
+        fixes = ()
+        if k % 10 == 0 and (k < 1000 or k >= 3000):
+            pos = (0.0, 0.0, -1.0) if k < 1000 else (3.0, 0.0, -1.0)
+            fixes = (PositionFix(t_us, pos, (0.001,) * 3, q_wxyz_ned_frd=q, att_std_rad=0.002),)
+        st = est.update(Measurements(t_us, (ImuSample(t_us, hover, (0.0, 0.0, 0.0)),), (), fixes))
+        n, delta = est.reset_delta
+        if n and not seen:
+            seen.append((k, delta, pos_zup_to_ned(st.pos_zup_m), before))
+        before = pos_zup_to_ned(st.pos_zup_m) if st is not None else None
+    # THEN the reset is not smoothed: the output is at the fix in the period it happens (a
+    # smoothed reset would fly the vehicle across it) and the step it reports is the one the
+    # output took, for the setpoints to follow (EKF2's reset counter and delta)
+    assert est.reset_delta[0] == 1 and len(seen) == 1
+    k, delta, after, prior = seen[0]
+    assert 3000 <= k < 3200
+    assert abs(after[0] - 3.0) < 0.01
+    np.testing.assert_allclose(np.subtract(after, prior), delta, atol=2e-3)
+    assert abs(delta[0] - 3.0) < 0.05
+
+
 def test_initialises_by_levelling_without_fix_attitude():
     # GIVEN position-only fixes (no attitude) on the same trajectory
     tr, out, _, _, statuses = run(seed=4, duration_s=20.0, with_attitude=False)

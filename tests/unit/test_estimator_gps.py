@@ -20,9 +20,10 @@ STEP_US = 1000
 QUIET_IMU = ImuConfig(gyro_noise_density_radps_rthz=0.0, gyro_random_walk_radps2_rthz=0.0,
                       accel_noise_density_mps2_rthz=0.0, accel_random_walk_mps3_rthz=0.0)
 POS = (0.0, 0.0, 10.0)  # at rest 10 m up (zup)
+CLASSIC = GpsConfig()  # PX4's gazebo-classic receiver (the default model)
 
 
-def fly(seconds: float, gps: GpsConfig = GpsConfig(), cfg: EstimatorConfig | None = None, seed: int = 1,
+def fly(seconds: float, gps: GpsConfig = CLASSIC, cfg: EstimatorConfig | None = None, seed: int = 1,
         imu: ImuConfig = QUIET_IMU, pos=lambda t: POS):
     """(t_s, estimate NED (n, 3), origin, statuses every 0.1 s, the fixes' arrival times)."""
     suite = SensorSuite(SensorConfig(truth=False, seed=seed, position="gps", gps=gps, imu=imu, mag=MagConfig()),

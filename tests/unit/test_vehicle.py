@@ -20,6 +20,7 @@ from fcu.vehicle import (
     Commander,
     Path,
     Segment,
+    VelocityFollower,
 )
 from sim.scenario import load_scenario
 from sim.simulation import Simulation
@@ -125,6 +126,57 @@ def test_takeoff_land_and_auto_disarm():
     rows, c = _fly(script, 20.0)
     assert not c.armed and c.mode != LANDED  # landed, then disarmed itself
     assert rows[-1, 6] < 0.1
+
+
+def test_land_on_the_ground_in_a_flying_mode_is_accepted_and_disarms():
+    # a hold that ended on the ground (as after a blind descent the regained position
+    # resumed): PX4 accepts NAV_LAND there and its land detector disarms the vehicle
+    seen = {}
+
+    def script(c, t):
+        if abs(t - 0.2) < 5e-4:
+            c.arm(True)
+            c.takeoff(1.5)
+        if abs(t - 10.0) < 5e-4:
+            c.fly_to((0.0, 0.0, -0.05), speed=0.7)  # down onto the ground, still in HOLD
+        if abs(t - 16.0) < 5e-4:
+            seen["before"] = (c.mode, c.landed, c.armed)
+            seen["land"] = c.land()
+
+    rows, c = _fly(script, 16.5)
+    assert seen["before"] == (HOLD, True, True) and seen["land"] == "ACCEPTED"
+    rows, c = _fly(script, 22.0)
+    assert not c.armed and rows[-1, 6] < 0.1
+
+
+def test_a_position_reset_steps_the_setpoint_with_it_then_joins_the_plan():
+    # GIVEN a leg to (3, 0, 2) under way; WHEN the estimate is reset by (1, -2, 0) mid-leg
+    c = Commander()
+    c.armed, c.mode, c.t_s = True, HOLD, 0.0
+    c.fly_to((3.0, 0.0, 2.0))
+    plan = c.segment
+    c.t_s = 1.0
+    before = c.setpoint_state()
+    c.on_position_reset((1.0, -2.0, 0.0))
+    after = c.setpoint_state()
+    # THEN the setpoint took the same step, its derivatives did not (nothing steps against
+    # the estimate in what the laws see) ...
+    np.testing.assert_allclose(np.subtract(after.pos_zup_m, before.pos_zup_m), (1.0, -2.0, 0.0), atol=1e-9)
+    np.testing.assert_allclose(after.vel_zup_mps, before.vel_zup_mps, atol=1e-9)
+    np.testing.assert_allclose(after.acc_zup_mps2, before.acc_zup_mps2, atol=1e-9)
+    # ... it converges back onto the plan smoothly, within the limits, and ends at its target
+    t = np.arange(1.0, 12.0, 0.001)
+    p = np.array([c.segment.sample(x).pos_zup_m for x in t])
+    dev = np.linalg.norm(p - np.array([plan.sample(x).pos_zup_m for x in t]), axis=1)
+    assert np.all(np.diff(dev[:-1]) <= 1e-9)  # the offset only shrinks
+    assert np.abs(np.diff(p, axis=0)).max() < 0.005  # m per ms: no step after the reset's
+    assert c.segment.p1 == (3.0, 0.0, 2.0) and c.segment.done(12.0)
+    assert c.segment.sample(12.0).pos_zup_m == pytest.approx((3.0, 0.0, 2.0))
+    # ... and a followed setpoint (offboard velocity) keeps the step
+    c.segment = VelocityFollower(c.setpoint_state(), c.t_s)
+    p0 = c.setpoint_state().pos_zup_m
+    c.on_position_reset((0.0, 0.5, 0.0))
+    assert c.setpoint_state().pos_zup_m[1] == pytest.approx(p0[1] + 0.5)
 
 
 def test_a_long_leg_cruises_at_the_speed_limit_and_stays_smooth():

@@ -285,12 +285,14 @@ def _ground(sub) -> None:
 
 def _bench(sub) -> None:
     p = sub.add_parser("bench", help="benchmarks (speed and memory; not tests) and the robustness grid")
-    p.add_argument("what", choices=["inproc", "lockstep", "soak", "robustness", "turbulence", "campaign", "all"],
+    p.add_argument("what", choices=["inproc", "lockstep", "soak", "robustness", "turbulence", "outdoor", "campaign",
+                                     "all"],
                    help="which benchmark; robustness: controllers x sensor noise x wind on one scenario, in "
                         "process, a table of fitness, z dip, m_hat settling and error, tilt and effort; "
                         "turbulence: m_hat and the mass since each payload event with its std over many wind "
                         "seeds of a turbulent scenario (mean error, 2-sigma coverage, sigma against the "
-                        "disturbance's bound); all: "
+                        "disturbance's bound); outdoor: demo_outdoor's mission over sensor seeds on a GPS, "
+                        "RTK and mocap, per controller, against issue 20's targets; all: "
                         "every speed figure in one run (in process, lockstep against its floor, Zenoh's cost, "
                         "the demo's wall time, cold start, RSS); campaign: runs/s of a campaign with 1 and 2 workers, Dask's "
                         "per-task overhead and a cluster estimate")
@@ -303,16 +305,17 @@ def _bench(sub) -> None:
     p.add_argument("--scenario", help="inproc, robustness, turbulence: scenario name or file (default: paper for "
                                       "inproc, realistic for robustness and turbulence); campaign: the SPEC "
                                       "(default: payload_sweep)")
-    p.add_argument("--seeds", type=int, default=40,
-                   help="turbulence: flights, each with its own wind and sensors seed (default: %(default)s)")
+    p.add_argument("--seeds", type=int, default=None,
+                   help="turbulence: flights, each with its own wind and sensors seed (default: 40); outdoor: "
+                        "sensor seeds per source and controller (default: 4)")
     p.add_argument("--samples", type=int, default=40,
                    help="campaign: samples flown per worker count (default: %(default)s)")
     p.add_argument("--duration", type=float,
                    help="inproc, lockstep, all, robustness: sim time to run (s; default: the scenario's for "
                         "inproc and robustness; 20 for lockstep and all, whose floor runs as many 1 ms periods)")
-    p.add_argument("--controllers", default="ours,px4,pd",
-                   help="robustness: comma-separated from ours,clatc,asmc,pd,px4; ours flies the scenario's "
-                        "mass law (default: %(default)s)")
+    p.add_argument("--controllers", default=None,
+                   help="robustness, outdoor: comma-separated from ours,clatc,asmc,pd,px4; ours flies the "
+                        "scenario's mass law (default: ours,px4,pd for robustness, ours,px4 for outdoor)")
     p.add_argument("--noise", default="0,1,2,4",
                    help="robustness: sensor-noise scales >= 0, each multiplying every noise density, bias walk "
                         "and std of the scenario's [sensors]; 0 = no noise on the same sensor path, its "
@@ -324,10 +327,11 @@ def _bench(sub) -> None:
                    help="robustness: the sensors' seed in every run, the wind's seed + 1 (default: the "
                         "scenario's seeds); turbulence: the seeds are this + 1 .. + --seeds (default: 0)")
     p.add_argument("--workers", type=int, default=2,
-                   help="robustness, turbulence: runs in parallel, one process each (default: %(default)s)")
+                   help="robustness, turbulence, outdoor: runs in parallel, one process each (default: %(default)s)")
     p.add_argument("--markdown", metavar="FILE",
-                   help="robustness: also write the table as Markdown to this file (default: none)")
-    p.add_argument("--no-progress", action="store_true", help="robustness: no progress bar (default: shown)")
+                   help="robustness, turbulence, outdoor: also write the table as Markdown to this file (default: none)")
+    p.add_argument("--no-progress", action="store_true",
+                   help="robustness, turbulence, outdoor: no progress bar (default: shown)")
     p.add_argument("--profile", action="store_true", help="inproc: also print a cProfile of the loop (default: off)")
     p.add_argument("--json", metavar="FILE", help="write the figures (robustness: every run's metrics) to this "
                                                   "JSON file (default: none)")

@@ -107,6 +107,15 @@ def _segment_mass(cols, t, i: int, j: int, t_at: float) -> dict:
     return out
 
 
+def _dip(z_d: np.ndarray, z: np.ndarray, pre: np.ndarray, sel: np.ndarray) -> float | None:
+    """The largest z_d - z over ``sel`` against its mean over ``pre`` (m); None without data."""
+    ok_pre, ok_sel = pre & np.isfinite(z) & np.isfinite(z_d), sel & np.isfinite(z) & np.isfinite(z_d)
+    if not ok_sel.any():
+        return None
+    offset = float(np.mean(z_d[ok_pre] - z[ok_pre])) if ok_pre.any() else 0.0
+    return float(np.max(z_d[ok_sel] - z[ok_sel]) - offset)
+
+
 def _setpoint_speed(cols) -> np.ndarray:
     t = cols["t_s"]
     if len(t) < 3:
@@ -158,6 +167,9 @@ def summarise_flight(cols, flight) -> dict:
             "mass_est_mean_error_pct": float(100 * np.mean(rel)), "mass_est_std_pct": float(100 * np.std(rel)),
             "mass_est_max_error_pct": float(100 * np.max(np.abs(rel))),
             "max_altitude_dip_m": float(np.max(cols["z_m_d"][dip_sel] - z[dip_sel]) - offset),
+            # the same dip of the flown state (the estimate): on a GPS the truth's carries the
+            # receiver's own drift over those 3 s, which no controller sees
+            "max_altitude_dip_est_m": _dip(cols["z_m_d"], cols["z_m_est"], pre, dip_sel),
             "mass_est_max_error_hover_pct": float(100 * np.max(hover_err)),
             "hover_s": float(hover_end - t[i]),
             **_segment_mass(cols, t, i, j, hover_end),
@@ -227,11 +239,14 @@ def format_summary(s: dict) -> str:
             row += f" {leg['rms_est_error_m']:8.4f}"
         lines.append(row)
     lines.append("Payload events: m_hat against the true mass")
+    on_gps = (s.get("tracking") or {}).get("gps_rms_m") is not None
     for e in s["payload_events"]:
         st = "not within 2 %" if e["settle_2pct_s"] is None else f"within 2 % after {e['settle_2pct_s']:.2f} s"
+        dip_est = e.get("max_altitude_dip_est_m")
+        flown = f" (the estimate's {1000 * dip_est:.0f} mm)" if on_gps and dip_est is not None else ""
         lines.append(f"  t = {e['t_s']:6.2f} s  {e['mass_before_kg']:.3f} -> {e['mass_after_kg']:.3f} kg: "
                      f"m_hat {e['mass_est_end_kg']:.3f} kg ({e['mass_est_error_end_pct']:+.2f} %) {st}; "
-                     f"largest altitude dip {1000 * e['max_altitude_dip_m']:.0f} mm")
+                     f"largest altitude dip {1000 * e['max_altitude_dip_m']:.0f} mm{flown}")
         if "mass_est_mean_error_pct" in e:
             fw = "never" if e.get("first_within_2pct_s") is None else f"{e['first_within_2pct_s']:.2f} s"
             lines.append(f"      from 0.5 s on: m_hat mean error {e['mass_est_mean_error_pct']:+.2f} %, std "

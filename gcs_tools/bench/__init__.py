@@ -32,6 +32,10 @@ def cmd_bench(args) -> int:
         from gcs_tools.bench.robustness import cmd_robustness
 
         return cmd_robustness(args)
+    if args.what == "outdoor":
+        from gcs_tools.bench.outdoor import cmd_outdoor
+
+        return cmd_outdoor(args)
     if args.what == "turbulence":
         from gcs_tools.bench.turbulence import cmd_turbulence
 

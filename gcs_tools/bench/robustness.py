@@ -390,7 +390,8 @@ def cmd_robustness(args) -> int:
         w0, w1 = sc.fitness_window_s
         changes = {"duration_s": args.duration,
                    "metrics.fitness_window_s": [w0 if w0 < args.duration else 0.0, args.duration]}
-    summary = run_robustness(args.scenario or DEFAULT_SCENARIO, args.controllers, args.noise, args.wind,
+    summary = run_robustness(args.scenario or DEFAULT_SCENARIO, args.controllers or ",".join(DEFAULT_CONTROLLERS),
+                             args.noise, args.wind,
                              seed=args.seed, workers=args.workers, changes=changes,
                              progress=not args.no_progress)
     print_table(summary)

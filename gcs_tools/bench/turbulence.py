@@ -219,7 +219,7 @@ def _json_safe(obj):
 def cmd_turbulence(args) -> int:
     """`quadsitl bench turbulence`: fly the seeds, print the report, write --json / --markdown."""
     try:
-        summary = run_turbulence(args.scenario or DEFAULT_SCENARIO, args.seeds, args.seed or 0, args.workers,
+        summary = run_turbulence(args.scenario or DEFAULT_SCENARIO, args.seeds or DEFAULT_SEEDS, args.seed or 0, args.workers,
                                  progress=not args.no_progress)
     except ValueError as exc:
         print(f"quadsitl: error: {exc}", file=sys.stderr)

@@ -99,6 +99,7 @@ def summarise(result: RunResult, scenario: Scenario) -> dict:
         "mass_true_final_kg": float(c["mass_true_kg"][-1]),
         "z_offset_after_step_m": z_offset,
         "w3_hat_final_kgm2": [float(c[f"w3_hat_{a}"][-1]) for a in "pqr"],
+        "w3_at_bound_pct": _w3_at_bound_pct(c, result.config) if ok else None,
         "sweeps": sweep_metrics(c, result.config.excitation, steps) if ok else [],
         "saturated_fraction": float(np.mean(c["saturated"])),
         "diverged_at_s": result.diverged_at_s,
@@ -109,6 +110,20 @@ def summarise(result: RunResult, scenario: Scenario) -> dict:
         "delay_steps": result.config.delay_steps,
         "gamma_m": result.config.thrust.gamma,
     }
+
+
+def _w3_at_bound_pct(c, config) -> list[float] | None:
+    """Per axis (p, q, r), the share of the run's samples (%) with w3_hat at its projection
+    bound (config.rate.inertia_bounds_scale x the nominal inertia); None without one."""
+    if config.rate.inertia_bounds_scale is None:
+        return None
+    lo, hi = config.rate.inertia_bounds_scale
+    out = []
+    for a, nominal in zip("pqr", config.vehicle.inertia_nominal_kgm2, strict=True):
+        w = c[f"w3_hat_{a}"]
+        tol = 1e-9 * nominal
+        out.append(float(100.0 * np.mean((np.abs(w - lo * nominal) <= tol) | (np.abs(w - hi * nominal) <= tol))))
+    return out
 
 
 def write_csv(path: Path, cols: dict[str, np.ndarray]) -> None:
@@ -156,6 +171,11 @@ def format_tables(summary: dict) -> str:
                      if e["mhat_err_pct"] is not None else "")
             lines.append(f"      {e['kind']} at {e['t_s']:.2f} s (true {e['mass_true_kg']:.3f} kg): {st}{stats}, "
                          f"z dip {e['z_dip_mm']:+.1f} mm")
+    bounded = [r for r in runs if r.get("w3_at_bound_pct") is not None and r["controller"] in ("ours", "clatc")]
+    if bounded:
+        lines += ["", "w3_hat (the inertia estimate) at its projection bound, % of the run (p, q, r)"]
+        for r in bounded:
+            lines.append(f"  {r['run']:<14} " + ", ".join(f"{v:.1f} %" for v in r["w3_at_bound_pct"]))
     if any(r.get("sweeps") for r in runs):
         lines += ["", "Inertia estimate after each system-identification sweep (within 15 % for good)"]
         for r in runs:

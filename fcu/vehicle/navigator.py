@@ -82,7 +82,7 @@ class Navigator:
     # -- the Reference FlightCore flies ----------------------------------------------
     def sample(self, t_s: float) -> FlatOutput:
         if self._ground_hold is not None:
-            return self._ground_hold
+            return self._held_on_ground()
         if self.segment is None:
             p = self.state.pos_zup_m if self.state is not None else self.home_zup_m
             return FlatOutput((p[0], p[1], p[2]), yaw_zup_rad=self._yaw())
@@ -142,17 +142,38 @@ class Navigator:
         """A mode that leaves the ground waits on the ground for the motors."""
         return self._ground_hold is not None
 
+    def _held_on_ground(self) -> FlatOutput:
+        """The setpoint while a take-off waits on the ground: the hold's height and heading,
+        horizontally wherever the estimate puts the vehicle. No horizontal correction on the
+        ground (PX4's FlightTaskTakeoff leaves the ground level): on a GPS the estimate
+        wanders decimetres while the motors spool up and ramp, and a position loop chasing
+        that would tilt the ramping thrust and tip the vehicle over its feet."""
+        g = self._ground_hold
+        if self.state is None:
+            return g
+        p = self.state.pos_zup_m
+        return FlatOutput((p[0], p[1], g.pos_zup_m[2]), yaw_zup_rad=g.yaw_zup_rad)
+
     def release_ground_hold(self, t_s: float) -> None:
         """The motors are ready: the held mode's setpoint starts at t_s, from the ground
         (unless it was held no longer than the update it was asked for in: then it has not
-        waited and runs on from when it was planned)."""
+        waited and runs on from when it was planned), where the vehicle is: the plan, made
+        from where it was held, converges back onto its course within the limits (PX4's
+        take-off eases into its horizontal target)."""
         if self._ground_hold_ticks > 1 and self.segment is not None:
             self.segment = self.segment.retimed(t_s)
-        self._ground_hold = None
+        now = self._held_on_ground()
+        g, self._ground_hold = self._ground_hold, None
+        d = (now.pos_zup_m[0] - g.pos_zup_m[0], now.pos_zup_m[1] - g.pos_zup_m[1], 0.0)
+        if self.segment is not None and any(d):
+            if hasattr(self.segment, "shift"):  # a followed setpoint goes on from there
+                self.segment.shift(d)
+            else:
+                self.segment = Converging(self.segment, reset_offset(d, t_s, self.speed_mps, self._limits()))
 
     def setpoint_state(self) -> FlatOutput:
         if self._ground_hold is not None:
-            return self._ground_hold
+            return self._held_on_ground()
         if self.segment is not None:
             return self.segment.sample(self.t_s)
         p = self.state.pos_zup_m if self.state is not None else self.home_zup_m

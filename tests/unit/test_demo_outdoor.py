@@ -129,3 +129,22 @@ def test_an_outage_longer_than_the_descent_lands_blind_and_disarms():
     assert not any("position regained" in text for text in said), said
     assert record.landed_disarmed_s is not None and 17.0 < record.landed_disarmed_s < 25.0
     assert abs(run.cols["z_m"][-1]) < 0.05  # on the ground (the run ends once disarmed)
+
+
+def test_the_take_off_leaves_the_ground_level_while_the_gps_wanders():
+    # GIVEN sensor seed 4, whose receiver moves the estimate 0.4 m while the motors spool up
+    # and ramp (4 s); the setpoint used to stay where the vehicle armed, and the position loop
+    # tilted the ramping thrust towards it: 22 deg on the ground, then 103 deg in the air
+    sc = _scenario("demo_outdoor", duration_s=12.0, **{"metrics.fitness_window_s": [0.0, 12.0], "sensors.seed": 4})
+    steps = load_script(str(resources.files("sim.scenarios").joinpath("demo_script.toml")))
+    run, record = run_ground_inproc(sc, steps)
+    c, t = run.cols, run.cols["t_s"]
+    tilt = np.degrees(np.arccos(np.cos(c["phi_rad"]) * np.cos(c["theta_rad"])))
+    # THEN no horizontal correction on the ground (PX4's take-off leaves it level; measured
+    # 4.3 deg on the feet in the wind), a clean climb (16 deg at the lift-off into the 2 m/s
+    # wind), and at 3 m the estimate on its setpoint (measured 86 mm at worst)
+    assert np.max(tilt[(c["z_m"] < 0.02) & (t > 1.0)]) < 8.0
+    assert np.max(tilt) < 25.0
+    e = np.hypot(c["x_m_est"] - c["x_m_d"], c["y_m_est"] - c["y_m_d"])
+    assert np.nanmax(e[t > 8.0]) < 0.2
+    assert not any("cannot carry" in text for _, text in record.texts), record.texts

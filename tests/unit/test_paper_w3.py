@@ -73,3 +73,16 @@ def test_predicted_acceleration_drives_w3_off_while_m_hat_is_wrong(monkeypatch):
     # then sits near 0.10 until the step; differences: it stays at 0.16-0.17.
     assert _w3p_peak(monkeypatch, "analytic") > 0.35
     assert _w3p_peak(monkeypatch, "difference") < 0.2
+
+
+def test_the_share_of_the_run_at_a_projection_bound():
+    from fcu.config import preset
+    from gcs_tools.paper import _w3_at_bound_pct
+
+    cfg = preset("practical")  # bounds 0.5-2 x (0.16, 0.16, 0.32)
+    n = 8
+    cols = {"w3_hat_p": np.full(n, 0.16), "w3_hat_q": np.full(n, 0.16), "w3_hat_r": np.full(n, 0.32)}
+    cols["w3_hat_p"][:2] = 0.08   # at the lower bound a quarter of the run
+    cols["w3_hat_q"][:4] = 0.32   # at the upper bound half of it
+    cols["w3_hat_r"][:1] = 0.3201  # near a bound is not at it
+    assert _w3_at_bound_pct(cols, cfg) == [25.0, 50.0, 0.0]

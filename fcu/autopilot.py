@@ -73,7 +73,7 @@ class Autopilot:
         # the mass since the last payload event (fcu.core.payload_mass), fed in blocks
         self.mass = PayloadMass()
         core.payload_mass = self.mass
-        self._mass_estimate: MassEstimate = self.mass.estimate()
+        self._mass_estimate: MassEstimate | None = self.mass.estimate()
         self._block: list | None = None  # [t0_us, periods, thrust sum (N), accel sum FRD (3), samples, vz0]
         self._accel_frd: tuple | None = None  # this period's accelerometer (sensor mode)
         self._gripper = 0.0
@@ -121,6 +121,11 @@ class Autopilot:
 
     def mass_estimate(self) -> MassEstimate:
         """The mass since the last payload event with its std (fcu.core.payload_mass)."""
+        return self._current_mass()
+
+    def _current_mass(self) -> MassEstimate:
+        if self._mass_estimate is None:
+            self._mass_estimate = self.mass.estimate()
         return self._mass_estimate
 
     def estimate(self, meas) -> VehicleState | None:
@@ -170,7 +175,8 @@ class Autopilot:
         request = c.take_sysid_request()
         if request is not None:
             self._sysid(request, now_us)
-        self.core.set_adaptation_frozen(c.adaptation_frozen)
+        frozen = c.adaptation_frozen
+        self.core.set_adaptation_frozen(frozen)
         cmd = self.core.step(state, now_us, c)
         if c.sysid_active and not self.core.sweeps_pending(now_us):
             c.sysid_finished()
@@ -182,10 +188,10 @@ class Autopilot:
             self._override = (idle + p * (m1 - idle), idle + p * (m2 - idle), idle + p * (m3 - idle),
                               idle + p * (m4 - idle))
         motors = self._override or cmd.motor_thrust_n
-        self._mass_period(state, now_us, motors, c)
+        self._mass_period(state, now_us, motors, c, frozen)
         return actuator_command(now_us, motors, c.gripper)
 
-    def _mass_period(self, state: VehicleState, now_us: int, motors: Vec4, c) -> None:
+    def _mass_period(self, state: VehicleState, now_us: int, motors: Vec4, c, frozen: bool = True) -> None:
         """This period's share of the mass estimator's block (BLOCK_S): the thrust sent, the
         accelerometer (sensor mode) or the velocity at the block's start (exact state); a
         finished block goes to PayloadMass as (T cos phi cos theta + D_z, z'' + g). Only in
@@ -198,7 +204,7 @@ class Autopilot:
                 if c.gripper != 0.0:
                     self.mass.event(now_us * 1e-6)
                 self._gripper = c.gripper
-            airborne = not c.adaptation_frozen  # in flight, clear of the ground (as the mass law)
+            airborne = not frozen  # in flight, clear of the ground (as the mass law)
         else:
             if not self._airborne:
                 ph, th, _ = state.euler_zup_rad
@@ -247,7 +253,7 @@ class Autopilot:
             f_z = (state.vel_zup_mps[2] - b[7]) / ((now_us - b[0]) * 1e-6) + g
         force = thrust * cph * cth + self.core.drag_z_n(state, thrust)
         self.mass.add(now_us * 1e-6, force, f_z)
-        self._mass_estimate = self.mass.estimate()
+        self._mass_estimate = None  # computed when asked for (_current_mass)
 
     def inertia_id_status(self):
         """The core's inertia identifier status (None while it is off)."""
@@ -273,7 +279,7 @@ class Autopilot:
         an estimate: no setpoint, NaN; the estimates at their initial values)."""
         if self._awaiting:
             return self._awaiting_row()
-        m = self._mass_estimate
+        m = self._current_mass()
         row = self.core.row()
         if self._override is None:
             return (*row, m.mass_kg, m.std_kg)

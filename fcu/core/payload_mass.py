@@ -49,6 +49,8 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
+import numpy as np
+
 BLOCK_S = 0.02          # measurements are averaged over blocks of this length
 GUARD_S = 0.1           # after an event, this long of the motors' response is left out
 HISTORY_S = 60.0        # the disturbance statistics come from this much of the past
@@ -65,6 +67,42 @@ DETECT_SIGMAS = 3.0     # ... and at least this many sigma of the disturbance's 
 MIN_DETECT_SEGMENT_S = 0.5  # a segment this long before a step in it is looked for
 MIN_SPECIFIC_FORCE_MPS2 = 3.0  # blocks with less vertical specific force (free fall) are left out
 TAU_RANGE_S = (0.02, 30.0)
+
+
+class _History:
+    """The last ``size`` blocks' (segment id, y), oldest first: a ring of two arrays (the
+    statistics read them with numpy, every STATS_EVERY_S)."""
+
+    def __init__(self, size: int) -> None:
+        self._sid = np.zeros(size, dtype=np.int64)
+        self._y = np.zeros(size)
+        self._end = 0  # where the next block goes
+        self._n = 0
+
+    def __len__(self) -> int:
+        return self._n
+
+    def append(self, sid: int, y: float) -> None:
+        size = len(self._y)
+        self._sid[self._end] = sid
+        self._y[self._end] = y
+        self._end = (self._end + 1) % size
+        self._n = min(self._n + 1, size)
+
+    def pop(self) -> None:
+        """Drop the newest block."""
+        if self._n:
+            self._end = (self._end - 1) % len(self._y)
+            self._n -= 1
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """(segment ids, y), oldest first (copies)."""
+        size, n, end = len(self._y), self._n, self._end
+        start = (end - n) % size
+        if start + n <= size:
+            return self._sid[start:start + n].copy(), self._y[start:start + n].copy()
+        return (np.concatenate((self._sid[start:], self._sid[:end])),
+                np.concatenate((self._y[start:], self._y[:end])))
 
 
 def _t975(nu: float) -> float:
@@ -111,8 +149,7 @@ class PayloadMass:
     z'' + g (zup, m/s^2)."""
 
     def __init__(self) -> None:
-        n_hist = int(round(HISTORY_S / BLOCK_S))
-        self._hist: deque[tuple[int, float]] = deque(maxlen=n_hist)  # (segment id, y) per block
+        self._hist = _History(int(round(HISTORY_S / BLOCK_S)))  # (segment id, y) per block
         self._seg = 0
         self._seg_t0: float | None = None
         self._seg_n = 0            # blocks in the segment's mean (after the guard)
@@ -153,7 +190,7 @@ class PayloadMass:
             return
         self._seg_n += 1
         self._seg_sum += y
-        self._hist.append((self._seg, y))
+        self._hist.append(self._seg, y)
         if self._stats_t is None or t_s - self._stats_t >= STATS_EVERY_S:
             self._stats_t = t_s
             self._update_statistics()
@@ -184,12 +221,13 @@ class PayloadMass:
             recent.popleft()
         if self._seg_n * BLOCK_S < MIN_DETECT_SEGMENT_S or len(recent) < 2 * n_win:
             return False
-        window = list(recent)
-        before = sum(v for _, v in window[:n_win]) / n_win
-        after = sum(v for _, v in window[n_win:]) / n_win
+        ys = [v for _, v in recent]
+        before = sum(ys[:n_win]) / n_win
+        after = sum(ys[n_win:]) / n_win
         mean = self._seg_sum / self._seg_n
         if abs(after - before) <= max(DETECT_MIN_STEP, DETECT_SIGMAS * self._jump_rel) * mean:
             return False
+        window = list(recent)
         # dated to the after-window's first block past half the jump; the blocks from there
         # went into the old segment (all but this one): out again
         jump = after - before
@@ -206,7 +244,7 @@ class PayloadMass:
             if tv - t_change >= GUARD_S:
                 self._seg_n += 1
                 self._seg_sum += v
-                self._hist.append((self._seg, v))
+                self._hist.append(self._seg, v)
         return True
 
     # -- the disturbance's statistics ------------------------------------------------------
@@ -216,12 +254,12 @@ class PayloadMass:
         within-segment deviations: its autocovariances at lags STATS_LAGS_S give tau and
         sigma_c (the white part has none), the variance sigma_w; each corrected for the
         segments' finite length (their mean removed: - sigma_c^2 g(T / tau))."""
-        segs: dict[int, list[float]] = {}
-        for sid, y in self._hist:
-            segs.setdefault(sid, []).append(y)
+        sid, ys = self._hist.arrays()
         l1, l2 = (max(1, round(lag / BLOCK_S)) for lag in STATS_LAGS_S)
         min_n = max(l2 + 2, round(MIN_SEGMENT_S / BLOCK_S))
-        usable = [v for v in segs.values() if len(v) >= min_n]
+        # the segments are runs of one id (ids only grow): split where the id changes
+        cuts = np.flatnonzero(np.diff(sid)) + 1
+        usable = [v for v in np.split(ys, cuts) if len(v) >= min_n]
         n_total = sum(len(v) for v in usable)
         if n_total * BLOCK_S < MIN_STATS_S:
             return
@@ -231,17 +269,15 @@ class PayloadMass:
         n_win = round(DETECT_S / BLOCK_S)
         jump_ss, jump_n = 0.0, 0
         for v in usable:
-            m = sum(v) / len(v)
-            d = [(x - m) / m for x in v]
-            c = [0.0]
-            for x in d:
-                c.append(c[-1] + x)
-            for k in range(len(d) - 2 * n_win + 1):  # adjacent window means' differences
-                jd = (c[k + 2 * n_win] - 2.0 * c[k + n_win] + c[k]) / n_win
-                jump_ss += jd * jd
-                jump_n += 1
+            m = float(v.mean())
+            d = (v - m) / m
+            c = np.concatenate(((0.0,), np.cumsum(d)))
+            if len(d) >= 2 * n_win:  # adjacent window means' differences
+                jd = (c[2 * n_win:] - 2.0 * c[n_win:len(c) - n_win] + c[:len(c) - 2 * n_win]) / n_win
+                jump_ss += float(jd @ jd)
+                jump_n += len(jd)
             for k, lag in enumerate((0, l1, l2)):
-                sums[k] += sum(d[i] * d[i + lag] for i in range(len(d) - lag))
+                sums[k] += float(d[:len(d) - lag] @ d[lag:])
                 counts[k] += len(d) - lag
             lengths.append(len(d) * BLOCK_S)
         c0, c1, c2 = (s_ / n for s_, n in zip(sums, counts, strict=True))

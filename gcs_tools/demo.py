@@ -230,7 +230,8 @@ def tracking_summary(cols, flight) -> dict:
 def format_summary(s: dict) -> str:
     # on sensors also the flown state's (the estimate's) error: the truth's carries the
     # estimate's own error, on a GPS metres of it
-    est = any(leg.get("rms_est_error_m") is not None for leg in s["legs"]) and bool((s.get("tracking") or {}).get("nav_rms_m"))
+    est = (any(leg.get("rms_est_error_m") is not None for leg in s["legs"])
+           and ((s.get("tracking") or {}).get("nav_rms_m") or 0.0) > 1e-3)
     lines = ["Tracking error per leg (|p - p_d|, m" + ("; est: the estimate's |p_est - p_d|)" if est else ")"),
              "  to item   from (s)    to (s)     rms      max" + ("  est rms" if est else "")]
     for leg in s["legs"]:
@@ -243,10 +244,10 @@ def format_summary(s: dict) -> str:
     for e in s["payload_events"]:
         st = "not within 2 %" if e["settle_2pct_s"] is None else f"within 2 % after {e['settle_2pct_s']:.2f} s"
         dip_est = e.get("max_altitude_dip_est_m")
-        flown = f" (the estimate's {1000 * dip_est:.0f} mm)" if on_gps and dip_est is not None else ""
+        flown = f" (the estimate's {round(1000 * dip_est)} mm)" if on_gps and dip_est is not None else ""
         lines.append(f"  t = {e['t_s']:6.2f} s  {e['mass_before_kg']:.3f} -> {e['mass_after_kg']:.3f} kg: "
                      f"m_hat {e['mass_est_end_kg']:.3f} kg ({e['mass_est_error_end_pct']:+.2f} %) {st}; "
-                     f"largest altitude dip {1000 * e['max_altitude_dip_m']:.0f} mm{flown}")
+                     f"largest altitude dip {round(1000 * e['max_altitude_dip_m'])} mm{flown}")
         if "mass_est_mean_error_pct" in e:
             fw = "never" if e.get("first_within_2pct_s") is None else f"{e['first_within_2pct_s']:.2f} s"
             lines.append(f"      from 0.5 s on: m_hat mean error {e['mass_est_mean_error_pct']:+.2f} %, std "

@@ -56,7 +56,9 @@ def test_children_are_stopped_by_pid_last_started_first(tmp_path):
 
 
 def test_a_signal_to_the_launcher_is_forwarded_to_every_child(tmp_path):
-    # GIVEN two children under a stack that forwards without raising
+    # GIVEN two children under a stack that forwards without raising (SIGINT's handler before
+    # it: Python's default, or SIG_IGN when this runs as a background job of a shell)
+    before = signal.getsignal(signal.SIGINT)
     with Stack(interrupt=False) as st:
         kids = [st.start(n, _fake(tmp_path, n)) for n in ("a", "b")]
         for k in kids:
@@ -67,7 +69,7 @@ def test_a_signal_to_the_launcher_is_forwarded_to_every_child(tmp_path):
         assert all(st.wait(k, 10.0) == 0 for k in kids)
         assert st.interrupted == signal.SIGINT
     assert sorted(_stops(tmp_path)) == [["a", "SIGINT"], ["b", "SIGINT"]]
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    assert signal.getsignal(signal.SIGINT) is before  # restored
 
 
 def test_the_fcu_ports_are_read_from_the_contract_lines(tmp_path, monkeypatch):

@@ -78,14 +78,14 @@ def test_m_hat_and_the_mass_since_the_event_follow_each_payload_event(demo):
         assert during and all(abs(v / e["mass_after_kg"] - 1) < 0.03 for v in during), (e, during)
 
 
-OUTAGE_S = (12.0, 20.0)
+OUTAGE_S = (14.0, 24.0)  # the 10 s
 
 
 @pytest.fixture(scope="module")
 def outage():
-    # the outdoor vehicle: take off to 3 m, hold, lose the GPS for 8 s, land
-    steps = [Step(0.5, "arm", wait="armable"), Step(1.0, "takeoff", alt_m=3.0), Step(26.0, "land")]
-    sc = _scenario("outdoor", duration_s=45.0, **{"metrics.fitness_window_s": [0.0, 45.0],
+    # the outdoor vehicle: take off to 5 m, hold, lose the GPS for 10 s, land
+    steps = [Step(0.5, "arm", wait="armable"), Step(1.0, "takeoff", alt_m=5.0), Step(30.0, "land")]
+    sc = _scenario("outdoor", duration_s=47.0, **{"metrics.fitness_window_s": [0.0, 47.0],
                                                  "sensors.gps.outages_s": [list(OUTAGE_S)]})
     texts: list[str] = []
     run, record = run_ground_inproc(sc, steps, log=texts.append)
@@ -108,11 +108,11 @@ def test_a_gps_outage_descends_blind_then_resumes_the_mode_it_was_in(outage):
     blind = (t >= lost[0]) & (t <= back[0])
     held = (t >= OUTAGE_S[0] - 2.0) & (t < OUTAGE_S[0])
     assert np.min(c["z_m"][blind]) < np.mean(c["z_m"][held]) - 0.2
-    assert np.min(c["z_m"][(t > 6.0) & (t < 26.0)]) > 0.3
+    assert np.min(c["z_m"][(t > 8.0) & (t < 30.0)]) > 0.3
     drift = np.hypot(c["x_m"][blind] - np.mean(c["x_m"][held]), c["y_m"][blind] - np.mean(c["y_m"][held]))
     assert np.max(drift) < 5.0
     # ... then it lands and disarms on the script's land
-    assert record.landed_disarmed_s is not None and 26.0 < record.landed_disarmed_s < 45.0
+    assert record.landed_disarmed_s is not None and 30.0 < record.landed_disarmed_s < 47.0
 
 
 def test_an_outage_longer_than_the_descent_lands_blind_and_disarms():

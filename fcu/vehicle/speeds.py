@@ -14,7 +14,9 @@ from fcu.vehicle.config import CommanderConfig
 from fcu.vehicle.results import Result
 
 SPEED_MIN_MPS = 0.1  # slower is refused ...
-SPEED_MAX_MPS = 15.0  # ... faster is capped
+SPEED_MAX_MPS = 15.0  # ... a faster horizontal speed is capped here (MPC_XY_VEL_MAX) ...
+CLIMB_MAX_MPS = 10.0  # ... a climb speed at MPC_Z_VEL_MAX_UP's range's top ...
+DESCENT_MAX_MPS = 5.0  # ... and a descent speed at MPC_LAND_SPEED's (fcu.params)
 SPEED_NO_CHANGE, SPEED_DEFAULT = -1.0, -2.0  # param2's special values
 SPEED_TYPES = {0: "speed", 1: "speed", 2: "climb speed", 3: "descent speed"}  # param1, as the texts say it
 
@@ -44,13 +46,15 @@ class SpeedOverrides:
         speed_type : int
             0 or 1 the horizontal speed, 2 the climb speed, 3 the descent (landing) speed.
         speed_mps : float
-            m/s, at least SPEED_MIN_MPS (else DENIED) and capped at SPEED_MAX_MPS; -1 no
-            change, -2 back to the parameter.
+            m/s, at least SPEED_MIN_MPS (else DENIED) and capped at the parameter's top
+            (SPEED_MAX_MPS, CLIMB_MAX_MPS, DESCENT_MAX_MPS); -1 no change, -2 back to the
+            parameter.
         """
         if not (isinstance(speed_type, int | float) and speed_type in SPEED_TYPES and math.isfinite(speed_mps)):
             return Result.DENIED, None
         kind = int(speed_type)
         attr = {2: "climb_mps", 3: "descent_mps"}.get(kind, "horizontal_mps")
+        cap = {2: CLIMB_MAX_MPS, 3: DESCENT_MAX_MPS}.get(kind, SPEED_MAX_MPS)
         what = SPEED_TYPES[kind]
         if speed_mps == SPEED_NO_CHANGE:
             return Result.ACCEPTED, None
@@ -59,8 +63,9 @@ class SpeedOverrides:
             return Result.ACCEPTED, f"{what}: default"
         if speed_mps < SPEED_MIN_MPS:
             return Result.DENIED, f"{what} {speed_mps:g} m/s refused: below {SPEED_MIN_MPS:g}"
-        setattr(self, attr, min(speed_mps, SPEED_MAX_MPS))
-        return Result.ACCEPTED, f"{what} {getattr(self, attr):g} m/s"
+        setattr(self, attr, min(speed_mps, cap))
+        capped = f" (capped: at most {cap:g})" if speed_mps > cap else ""
+        return Result.ACCEPTED, f"{what} {getattr(self, attr):g} m/s{capped}"
 
     def reset(self) -> None:
         self.horizontal_mps = self.climb_mps = self.descent_mps = None

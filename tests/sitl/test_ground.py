@@ -71,36 +71,45 @@ def test_message_interval_request_message_and_command_acks(flying):
     gcs.mav.command_long_send(1, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, M.MAVLINK_MSG_ID_ATTITUDE, 20_000,
                               0, 0, 0, 0, 0)
     assert _ack(gcs, M.MAV_CMD_SET_MESSAGE_INTERVAL).result == M.MAV_RESULT_ACCEPTED
-    time.sleep(0.3)
+    # 61 ATTITUDE messages, the last 40 periods read (the first may predate the switch),
+    # however slowly the loaded machine runs the sim (bounded)
     t_ms = []
-    end = time.monotonic() + 1.5
-    while time.monotonic() < end:
+    end = time.monotonic() + 30.0
+    while len(t_ms) < 61 and time.monotonic() < end:
         a = gcs.recv_match(type="ATTITUDE", blocking=True, timeout=0.2)
         if a is not None:
             t_ms.append(a.time_boot_ms)
-    periods = [b - a for a, b in zip(t_ms, t_ms[1:], strict=False)]
-    assert len(periods) > 20 and sorted(periods)[len(periods) // 2] == 20  # 50 Hz of sim time
-    # REQUEST_MESSAGE, sent twice as a retransmission: two ACKs, one AUTOPILOT_VERSION
+    periods = [b - a for a, b in zip(t_ms[20:], t_ms[21:], strict=False)]  # after the switch
+    assert len(periods) == 40 and sorted(periods)[20] == 20, periods  # 50 Hz of sim time
+
+    def until_ack(command: int, kinds=("COMMAND_ACK",)) -> list:
+        """Every message of ``kinds`` up to and including the ACK of ``command`` (bounded)."""
+        seen, end = [], time.monotonic() + 10.0
+        while time.monotonic() < end:
+            m = gcs.recv_match(type=list(kinds), blocking=True, timeout=0.2)
+            if m is None:
+                continue
+            seen.append(m)
+            if m.get_type() == "COMMAND_ACK" and m.command == command:
+                return seen
+        raise AssertionError(f"no ACK of {command} in 10 s: {seen[-5:]}")
+
+    # REQUEST_MESSAGE, sent twice as a retransmission: two ACKs, one AUTOPILOT_VERSION (all
+    # answered before the ACK of an unknown command sent after them, UNSUPPORTED)
     for confirmation in range(2):
         gcs.mav.command_long_send(1, 1, M.MAV_CMD_REQUEST_MESSAGE, confirmation,
                                   M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
-    acks, versions = 0, 0
-    end = time.monotonic() + 2.0
-    while time.monotonic() < end:
-        m = gcs.recv_match(type=["COMMAND_ACK", "AUTOPILOT_VERSION"], blocking=True, timeout=0.2)
-        if m is None:
-            continue
-        if m.get_type() == "COMMAND_ACK" and m.command == M.MAV_CMD_REQUEST_MESSAGE:
-            acks += 1
-        elif m.get_type() == "AUTOPILOT_VERSION":
-            versions += 1
-            assert m.capabilities & M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-    assert acks == 2 and versions == 1
-    # an unknown command is acknowledged UNSUPPORTED; one for another system is not answered
     gcs.mav.command_long_send(1, 1, 31000, 0, 0, 0, 0, 0, 0, 0, 0)
-    assert _ack(gcs, 31000).result == M.MAV_RESULT_UNSUPPORTED
+    seen = until_ack(31000, ("COMMAND_ACK", "AUTOPILOT_VERSION"))
+    acks = [m for m in seen if m.get_type() == "COMMAND_ACK" and m.command == M.MAV_CMD_REQUEST_MESSAGE]
+    versions = [m for m in seen if m.get_type() == "AUTOPILOT_VERSION"]
+    assert len(acks) == 2 and len(versions) == 1
+    assert versions[0].capabilities & M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    assert seen[-1].result == M.MAV_RESULT_UNSUPPORTED
+    # one for another system is not answered: none by the time a later one for us is
     gcs.mav.command_long_send(7, 1, 31001, 0, 0, 0, 0, 0, 0, 0, 0)
-    assert _ack(gcs, 31001, timeout=1.0) is None
+    gcs.mav.command_long_send(1, 1, 31002, 0, 0, 0, 0, 0, 0, 0, 0)
+    assert not [m for m in until_ack(31002) if m.command == 31001]
     gcs.mav.command_long_send(1, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, math.nan, 1e4, 0, 0, 0, 0, 0)
     assert _ack(gcs, M.MAV_CMD_SET_MESSAGE_INTERVAL).result == M.MAV_RESULT_DENIED
 

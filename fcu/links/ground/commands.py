@@ -110,6 +110,13 @@ class CommandProtocol:
         return [mav.command_ack_encode(msg.command, result, 0, 0, *src).pack(mav)]
 
 
+def _lround(x: float) -> int | None:
+    """C's lroundf: the nearest integer, halves away from zero; None for NaN or inf."""
+    if not math.isfinite(x):
+        return None
+    return int(math.copysign(math.floor(abs(x) + 0.5), x))
+
+
 def yaw_zup(yaw_ned_rad: float) -> float:
     return euler_ned_to_zup((0.0, 0.0, yaw_ned_rad))[2]
 
@@ -117,23 +124,39 @@ def yaw_zup(yaw_ned_rad: float) -> float:
 class VehicleCommands:
     """The Commander's commands. ``frames`` converts global positions (mission.GlobalFrames)."""
 
-    def __init__(self, commander, frames) -> None:
-        self.commander, self.frames = commander, frames
+    def __init__(self, commander, frames, autopilot: int = M.MAV_AUTOPILOT_PX4) -> None:
+        self.commander, self.frames, self.autopilot = commander, frames, autopilot
 
     def handle_cmd_component_arm_disarm(self, cmd) -> int:
+        """param1 rounded to 1 arms, to 0 disarms; anything else (NaN, inf, 2, -1) is
+        refused as PX4's commander refuses it (UNSUPPORTED, "Unsupported ARM_DISARM param").
+        param2 21196 forces."""
         p = cmd.params
-        return mav_result(self.commander.arm(p[0] >= 0.5, force=p[1] == 21196))
+        action = _lround(p[0])
+        if action not in (0, 1):
+            self.commander.text(f"Unsupported ARM_DISARM param: {p[0]:.3f}")
+            return M.MAV_RESULT_UNSUPPORTED
+        force = _lround(p[1]) == 21196
+        return mav_result(self.commander.arm(action == 1, force=force))
 
     def handle_cmd_nav_takeoff(self, cmd) -> int:
-        """param7 is AMSL for PX4 and relative for ArduPilot (and MAVSDK with a generic
-        autopilot): a value that makes sense as AMSL above home is taken so, else as
-        relative; NaN is the default takeoff altitude."""
-        alt = None
-        z = cmd.params[6]
-        if math.isfinite(z):
-            home = self.frames.home_amsl_m()
-            alt = z - home if 0.5 <= z - home <= 120.0 else z
-        return mav_result(self.commander.takeoff(alt))
+        """param7 the altitude: in a COMMAND_INT its frame's; in a COMMAND_LONG the dialect
+        the heartbeat announces: PX4's AMSL (raised to MIS_TAKEOFF_ALT above home if lower,
+        with PX4's "Using minimum takeoff altitude"), else above home (ArduPilot's, and
+        MAVSDK's with a generic autopilot). NaN: MIS_TAKEOFF_ALT."""
+        c, z = self.commander, cmd.params[6]
+        if not math.isfinite(z):
+            return mav_result(c.takeoff(None))
+        relative = self.frames.relative(cmd.frame) if cmd.frame is not None else self.autopilot != M.MAV_AUTOPILOT_PX4
+        if relative is None:
+            return M.MAV_RESULT_DENIED  # a local or unknown frame
+        if relative:
+            return mav_result(c.takeoff(z))
+        alt = z - self.frames.home_amsl_m()
+        if alt < c.cfg.takeoff_alt_m:
+            c.text(f"Using minimum takeoff altitude: {c.cfg.takeoff_alt_m:.2f} m")
+            alt = c.cfg.takeoff_alt_m
+        return mav_result(c.takeoff(alt))
 
     def handle_cmd_nav_land(self, cmd) -> int:
         return mav_result(self.commander.land())

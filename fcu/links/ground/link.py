@@ -172,7 +172,7 @@ class GroundLink:
             self.frames = GlobalFrames(self.origin, c)
             self.mission = MissionProtocol(self, c, self.frames)
             self.offboard = OffboardProtocol(self, c)
-            self.commands.register(VehicleCommands(c, self.frames))
+            self.commands.register(VehicleCommands(c, self.frames, self.autopilot))
             protocols += [self.mission, self.offboard, ModeProtocol(self, c)]
         for proto in protocols:
             self.register(proto)

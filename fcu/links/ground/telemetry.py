@@ -237,10 +237,14 @@ class Streams:
         self.due_at_us = 0
 
     def handle_cmd_set_message_interval(self, cmd) -> int:
-        """param1 message id, param2 interval (us): -1 off, 0 the default, 1 ms..60 s."""
+        """param1 message id, param2 interval (us): -1 off, 0 the default, 1 ms..60 s.
+        HEARTBEAT's is refused (FAILED, as PX4's mavlink_receiver): ground stations find a
+        vehicle by its heartbeat, so no peer may slow or stop it for every other one."""
         msg_id, interval_us = cmd.params[0], cmd.params[1]
         if not (math.isfinite(msg_id) and math.isfinite(interval_us)):
             return M.MAV_RESULT_DENIED
+        if int(msg_id) == M.MAVLINK_MSG_ID_HEARTBEAT:
+            return M.MAV_RESULT_FAILED
         name = STREAM_IDS.get(int(msg_id))
         if name is None or name not in self.period_us:
             return M.MAV_RESULT_UNSUPPORTED

@@ -136,7 +136,8 @@ class LockstepClient:
         if self.reset_counter is None:
             self.reset_counter = reset_counter
             self.log(f"fcu: sim connected (reset_counter {reset_counter}) at t = {t * 1e-6:.4f} s")
-        elif reset_counter != self.reset_counter or (self.link_lost and t < self.last_time_usec):
+        elif reset_counter != self.reset_counter or (self.link_lost and self.last_time_usec is not None
+                                                      and t < self.last_time_usec):
             self.stats.restarts += 1
             self.log(f"fcu: sim restarted (reset_counter {self.reset_counter} -> {reset_counter}, "
                      f"t = {t * 1e-6:.4f} s); flight core reset")
@@ -150,12 +151,14 @@ class LockstepClient:
         self.link_lost = False
         if not self.step_on_receive:
             if self.last_time_usec is None or t > self.last_time_usec:
+                # the sim's time is taken whether or not there is a state yet (an estimator
+                # before its first fix): the link is alive, and a time that goes back later
+                # is a restart, not a comparison with nothing
+                self.last_time_usec = t
                 if state is None:  # sensor mode on the wall clock: the estimator runs on arrival
                     state = self.autopilot.estimate(odo)
-                    if state is None:
-                        return None
-                self.latest_state = state
-                self.last_time_usec = t
+                if state is not None:
+                    self.latest_state = state
             return None
         if self.last_time_usec is not None:
             if t == self.last_time_usec:

@@ -76,3 +76,38 @@ def test_the_lockstep_floor_bench_pair_steps():
     # WHEN they are pumped THEN every step is taken once: the stand-ins still fit the real ends
     _pump(server, client)
     assert (server.stats.steps, client.stats.steps, client.stats.duplicates) == (20, 21, 0)
+
+
+class _NoFixYet:
+    """A vehicle tick whose estimator has no fix for its first ``n`` measurements."""
+
+    def __init__(self, n: int) -> None:
+        self.n, self.calls, self.resets = n, 0, 0
+
+    def estimate(self, meas):
+        self.calls += 1
+        return None if self.calls <= self.n else ("state at", meas.time_usec)
+
+    def reset(self) -> None:
+        self.resets += 1
+
+
+def test_wall_clock_sensor_mode_survives_a_first_fix_later_than_the_link_timeout():
+    # GIVEN --clock wall in sensor mode, the estimator without a fix for three datagrams
+    logs = []
+    client = LockstepClient(_NoFixYet(3), Codec(1, 1), step_on_receive=False, log=logs.append)
+    meas = [type("Meas", (), {"time_usec": t})() for t in (1000, 2000, 3000, 4000, 5000)]
+    client._on_odometry(meas[0], None, 0)
+    assert client.latest_state is None and client.last_time_usec == 1000  # alive, no state
+    # WHEN the watchdog declares the link lost before the first fix, and datagrams go on
+    client.link_lost = True
+    for m in meas[1:]:
+        client._on_odometry(m, None, 0)
+    # THEN no comparison with a missing time (it raised TypeError on every datagram), no
+    # restart, and the state follows the estimator once it has a fix
+    assert not client.link_lost and client.stats.restarts == 0
+    assert client.latest_state == ("state at", 5000) and client.last_time_usec == 5000
+    # ... and a time that goes back after a lost link is a restart
+    client.link_lost = True
+    client._on_odometry(meas[0], None, 0)
+    assert client.stats.restarts == 1 and client.autopilot.resets == 1

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import os
 
 import numpy as np
 
@@ -16,6 +17,83 @@ def write_rows(path, columns, rows) -> None:
         return
     with open(path, "w", newline="") as fh:
         _write(fh, columns, rows)
+
+
+class RowLog:
+    """A per-period CSV log streamed to disk as it is made: rows go to a bounded buffer
+    (``flush_rows``) written in chunks by ``write_rows``, so memory stays flat however long
+    the vehicle runs, and what has been flown is on disk if the process dies. The chunks are
+    small (a 37-column fcu row formats in about 24 µs, so 100 rows stall the loop about
+    2.4 ms, well inside the lockstep's 20 ms resend; the cost per row is the same as a
+    write at exit, now paid while flying).
+
+    Segments: ``new_segment()`` (a sim restart, whose time starts again) closes the current
+    file as ``<stem>.segN<suffix>`` (N = 1, 2, ...) and starts ``path`` afresh with its
+    header, so ``path`` always holds the latest flight (what ``quadsitl up --out`` joins) and
+    nothing earlier is lost. ``rotate_bytes``: a segment that reaches this size starts the
+    next one (rotation; None: never).
+    """
+
+    def __init__(self, path: str, columns, *, flush_rows: int = 100, rotate_bytes: int | None = None) -> None:
+        if rotate_bytes is not None and rotate_bytes <= 0:
+            raise ValueError(f"rotate_bytes must be positive, got {rotate_bytes}")
+        self.path, self.columns = str(path), tuple(columns)
+        self.flush_rows, self.rotate_bytes = flush_rows, rotate_bytes
+        self.segments = 0  # earlier segments closed beside path
+        self.rows_written = 0
+        self._buf: list = []
+        self._fh = open(self.path, "w", newline="")  # noqa: SIM115 - closed by close()
+        _write(self._fh, self.columns, ())
+
+    def append(self, row) -> None:
+        self._buf.append(row)
+        if len(self._buf) >= self.flush_rows:
+            self.flush()
+
+    def _drain(self) -> None:
+        if self._buf:
+            _write(self._fh, None, self._buf)
+            self.rows_written += len(self._buf)
+            self._buf.clear()
+
+    def flush(self) -> None:
+        if self._fh is None:
+            return
+        self._drain()
+        self._fh.flush()
+        if self.rotate_bytes is not None and self._fh.tell() >= self.rotate_bytes:
+            self.new_segment()
+
+    def new_segment(self) -> None:
+        """Close this segment beside ``path`` and start ``path`` again (header first)."""
+        if self._fh is None:
+            return
+        self._drain()
+        self._fh.close()
+        self.segments += 1
+        stem, dot, suffix = self.path.rpartition(".")
+        closed = f"{stem}.seg{self.segments}.{suffix}" if dot else f"{self.path}.seg{self.segments}"
+        os.replace(self.path, closed)
+        self._fh = open(self.path, "w", newline="")  # noqa: SIM115 - closed by close()
+        _write(self._fh, self.columns, ())
+
+    def close(self) -> None:
+        if self._fh is None:
+            return
+        try:
+            self._drain()
+        finally:
+            self._fh.close()
+            self._fh = None
+
+    def __len__(self) -> int:
+        return self.rows_written + len(self._buf)
+
+    def __enter__(self) -> RowLog:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 def _write(fh, columns, rows) -> None:

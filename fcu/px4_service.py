@@ -12,9 +12,8 @@ import signal
 import sys
 import time
 
-from contract.csvlog import write_rows
+from contract.csvlog import RowLog
 from contract.urls import parse_endpoint, px4_port_line
-from fcu.flight import FCU_COLUMNS
 
 
 def _log(msg: str) -> None:
@@ -65,8 +64,8 @@ async def run_px4_service(client, url: str, log_path: str | None,
                     raise
         if transport is not None:
             transport.close()
-        if log_path:
-            write_rows(log_path, FCU_COLUMNS, client.rows)
+        if isinstance(client.rows, RowLog):
+            client.rows.close()
         print(f"fcu: stopped: {client.steps} PX4 lockstep steps in {time.monotonic() - t0:.2f} s wall, "
               f"{client.duplicates} repeated, {client.rejected + client.codec.rejected} rejected, "
               f"{client.restarts} simulator restarts", flush=True)

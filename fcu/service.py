@@ -17,7 +17,7 @@ import time
 from dataclasses import dataclass
 
 from contract.codec import Codec
-from contract.csvlog import write_rows
+from contract.csvlog import RowLog
 from contract.urls import gcs_port_line, sim_port_line
 from fcu.autopilot import Autopilot
 from fcu.flight import FCU_COLUMNS, FlightCore
@@ -125,7 +125,8 @@ class ServiceOptions:
     host: str
     port: int
     sim_timeout_s: float = 1.0
-    log_path: str | None = None
+    log_path: str | None = None  # the per-period CSV, streamed as it flies (contract.csvlog.RowLog)
+    log_rotate_mb: float | None = None  # a new log segment past this size (None: never)
     sysid: int = 1
     clock: str = "lockstep"  # or "wall": loops on wall-clock deadlines, sim free-running
     spin: bool = False  # busy-poll the sim's socket instead of waiting in epoll (a core of its own)
@@ -289,8 +290,10 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
     # sensor mode is learned from the wire (a HIL_SENSOR arrives); the estimator waits until then
     autopilot = Autopilot(core, None if opts.commander is not None else reference, opts.commander,
                           estimator=Estimator(opts.estimator))
-    client = LockstepClient(autopilot, Codec(opts.sysid, 1), log=_log,
-                            record=opts.log_path is not None,
+    rows = (RowLog(opts.log_path, FCU_COLUMNS,
+                   rotate_bytes=round(opts.log_rotate_mb * 1e6) if opts.log_rotate_mb else None)
+            if opts.log_path else None)
+    client = LockstepClient(autopilot, Codec(opts.sysid, 1), log=_log, record=rows if rows is not None else False,
                             step_on_receive=opts.clock == "lockstep", monitor=hooks, pre_step=pre_step,
                             home=opts.home)
     if opts.spin:
@@ -328,8 +331,8 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
             gtransport.close()
         if jitter:
             _report_jitter(jitter, core.config.inner_period_us)
-        if opts.log_path:
-            write_rows(opts.log_path, FCU_COLUMNS, client.rows)
+        if rows is not None:
+            rows.close()
         st = client.stats
         wall = time.monotonic() - t0
         last = (client.last_time_usec or 0) * 1e-6

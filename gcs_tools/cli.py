@@ -78,7 +78,11 @@ def _sim(sub) -> None:
                    help="ODOMETRY reset_counter, 0-255 (default: the low byte of the pid)")
     p.add_argument("--sysid", type=int, default=1,
                    help="MAVLink system id, the fcu's (default: %(default)s)")
-    p.add_argument("--log", help="write the state and truth per period to this CSV (default: none)")
+    p.add_argument("--log", help="write the state and truth per period to this CSV, streamed as it runs "
+                                 "(default: none)")
+    p.add_argument("--log-rotate-mb", type=float, default=None, metavar="MB",
+                   help="--log: past this size the file is closed as NAME.segN.csv and NAME.csv starts "
+                        "again (default: never)")
     p.add_argument("--stats-json", metavar="FILE",
                    help="write the stop statistics (steps, t_end_s, resends, ..., exit) to this JSON "
                         "file at exit (default: none)")
@@ -131,7 +135,11 @@ def _fcu(sub) -> None:
     p.add_argument("--autopilot", choices=["px4", "generic"], default="px4",
                    help="what the heartbeat announces: px4 (MAV_AUTOPILOT_PX4, so ground stations name and "
                         "set PX4's modes) or generic (MAV_AUTOPILOT_GENERIC) (default: %(default)s)")
-    p.add_argument("--log", help="write the fcu's per-period log to this CSV at exit (default: none)")
+    p.add_argument("--log", help="write the fcu's per-period log to this CSV, streamed as it flies; a sim "
+                                 "restart closes the flight before it as NAME.segN.csv (default: none)")
+    p.add_argument("--log-rotate-mb", type=float, default=None, metavar="MB",
+                   help="--log: past this size the file is closed as NAME.segN.csv and NAME.csv starts "
+                        "again (default: never)")
     p.add_argument("--stats-json", metavar="FILE",
                    help="write the stop statistics (steps, duplicates, stale, ..., ground) to this JSON "
                         "file at exit (default: none)")

@@ -173,7 +173,8 @@ def cmd_fcu(args: argparse.Namespace) -> int:
     gcs_bind, outputs = _ground_link(args)
     if args.script and (commander is None or gcs_bind is None):
         raise ConfigError("--script needs a vehicle flown from the ground: --reference ground and a ground link")
-    opts = ServiceOptions(host, port, sim_timeout_s=args.sim_timeout, log_path=args.log, sysid=args.sysid,
+    opts = ServiceOptions(host, port, sim_timeout_s=args.sim_timeout, log_path=args.log,
+                          log_rotate_mb=args.log_rotate_mb, sysid=args.sysid,
                           clock=args.clock, spin=args.spin, zenoh=zenoh_options(args), gcs_bind=gcs_bind,
                           gcs_outputs=outputs, home=_home(args.home), commander=commander,
                           params_path=args.params, link_cfg=link_cfg, signing=_signing(args),
@@ -181,6 +182,17 @@ def cmd_fcu(args: argparse.Namespace) -> int:
                           autopilot=args.autopilot, estimator=estimator)
     compile_flight_core(config)
     return asyncio.run(run_service(FlightCore(config), reference, opts))
+
+
+def _row_log(args):
+    """--log FILE as a streamed RowLog (--log-rotate-mb), or None."""
+    if not args.log:
+        return None
+    from contract.csvlog import RowLog
+    from fcu.flight import FCU_COLUMNS
+
+    mb = args.log_rotate_mb
+    return RowLog(args.log, FCU_COLUMNS, rotate_bytes=round(mb * 1e6) if mb else None)
 
 
 def cmd_fcu_px4(args: argparse.Namespace) -> int:
@@ -225,6 +237,7 @@ def cmd_fcu_px4(args: argparse.Namespace) -> int:
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"--vehicle {args.vehicle}: {exc}") from None
     compile_flight_core(config)
+    rows = _row_log(args)
     client = Px4PlantClient(Autopilot(FlightCore(config), reference=reference), Codec(args.sysid, 1), motors,
-                            log=_log, record=args.log is not None)
+                            log=_log, record=rows if rows is not None else False)
     return asyncio.run(run_px4_service(client, args.sim, args.log))

@@ -36,7 +36,7 @@ from contract.codec import (
     encode_measurements,
     from_peer,
 )
-from contract.csvlog import write_rows
+from contract.csvlog import RowLog
 from contract.urls import parse_udp_url
 from sim.simulation import SIM_COLUMNS, Simulation
 
@@ -58,7 +58,7 @@ class LockstepServer:
 
     def __init__(self, sim: Simulation, codec: Codec, *, reset_counter: int, speed: float = 0.0,
                  resend_s: float = 0.02, lost_report_s: float = 1.0, peer_timeout_s: float = 10.0,
-                 lockstep: bool = True, log=None, monitor=None, record: bool = True) -> None:
+                 lockstep: bool = True, log=None, monitor=None, record: bool | RowLog = True) -> None:
         if not lockstep and not speed > 0:
             raise ValueError("a free-running sim (no lockstep) needs --speed > 0")
         self.sim = sim
@@ -72,8 +72,10 @@ class LockstepServer:
         self.log = log or (lambda msg: None)
         self.monitor = monitor  # e.g. the Zenoh truth publisher: monitor.step(sim)
         self.stats = ServerStats()
-        self.record = record  # keep a row per step (for --log); off, memory stays flat
-        self.rows: list[tuple] = []
+        # a row per step: True keeps them in memory (tests, in process), a RowLog streams them
+        # to --log's file (memory stays flat), False keeps none
+        self.record = record is True or isinstance(record, RowLog)
+        self.rows: list[tuple] | RowLog = record if isinstance(record, RowLog) else []
         self.done = False
         self.failure: str | None = None
         self._t0_wall: float | None = None
@@ -361,11 +363,14 @@ def run_sim_process(args) -> int:
                 session.close()
             session = monitor = None
             log(f"sim: ERROR: no zenoh session ({exc}); running without the truth publisher")
+    rotate_mb = getattr(args, "log_rotate_mb", None)
+    rows = (RowLog(args.log, SIM_COLUMNS, rotate_bytes=round(rotate_mb * 1e6) if rotate_mb else None)
+            if args.log else None)
     try:
         server = LockstepServer(sim, Codec(args.sysid, SIM_COMPONENT_ID), reset_counter=reset_counter,
                                 speed=args.speed, resend_s=args.resend_ms * 1e-3,
                                 peer_timeout_s=args.fcu_timeout, lockstep=not args.no_lockstep,
-                                log=log, monitor=monitor, record=bool(args.log))
+                                log=log, monitor=monitor, record=rows if rows is not None else False)
         fcu_addr = parse_udp_url(args.fcu)
         t0 = time.monotonic()
         try:
@@ -374,9 +379,9 @@ def run_sim_process(args) -> int:
             log(f"sim: ERROR: cannot bind udp:{bind_host}:{bind_port} ({exc}); choose another --bind")
             return 2
         wall = time.monotonic() - t0
-        if args.log:  # before Zenoh's teardown: nothing that waits on a peer can lose the log
-            write_rows(args.log, SIM_COLUMNS, server.rows)
     finally:
+        if rows is not None:  # before Zenoh's teardown: nothing that waits on a peer can lose the log
+            rows.close()
         if monitor is not None:
             monitor.close()
         if session is not None:

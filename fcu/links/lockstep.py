@@ -30,6 +30,7 @@ from contract.codec import (
     measurements_from_msgs,
     odometry_from_msg,
 )
+from contract.csvlog import RowLog
 from contract.frames import FlatEarth, state_from_odometry
 from contract.sensors import PX4_HOME
 
@@ -46,14 +47,15 @@ class ClientStats:
 class LockstepClient:
     """The fcu's end of the lockstep link around one vehicle tick (fcu.autopilot.Autopilot)."""
 
-    def __init__(self, autopilot, codec: Codec, *, log=None, record: bool = False,
+    def __init__(self, autopilot, codec: Codec, *, log=None, record: bool | RowLog = False,
                  step_on_receive: bool = True, monitor=None, pre_step=None,
                  home: tuple[float, float, float] | None = None, gps_vel_std_mps: float | None = None) -> None:
         self.autopilot = autopilot
         self.codec = codec
         self.log = log or (lambda msg: None)
-        self.record = record
-        self.rows: list[tuple] = []
+        # record: True keeps the rows in memory (tests, in process); a RowLog streams them
+        self.record = record is True or isinstance(record, RowLog)
+        self.rows: list[tuple] | RowLog = record if isinstance(record, RowLog) else []
         self.stats = ClientStats()
         self.reset_counter: int | None = None
         self.last_time_usec: int | None = None
@@ -147,7 +149,10 @@ class LockstepClient:
                 self.monitor.reset()
             self.last_time_usec = None
             self._reply = None
-            self.rows = []
+            if isinstance(self.rows, RowLog):
+                self.rows.new_segment()  # the flight before the restart stays on disk
+            else:
+                self.rows = []
         self.link_lost = False
         if not self.step_on_receive:
             if self.last_time_usec is None or t > self.last_time_usec:

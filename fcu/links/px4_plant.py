@@ -37,6 +37,7 @@ import math
 from dataclasses import dataclass
 
 from contract.codec import Codec, mavlink
+from contract.csvlog import RowLog
 from contract.frames import (
     FlatEarth,
     Odometry,
@@ -96,13 +97,13 @@ class Px4PlantClient:
     """Feed it bytes from the simulator; it returns bytes to send back."""
 
     def __init__(self, autopilot, codec: Codec, motors: Px4Motors, *, log=None,
-                 record: bool = False) -> None:
+                 record: bool | RowLog = False) -> None:
         self.autopilot = autopilot  # fcu.autopilot.Autopilot: the vehicle tick
         self.codec = codec
         self.motors = motors
         self.log = log or (lambda msg: None)
-        self.record = record
-        self.rows: list[tuple] = []
+        self.record = record is True or isinstance(record, RowLog)  # a RowLog streams the rows
+        self.rows: list[tuple] | RowLog = record if isinstance(record, RowLog) else []
         self.steps = 0
         self.duplicates = 0
         self.rejected = 0
@@ -129,6 +130,8 @@ class Px4PlantClient:
             self.restarts += 1
             self.autopilot.reset()
             self.log(f"fcu: simulator restarted ({why}); flying it from its first state")
+            if isinstance(self.rows, RowLog):
+                self.rows.new_segment()  # the flight before the restart stays on disk
         self._flown = False
         self._start()
 

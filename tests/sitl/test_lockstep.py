@@ -87,7 +87,8 @@ def test_lossy_link_changes_wall_time_never_the_trajectory(tmp_path, procs):
 
 def test_sim_killed_then_restarted_is_detected_and_flown_again(tmp_path, procs):
     path = scenario_file(tmp_path, "practical", 1.0)
-    fcu, port = start_fcu(procs, path, "--sim-timeout", "0.3")
+    fcu_log = tmp_path / "fcu_log.csv"
+    fcu, port = start_fcu(procs, path, "--sim-timeout", "0.3", "--log", str(fcu_log))
     long_path = scenario_file(tmp_path, "practical", 30.0)
     sim = procs("sim", "sim", "--scenario", long_path, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "1", "--no-zenoh",
                 "--reset-counter", "10")
@@ -101,6 +102,15 @@ def test_sim_killed_then_restarted_is_detected_and_flown_again(tmp_path, procs):
     assert fcu.wait_line(re.compile(r"sim restarted \(reset_counter 10 -> 11"), 5.0), fcu.lines
     assert len(log) == 1001 and "done" in sim2.lines[-1]
     assert fcu.proc.poll() is None
+    # the fcu's log streamed as it flew: the flight before the restart is its first segment,
+    # on disk before the fcu stops; the flight after it the log itself, at exit
+    first = tmp_path / "fcu_log.seg1.csv"
+    _, before = read_rows(str(first))
+    assert len(before) > 0 and before[-1][0] > before[0][0]
+    fcu.proc.send_signal(signal.SIGINT)
+    assert fcu.wait(10) == 0
+    _, after = read_rows(str(fcu_log))
+    assert len(after) == 1001 and after[0][0] < before[-1][0]  # time started again
 
 
 def test_fcu_killed_sim_waits_reports_and_exits_cleanly(tmp_path, procs):

@@ -133,8 +133,11 @@ def test_a_restarted_simulator_is_flown_from_its_first_state(tmp_path, procs, mo
     # second run as well as a first one
     header, arr = _fcu_rows(fcu, log)
     assert any("1 simulator restarts" in ln for ln in fcu.lines), fcu.lines[-5:]
+    # the log holds the second run from its first state; the first run's is kept beside it
+    # (--log streams: a restart closes it as a segment)
+    first_header, before = read_rows(str(tmp_path / "fcu.seg1.csv"))
+    assert first_header == header and len(before) > 0
     t = arr[:, header.index("t_s")]
-    restart = int(np.flatnonzero(np.diff(t) < 0)[0]) + 1
-    assert t[restart] == 0.0
-    assert arr[restart, header.index("mass_est_kg")] == arr[0, header.index("mass_est_kg")]
-    _check_flight(tmp_path, "second", header, arr[restart:])
+    assert t[0] == 0.0 and np.all(np.diff(t) > 0) and before[-1][header.index("t_s")] > 0.5
+    assert arr[0, header.index("mass_est_kg")] == before[0][header.index("mass_est_kg")]
+    _check_flight(tmp_path, "second", header, arr)

@@ -159,6 +159,8 @@ def _fcu(sub) -> None:
                         "(default: unsigned)")
     p.add_argument("--signing-trusted", action="store_true",
                    help="accept SETUP_SIGNING (a new key) on the ground link (default: refused)")
+    p.add_argument("--insecure", action="store_true",
+                   help="allow a ground link bound outside loopback without --signing-key (default: refused)")
     p.add_argument("--params", metavar="FILE",
                    help="parameter file (QGroundControl .params, or NAME VALUE lines): loaded at start, "
                         "written by MAV_CMD_PREFLIGHT_STORAGE param1=1, re-read by param1=0 (default: none)")
@@ -233,7 +235,11 @@ def _up(sub) -> None:
                         "here or on another host) (default: the first fcu's own session on 7447 or a free port)")
     p.add_argument("--ground-host", metavar="ADDR",
                    help="bind each ground link on this address, port 18570+N, e.g. 0.0.0.0 for ground stations "
-                        "on other hosts (default: 127.0.0.1)")
+                        "on other hosts; outside loopback it needs --signing-key or --insecure (default: 127.0.0.1)")
+    p.add_argument("--signing-key", metavar="FILE",
+                   help="every fcu signs its ground link with this 32-byte key (fcu --signing-key) (default: unsigned)")
+    p.add_argument("--insecure", action="store_true",
+                   help="allow --ground-host outside loopback without --signing-key (default: refused)")
     p.set_defaults(func="gcs_tools.up:cmd_up")
 
 

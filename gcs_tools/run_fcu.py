@@ -106,6 +106,29 @@ def _ground_link(args):
     return bind, outputs
 
 
+def is_loopback(host: str) -> bool:
+    """True for an address only this machine reaches (127.0.0.0/8, ::1, localhost)."""
+    import ipaddress
+
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False  # a name: it may resolve anywhere
+
+
+def check_exposure(gcs_bind, signed: bool, insecure: bool) -> None:
+    """A ground link bound outside loopback takes commands from the network: refused
+    without a signing key unless the user says --insecure (PX4 SITL binds every interface
+    unsigned; a vehicle left running on a shared network should not)."""
+    if gcs_bind is None or signed or insecure or is_loopback(gcs_bind[0]):
+        return
+    raise ConfigError(f"the ground link on {gcs_bind[0]} takes commands from the network: give "
+                      f"--signing-key FILE (MAVLink 2 signing), or --insecure to accept unsigned "
+                      f"commands from anyone who reaches it")
+
+
 def _home(text: str | None):
     if not text:
         return None
@@ -171,13 +194,17 @@ def cmd_fcu(args: argparse.Namespace) -> int:
         if commander is not None:
             commander.cfg = owners["commander"]
     gcs_bind, outputs = _ground_link(args)
+    signing = _signing(args)
+    check_exposure(gcs_bind, signing is not None, args.insecure)
+    if args.insecure and gcs_bind is not None and not is_loopback(gcs_bind[0]) and signing is None:
+        _log(f"fcu: WARNING: --insecure: unsigned commands accepted from the network on {gcs_bind[0]}")
     if args.script and (commander is None or gcs_bind is None):
         raise ConfigError("--script needs a vehicle flown from the ground: --reference ground and a ground link")
     opts = ServiceOptions(host, port, sim_timeout_s=args.sim_timeout, log_path=args.log,
                           log_rotate_mb=args.log_rotate_mb, sysid=args.sysid,
                           clock=args.clock, spin=args.spin, zenoh=zenoh_options(args), gcs_bind=gcs_bind,
                           gcs_outputs=outputs, home=_home(args.home), commander=commander,
-                          params_path=args.params, link_cfg=link_cfg, signing=_signing(args),
+                          params_path=args.params, link_cfg=link_cfg, signing=signing,
                           stats_json=args.stats_json, script_path=args.script, sim_peer=sim_peer,
                           autopilot=args.autopilot, estimator=estimator)
     compile_flight_core(config)

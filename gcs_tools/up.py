@@ -285,6 +285,7 @@ def cmd_up(args) -> int:
     option or a taken port (nothing started)."""
     from fcu.config import ConfigError
     from gcs_tools.paper import format_tables
+    from gcs_tools.run_fcu import check_exposure
 
     if args.speed is not None and args.speed < 0:
         raise ConfigError("--speed must be >= 0")
@@ -298,6 +299,14 @@ def cmd_up(args) -> int:
         if not Path(args.script).is_file():
             raise ConfigError(f"--script {args.script}: no such file")
         extra += ["--script", str(Path(args.script).resolve())]
+    if args.signing_key:
+        if not Path(args.signing_key).is_file():
+            raise ConfigError(f"--signing-key {args.signing_key}: no such file")
+        extra += ["--signing-key", str(Path(args.signing_key).resolve())]
+    if args.insecure:
+        extra.append("--insecure")
+    if args.ground_host is not None:
+        check_exposure((args.ground_host, 0), bool(args.signing_key), args.insecure)  # before anything starts
     out = Path(args.out) if args.out else None
     try:
         r = run_up(args.scenario, speed=args.speed, out=out, extra_fcu=extra, extra_sim=extra_sim,

@@ -89,6 +89,7 @@ def start_fcu(st: Stack, ns: str, scenario: str, sysid: int, veh_ip: str, wat_ip
     fcu = st.start(f"fcu{sysid}", netns_argv(ns, cli_argv(
         "fcu", "--scenario", scenario, "--instance", str(sysid - 1), "--sim", "udp:127.0.0.1:0",
         "--sim-peer", SIM_BIND, "--gcs-bind", f"udp:{veh_ip}:{GROUND_PORT}", "--gcs", f"udp:{wat_ip}:{QGC_PORT}",
+        "--insecure",  # the namespaces' private network: unsigned on purpose
         "--zenoh-mode", "client", "--zenoh-connect", router_ep, "--zenoh-rate", str(ZENOH_RATE_HZ))))
     m = fcu.wait_line(SIM_PORT_LINE, START_S)
     assert m is not None, _fail(fcu, "no sim port")
@@ -310,7 +311,7 @@ def test_up_brings_two_vehicles_on_another_host_to_the_router_and_the_ground(tmp
     lis = start_listener(st, wat, f"udpin:{wat_ip}:{QGC_PORT}", tmp_path / "mass.jsonl")
     up = st.start("up", netns_argv(veh, cli_argv(
         "up", "--scenario", scenario, "--vehicles", "2", "--speed", "0", "--zenoh-router", ep,
-        "--ground-host", veh_ip, "--gcs", f"udp:{wat_ip}:{QGC_PORT}")))
+        "--ground-host", veh_ip, "--insecure", "--gcs", f"udp:{wat_ip}:{QGC_PORT}")))
     # WHEN the two flights end by themselves
     assert wait_exit(up, RUN_S + START_S) == 0, _fail(up, "failed")
     assert up.wait_line(re.compile(rf"ground link udp:{re.escape(veh_ip)}:{GROUND_PORT}"), 1.0), up.lines

@@ -57,6 +57,7 @@ class GroundStats:
 class Peer:
     addr: tuple
     last_heard_us: int
+    signed: bool = False  # has sent a message signed with our key (signing on)
 
 
 class LocalOrigin:
@@ -279,7 +280,7 @@ class GroundLink:
             if self.signing is not None and not self._signature_ok(msg, addr):
                 continue
             if peer and getattr(msg, "target_system", 0) in (0, self.system_id):
-                self._heard(addr, now_us)
+                self._heard(addr, now_us, self.signing is not None and self._signed_now)
             handler = self.handlers.get(kind)
             if handler is None:
                 continue
@@ -304,17 +305,24 @@ class GroundLink:
             self.stats.rejected += 1
         return ok
 
-    def _heard(self, addr, now_us: int) -> None:
+    def _heard(self, addr, now_us: int, signed: bool = False) -> None:
         """Every peer that talks to us gets telemetry, at most MAX_PEERS of them: a new one
         beyond that displaces the one silent longest (a flood from many ports cannot grow
-        the list or the telemetry it costs)."""
+        the list or the telemetry it costs). With signing on, a station that signs is never
+        displaced by one that does not: an unsigned newcomer displaces only unsigned peers,
+        and is not taken when every place is a signed station's."""
         peer = self.peers.get(addr)
         if peer is not None:
             peer.last_heard_us = now_us
+            peer.signed = peer.signed or signed
             return
         if len(self.peers) >= MAX_PEERS:
-            del self.peers[min(self.peers, key=lambda a: self.peers[a].last_heard_us)]
-        self.peers[addr] = Peer(addr, now_us)
+            unsigned = [a for a, p in self.peers.items() if not p.signed]
+            if not signed and not unsigned:
+                return
+            pool = unsigned or list(self.peers)
+            del self.peers[min(pool, key=lambda a: self.peers[a].last_heard_us)]
+        self.peers[addr] = Peer(addr, now_us, signed)
 
     def _signature_ok(self, msg, addr) -> bool:
         """With a key: a message signed with it (and new) goes on; an unsigned one only if it

@@ -13,6 +13,7 @@ import sys
 import time
 
 from contract.csvlog import RowLog
+from contract.iolog import ErrorLog
 from contract.urls import parse_endpoint, px4_port_line
 
 
@@ -80,6 +81,9 @@ class _Px4Datagrams(asyncio.DatagramProtocol):
         self.client = client
         self.target = target
         self.peer = None
+        # ICMP port unreachable while the simulator is not up yet is expected (keep calling
+        # it): counted and said at a bounded rate, like every other socket error
+        self.socket_errors = ErrorLog(_log, "fcu: simulator link")
 
     def connection_made(self, transport) -> None:
         self.transport = transport
@@ -94,14 +98,14 @@ class _Px4Datagrams(asyncio.DatagramProtocol):
                     self.transport.sendto(self.client.hello() if dest == self.target and self.peer is None
                                           else self.client.heartbeat(), dest)
                 except OSError as exc:
-                    _log(f"fcu: heartbeat to the simulator at {dest} failed: {exc}")
+                    self.socket_errors.note(f"heartbeat to the simulator at {dest} failed", exc)
             try:
                 await asyncio.wait_for(stop.wait(), period_s)
             except TimeoutError:
                 pass
 
     def error_received(self, exc) -> None:
-        pass  # ICMP port unreachable while the simulator is not up yet: keep calling it
+        self.socket_errors.note("socket error", exc)
 
     def datagram_received(self, data: bytes, addr) -> None:
         try:

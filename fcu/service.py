@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 from contract.codec import Codec
 from contract.csvlog import RowLog
+from contract.iolog import ErrorLog
 from contract.urls import gcs_port_line, sim_port_line
 from fcu.autopilot import Autopilot
 from fcu.flight import FCU_COLUMNS, FlightCore
@@ -83,6 +84,7 @@ class SimProtocol(asyncio.DatagramProtocol):
         self.errors = 0
         self.foreign = 0  # datagrams from another address while the sim is there
         self.peer = None  # the sim's address, learned from its first datagram
+        self.socket_errors = ErrorLog(_log, "fcu: sim link")
 
     def connection_made(self, transport) -> None:
         self.transport = transport
@@ -117,7 +119,7 @@ class SimProtocol(asyncio.DatagramProtocol):
             self.transport.sendto(reply, addr)
 
     def error_received(self, exc) -> None:
-        _log(f"fcu: socket error: {exc}")
+        self.socket_errors.note("socket error", exc)
 
 
 @dataclass
@@ -152,6 +154,9 @@ class GroundProtocol(asyncio.DatagramProtocol):
         self.link = link
         self.transport = None
         self.errors = 0
+        # a GCS output nobody listens on yet refuses (ECONNREFUSED, ICMP unreachable): the
+        # telemetry is not owed, but it is counted and said, at a bounded rate
+        self.socket_errors = ErrorLog(_log, "fcu: ground link")
 
     def connection_made(self, transport) -> None:
         self.transport = transport
@@ -167,11 +172,11 @@ class GroundProtocol(asyncio.DatagramProtocol):
         for data, addr in pairs:
             try:
                 self.transport.sendto(data, addr)
-            except OSError:
-                pass  # a GCS port nobody listens on yet: telemetry is not owed
+            except OSError as exc:
+                self.socket_errors.note(f"send to {addr[0]}:{addr[1]} failed", exc)
 
     def error_received(self, exc) -> None:
-        pass  # ICMP port unreachable from a GCS output nobody listens on: expected
+        self.socket_errors.note("socket error", exc)
 
 
 class _Hooks:
@@ -273,45 +278,52 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
             gh, gp = gtransport.get_extra_info("sockname")[:2]
             outs = ", ".join(f"udp:{h}:{p}" for h, p in opts.gcs_outputs) or "none"
             _log(f"{gcs_port_line(gh, gp)}, telemetry to {outs} and to every peer")
-    hooks = _Hooks([monitor, _GroundTelemetry(ground, gproto) if ground is not None else None])
-    pre_step = None
-    if steps is not None:
-        from fcu.script import ScriptedGround
+    transport = rows = None
+    try:  # every socket bound (and the log opened) so far is closed if the start-up fails past here
+        hooks = _Hooks([monitor, _GroundTelemetry(ground, gproto) if ground is not None else None])
+        pre_step = None
+        if steps is not None:
+            from fcu.script import ScriptedGround
 
-        if ground is None or opts.commander is None:
-            raise ValueError("--script needs a vehicle flown from the ground (a ground link and --reference ground)")
-        script = ScriptedGround(steps, system_id=opts.sysid, log=_log)
-        _log(f"fcu: script {opts.script_path}: {len(script.steps)} steps on sim time")
+            if ground is None or opts.commander is None:
+                raise ValueError("--script needs a vehicle flown from the ground (a ground link and --reference ground)")
+            script = ScriptedGround(steps, system_id=opts.sysid, log=_log)
+            _log(f"fcu: script {opts.script_path}: {len(script.steps)} steps on sim time")
 
-        def pre_step(t_us: int) -> None:  # on sim time only: wall_s None keeps it deterministic
-            script.before_step(ground, t_us, None)
-    from fcu.estimator import Estimator
+            def pre_step(t_us: int) -> None:  # on sim time only: wall_s None keeps it deterministic
+                script.before_step(ground, t_us, None)
+        from fcu.estimator import Estimator
 
-    # sensor mode is learned from the wire (a HIL_SENSOR arrives); the estimator waits until then
-    autopilot = Autopilot(core, None if opts.commander is not None else reference, opts.commander,
-                          estimator=Estimator(opts.estimator))
-    rows = (RowLog(opts.log_path, FCU_COLUMNS,
-                   rotate_bytes=round(opts.log_rotate_mb * 1e6) if opts.log_rotate_mb else None)
-            if opts.log_path else None)
-    client = LockstepClient(autopilot, Codec(opts.sysid, 1), log=_log, record=rows if rows is not None else False,
-                            step_on_receive=opts.clock == "lockstep", monitor=hooks, pre_step=pre_step,
-                            home=opts.home)
-    if opts.spin:
-        proto = SimProtocol(client, opts.sim_peer)
-        transport = _SpinTransport(opts.host, opts.port)
-        proto.connection_made(transport)
-    else:
-        transport, proto = await loop.create_datagram_endpoint(
-            lambda: SimProtocol(client, opts.sim_peer), local_addr=(opts.host, opts.port))
-    host, port = transport.get_extra_info("sockname")[:2]
-    gc.freeze()  # the start-up heap is permanent: keep it out of the collector's scans
-    announce(host, port)
-    t0 = time.monotonic()
-    if ground is not None:
-        ground.sim_rejected = lambda: client.stats.rejected + client.codec.rejected + proto.foreign
-    if monitor is not None:
-        monitor.health = lambda: _health(client, proto, ground, opts.commander)
-        monitor.estimator = lambda: client.autopilot.estimator_status()
+        # sensor mode is learned from the wire (a HIL_SENSOR arrives); the estimator waits until then
+        autopilot = Autopilot(core, None if opts.commander is not None else reference, opts.commander,
+                              estimator=Estimator(opts.estimator))
+        rows = (RowLog(opts.log_path, FCU_COLUMNS,
+                       rotate_bytes=round(opts.log_rotate_mb * 1e6) if opts.log_rotate_mb else None)
+                if opts.log_path else None)
+        client = LockstepClient(autopilot, Codec(opts.sysid, 1), log=_log, record=rows if rows is not None else False,
+                                step_on_receive=opts.clock == "lockstep", monitor=hooks, pre_step=pre_step,
+                                home=opts.home)
+        if opts.spin:
+            proto = SimProtocol(client, opts.sim_peer)
+            transport = _SpinTransport(opts.host, opts.port)
+            proto.connection_made(transport)
+        else:
+            transport, proto = await loop.create_datagram_endpoint(
+                lambda: SimProtocol(client, opts.sim_peer), local_addr=(opts.host, opts.port))
+        host, port = transport.get_extra_info("sockname")[:2]
+        gc.freeze()  # the start-up heap is permanent: keep it out of the collector's scans
+        announce(host, port)
+        t0 = time.monotonic()
+        if ground is not None:
+            ground.sim_rejected = lambda: client.stats.rejected + client.codec.rejected + proto.foreign
+        if monitor is not None:
+            monitor.health = lambda: _health(client, proto, ground, opts.commander)
+            monitor.estimator = lambda: client.autopilot.estimator_status()
+    except BaseException:
+        for closing in (transport, gtransport, rows):
+            if closing is not None:
+                closing.close()
+        raise
     jitter: list[float] = []
     try:
         # Supervision: a task that dies takes the group down with its traceback, and the
@@ -371,7 +383,8 @@ def _write_stats(path: str, client, proto, ground, gproto, monitor, wall_s: floa
     st = client.stats
     out = {"steps": st.steps, "duplicates": st.duplicates, "stale": st.stale,
            "rejected": st.rejected + client.codec.rejected, "foreign": proto.foreign, "restarts": st.restarts,
-           "handler_errors": proto.errors, "t_end_s": t_end_s, "wall_s": wall_s,
+           "handler_errors": proto.errors, "socket_errors": dict(proto.socket_errors.counts),
+           "t_end_s": t_end_s, "wall_s": wall_s,
            "zenoh_samples": monitor.published if monitor is not None else None,
            "zenoh_dropped": monitor.dropped if monitor is not None else None,
            "zenoh_put_errors": monitor.put_errors if monitor is not None else None, "ground": None}
@@ -379,6 +392,7 @@ def _write_stats(path: str, client, proto, ground, gproto, monitor, wall_s: floa
         g = ground.stats
         out["ground"] = {"received": g.received, "commands": g.commands,
                          "rejected": g.rejected + ground.codec.rejected, "handler_errors": gproto.errors,
+                         "socket_errors": dict(gproto.socket_errors.counts),
                          "by_type": dict(g.by_type)}
     try:
         with open(path, "w") as fh:

@@ -41,10 +41,13 @@ class Child:
                  stdin: bool = False, cwd: str | None = None) -> None:
         self.name = name
         self.argv = argv
-        preexec = (lambda: os.sched_setaffinity(0, {cpu})) if cpu is not None else None
         self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                      stdin=subprocess.PIPE if stdin else subprocess.DEVNULL, text=True, bufsize=1,
-                                     preexec_fn=preexec, cwd=cwd)
+                                     cwd=cwd)
+        if cpu is not None:
+            # pinned from the parent once started (a preexec_fn can deadlock the child while
+            # other threads of this process, the stdout readers, hold locks: Python's docs)
+            os.sched_setaffinity(self.proc.pid, {cpu})
         self.lines: list[str] = []
         self.stats_path: Path | None = None  # its --stats-json file, if it was given one
         self.stats: dict | None = None  # that file's content once stopped (None: not written)

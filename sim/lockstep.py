@@ -37,6 +37,7 @@ from contract.codec import (
     from_peer,
 )
 from contract.csvlog import RowLog
+from contract.iolog import ErrorLog
 from contract.urls import parse_udp_url
 from sim.simulation import SIM_COLUMNS, Simulation
 
@@ -72,6 +73,7 @@ class LockstepServer:
         self.log = log or (lambda msg: None)
         self.monitor = monitor  # e.g. the Zenoh truth publisher: monitor.step(sim)
         self.stats = ServerStats()
+        self.socket_errors = ErrorLog(self.log, "sim")  # counted, said at a bounded rate
         # a row per step: True keeps them in memory (tests, in process), a RowLog streams them
         # to --log's file (memory stays flat), False keeps none
         self.record = record is True or isinstance(record, RowLog)
@@ -214,7 +216,7 @@ def _receive_one(sock: socket.socket, server: LockstepServer, peer: tuple[str | 
     except (TimeoutError, BlockingIOError, InterruptedError):
         return False
     except OSError as exc:
-        server.log(f"sim: receive failed: {exc}")
+        server.socket_errors.note("receive failed", exc)
         return False
     if addr[1] != peer[1] or (peer[0] is not None and addr[0] != peer[0]):
         server.stats.foreign += 1
@@ -270,7 +272,7 @@ def serve(server: LockstepServer, fcu_addr: tuple[str, int], bind_host: str = "1
                 try:
                     sock.sendto(dgram, fcu_addr)
                 except OSError as exc:  # e.g. ECONNREFUSED from a closed port: heal by resend
-                    server.log(f"sim: send failed: {exc}")
+                    server.socket_errors.note("send failed", exc)
             if server.done:
                 break
             wait = server.wakeup(time.monotonic()) - time.monotonic()
@@ -317,6 +319,7 @@ def stop_stats(server: LockstepServer, sim_s: float, wall_s: float, sig: int = 0
         "steps": st.steps, "t_end_s": sim_s, "wall_s": wall_s,
         "steps_per_s": st.steps / max(wall_s, 1e-9), "realtime_factor": sim_s / max(wall_s, 1e-9),
         "resends": st.resends, "replies_dropped": st.replies_dropped,
+        "socket_errors": dict(server.socket_errors.counts),
         "rejected": st.rejected + server.codec.rejected, "foreign": st.foreign,
         "handler_errors": st.errors, "longest_silence_s": st.longest_silence_s,
         "reset_counter": server.reset_counter,

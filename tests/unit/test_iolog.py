@@ -1,0 +1,39 @@
+"""Socket errors in the I/O shells: counted, said at a bounded rate, never silenced
+(contract.iolog.ErrorLog; the fcu's ground socket as the example)."""
+
+from __future__ import annotations
+
+from contract.iolog import ErrorLog
+from fcu.service import GroundProtocol
+
+
+def test_errors_are_counted_and_logged_first_then_once_per_interval():
+    lines, now = [], [0.0]
+    log = ErrorLog(lines.append, "fcu: x", first=3, every_s=10.0, clock=lambda: now[0])
+    # WHEN 1000 errors of one kind come in 5 s, then one more 10 s after the third
+    for _ in range(1000):
+        log.note("send failed", OSError(111, "Connection refused"))
+        now[0] += 0.005
+    now[0] = 10.1
+    log.note("send failed", OSError(111, "Connection refused"))
+    # THEN all are counted; three lines, then one saying how many came since
+    assert log.counts == {"send failed": 1001} and log.total == 1001
+    assert len(lines) == 4, lines
+    assert lines[2].endswith("(further ones are counted, one line per 10 s)")
+    assert "(998 since the last line, 1001 in all)" in lines[3]
+    # ... each kind on its own budget
+    log.note("socket error", OSError("unreachable"))
+    assert len(lines) == 5 and log.counts["socket error"] == 1
+
+
+class _RefusingTransport:
+    def sendto(self, data, addr):
+        raise ConnectionRefusedError(111, "Connection refused")
+
+
+def test_the_ground_socket_counts_a_refused_send_instead_of_passing_on_it():
+    proto = GroundProtocol(link=None)
+    proto.connection_made(_RefusingTransport())
+    proto.send([(b"x", ("127.0.0.1", 14550))] * 50)
+    proto.error_received(ConnectionRefusedError(111, "Connection refused"))
+    assert proto.socket_errors.counts == {"send to 127.0.0.1:14550 failed": 50, "socket error": 1}

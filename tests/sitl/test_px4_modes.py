@@ -52,9 +52,10 @@ def test_posctl_from_manual_control_then_rc_loss(procs):
     conn = connect(f"udpout:127.0.0.1:{m.group(2)}")
     try:
         assert command(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+        # 3 m: above MIS_TAKEOFF_ALT (2.5 m); PX4 raises a lower take-off altitude to it
         assert command(conn, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan,
-                       HOME_ALT + 2) == M.MAV_RESULT_ACCEPTED
-        assert _drain_until(conn, lambda p: p.get_type() == "LOCAL_POSITION_NED" and p.z < -1.9, 30)
+                       HOME_ALT + 3) == M.MAV_RESULT_ACCEPTED
+        assert _drain_until(conn, lambda p: p.get_type() == "LOCAL_POSITION_NED" and p.z < -2.9, 30)
         centred = (0, 0, 500, 0)
         # MANUAL refused, with the reason
         assert _set_mode(conn, Mode.MANUAL, centred) == M.MAV_RESULT_DENIED
@@ -65,7 +66,7 @@ def test_posctl_from_manual_control_then_rc_loss(procs):
         # full right roll stick: East (+y NED)
         moved = _drain_until(conn, lambda p: p.get_type() == "LOCAL_POSITION_NED" and p.y > start.y + 1.5, 15,
                              (0, 700, 500, 0))
-        assert moved is not None and abs(moved.x - start.x) < 0.5 and abs(moved.z + 2) < 0.6
+        assert moved is not None and abs(moved.x - start.x) < 0.5 and abs(moved.z + 3) < 0.6
         # centred: brakes (waited for on the vehicle's own velocity, whatever the sim's pace) ...
         a = _drain_until(conn, lambda p: p.get_type() == "LOCAL_POSITION_NED"
                          and math.hypot(p.vx, p.vy, p.vz) < 0.05, 60, centred)

@@ -84,6 +84,12 @@ def kind_of(key: str) -> str:
     return key.rsplit("/", 1)[-1]
 
 
+def sysid_of(key: str) -> int | None:
+    """quadsitl/2/fcu/adaptation -> 2 (the vehicle); None for a key without one."""
+    parts = key.split("/")
+    return int(parts[1]) if len(parts) > 2 and parts[1].isdigit() else None
+
+
 # --- record ------------------------------------------------------------------------------
 def record(opts, out: Path, *, sysid: str = "*", duration_s: float | None = None,
            until_gone: bool = False, fmt: str | None = None) -> dict:
@@ -111,16 +117,18 @@ def record(opts, out: Path, *, sysid: str = "*", duration_s: float | None = None
         raise
 
     def write(key: str, payload: dict) -> None:
+        # every row says which vehicle (up --vehicles K: one file per kind, all vehicles)
         counts[key] = counts.get(key, 0) + 1
+        row = {"sysid": sysid_of(key), **payload}
         if jsonl is not None:
-            jsonl.write(json.dumps({"key": key, **payload}) + "\n")
+            jsonl.write(json.dumps({"key": key, **row}) + "\n")
             return
         kind = kind_of(key)
         if kind not in writers:
             files[kind] = (out.parent / f"{out.stem}-{kind}.csv").open("w", newline="")
-            writers[kind] = csv.DictWriter(files[kind], fieldnames=list(payload), extrasaction="ignore")
+            writers[kind] = csv.DictWriter(files[kind], fieldnames=list(row), extrasaction="ignore")
             writers[kind].writeheader()
-        writers[kind].writerow(payload)
+        writers[kind].writerow(row)
 
     try:
         while not stop():
@@ -154,13 +162,25 @@ def _row_fmt(v, fmt="{:+.4f}"):
     return fmt.format(v) if isinstance(v, int | float) else "-"
 
 
-def _watch_table(latest: dict, alive: bool | None):
+def _watch_tables(latest: dict, alive: dict):
+    """One table per vehicle (sysid), each comparing that vehicle's estimates with its own
+    truth."""
+    from rich.console import Group
+    from rich.text import Text
+
+    if not latest:
+        return Text("quadsitl: waiting for a vehicle")
+    return Group(*(_watch_table(latest[s], alive.get(s), s) for s in sorted(latest, key=lambda v: (v is None, v))))
+
+
+def _watch_table(latest: dict, alive: bool | None, sysid: int | None = None):
     from rich.table import Table
 
     ad, tr, tk, ct = (latest.get(k, {}) for k in ("adaptation", "truth", "tracking", "control"))
     t = ad.get("t_s", tr.get("t_s"))
     state = {None: "[yellow]waiting[/]", True: "[green]alive[/]", False: "[red]gone[/]"}[alive]
-    table = Table(title=f"quadsitl  fcu {state}  t = {_row_fmt(t, '{:.2f}')} s", expand=False)
+    table = Table(title=f"quadsitl  vehicle {sysid if sysid is not None else '?'}  fcu {state}  "
+                        f"t = {_row_fmt(t, '{:.2f}')} s", expand=False)
     for col in ("", "estimate", "truth", "error"):
         table.add_column(col, justify="right")
     m, mt = ad.get("mass_est_kg"), tr.get("mass_kg")
@@ -184,10 +204,11 @@ def _watch_table(latest: dict, alive: bool | None):
 
 
 def watch(opts, *, sysid: str = "*", duration_s: float | None = None, plain: bool = False) -> int:
-    """A live view of m_hat against the true mass, w_hat against truth, the errors, and the
-    vehicle's liveliness. ``plain`` prints one line per second instead of a live table."""
-    latest: dict[str, dict] = {}
-    alive = None
+    """A live view, per vehicle (sysid), of m_hat against that vehicle's true mass, w_hat
+    against its truth, the errors and its liveliness. ``plain`` prints one line per vehicle
+    per second instead of a live table."""
+    latest: dict[int | None, dict[str, dict]] = {}
+    alive: dict[int | None, bool] = {}
     stop = _stopper(duration_s)
     feed = Feed(opts, sysid)
     try:
@@ -196,48 +217,70 @@ def watch(opts, *, sysid: str = "*", duration_s: float | None = None, plain: boo
             while not stop():
                 item = feed.get(0.05)
                 if item is not None:
-                    alive = _take(item, latest, alive)
+                    _take(item, latest, alive)
                 if time.monotonic() >= next_print:
                     next_print += 1.0
-                    ad, tr = latest.get("adaptation", {}), latest.get("truth", {})
-                    print(f"watch: fcu {'alive' if alive else 'gone' if alive is False else 'waiting'} "
-                          f"t={_row_fmt(ad.get('t_s'), '{:.2f}')} s m_hat={_row_fmt(ad.get('mass_est_kg'), '{:.4f}')} kg "
-                          f"mass={_row_fmt(tr.get('mass_kg'), '{:.4f}')} kg", flush=True)
+                    for line in _plain_lines(latest, alive):
+                        print(line, flush=True)
             return 0
         from rich.live import Live
 
-        with Live(_watch_table(latest, alive), refresh_per_second=10, transient=False) as live:
+        with Live(_watch_tables(latest, alive), refresh_per_second=10, transient=False) as live:
             while not stop():
                 item = feed.get(0.1)
                 while item is not None:
-                    alive = _take(item, latest, alive)
+                    _take(item, latest, alive)
                     item = feed.get(0.0)
-                live.update(_watch_table(latest, alive))
+                live.update(_watch_tables(latest, alive))
         return 0
     finally:
         feed.close()
 
 
-def _take(item, latest: dict, alive):
+def _plain_lines(latest: dict, alive: dict) -> list[str]:
+    if not latest:
+        return ["watch: waiting for a vehicle"]
+    out = []
+    for s in sorted(latest, key=lambda v: (v is None, v)):
+        ad, tr = latest[s].get("adaptation", {}), latest[s].get("truth", {})
+        a = alive.get(s)
+        out.append(f"watch: vehicle {s if s is not None else '?'} fcu {'alive' if a else 'gone' if a is False else 'waiting'} "
+                   f"t={_row_fmt(ad.get('t_s'), '{:.2f}')} s m_hat={_row_fmt(ad.get('mass_est_kg'), '{:.4f}')} kg "
+                   f"mass={_row_fmt(tr.get('mass_kg'), '{:.4f}')} kg")
+    return out
+
+
+def _take(item, latest: dict, alive: dict) -> None:
+    """One sample into ``latest[sysid][kind]`` (or a liveliness change into ``alive``)."""
     key, payload = item
+    s = sysid_of(key)
     if _ALIVE in payload:
-        return payload[_ALIVE]
-    latest[kind_of(key)] = payload
-    return alive
+        alive[s] = payload[_ALIVE]
+        latest.setdefault(s, {})
+        return
+    latest.setdefault(s, {})[kind_of(key)] = payload
 
 
 # --- plot --------------------------------------------------------------------------------
-def load_jsonl(path: Path) -> dict[str, dict[str, list]]:
-    """JSONL record -> {kind: {field: [values]}}; bad lines are skipped and counted."""
+def load_jsonl(path: Path, sysid: int | None = None) -> dict[str, dict[str, list]]:
+    """JSONL record -> {kind: {field: [values]}} of one vehicle: ``sysid``, or the first one
+    in the file (a record of `up --vehicles K` holds them all); bad lines are skipped and
+    counted."""
     out: dict[str, dict[str, list]] = {}
     bad = 0
     with path.open() as fh:
         for line in fh:
             try:
                 rec = json.loads(line)
-                kind = kind_of(rec.pop("key"))
-            except (ValueError, KeyError, AttributeError):
+                key = rec.pop("key")
+                kind = kind_of(key)
+            except (ValueError, KeyError, AttributeError, TypeError):
                 bad += 1
+                continue
+            s = sysid_of(key)
+            if sysid is None:
+                sysid = s
+            if s != sysid:
                 continue
             cols = out.setdefault(kind, {})
             for k, v in rec.items():

@@ -144,11 +144,12 @@ def run_up(scenario_path: str | None = None, *, speed: float | None = None, out:
         ep = zenoh_router
         if echo:
             print(f"up: zenoh clients of the router at {ep} (watch it: quadsitl watch --zenoh-mode client "
-                  f"--zenoh-connect {ep})", file=sys.stderr, flush=True)
+                  f"--zenoh-connect {ep}{'; a table per vehicle' if many else ''})", file=sys.stderr, flush=True)
     elif zenoh:
         ep = zenoh_ep or zenoh_endpoint()
         if echo:
-            print(f"up: zenoh on {ep} (watch it: quadsitl watch --zenoh-connect {ep})",
+            per = f"a table per vehicle; --sysid {fleet[0].ports.sysid} for one" if many else ""
+            print(f"up: zenoh on {ep} (watch it: quadsitl watch --zenoh-connect {ep}{'; ' + per if per else ''})",
                   file=sys.stderr, flush=True)
     for k, v in enumerate(fleet):
         tag = v.name.format("")

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import os
 import random
 import socket
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -121,3 +123,28 @@ class LossyRelay:
             else:
                 self.sim = addr
                 self._send(data, self.fcu)
+
+
+@pytest.fixture
+def px4_default_ports():
+    """Held while a test binds PX4's fixed multi-vehicle ports (18570+N, 14540+N, 14550):
+    an exclusive lock shared by every pytest worker on this machine, so two test files on
+    two workers never take them from each other (bounded: a test waits at most 600 s)."""
+    import fcntl
+    import tempfile
+
+    path = os.path.join(tempfile.gettempdir(), "quadsitl-px4-default-ports.lock")
+    with open(path, "w") as fh:
+        end = time.monotonic() + 600.0
+        while True:
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.monotonic() > end:
+                    raise TimeoutError(f"{path}: held by another test for 600 s") from None
+                time.sleep(0.1)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)

@@ -191,7 +191,7 @@ def _listen_heartbeats(conn, heard: set, want: set, stop: threading.Event, deadl
             heard.add(msg.get_srcSystem())
 
 
-def test_three_vehicles_flown_at_once_by_three_scripts(procs):
+def test_three_vehicles_flown_at_once_by_three_scripts(px4_default_ports, procs):
     t_start = time.monotonic()
     # GIVEN PX4's fixed ports for instances 0..2 (the point of --vehicles): free, or skipped
     taken = [p for n in range(VEHICLES) for p in (GCS_PORT_BASE + n, API_PORT_BASE + n) if not port_free(p)]

@@ -72,7 +72,7 @@ def _interrupt(up, timeout_s: float = 30.0) -> int:
     return up.wait(timeout_s)
 
 
-def test_up_without_a_scenario_stays_up_answers_and_stops_on_ctrl_c(procs):
+def test_up_without_a_scenario_stays_up_answers_and_stops_on_ctrl_c(px4_default_ports, procs):
     # GIVEN `quadsitl up` with no scenario (instance 0 unless 18570 is taken here)
     n = 0 if port_free(GCS_PORT_BASE) else _free_instance(1, 1)
     up = _start_up(procs, *(["--instance", str(n)] if n else []))
@@ -103,7 +103,7 @@ def test_duration_bounds_a_ground_run_and_the_scenarios_does_not(procs, tmp_path
     assert any("sim done" in line and "to t = 1.500 s" in line for line in up.lines), up.lines[-10:]
 
 
-def test_instance_1_is_sysid_2_on_port_18571(procs):
+def test_instance_1_is_sysid_2_on_port_18571(px4_default_ports, procs):
     # GIVEN PX4's second instance (its fixed ports are the point: skipped if 18571 is busy here)
     if not port_free(GCS_PORT_BASE + 1):
         pytest.skip("udp:127.0.0.1:18571 is taken on this machine")
@@ -116,7 +116,7 @@ def test_instance_1_is_sysid_2_on_port_18571(procs):
     assert _interrupt(up) == 0
 
 
-def test_two_vehicles_are_heard_on_one_port(procs):
+def test_two_vehicles_are_heard_on_one_port(px4_default_ports, procs):
     # GIVEN a listener standing in for QGroundControl's 14550, and two vehicles sending to it
     n = 0 if all(port_free(GCS_PORT_BASE + k) for k in (0, 1)) else _free_instance(2, 2)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:

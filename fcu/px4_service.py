@@ -40,6 +40,7 @@ async def run_px4_service(client, url: str, log_path: str | None,
     t0 = time.monotonic()
     task = None
     transport = None
+    rc = 0
     try:
         if scheme == "tcp":
             task = asyncio.create_task(_px4_tcp(client, host, port, connect_timeout_s, stop))
@@ -54,7 +55,14 @@ async def run_px4_service(client, url: str, log_path: str | None,
                 print(f"fcu: PX4 plant mode, sending heartbeats to the simulator on udp:{host}:{port} "
                       f"from udp:{h}:{p}", flush=True)
             task = asyncio.create_task(proto.heartbeats(stop))
-        await stop.wait()
+        # supervised: the link's task ending by an error stops the process with it (exit 1)
+        stopper = asyncio.create_task(stop.wait())
+        await asyncio.wait({task, stopper}, return_when=asyncio.FIRST_COMPLETED)
+        stopper.cancel()
+        if task.done() and not task.cancelled() and task.exception() is not None:
+            exc = task.exception()
+            _log(f"fcu: ERROR: the simulator link failed: {exc!r}")
+            rc = 1
     finally:
         if task is not None:
             task.cancel()
@@ -69,8 +77,8 @@ async def run_px4_service(client, url: str, log_path: str | None,
             client.rows.close()
         print(f"fcu: stopped: {client.steps} PX4 lockstep steps in {time.monotonic() - t0:.2f} s wall, "
               f"{client.duplicates} repeated, {client.rejected + client.codec.rejected} rejected, "
-              f"{client.restarts} simulator restarts", flush=True)
-    return 0
+              f"{client.restarts} simulator restarts, {client.stale} stale", flush=True)
+    return rc
 
 
 class _Px4Datagrams(asyncio.DatagramProtocol):
@@ -110,10 +118,11 @@ class _Px4Datagrams(asyncio.DatagramProtocol):
     def datagram_received(self, data: bytes, addr) -> None:
         try:
             if addr != self.peer:
+                # a new address is not a restart (the client tells one from its time going
+                # back): the flight goes on, answered where the simulator now talks from
                 if self.peer is not None:
                     _log(f"fcu: the simulator now talks from {addr[0]}:{addr[1]}")
                 self.peer = addr
-                self.client.reconnected()
                 self.transport.sendto(self.client.hello(), addr)
             reply = self.client.received(data, stream=False)
             if reply:
@@ -152,6 +161,10 @@ async def _px4_tcp(client, host: str, port: int, connect_timeout_s: float, stop:
                     continue
                 if reply:
                     writer.write(reply)
+                    await _drained(writer)
+        except TimeoutError:
+            _log(f"fcu: the simulator reads nothing ({writer.transport.get_write_buffer_size()} bytes queued "
+                 f"for {DRAIN_TIMEOUT_S:g} s); closing the connection, waiting for it again")
         except (ConnectionError, OSError) as exc:
             _log(f"fcu: simulator link error: {exc}")
         finally:
@@ -160,8 +173,21 @@ async def _px4_tcp(client, host: str, port: int, connect_timeout_s: float, stop:
         deadline = time.monotonic() + connect_timeout_s
 
 
+WRITE_BOUND_BYTES = 64 * 1024  # past this much queued for the simulator, wait for it to read ...
+DRAIN_TIMEOUT_S = 5.0  # ... at most this long, then drop the connection (a stalled simulator)
+
+
+async def _drained(writer) -> None:
+    """Bounded writes: wait for a simulator that stops reading (TimeoutError after
+    DRAIN_TIMEOUT_S), never queue without end."""
+    if writer.transport.get_write_buffer_size() > WRITE_BOUND_BYTES:
+        await asyncio.wait_for(writer.drain(), DRAIN_TIMEOUT_S)
+
+
 async def _px4_tcp_heartbeats(client, writer, period_s: float = 1.0) -> None:
-    """One HEARTBEAT a second on the TCP connection, as after PX4's first one."""
+    """One HEARTBEAT a second on the TCP connection, as after PX4's first one (none while
+    the simulator has not read what is queued)."""
     while True:
         await asyncio.sleep(period_s)
-        writer.write(client.heartbeat())
+        if writer.transport.get_write_buffer_size() <= WRITE_BOUND_BYTES:
+            writer.write(client.heartbeat())

@@ -80,6 +80,8 @@ class Px4Motors:
 
 
 GYRO_FIELDS = 0b111000  # HIL_SENSOR fields_updated: xgyro | ygyro | zgyro
+RESTART_BACK_US = 500_000  # a HIL_SENSOR this much older than the last one (or from before the
+# flight's first) is a restarted simulator; less is a late datagram
 
 
 def odometry_from_hil_state(msg, origin: FlatEarth, rate_frd_radps: Vec3) -> Odometry:
@@ -105,6 +107,7 @@ class Px4PlantClient:
         self.record = record is True or isinstance(record, RowLog)  # a RowLog streams the rows
         self.rows: list[tuple] | RowLog = record if isinstance(record, RowLog) else []
         self.steps = 0
+        self.stale = 0  # HIL_SENSORs older than the last one by less than RESTART_BACK_US: dropped
         self.duplicates = 0
         self.rejected = 0
         self.restarts = 0
@@ -177,6 +180,12 @@ class Px4PlantClient:
     def _on_sensor(self, msg) -> bytes:
         t = int(msg.time_usec)
         if self.last_time_usec is not None and t < self.last_time_usec:
+            # A restart is a time that goes back a long way (a new run starts at its own
+            # beginning); a datagram a few steps late (UDP reordering) is stale: dropped
+            # and counted, the flight goes on
+            if self.last_time_usec - t < RESTART_BACK_US and (self.t0_usec is None or t > self.t0_usec):
+                self.stale += 1
+                return b""
             self._restart(f"time went back from {self.last_time_usec} to {t} us")
         if int(msg.fields_updated) & GYRO_FIELDS == GYRO_FIELDS:
             gyro = (float(msg.xgyro), float(msg.ygyro), float(msg.zgyro))

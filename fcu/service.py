@@ -324,7 +324,7 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
             if closing is not None:
                 closing.close()
         raise
-    jitter: list[float] = []
+    jitter = PeriodErrors()
     try:
         # Supervision: a task that dies takes the group down with its traceback, and the
         # process exits non-zero (asyncio.run re-raises), never silently.
@@ -341,8 +341,8 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
         transport.close()
         if gtransport is not None:
             gtransport.close()
-        if jitter:
-            _report_jitter(jitter, core.config.inner_period_us)
+        if jitter.count:
+            print(jitter.report(core.config.inner_period_us), flush=True)
         if rows is not None:
             rows.close()
         st = client.stats
@@ -458,7 +458,7 @@ _FINE_S = 1.5e-3
 
 
 async def _wall_clock_loop(autopilot: Autopilot, client: LockstepClient, proto: SimProtocol,
-                           errors_s: list[float], stop: asyncio.Event, monitor=None) -> None:
+                           errors_s: PeriodErrors, stop: asyncio.Event, monitor=None) -> None:
     """--clock wall: the control period on wall-clock deadlines (next += period, never a
     plain sleep), the latest state from the free-running sim, the vehicle tick, the command
     sent at once (and logged, with --log). Records each period's start error against its
@@ -482,8 +482,8 @@ async def _wall_clock_loop(autopilot: Autopilot, client: LockstepClient, proto: 
         while time.monotonic() < deadline:
             await asyncio.sleep(0)
         now = time.monotonic()
-        if k > 0 and len(errors_s) < 10_000_000:
-            errors_s.append(now - deadline)
+        if k > 0:
+            errors_s.add(now - deadline)
         now_us = round((now - t0) * 1e6)
         if client.link_lost:  # no fresh state: no control step (no windup), motors at zero
             proto.transport.sendto(client.codec.encode_actuators(now_us, (0.0,) * 4, flags=0), proto.peer)
@@ -502,10 +502,33 @@ async def _wall_clock_loop(autopilot: Autopilot, client: LockstepClient, proto: 
             k = int((now - t0) / period_s) + 1
 
 
-def _report_jitter(errors_s: list[float], period_us: int) -> None:
-    import statistics
+class PeriodErrors:
+    """The wall-clock loop's period-start errors as a histogram of 1 us bins up to 100 ms
+    (one more for beyond), with their count, mean and max: flat memory however long it runs
+    (the list it replaces grew by 8 bytes a period, 29 MB an hour at 1 kHz, up to 10^7)."""
 
-    e = sorted(abs(x) * 1e6 for x in errors_s)
-    p = lambda q: e[min(len(e) - 1, int(q * len(e)))]  # noqa: E731
-    print(f"fcu: wall clock: {len(e)} periods of {period_us} us, start error p50 {p(0.5):.0f} us, "
-          f"p99 {p(0.99):.0f} us, max {e[-1]:.0f} us, mean {statistics.fmean(e):.0f} us", flush=True)
+    BINS = 100_000
+
+    def __init__(self) -> None:
+        import numpy as np
+
+        self.hist = np.zeros(self.BINS + 1, dtype=np.int64)
+        self.count, self.total_us, self.max_us = 0, 0.0, 0.0
+
+    def add(self, err_s: float) -> None:
+        us = abs(err_s) * 1e6
+        self.hist[min(int(us), self.BINS)] += 1
+        self.count += 1
+        self.total_us += us
+        self.max_us = max(self.max_us, us)
+
+    def quantile_us(self, q: float) -> float:
+        """The q quantile to the bin (1 us): the lower edge of the bin that holds it."""
+        import numpy as np
+
+        return float(np.searchsorted(np.cumsum(self.hist), min(self.count, int(q * self.count) + 1)))
+
+    def report(self, period_us: int) -> str:
+        return (f"fcu: wall clock: {self.count} periods of {period_us} us, start error p50 "
+                f"{self.quantile_us(0.5):.0f} us, p99 {self.quantile_us(0.99):.0f} us, max {self.max_us:.0f} us, "
+                f"mean {self.total_us / self.count:.0f} us")

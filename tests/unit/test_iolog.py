@@ -37,3 +37,22 @@ def test_the_ground_socket_counts_a_refused_send_instead_of_passing_on_it():
     proto.send([(b"x", ("127.0.0.1", 14550))] * 50)
     proto.error_received(ConnectionRefusedError(111, "Connection refused"))
     assert proto.socket_errors.counts == {"send to 127.0.0.1:14550 failed": 50, "socket error": 1}
+
+
+def test_the_wall_clock_period_errors_are_a_bounded_histogram():
+    import numpy as np
+
+    from fcu.service import PeriodErrors
+
+    rng = np.random.default_rng(3)
+    errs = np.abs(rng.normal(0.0, 20e-6, 200_000))  # 200 000 periods, ~20 us spread
+    pe = PeriodErrors()
+    for e in errs:
+        pe.add(float(e))
+    us = np.sort(errs * 1e6)
+    # the same quantiles as the sorted list's, to the 1 us bin; memory fixed whatever the count
+    assert pe.count == len(errs) and pe.hist.nbytes == (PeriodErrors.BINS + 1) * 8
+    for q in (0.5, 0.99):
+        assert pe.quantile_us(q) == np.floor(us[int(q * len(us))])
+    assert pe.max_us == us[-1] and abs(pe.total_us / pe.count - us.mean()) < 1e-6
+    assert "periods of 1000 us, start error p50" in pe.report(1000)

@@ -191,8 +191,9 @@ def format_lockstep(r: dict) -> str:
         if "error" in w:
             lines.append(f"    {w['rate_hz']:.0f} Hz: failed: {w['error']}")
         else:
+            pace = "" if w.get("wall_over_sim") is None else f", --speed 1 paced at {w['wall_over_sim']:.3f} s wall per s"
             lines.append(f"    {w['rate_hz']:6.0f} Hz  p50 {w['p50_us']:5d} us  p99 {w['p99_us']:5d} us  "
-                         f"max {w['max_us']:6d} us  ({w['periods']} periods)")
+                         f"max {w['max_us']:6d} us  ({w['periods']} periods{pace})")
     return "\n".join(lines)
 
 
@@ -221,6 +222,11 @@ def bench_wall_clock(rate_hz: float, seconds: float = 3.0) -> dict:
     if not m:
         return {"rate_hz": rate_hz, "error": " | ".join(r["fcu_lines"][-3:] + r["sim_lines"][-2:])}
     n, period, p50, p99, mx = map(int, m.groups())
-    return {"rate_hz": rate_hz, "periods": n, "p50_us": p50, "p99_us": p99, "max_us": mx}
+    # --speed 1's pacing: the sim's wall time over its sim time (1.00 on an idle machine; the
+    # tests check only that it is never faster than real time)
+    pace = re.search(r"([\d.]+) s sim time in ([\d.]+) s wall", r["sim_lines"][-1] if r["sim_lines"] else "")
+    ratio = float(pace.group(2)) / float(pace.group(1)) if pace and float(pace.group(1)) > 0 else None
+    return {"rate_hz": rate_hz, "periods": n, "p50_us": p50, "p99_us": p99, "max_us": mx,
+            "wall_over_sim": ratio}
 
 

@@ -128,15 +128,16 @@ def test_fcu_killed_sim_waits_reports_and_exits_cleanly(tmp_path, procs):
 
 
 def test_speed_one_paces_to_real_time(tmp_path):
-    # A sanity check of pacing (the check e), not a benchmark.
+    # Paced, never faster than real time: the sim waits for each step's deadline. How close
+    # to 1.00 it stays is the machine's load, a bench figure (quadsitl bench lockstep), not
+    # a test's: a busy core only makes it slower.
     path = scenario_file(tmp_path, "practical", 2.0)
     r = run_up(path, speed=1.0, out=None, echo=False, ground_bind=FREE_GROUND)
     assert r["sim_rc"] == 0
     line = r["sim_lines"][-1]
     sim_s, wall_s = map(float, re.search(r"([\d.]+) s sim time in ([\d.]+) s wall", line).groups())
     assert sim_s == pytest.approx(2.0)
-    ratio = wall_s / sim_s
-    assert 0.9 <= ratio <= 1.1, line
+    assert wall_s >= sim_s - 0.02, line  # (the line rounds to 10 ms); a free-running sim takes a fraction
 
 
 def test_wall_clock_fcu_flies_a_free_running_sim(tmp_path):

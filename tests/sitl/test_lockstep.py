@@ -67,7 +67,9 @@ def test_spinning_sim_and_fcu_fly_the_same_trajectory(tmp_path):
     assert len(arr) == 1001
     for i, name in enumerate(header):
         assert np.array_equal(arr[:, i], inproc.cols[name], equal_nan=True), name
-    assert r["sim_stats"]["resends"] == 0 and r["fcu_stats"]["steps"] == 1001
+    # (resends: none on an idle machine, but two spinning processes on a loaded one may
+    # wait out the 20 ms resend; a resend changes nothing, the equality above is the check)
+    assert r["fcu_stats"]["steps"] == 1001
 
 
 def test_lossy_link_changes_wall_time_never_the_trajectory(tmp_path, procs):

@@ -27,12 +27,13 @@ from __future__ import annotations
 
 import json
 import math
-import multiprocessing
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from gcs_tools.bench.pool import map_jobs
 
 SCENARIO = "demo_outdoor"
 SOURCES = ("gps", "rtk", "mocap")
@@ -103,19 +104,10 @@ def _run(jobs: list[dict], workers: int, progress: bool) -> list[dict]:
         bar = tqdm(total=len(jobs), desc="outdoor", file=sys.stderr)
     out = []
     try:
-        if workers == 1:
-            for j in jobs:
-                out.append(fly_job(j))
-                if bar is not None:
-                    bar.update(1)
-        else:
-            methods = multiprocessing.get_all_start_methods()
-            ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
-            with ctx.Pool(min(workers, len(jobs))) as pool:
-                for r in pool.imap_unordered(fly_job, jobs, chunksize=1):
-                    out.append(r)
-                    if bar is not None:
-                        bar.update(1)
+        for r in map_jobs(fly_job, jobs, workers):
+            out.append(r)
+            if bar is not None:
+                bar.update(1)
     finally:
         if bar is not None:
             bar.close()
@@ -243,7 +235,7 @@ def format_report(summary: dict) -> str:
 
 
 def cmd_outdoor(args) -> int:
-    from gcs_tools.bench.turbulence import _json_safe
+    from gcs_tools.paper import _json_safe
 
     try:
         summary = run_outdoor(args.seeds or DEFAULT_SEEDS, args.controllers or DEFAULT_CONTROLLERS, args.workers,

@@ -44,7 +44,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import multiprocessing
 import sys
 import time
 from pathlib import Path
@@ -52,6 +51,7 @@ from pathlib import Path
 import numpy as np
 
 from fcu.config import CONTROLLERS, ConfigError
+from gcs_tools.bench.pool import map_jobs
 
 DEFAULT_SCENARIO = "realistic"
 DEFAULT_CONTROLLERS = ("ours", "px4", "pd")
@@ -276,15 +276,8 @@ def _run_jobs(jobs: list[dict], workers: int, progress: bool) -> list[dict]:
                 state = "diverged" if r["diverged"] else f"{r['wall_s']:.1f} s"
                 bar.update(task, advance=1, description=f"{r['controller']} x{r['noise']:g} {r['wind']}: {state}")
 
-        if workers == 1 or len(jobs) == 1:
-            for j in jobs:
-                done(run_cell(j))
-        else:
-            methods = multiprocessing.get_all_start_methods()
-            ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
-            with ctx.Pool(min(workers, len(jobs))) as pool:
-                for r in pool.imap_unordered(run_cell, jobs, chunksize=1):
-                    done(r)
+        for r in map_jobs(run_cell, jobs, workers):
+            done(r)
     finally:
         if bar is not None:
             bar.stop()
@@ -370,18 +363,10 @@ def print_table(summary: dict, file=None) -> None:
     console.print(escape(footer(summary)))
 
 
-def _json_safe(obj):
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_json_safe(v) for v in obj]
-    return obj
-
-
 def cmd_robustness(args) -> int:
     """`quadsitl bench robustness`: fly the grid, print the table, write --json / --markdown."""
+    from gcs_tools.paper import _json_safe
+
     changes = {}
     if args.duration is not None:
         from sim.scenario import loads_scenario, scenario_variant

@@ -23,12 +23,13 @@ from __future__ import annotations
 
 import json
 import math
-import multiprocessing
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from gcs_tools.bench.pool import map_jobs
 
 DEFAULT_SCENARIO = "realistic"
 DEFAULT_SEEDS = 40
@@ -129,19 +130,10 @@ def _run(jobs, workers: int, progress: bool) -> list[dict]:
 
         bar = tqdm(total=len(jobs), desc="turbulence", file=sys.stderr)
     try:
-        if workers == 1:
-            for j in jobs:
-                out.append(fly_seed(j))
-                if bar is not None:
-                    bar.update(1)
-        else:
-            methods = multiprocessing.get_all_start_methods()
-            ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
-            with ctx.Pool(min(workers, len(jobs))) as pool:
-                for r in pool.imap_unordered(fly_seed, jobs, chunksize=1):
-                    out.append(r)
-                    if bar is not None:
-                        bar.update(1)
+        for r in map_jobs(fly_seed, jobs, workers):
+            out.append(r)
+            if bar is not None:
+                bar.update(1)
     finally:
         if bar is not None:
             bar.close()
@@ -206,18 +198,10 @@ def format_report(summary: dict) -> str:
     return "\n".join(lines)
 
 
-def _json_safe(obj):
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_json_safe(v) for v in obj]
-    return obj
-
-
 def cmd_turbulence(args) -> int:
     """`quadsitl bench turbulence`: fly the seeds, print the report, write --json / --markdown."""
+    from gcs_tools.paper import _json_safe
+
     try:
         summary = run_turbulence(args.scenario or DEFAULT_SCENARIO, args.seeds or DEFAULT_SEEDS, args.seed or 0, args.workers,
                                  progress=not args.no_progress)

@@ -52,7 +52,9 @@ def test_tiny_grid_gives_every_metric(tiny):
     std = [sum(e["mhat_std_pct"] for e in r["events"]) for r in (quiet, noisy)]
     assert std[1] > std[0]  # the noise shows in m_hat
     assert noisy["effort"]["tau"] > quiet["effort"]["tau"]  # and in the torques
-    assert json.loads(json.dumps(rb._json_safe(tiny)))["n_runs"] == 2
+    from gcs_tools.paper import _json_safe
+
+    assert json.loads(json.dumps(_json_safe(tiny)))["n_runs"] == 2
     md = rb.format_markdown(tiny)
     assert md.count("| ours-lyapunov |") == 2 and "| ×0 | none |" in md and "runs/s" in md
 

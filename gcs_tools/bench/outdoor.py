@@ -25,15 +25,13 @@ hover, on the move, in the estimate's dip and in m_hat's spread (the means over 
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-from gcs_tools.bench.pool import map_jobs
+from gcs_tools.bench.pool import map_jobs, report_cli
 
 SCENARIO = "demo_outdoor"
 SOURCES = ("gps", "rtk", "mocap")
@@ -235,18 +233,5 @@ def format_report(summary: dict) -> str:
 
 
 def cmd_outdoor(args) -> int:
-    from gcs_tools.paper import _json_safe
-
-    try:
-        summary = run_outdoor(args.seeds or DEFAULT_SEEDS, args.controllers or DEFAULT_CONTROLLERS, args.workers,
-                              progress=not args.no_progress)
-    except ValueError as exc:
-        print(f"quadsitl: error: {exc}", file=sys.stderr)
-        return 2
-    text = format_report(summary)
-    print(text)
-    if args.json:
-        Path(args.json).write_text(json.dumps(_json_safe(summary), indent=2))
-    if args.markdown:
-        Path(args.markdown).write_text(text + "\n")
-    return 0 if summary["aggregate"]["targets_met"] else 1
+    return report_cli(args, lambda: run_outdoor(args.seeds or DEFAULT_SEEDS, args.controllers or DEFAULT_CONTROLLERS,
+                                                args.workers, progress=not args.no_progress), format_report)

@@ -3,8 +3,11 @@
 
 from __future__ import annotations
 
+import json
 import multiprocessing
+import sys
 from collections.abc import Callable, Iterable
+from pathlib import Path
 
 
 def map_jobs(fn: Callable, jobs: list, workers: int) -> Iterable:
@@ -18,3 +21,23 @@ def map_jobs(fn: Callable, jobs: list, workers: int) -> Iterable:
     ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
     with ctx.Pool(min(workers, len(jobs))) as pool:
         yield from pool.imap_unordered(fn, jobs, chunksize=1)
+
+
+def report_cli(args, run: Callable[[], dict], format_report: Callable[[dict], str]) -> int:
+    """A target-checking bench's command: run it (a ValueError is a bad option, exit 2), print
+    the report, write --json (NaN as null) and --markdown; exit 0 if its targets were met,
+    else 1."""
+    from gcs_tools.paper import _json_safe
+
+    try:
+        summary = run()
+    except ValueError as exc:
+        print(f"quadsitl: error: {exc}", file=sys.stderr)
+        return 2
+    text = format_report(summary)
+    print(text)
+    if args.json:
+        Path(args.json).write_text(json.dumps(_json_safe(summary), indent=2))
+    if args.markdown:
+        Path(args.markdown).write_text(text + "\n")
+    return 0 if summary["aggregate"]["targets_met"] else 1

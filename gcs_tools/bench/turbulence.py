@@ -21,15 +21,13 @@ payload event at t_e (the next at t_n):
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-from gcs_tools.bench.pool import map_jobs
+from gcs_tools.bench.pool import map_jobs, report_cli
 
 DEFAULT_SCENARIO = "realistic"
 DEFAULT_SEEDS = 40
@@ -200,18 +198,6 @@ def format_report(summary: dict) -> str:
 
 def cmd_turbulence(args) -> int:
     """`quadsitl bench turbulence`: fly the seeds, print the report, write --json / --markdown."""
-    from gcs_tools.paper import _json_safe
-
-    try:
-        summary = run_turbulence(args.scenario or DEFAULT_SCENARIO, args.seeds or DEFAULT_SEEDS, args.seed or 0, args.workers,
-                                 progress=not args.no_progress)
-    except ValueError as exc:
-        print(f"quadsitl: error: {exc}", file=sys.stderr)
-        return 2
-    text = format_report(summary)
-    print(text)
-    if args.json:
-        Path(args.json).write_text(json.dumps(_json_safe(summary), indent=2))
-    if args.markdown:
-        Path(args.markdown).write_text(text + "\n")
-    return 0 if summary["aggregate"]["targets_met"] else 1
+    return report_cli(args, lambda: run_turbulence(args.scenario or DEFAULT_SCENARIO, args.seeds or DEFAULT_SEEDS,
+                                                   args.seed or 0, args.workers, progress=not args.no_progress),
+                      format_report)

@@ -276,19 +276,24 @@ def test_dropout_stays_bounded_and_recovers():
     assert statuses[max(statuses)].healthy
 
 
-def test_position_resets_on_a_huge_innovation_after_a_long_gap():
-    # GIVEN an initialised filter, then a 2 s gap after which the fixes jump by 3 m
-    est = Estimator(EstimatorConfig(gravity_mps2=G_MPS2))
+def _gap_then_jump(est):
+    """Hover at 1 kHz with 100 Hz fixes at 1 m up, none from 1 s to 3 s, then fixes 3 m
+    north: yields (k, the estimator's output) each period."""
     q = (1.0, 0.0, 0.0, 0.0)
     hover = (0.0, 0.0, -G_MPS2)
-    t_us = 0
     for k in range(1, 4001):
         t_us = k * 1000
         fixes = ()
         if k % 10 == 0 and (k < 1000 or k >= 3000):
             pos = (0.0, 0.0, -1.0) if k < 1000 else (3.0, 0.0, -1.0)
             fixes = (PositionFix(t_us, pos, (0.001,) * 3, q_wxyz_ned_frd=q, att_std_rad=0.002),)
-        st = est.update(Measurements(t_us, (ImuSample(t_us, hover, (0.0, 0.0, 0.0)),), (), fixes))
+        yield k, est.update(Measurements(t_us, (ImuSample(t_us, hover, (0.0, 0.0, 0.0)),), (), fixes))
+
+
+def test_position_resets_on_a_huge_innovation_after_a_long_gap():
+    # GIVEN an initialised filter, then a 2 s gap after which the fixes jump by 3 m
+    est = Estimator(EstimatorConfig(gravity_mps2=G_MPS2))
+    *_, (_, st) = _gap_then_jump(est)  # the last period's output
     # THEN the position follows the fixes after one reset
     assert est.status().position_resets == 1
     assert abs(pos_zup_to_ned(st.pos_zup_m)[0] - 3.0) < 0.01
@@ -298,16 +303,8 @@ def test_position_resets_on_a_huge_innovation_after_a_long_gap():
 def test_a_reset_steps_the_output_at_once_and_says_by_how_much(output_tau_s):
     # GIVEN the 3 m jump after a 2 s gap above, with and without the output's smoothing
     est = Estimator(EstimatorConfig(gravity_mps2=G_MPS2, output_tau_s=output_tau_s))
-    q = (1.0, 0.0, 0.0, 0.0)
-    hover = (0.0, 0.0, -G_MPS2)
     seen, before = [], None
-    for k in range(1, 4001):
-        t_us = k * 1000
-        fixes = ()
-        if k % 10 == 0 and (k < 1000 or k >= 3000):
-            pos = (0.0, 0.0, -1.0) if k < 1000 else (3.0, 0.0, -1.0)
-            fixes = (PositionFix(t_us, pos, (0.001,) * 3, q_wxyz_ned_frd=q, att_std_rad=0.002),)
-        st = est.update(Measurements(t_us, (ImuSample(t_us, hover, (0.0, 0.0, 0.0)),), (), fixes))
+    for k, st in _gap_then_jump(est):
         n, delta = est.reset_delta
         if n and not seen:
             seen.append((k, delta, pos_zup_to_ned(st.pos_zup_m), before))

@@ -71,9 +71,7 @@ class RowLog:
         self._drain()
         self._fh.close()
         self.segments += 1
-        stem, dot, suffix = self.path.rpartition(".")
-        closed = f"{stem}.seg{self.segments}.{suffix}" if dot else f"{self.path}.seg{self.segments}"
-        os.replace(self.path, closed)
+        keep_segment(self.path)
         self._fh = open(self.path, "w", newline="")  # noqa: SIM115 - closed by close()
         _write(self._fh, self.columns, ())
 
@@ -94,6 +92,36 @@ class RowLog:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def segment_paths(path) -> list[str]:
+    """A log's closed segments beside it (``<stem>.segN<suffix>``), in order of N."""
+    import glob
+    import re
+
+    stem, dot, suffix = str(path).rpartition(".")
+    base, tail = (stem, "." + suffix) if dot else (str(path), "")
+    found = []
+    for f in glob.glob(glob.escape(base) + ".seg*" + glob.escape(tail)):
+        m = re.fullmatch(re.escape(base) + r"\.seg(\d+)" + re.escape(tail), f)
+        if m:
+            found.append((int(m.group(1)), f))
+    return [f for _, f in sorted(found)]
+
+
+def keep_segment(path) -> str | None:
+    """Move a log to its next free segment name beside it (one more than any there, so a
+    restarted process never overwrites an earlier one's segments); the new name, or None if
+    there was no log."""
+    if not os.path.exists(path):
+        return None
+    stem, dot, suffix = str(path).rpartition(".")
+    base, tail = (stem, "." + suffix) if dot else (str(path), "")
+    existing = segment_paths(path)
+    n = 1 + (int(existing[-1][len(base) + 4:len(existing[-1]) - len(tail)]) if existing else 0)
+    closed = f"{base}.seg{n}{tail}"
+    os.replace(path, closed)
+    return closed
 
 
 def _write(fh, columns, rows) -> None:

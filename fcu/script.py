@@ -174,6 +174,11 @@ class ScriptedGround:
     def done(self) -> bool:
         return self.next >= len(self.steps)
 
+    def reset(self) -> None:
+        """From the first step again: a restarted sim is a new flight from the ground, and
+        the script flies it as it flew the first (what it did before stays in ``record``)."""
+        self.next, self.delay_s, self._waiting_since_s = 0, 0.0, None
+
     def before_step(self, link, now_us: int, wall_s: float | None = None) -> None:
         """Deliver every step due at sim time now_us (us)."""
         t_s = now_us * 1e-6

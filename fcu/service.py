@@ -195,6 +195,19 @@ class _Hooks:
                 h.reset()
 
 
+class _ScriptRestart:
+    """A hook that starts the script again when the sim restarts (time goes back)."""
+
+    def __init__(self, script) -> None:
+        self.script = script
+
+    def step(self, autopilot, time_usec: int) -> None:
+        pass
+
+    def reset(self) -> None:
+        self.script.reset()
+
+
 class _GroundTelemetry:
     def __init__(self, link, proto: GroundProtocol) -> None:
         self.link, self.proto = link, proto
@@ -292,6 +305,8 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
 
             def pre_step(t_us: int) -> None:  # on sim time only: wall_s None keeps it deterministic
                 script.before_step(ground, t_us, None)
+
+            hooks.hooks.append(_ScriptRestart(script))  # a restarted sim: the script from its start
         from fcu.estimator import Estimator
 
         # sensor mode is learned from the wire (a HIL_SENSOR arrives); the estimator waits until then

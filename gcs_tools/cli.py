@@ -227,6 +227,10 @@ def _up(sub) -> None:
     p.add_argument("--out", help="write each side's log, and for one vehicle flying a scripted scenario "
                                  "summary.json and the joined CSV, to this directory (default: none)")
     p.add_argument("--no-zenoh", action="store_true", help="no monitoring plane (default: Zenoh on)")
+    p.add_argument("--restarts", type=int, default=3, metavar="N",
+                   help="a vehicle whose sim dies gets a new sim, one whose fcu dies both anew (a flight from "
+                        "the ground again; earlier logs kept as NAME.segK.csv), at most N times; then it stops "
+                        "with the reason and the others fly on (default: %(default)s)")
     p.add_argument("--spin", action="store_true",
                    help="every sim and fcu busy-polls its lockstep socket (sim --spin, fcu --spin): for "
                         "machines with a core free per process (default: off)")
@@ -316,6 +320,14 @@ def _bench(sub) -> None:
                    help="soak: sim time to fly in lockstep at full speed with a ground script (s; default: %(default)s)")
     p.add_argument("--rate-hz", type=float,
                    help="soak: inner loop rate, the outer at half of it (Hz; default: the demo's, 1000)")
+    p.add_argument("--up", action="store_true",
+                   help="soak: run `quadsitl up --out DIR --speed 0` on the ground scenario as a user does, a "
+                        "ground station connecting and leaving every minute of sim time, the RSS of up, fcu and "
+                        "sim watched, the logs read back (default: the demo's fcu and sim started directly)")
+    p.add_argument("--out", help="soak --up: keep the vehicle's logs in this directory (default: a temporary one)")
+    p.add_argument("--no-zenoh", action="store_true", help="soak --up: up --no-zenoh (default: Zenoh on)")
+    p.add_argument("--max-wall", type=float,
+                   help="soak --up: give up after this much wall time (s; default: 600 + the sim seconds)")
     p.add_argument("--scenario", help="inproc, robustness, turbulence: scenario name or file (default: paper for "
                                       "inproc, realistic for robustness and turbulence); campaign: the SPEC "
                                       "(default: payload_sweep)")

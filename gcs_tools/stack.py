@@ -34,8 +34,51 @@ class StackError(RuntimeError):
     """A child did not start as expected (its last lines are in the message)."""
 
 
+class Tail:
+    """The last ``keep`` lines a child printed, indexed as if every line were kept: ``len``
+    counts every line ever printed, so ``lines[since:]`` (with ``since`` an earlier
+    ``len``) is what came after, and ``lines[-5:]`` the last five. Lines older than the
+    last ``keep`` are gone (a vehicle left running for days prints without end)."""
+
+    def __init__(self, keep: int = 10_000) -> None:
+        import collections
+
+        self._kept: collections.deque[str] = collections.deque(maxlen=keep)
+        self.dropped = 0  # lines printed before the oldest kept one
+
+    def append(self, line: str) -> None:
+        if len(self._kept) == self._kept.maxlen:
+            self.dropped += 1
+        self._kept.append(line)
+
+    def __len__(self) -> int:
+        return self.dropped + len(self._kept)
+
+    def __iter__(self):
+        return iter(self._kept)
+
+    def __reversed__(self):
+        return reversed(self._kept)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            start, stop, step = i.indices(len(self))
+            if step != 1:
+                raise ValueError("Tail slices take no step")
+            lo, hi = max(start - self.dropped, 0), max(stop - self.dropped, 0)
+            return [self._kept[j] for j in range(lo, min(hi, len(self._kept)))]
+        j = (i if i >= 0 else len(self) + i) - self.dropped
+        if not 0 <= j < len(self._kept):
+            raise IndexError(f"line {i} is not kept (lines {self.dropped}..{len(self) - 1} are)")
+        return self._kept[j]
+
+    def __repr__(self) -> str:
+        return f"Tail({list(self._kept)!r}, dropped={self.dropped})"
+
+
 class Child:
-    """A child process whose stdout is echoed with a prefix and scanned for a line."""
+    """A child process whose stdout is echoed with a prefix and scanned for a line (the last
+    10 000 kept, in ``lines``: a Tail)."""
 
     def __init__(self, name: str, argv: list[str], *, echo: bool = True, cpu: int | None = None,
                  stdin: bool = False, cwd: str | None = None) -> None:
@@ -48,7 +91,7 @@ class Child:
             # pinned from the parent once started (a preexec_fn can deadlock the child while
             # other threads of this process, the stdout readers, hold locks: Python's docs)
             os.sched_setaffinity(self.proc.pid, {cpu})
-        self.lines: list[str] = []
+        self.lines = Tail()
         self.stats_path: Path | None = None  # its --stats-json file, if it was given one
         self.stats: dict | None = None  # that file's content once stopped (None: not written)
         self._cv = threading.Condition()

@@ -56,6 +56,9 @@ class _Vehicle:
     sim_port: int | None = None
     gcs_port: int | None = None
     extra: dict = field(default_factory=dict)
+    restarts: int = 0  # how many times up restarted its processes
+    done: bool = False  # its sim ran its time
+    error: str | None = None  # why up stopped it (restarts used up, a restart that failed)
 
 
 def is_ground_scenario(scenario_path: str) -> bool:
@@ -92,7 +95,7 @@ def run_up(scenario_path: str | None = None, *, speed: float | None = None, out:
            max_wall_s: float | None = 3600.0, zenoh: bool = True, zenoh_ep: str | None = None,
            vehicles: int = 1, instance: int = 0, duration_s: float | None = None, gcs: list[str] | None = None,
            autopilot: str | None = None, check_ports: bool = False, ground_bind: str | None = None,
-           zenoh_router: str | None = None, ground_host: str | None = None) -> dict:
+           zenoh_router: str | None = None, ground_host: str | None = None, restarts: int = 3) -> dict:
     """Start, wire, wait, stop.
 
     Parameters
@@ -112,6 +115,8 @@ def run_up(scenario_path: str | None = None, *, speed: float | None = None, out:
     check_ports : raise PortTaken before starting anything if a ground port is bound
         (without it an fcu whose port is taken flies without its ground link, as before).
     max_wall_s : stop after this much wall time (s; None: no limit).
+    restarts : how many times a vehicle whose sim or fcu dies is restarted before it is
+        stopped with the reason (the other vehicles fly on).
 
     Returns {"sim_rc", "fcu_rc", "port", "gcs_port", "wall_s", "interrupted", "sim_lines",
     "fcu_lines", "sim_stats", "fcu_stats", "summary"?} of the first vehicle and "vehicles", one
@@ -179,26 +184,31 @@ def run_up(scenario_path: str | None = None, *, speed: float | None = None, out:
             sim_args += ["--log", str(out / f"sim{tag}_log.csv")]
         v.extra = {"fcu": [*fcu_args, *extra_fcu], "sim": [*sim_args, *extra_sim]}
     t0 = time.monotonic()
+
+    def start(st: Stack, v: _Vehicle, fcu_too: bool = True) -> None:
+        if fcu_too:
+            v.fcu, v.sim_port, v.gcs_port = st.start_fcu(scenario_path, v.extra["fcu"], stats=True,
+                                                         name=v.name.format("fcu"))
+            if own_gcs and v.gcs_port is None:
+                raise StackError(f"{v.fcu.name} has no ground link: " + " | ".join(v.fcu.lines[-4:]))
+        v.sim = st.start_sim(scenario_path, v.sim_port, speed, v.extra["sim"], stats=True,
+                             name=v.name.format("sim"))
+        if echo:
+            outs = (", ".join(gcs) if gcs else
+                    f"udp:127.0.0.1:{QGC_PORT} and udp:127.0.0.1:{v.ports.api_port}")
+            host = ground_host or "127.0.0.1"
+            link = (f"ground link udp:{host}:{v.gcs_port} (mavproxy.py --master "
+                    f"udpout:{'127.0.0.1' if host == '0.0.0.0' else host}:{v.gcs_port}), telemetry to {outs}"
+                    if v.gcs_port is not None else "no ground link")
+            print(f"up: vehicle sysid {v.ports.sysid} (instance {v.ports.instance}): {link}; "
+                  f"fcu pid {v.fcu.proc.pid}, sim pid {v.sim.proc.pid} on "
+                  f"udp:127.0.0.1:{v.sim_bind_port}", file=sys.stderr, flush=True)
+
     # Ctrl-C goes to every child; the sims then stop, and all are stopped by PID
     with Stack(echo=echo, cpu=pin_cpu, interrupt=False) as st:
         try:
             for v in fleet:
-                v.fcu, v.sim_port, v.gcs_port = st.start_fcu(scenario_path, v.extra["fcu"], stats=True,
-                                                             name=v.name.format("fcu"))
-                if own_gcs and v.gcs_port is None:
-                    raise StackError(f"{v.fcu.name} has no ground link: " + " | ".join(v.fcu.lines[-4:]))
-                v.sim = st.start_sim(scenario_path, v.sim_port, speed, v.extra["sim"], stats=True,
-                                     name=v.name.format("sim"))
-                if echo:
-                    outs = (", ".join(gcs) if gcs else
-                            f"udp:127.0.0.1:{QGC_PORT} and udp:127.0.0.1:{v.ports.api_port}")
-                    host = ground_host or "127.0.0.1"
-                    link = (f"ground link udp:{host}:{v.gcs_port} (mavproxy.py --master "
-                            f"udpout:{'127.0.0.1' if host == '0.0.0.0' else host}:{v.gcs_port}), telemetry to {outs}"
-                            if v.gcs_port is not None else "no ground link")
-                    print(f"up: vehicle sysid {v.ports.sysid} (instance {v.ports.instance}): {link}; "
-                          f"fcu pid {v.fcu.proc.pid}, sim pid {v.sim.proc.pid} on "
-                          f"udp:127.0.0.1:{v.sim_bind_port}", file=sys.stderr, flush=True)
+                start(st, v)
             if echo:
                 until = ("Ctrl-C" if sim_duration == 0 else
                          f"{sim_duration:g} s of sim time or Ctrl-C" if sim_duration else
@@ -206,7 +216,7 @@ def run_up(scenario_path: str | None = None, *, speed: float | None = None, out:
                 pace = "as fast as possible" if speed == 0 else f"x{speed:g} real time"
                 print(f"up: {vehicles} vehicle{'s' if many else ''} up, {pace}, until {until}",
                       file=sys.stderr, flush=True)
-            _wait(st, fleet, max_wall_s)
+            _supervise(st, fleet, max_wall_s, restarts, lambda v, both: start(st, v, both), echo)
         finally:
             for v in fleet:  # each sim before its fcu, as the sims end the runs
                 v.extra["sim_rc"] = st.stop(v.sim) if v.sim is not None else None
@@ -214,9 +224,10 @@ def run_up(scenario_path: str | None = None, *, speed: float | None = None, out:
             wall = time.monotonic() - t0
             interrupted = st.interrupted is not None
     per = [{"instance": v.ports.instance, "sysid": v.ports.sysid, "port": v.sim_port, "gcs_port": v.gcs_port,
-            "sim_rc": v.extra.get("sim_rc"), "fcu_rc": v.extra.get("fcu_rc"),
-            "sim_lines": v.sim.lines if v.sim is not None else [],
-            "fcu_lines": v.fcu.lines if v.fcu is not None else [],
+            "sim_rc": v.extra.get("sim_rc"), "fcu_rc": v.extra.get("fcu_rc"), "restarts": v.restarts,
+            "error": v.error,
+            "sim_lines": list(v.sim.lines) if v.sim is not None else [],
+            "fcu_lines": list(v.fcu.lines) if v.fcu is not None else [],
             "sim_stats": v.sim.stats if v.sim is not None else None,
             "fcu_stats": fcu_stats(v.fcu) if v.fcu is not None else None} for v in fleet]
     result = {**per[0], "wall_s": wall, "interrupted": interrupted, "vehicles": per, "ground": ground,
@@ -226,13 +237,60 @@ def run_up(scenario_path: str | None = None, *, speed: float | None = None, out:
     return result
 
 
-def _wait(st: Stack, fleet: list[_Vehicle], max_wall_s: float | None, grace_s: float = 15.0) -> None:
-    """Until every sim has ended, an fcu has, a child failed, the wall limit passed, or
-    (after a forwarded signal) the children had grace_s (s) to go by themselves."""
+def _supervise(st: Stack, fleet: list[_Vehicle], max_wall_s: float | None, restarts: int, start, echo: bool,
+               grace_s: float = 15.0) -> None:
+    """Until every vehicle has ended (its sim done) or failed, the wall limit passed, or
+    (after a forwarded signal) the children had grace_s (s) to go by themselves.
+
+    A vehicle whose sim dies gets a new sim (its fcu sees the time go back: a restart, a new
+    flight from the ground, its log a new segment); one whose fcu dies gets both anew (the
+    lockstep pair starts together). Each earlier log is kept as a segment beside the log
+    (contract.csvlog.keep_segment). After ``restarts`` restarts the vehicle stops with the
+    reason, its processes stopped by PID, and the other vehicles fly on."""
+    from contract.csvlog import keep_segment
+
     t0 = time.monotonic()
     signalled_at = None
     while True:
         now = time.monotonic()
+        if st.interrupted is None:
+            for v in fleet:
+                if v.done or v.error is not None:
+                    continue
+                src, frc = v.sim.proc.poll(), v.fcu.proc.poll()
+                if src == 0:
+                    v.done = True  # the sim ran its time; the fcu is stopped with the rest
+                    continue
+                if src is None and frc is None:
+                    continue
+                what, rc = ("fcu", frc) if frc is not None else ("sim", src)
+                how = f"was killed by signal {-rc}" if rc < 0 else f"exited with {rc}"
+                name = f"up: sysid {v.ports.sysid}"
+                if v.restarts >= restarts:
+                    v.error = (f"the {what} {how} after {v.restarts} restart{'s' if v.restarts != 1 else ''} "
+                               f"(up --restarts {restarts}): this vehicle is stopped")
+                    print(f"{name}: ERROR: {v.error}", file=sys.stderr, flush=True)
+                    st.stop(v.sim)
+                    st.stop(v.fcu)
+                    continue
+                v.restarts += 1
+                both = what == "fcu"
+                print(f"{name}: the {what} {how}; restarting {'the fcu and the sim' if both else 'the sim'} "
+                      f"(restart {v.restarts} of {restarts})", file=sys.stderr, flush=True)
+                st.stop(v.sim)
+                if both:
+                    st.stop(v.fcu)
+                for side in (("fcu", "sim") if both else ("sim",)):
+                    args = v.extra[side]
+                    if "--log" in args:
+                        keep_segment(args[args.index("--log") + 1])
+                try:
+                    start(v, both)
+                except StackError as exc:
+                    v.error = f"the {what} {how}, and its restart failed: {exc}"
+                    print(f"{name}: ERROR: {v.error}", file=sys.stderr, flush=True)
+            if all(v.done or v.error is not None for v in fleet):
+                return
         sims = [v.sim.proc.poll() for v in fleet]
         fcus = [v.fcu.proc.poll() for v in fleet]
         if st.interrupted is not None:
@@ -244,10 +302,6 @@ def _wait(st: Stack, fleet: list[_Vehicle], max_wall_s: float | None, grace_s: f
                 return
             time.sleep(0.05)
             continue
-        if all(rc is not None for rc in sims) or any(rc is not None for rc in fcus):
-            return
-        if any(rc not in (None, 0) for rc in sims):
-            return
         if max_wall_s is not None and now - t0 > max_wall_s:
             return
         time.sleep(0.05)
@@ -290,6 +344,8 @@ def cmd_up(args) -> int:
 
     if args.speed is not None and args.speed < 0:
         raise ConfigError("--speed must be >= 0")
+    if args.restarts < 0:
+        raise ConfigError("--restarts must be >= 0")
     if args.duration is not None and not args.duration > 0:
         raise ConfigError("--duration must be > 0 (s of sim time)")
     extra = ["--controller", args.controller] if args.controller else []
@@ -314,7 +370,7 @@ def cmd_up(args) -> int:
                    zenoh=not args.no_zenoh,
                    vehicles=args.vehicles, instance=args.instance, duration_s=args.duration, gcs=args.gcs,
                    autopilot=args.autopilot, check_ports=True, max_wall_s=None,
-                   zenoh_router=args.zenoh_router, ground_host=args.ground_host)
+                   zenoh_router=args.zenoh_router, ground_host=args.ground_host, restarts=args.restarts)
     except PortTaken as exc:
         print(f"up: error: {exc}", file=sys.stderr)
         return 2
@@ -330,8 +386,12 @@ def cmd_up(args) -> int:
                      f"({ss['steps_per_s']:.0f} steps/s), {ss['resends']} resends")
         if fs is not None:
             line += f"; fcu {fs['steps']} steps, {fs['duplicates']} duplicates, {fs['stale']} stale"
+        if v["restarts"]:
+            line += f"; {v['restarts']} restart{'s' if v['restarts'] != 1 else ''}"
+        if v["error"]:
+            line += f"; stopped: {v['error']}"
         print(line)
-        ok = ok and v["sim_rc"] == 0 and v["fcu_rc"] == 0
+        ok = ok and v["sim_rc"] == 0 and v["fcu_rc"] == 0 and v["error"] is None
     print(f"up: {r['wall_s']:.2f} s wall")
     if "summary" in r:
         print(format_tables(r["summary"]))

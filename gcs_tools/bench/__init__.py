@@ -54,6 +54,13 @@ def cmd_bench(args) -> int:
     elif args.what == "inproc":
         r = bench_inproc(args.scenario or "paper", args.duration, profile=args.profile)
         print(format_inproc(r))
+    elif args.up:
+        from gcs_tools.bench.soak import format_up_soak, run_up_soak
+
+        r = run_up_soak(args.sim_seconds, out_dir=args.out, zenoh=not args.no_zenoh, max_wall_s=args.max_wall,
+                        echo=True)
+        print(format_up_soak(r))
+        r = {k: v for k, v in r.items() if k != "samples"} | {"samples_n": len(r.get("samples", []))}
     else:
         r = run_soak(args.sim_seconds, inner_rate_hz=args.rate_hz)
         print(format_soak(r))

@@ -311,3 +311,221 @@ def format_soak(r: dict) -> str:
         lines.append(f"  error     {r['error']}")
     lines.append("  checks    " + ", ".join(f"{k}: {'ok' if v else 'FAILED'}" for k, v in r["checks"].items()))
     return "\n".join(lines)
+
+
+# --- the soak of `quadsitl up --out`, as a user leaves it running ---------------------------
+_UP_PIDS = r"up: vehicle sysid \d+ \(instance \d+\): .*; fcu pid (\d+), sim pid (\d+)"
+
+
+def _log_rows(path, step_s: float) -> dict:
+    """Rows, first and last time of a --log CSV (and its segments), and the rows whose time
+    does not follow the previous row's by one step (a gap or a repeat), read as a stream."""
+    import os
+
+    from contract.csvlog import segment_paths
+
+    rows, gaps, first, last, files = 0, 0, None, None, 0
+    paths = [f for f in [*segment_paths(path), str(path)] if os.path.exists(f)]
+    for f in paths:
+        files += 1
+        with open(f) as fh:
+            next(fh, None)  # the header
+            prev = None
+            for line in fh:
+                t = float(line[:line.index(",")])
+                if prev is not None and abs(t - prev - step_s) > 1e-6:
+                    gaps += 1
+                prev, rows = t, rows + 1
+                first = t if first is None else first
+            last = prev if prev is not None else last
+    return {"files": files, "rows": rows, "first_t_s": first, "last_t_s": last, "gaps": gaps,
+            "bytes": sum(os.path.getsize(f) for f in paths)}
+
+
+def _station_minute(url: str, k: int, items, home, minute_s: float, sim_t: list[float], alive) -> dict:
+    """One ground station's visit: connect, see the vehicle, do this minute's part of the
+    flights (start a mission or a take-off when landed, a reposition or RTL when holding),
+    chatter (parameters, stream rates, mission downloads) for ``minute_s`` of sim time, leave."""
+    from gcs_tools.mission import M, MissionError, connect, upload
+
+    counts: dict[str, int] = {}
+    try:
+        conn = connect(url, timeout_s=30.0)
+    except MissionError:
+        return {"connect failed": 1}
+    g = _Ground(conn, alive)
+    try:
+        g.pump(0.3)
+        if not g.armed:
+            if k % 2 == 0:
+                try:
+                    upload(conn, items, timeout_s=10.0)
+                    g.count("mission upload")
+                except MissionError:
+                    g.count("mission upload failed")
+            if g.command("arm", M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED:
+                if k % 2 == 0:
+                    g.command("mission start", M.MAV_CMD_MISSION_START, 0, 0)
+                else:
+                    g.command("takeoff", M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
+        elif g.mode == "HOLD":
+            if k % 4 == 1:
+                lat, lon, alt = home
+                g.command("reposition", M.MAV_CMD_DO_REPOSITION, -1, 0, 0, math.nan, lat + 4.0 / 111_320, lon,
+                          alt + 3.0)
+            else:
+                g.command("rtl", M.MAV_CMD_NAV_RETURN_TO_LAUNCH)
+        elif k % 5 == 4:
+            g.command("land", M.MAV_CMD_NAV_LAND)  # a flight that has gone on too long
+        start = g.t_s
+        for j in range(1000):
+            if g.t_s - start >= minute_s or not alive():
+                break
+            g.wait(lambda: False, 3.0, 30.0)
+            sim_t[0] = max(sim_t[0], g.t_s)
+            g.chatter(j)
+        counts = g.counts | {"visit": 1}
+    finally:
+        conn.close()
+    return counts
+
+
+def run_up_soak(sim_seconds: float = 86_400.0, *, instance: int = 9, out_dir: str | None = None,
+                station_every_s: float = 60.0, sample_s: float = 10.0, flat_after_s: float = 60.0,
+                zenoh: bool = True, max_wall_s: float | None = None, echo: bool = False) -> dict:
+    """`quadsitl bench soak --up`: ``quadsitl up --out DIR --speed 0 --duration sim_seconds`` on
+    the ground scenario (the default vehicle) as a separate process, a ground station that
+    connects, flies its part and leaves every ``station_every_s`` of sim time, the RSS,
+    threads and descriptors of up, its fcu and its sim sampled every ``sample_s`` of wall
+    time; then the logs read back from disk.
+
+    Checks: up exits 0 with both children done; every process's RSS within ±10 MB of its
+    value at ``flat_after_s`` of sim time for the rest of the run; threads and descriptors
+    no more at the end than then; both logs complete (one row per step from 0 to the end,
+    no gap, no repeat)."""
+    import re
+    import shutil
+    import tempfile
+    import threading
+    from importlib import resources
+    from pathlib import Path
+
+    from gcs_tools.mission import load_plan
+    from gcs_tools.stack import Stack, cli_argv
+
+    items = load_plan(resources.files("sim.scenarios").joinpath("demo.plan"))
+    home = (items[0].lat_e7 * 1e-7, items[0].lon_e7 * 1e-7, 488.0)
+    max_wall_s = max_wall_s if max_wall_s is not None else 600.0 + sim_seconds
+    tmp = None if out_dir else tempfile.mkdtemp(prefix="quadsitl-soak-")
+    out = Path(out_dir or tmp)
+    r: dict = {"sim_seconds": sim_seconds, "scenario": "ground", "out": str(out), "instance": instance,
+               "station_every_s": station_every_s, "flat_after_s": flat_after_s, "zenoh": zenoh}
+    samples: list[dict] = []
+    ground: dict[str, int] = {}
+    sim_t = [0.0]
+    stop = threading.Event()
+    argv = ["up", "--out", str(out), "--speed", "0", "--duration", repr(float(sim_seconds)),
+            "--instance", str(instance), "--gcs", "udp:127.0.0.1:9", *([] if zenoh else ["--no-zenoh"])]
+    r["command"] = "quadsitl " + " ".join(argv)
+    t0 = time.monotonic()
+    try:
+        with Stack(echo=echo) as st:
+            up = st.start("up", cli_argv(*argv))
+            m = up.wait_line(re.compile(_UP_PIDS), 60.0)
+            if m is None:
+                r["error"] = "up did not start its vehicle: " + " | ".join(up.lines[-5:])
+            else:
+                pids = {"up": up.proc.pid, "fcu": int(m.group(1)), "sim": int(m.group(2))}
+
+                def sample() -> None:
+                    for _ in range(int(max_wall_s / sample_s) + 2):
+                        row = {p: _proc_sample(pid) for p, pid in pids.items()}
+                        if any(v is None for v in row.values()):
+                            return
+                        samples.append({"wall_s": time.monotonic() - t0, "sim_s": sim_t[0], **row})
+                        if stop.wait(sample_s):
+                            return
+
+                sampler = threading.Thread(target=sample, name="soak-sampler", daemon=True)
+                sampler.start()
+                url = f"udpout:127.0.0.1:{18570 + instance}"
+                try:
+                    for k in range(1_000_000):
+                        if up.proc.poll() is not None or time.monotonic() - t0 > max_wall_s:
+                            break
+                        visit = _station_minute(url, k, items, home, station_every_s, sim_t,
+                                                lambda: up.proc.poll() is None)
+                        for key, n in visit.items():
+                            ground[key] = ground.get(key, 0) + n
+                        if echo and k % 10 == 0:
+                            print(f"soak: visit {k}, {time.monotonic() - t0:.0f} s wall", flush=True)
+                    rc = st.wait(up, max(1.0, max_wall_s - (time.monotonic() - t0)))
+                    r["up_rc"] = rc
+                    if rc is None:
+                        r["error"] = f"up did not finish within {max_wall_s:.0f} s of wall time"
+                finally:
+                    stop.set()
+                    sampler.join(5.0)
+            r["up_lines"] = [line for line in up.lines if line.startswith("up: ")][-6:]
+        r["wall_s"] = time.monotonic() - t0
+        r["ground"] = dict(sorted(ground.items()))
+        r["samples"] = samples
+        step_s = 1e-3  # the ground scenario's inner loop, 1 kHz, which both logs follow
+        r["logs"] = {side: _log_rows(out / f"{side}_log.csv", step_s) for side in ("fcu", "sim")}
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+    return _up_soak_checks(r)
+
+
+def _up_soak_checks(r: dict) -> dict:
+    checks: dict[str, bool] = {"up exit 0": r.get("up_rc") == 0 and "error" not in r}
+    samples = r.get("samples", [])
+    base_i = next((i for i, s in enumerate(samples) if s["sim_s"] >= r["flat_after_s"]), None)
+    if base_i is None or len(samples) - base_i < 3:
+        checks["samples"] = False
+    else:
+        base, rest = samples[base_i], samples[base_i:]
+        for proc in ("up", "fcu", "sim"):
+            rss = [s[proc]["rss_kb"] / 1024 for s in rest]
+            p = {"rss_start_mb": samples[0][proc]["rss_kb"] / 1024, "rss_base_mb": rss[0], "rss_end_mb": rss[-1],
+                 "rss_min_mb": min(rss), "rss_max_mb": max(rss), "threads_base": base[proc]["threads"],
+                 "threads_end": rest[-1][proc]["threads"], "fds_base": base[proc]["fds"],
+                 "fds_end": rest[-1][proc]["fds"]}
+            p["rss_dev_mb"] = max(abs(x - rss[0]) for x in rss)
+            r[proc] = p
+            checks[f"{proc} RSS within 10 MB"] = p["rss_dev_mb"] <= 10.0
+            checks[f"{proc} threads, fds not growing"] = (p["threads_end"] <= p["threads_base"]
+                                                          and p["fds_end"] <= p["fds_base"])
+    for side, log in r.get("logs", {}).items():
+        n = round(r["sim_seconds"] * 1000)
+        checks[f"{side} log complete"] = (log["gaps"] == 0 and log["first_t_s"] == 0.0
+                                          and log["last_t_s"] is not None
+                                          and abs(log["last_t_s"] - r["sim_seconds"]) < 1e-6
+                                          and log["rows"] == n + 1)
+    checks["stations visited"] = r.get("ground", {}).get("visit", 0) >= 1
+    r["checks"] = checks
+    r["ok"] = all(checks.values())
+    return r
+
+
+def format_up_soak(r: dict) -> str:
+    lines = [f"soak: {r['command']}: {r['sim_seconds']:.0f} s of sim time in {r.get('wall_s', 0.0):.0f} s wall, "
+             f"a ground station every {r['station_every_s']:.0f} s of sim time"]
+    for proc in ("up", "fcu", "sim"):
+        if proc in r:
+            p = r[proc]
+            lines.append(f"  {proc:<4} RSS {p['rss_start_mb']:.1f} MB at start, {p['rss_base_mb']:.1f} MB at "
+                         f"{r['flat_after_s']:.0f} s sim, then {p['rss_min_mb']:.1f}..{p['rss_max_mb']:.1f} MB "
+                         f"(at most {p['rss_dev_mb']:.2f} MB away), {p['rss_end_mb']:.1f} MB at the end; threads "
+                         f"{p['threads_base']} -> {p['threads_end']}, fds {p['fds_base']} -> {p['fds_end']}")
+    for side, log in r.get("logs", {}).items():
+        lines.append(f"  {side:<4} log {log['rows']} rows in {log['files']} file(s), {log['bytes'] / 1e6:.0f} MB, "
+                     f"t {log['first_t_s']} .. {log['last_t_s']} s, {log['gaps']} gaps")
+    if r.get("ground"):
+        lines.append("  ground    " + ", ".join(f"{k} {n}" for k, n in r["ground"].items()))
+    lines += [f"  {line}" for line in r.get("up_lines", [])]
+    if "error" in r:
+        lines.append(f"  error     {r['error']}")
+    lines.append("  checks    " + ", ".join(f"{k}: {'ok' if v else 'FAILED'}" for k, v in r["checks"].items()))
+    return "\n".join(lines)

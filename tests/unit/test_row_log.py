@@ -64,3 +64,30 @@ def test_rotation_starts_a_segment_past_its_size_and_loses_no_row(tmp_path):
 def test_a_bad_rotation_size_is_refused(tmp_path):
     with pytest.raises(ValueError, match="rotate_bytes"):
         RowLog(str(tmp_path / "x.csv"), ("t",), rotate_bytes=0)
+
+
+def test_a_restarted_process_keeps_every_earlier_segment(tmp_path):
+    # GIVEN a first process whose log has one closed segment and a current file
+    from contract.csvlog import keep_segment, segment_paths
+
+    path = tmp_path / "fcu_log.csv"
+    with RowLog(str(path), ("t", "a", "b")) as log:
+        for r in _rows(5):
+            log.append(r)
+        log.new_segment()
+        for r in _rows(7, 100):
+            log.append(r)
+    # WHEN it dies, `up` keeps its log as the next segment and a new process logs, and restarts
+    assert keep_segment(str(path)).endswith("fcu_log.seg2.csv")
+    with RowLog(str(path), ("t", "a", "b")) as log:
+        for r in _rows(3, 200):
+            log.append(r)
+        log.new_segment()  # its own sim restart: seg3, not its own first
+        for r in _rows(2, 300):
+            log.append(r)
+    # THEN every flight is there, in order (seg1 .. seg3, then the log itself), none overwritten
+    segs = segment_paths(str(path))
+    assert [p.rsplit("/", 1)[1] for p in segs] == ["fcu_log.seg1.csv", "fcu_log.seg2.csv", "fcu_log.seg3.csv"]
+    got = [row for p in [*segs, str(path)] for row in read_rows(p)[1]]
+    assert got == _rows(5) + _rows(7, 100) + _rows(3, 200) + _rows(2, 300)
+    assert keep_segment(str(tmp_path / "none.csv")) is None

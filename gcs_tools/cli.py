@@ -303,8 +303,8 @@ def _ground(sub) -> None:
 
 def _bench(sub) -> None:
     p = sub.add_parser("bench", help="benchmarks (speed and memory; not tests) and the robustness grid")
-    p.add_argument("what", choices=["inproc", "lockstep", "soak", "robustness", "turbulence", "outdoor", "campaign",
-                                     "all"],
+    p.add_argument("what", choices=["inproc", "lockstep", "soak", "fuzz", "robustness", "turbulence", "outdoor",
+                                     "campaign", "all"],
                    help="which benchmark; robustness: controllers x sensor noise x wind on one scenario, in "
                         "process, a table of fitness, z dip, m_hat settling and error, tilt and effort; "
                         "turbulence: m_hat and the mass since each payload event with its std over many wind "
@@ -313,13 +313,18 @@ def _bench(sub) -> None:
                         "RTK and mocap, per controller, against issue 20's targets; all: "
                         "every speed figure in one run (in process, lockstep against its floor, Zenoh's cost, "
                         "the demo's wall time, cold start, RSS); campaign: runs/s of a campaign with 1 and 2 workers, Dask's "
-                        "per-task overhead and a cluster estimate")
+                        "per-task overhead and a cluster estimate; fuzz: hostile datagrams at every port of a "
+                        "flying pair and of a PX4-plant fcu, the flight's logs against an undisturbed one's")
     p.add_argument("--runs", type=int, default=5,
                    help="all: runs of each lockstep figure, their median reported (default: %(default)s)")
     p.add_argument("--sim-seconds", type=float, default=3600.0,
                    help="soak: sim time to fly in lockstep at full speed with a ground script (s; default: %(default)s)")
     p.add_argument("--rate-hz", type=float,
                    help="soak: inner loop rate, the outer at half of it (Hz; default: the demo's, 1000)")
+    p.add_argument("--datagrams", type=int, default=1_000_000,
+                   help="fuzz: hostile datagrams in all (default: %(default)s)")
+    p.add_argument("--rate", type=float, default=20_000.0,
+                   help="fuzz: datagrams per second sent, about (default: %(default)s)")
     p.add_argument("--up", action="store_true",
                    help="soak: run `quadsitl up --out DIR --speed 0` on the ground scenario as a user does, a "
                         "ground station connecting and leaving every minute of sim time, the RSS of up, fcu and "

@@ -54,6 +54,11 @@ def cmd_bench(args) -> int:
     elif args.what == "inproc":
         r = bench_inproc(args.scenario or "paper", args.duration, profile=args.profile)
         print(format_inproc(r))
+    elif args.what == "fuzz":
+        from gcs_tools.bench.fuzz import format_fuzz, run_fuzz
+
+        r = run_fuzz(args.datagrams, rate_hz=args.rate)
+        print(format_fuzz(r))
     elif args.up:
         from gcs_tools.bench.soak import format_up_soak, run_up_soak
 

@@ -263,6 +263,9 @@ def _monitoring(sub) -> None:
     p.add_argument("--duration", type=float, help="stop after this long (s of wall time; default: until Ctrl-C)")
     p.add_argument("--until-gone", action="store_true",
                    help="stop when the fcu's liveliness token goes (default: off)")
+    p.add_argument("--until-sim", type=float, metavar="S",
+                   help="stop once every key with a sim time has had a sample at or past S s of sim time "
+                        "(default: off)")
     add_zenoh_arguments(p, connect_default=(DEFAULT_ENDPOINT,))
     p.set_defaults(func="gcs_tools.monitor:cmd_record")
 

@@ -92,10 +92,11 @@ def sysid_of(key: str) -> int | None:
 
 # --- record ------------------------------------------------------------------------------
 def record(opts, out: Path, *, sysid: str = "*", duration_s: float | None = None,
-           until_gone: bool = False, fmt: str | None = None) -> dict:
+           until_gone: bool = False, fmt: str | None = None, until_sim_s: float | None = None) -> dict:
     """Write every sample to JSONL (one object per line, with its key) or, for a .csv
     name, one CSV per key (<stem>-<kind>.csv). Returns counts. OSError if ``out`` cannot
-    be written, raised before the Zenoh session is opened."""
+    be written, raised before the Zenoh session is opened. ``until_sim_s``: stop once every
+    key that carries a time_usec has had a sample at or past this sim time (s)."""
     fmt = fmt or ("csv" if out.suffix == ".csv" else "jsonl")
     counts: dict[str, int] = {}
     seen_alive = False
@@ -116,9 +117,18 @@ def record(opts, out: Path, *, sysid: str = "*", duration_s: float | None = None
             jsonl.close()
         raise
 
+    until_us = None if until_sim_s is None else round(until_sim_s * 1e6)
+    last_us: dict[str, int] = {}
+
+    def reached() -> bool:
+        return until_us is not None and bool(last_us) and min(last_us.values()) >= until_us
+
     def write(key: str, payload: dict) -> None:
         # every row says which vehicle (up --vehicles K: one file per kind, all vehicles)
         counts[key] = counts.get(key, 0) + 1
+        t = payload.get("time_usec")
+        if isinstance(t, int):
+            last_us[key] = max(last_us.get(key, t), t)
         row = {"sysid": sysid_of(key), **payload}
         if jsonl is not None:
             jsonl.write(json.dumps({"key": key, **row}) + "\n")
@@ -144,6 +154,8 @@ def record(opts, out: Path, *, sysid: str = "*", duration_s: float | None = None
                     break
                 continue
             write(key, payload)
+            if reached():
+                break
         # what is still queued when told to stop is written too: nothing received is lost
         while (item := feed.get(0.0)) is not None:
             if _ALIVE not in item[1]:
@@ -358,7 +370,7 @@ def cmd_record(args) -> int:
 
     try:
         r = record(zenoh_options(args), Path(args.out), sysid=str(args.sysid) if args.sysid else "*",
-                   duration_s=args.duration, until_gone=args.until_gone)
+                   duration_s=args.duration, until_gone=args.until_gone, until_sim_s=args.until_sim)
     except OSError as exc:
         raise ConfigError(f"record: cannot write --out {args.out}: {exc.strerror or exc}") from None
     total = sum(r["samples"].values())

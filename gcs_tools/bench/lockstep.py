@@ -193,7 +193,9 @@ def format_lockstep(r: dict) -> str:
         else:
             pace = "" if w.get("wall_over_sim") is None else f", --speed 1 paced at {w['wall_over_sim']:.3f} s wall per s"
             lines.append(f"    {w['rate_hz']:6.0f} Hz  p50 {w['p50_us']:5d} us  p99 {w['p99_us']:5d} us  "
-                         f"max {w['max_us']:6d} us  ({w['periods']} periods{pace})")
+                         f"max {w['max_us']:6d} us  ({w['periods']} periods{pace}"
+                         + (f"; the paper's path tracked to {1000 * w['track_max_m']:.1f} mm at worst"
+                            if w.get("track_max_m") is not None else "") + ")")
     return "\n".join(lines)
 
 
@@ -214,8 +216,10 @@ def bench_wall_clock(rate_hz: float, seconds: float = 3.0) -> dict:
             "fcu.outer_rate_hz": outer_hz})
         path = Path(tmp) / "wall.toml"
         path.write_text(text)
+        log = Path(tmp) / "sim.csv"
         r = run_up(str(path), speed=1.0, out=None, echo=False, ground_bind=FREE_GROUND, extra_fcu=["--clock", "wall"],
-                   extra_sim=["--no-lockstep", "--step-us", str(round(1e6 / rate_hz))])
+                   extra_sim=["--no-lockstep", "--step-us", str(round(1e6 / rate_hz)), "--log", str(log)])
+        track = _tracking_m(log) if log.exists() else None
     # the jitter is not a stop statistic: it has its own line
     line = next((ln for ln in r["fcu_lines"] if "wall clock:" in ln), "")
     m = re.search(r"(\d+) periods of (\d+) us, start error p50 (\d+) us, p99 (\d+) us, max (\d+) us", line)
@@ -227,6 +231,19 @@ def bench_wall_clock(rate_hz: float, seconds: float = 3.0) -> dict:
     pace = re.search(r"([\d.]+) s sim time in ([\d.]+) s wall", r["sim_lines"][-1] if r["sim_lines"] else "")
     ratio = float(pace.group(2)) / float(pace.group(1)) if pace and float(pace.group(1)) > 0 else None
     return {"rate_hz": rate_hz, "periods": n, "p50_us": p50, "p99_us": p99, "max_us": mx,
-            "wall_over_sim": ratio}
+            "wall_over_sim": ratio, "track_max_m": track}
+
+
+def _tracking_m(log) -> float:
+    """The largest 3-D distance of the sim's truth from the paper's trajectory (m)."""
+    import numpy as np
+
+    from contract.csvlog import read_array
+    from fcu.core.trajectory import PaperTrajectory
+
+    cols, a = read_array(str(log))
+    pos = a[:, [cols.index("x_m"), cols.index("y_m"), cols.index("z_m")]]
+    ref = np.array([PaperTrajectory().sample(t).pos_zup_m for t in a[:, cols.index("t_s")]])
+    return float(np.linalg.norm(pos - ref, axis=1).max())
 
 

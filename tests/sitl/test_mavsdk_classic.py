@@ -2,8 +2,9 @@
 written for) flown against real sim and fcu processes.
 
 ``mavsdk`` 4.x (the test extras) is another API under the same import name, so the classic
-one gets a venv of its own, made by this test's fixture in the clone (``.venv-mavsdk3``,
-reused when it is there). The flows are in tests/sitl/mavsdk_classic_flows.py, written
+one gets a venv of its own in the clone (``.venv-mavsdk3``), made by the README's test
+command (and `.ci/run`) before pytest starts, never during a test: without it these tests
+fail at once, with the command that makes it. The flows are in tests/sitl/mavsdk_classic_flows.py, written
 with that API as the examples use it; each run prints one RESULT line that is checked here.
 """
 
@@ -13,7 +14,6 @@ import json
 import re
 import socket
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -34,16 +34,19 @@ def _free_port(kind=socket.SOCK_DGRAM) -> int:
         return s.getsockname()[1]
 
 
+MAKE_VENV = f"python3 -m venv .venv-mavsdk3 && .venv-mavsdk3/bin/pip install -q '{PIN}'"
+
+
 @pytest.fixture(scope="session")
 def classic_python() -> str:
-    """The python of a venv with ``mavsdk<4`` (made once; pip's own timeouts bound it)."""
+    """The python of the clone's venv with ``mavsdk<4``; a failure naming the command that
+    makes it if it is missing (nothing is installed here)."""
     py = VENV / "bin" / "python"
     probe = [str(py), "-c", "import importlib.metadata as m; v = m.version('mavsdk'); assert v < '4', v"]
-    if not (py.exists() and subprocess.run(probe, capture_output=True, timeout=60).returncode == 0):
-        subprocess.run([sys.executable, "-m", "venv", str(VENV)], check=True, timeout=120)
-        got = subprocess.run([str(py), "-m", "pip", "install", "-q", "--disable-pip-version-check", PIN],
-                             capture_output=True, text=True, timeout=600)
-        assert got.returncode == 0, f"pip install {PIN} into {VENV} failed:\n{got.stdout}\n{got.stderr}"
+    got = subprocess.run(probe, capture_output=True, text=True, timeout=60) if py.exists() else None
+    if got is None or got.returncode != 0:
+        why = "missing" if got is None else f"without {PIN}: {got.stderr.strip().splitlines()[-1:]}"
+        pytest.fail(f"{VENV} is {why}; the README's test command makes it: {MAKE_VENV}", pytrace=False)
     return str(py)
 
 

@@ -7,7 +7,6 @@ import json
 import re
 import signal
 import threading
-import time
 
 import numpy as np
 
@@ -32,19 +31,19 @@ def test_a_subscriber_in_another_process_gets_every_key_equal_to_the_fcu_log(tmp
     ep = _free_endpoint()
     (tmp_path / "run").mkdir()
     fcu, port = start_fcu(procs, path, "--zenoh-listen", ep, "--log", str(tmp_path / "run" / "fcu_log.csv"))
-    rec = procs("record", "record", "--out", str(tmp_path / "rec.jsonl"), "--until-gone",
+    # the recorder stops by itself once every key has reached the flight's end (1 s of sim time)
+    rec = procs("record", "record", "--out", str(tmp_path / "rec.jsonl"), "--until-sim", "1.0",
                 "--duration", "60", "--zenoh-connect", ep)
     assert rec.wait_line(re.compile("fcu/alive is alive"), 20.0), rec.lines  # subscribed before the run
     sim = procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--zenoh-connect", ep,
                 "--log", str(tmp_path / "run" / "sim_log.csv"))
     sim.wait(60)
     assert sim.proc.returncode == 0
-    time.sleep(0.3)  # the last samples on their way
+    rec.wait(60)
+    assert rec.proc.returncode == 0, rec.lines
     fcu.proc.send_signal(signal.SIGTERM)
     fcu.wait(15)
     assert fcu.proc.returncode == 0
-    rec.wait(30)
-    assert rec.proc.returncode == 0, rec.lines
     samples = read_record(tmp_path / "rec.jsonl")
     fcu_keys = {f"quadsitl/1/fcu/{k}" for k in ("adaptation", "tracking", "control")}
     assert fcu_keys | {"quadsitl/1/sim/truth"} <= set(samples)
@@ -85,7 +84,7 @@ def test_rejected_packets_are_counted_on_zenoh(tmp_path, procs):
     ep = _free_endpoint()
     fcu, port = start_fcu(procs, path, "--zenoh-listen", ep, "--gcs-bind", "udp:127.0.0.1:0")
     m = fcu.wait_line(GCS_PORT_LINE, 10.0)
-    rec = procs("record", "record", "--out", str(tmp_path / "rec.jsonl"), "--until-gone",
+    rec = procs("record", "record", "--out", str(tmp_path / "rec.jsonl"), "--until-sim", "3.0",
                 "--duration", "60", "--zenoh-connect", ep)
     assert rec.wait_line(re.compile("fcu/alive is alive"), 20.0), rec.lines
     sim = procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "2", "--no-zenoh")
@@ -94,12 +93,13 @@ def test_rejected_packets_are_counted_on_zenoh(tmp_path, procs):
             raw.sendto(b"\xfd" + bytes([i]) * 30, ("127.0.0.1", int(m.group(2))))
             raw.sendto(b"not mavlink at all", ("127.0.0.1", port))
     sim.wait(60)
+    assert rec.wait(60) == 0, rec.lines  # by itself: the health sample at 3 s is in
     fcu.proc.send_signal(signal.SIGTERM)
     fcu.wait(15)
-    rec.wait(30)
     health = [json.loads(line) for line in (tmp_path / "rec.jsonl").read_text().splitlines()]
     health = [h for h in health if h["key"] == "quadsitl/1/fcu/health"]
     last = health[-1]
+    assert last["time_usec"] == 3_000_000
     assert last["ground_rejected_packets"] >= 20
     assert last["sim_rejected_packets"] + last["sim_foreign_packets"] >= 20  # not the sim's address: foreign
     stop = next(line for line in fcu.lines if line.startswith("fcu: stopped:"))
@@ -208,17 +208,16 @@ def test_on_sensors_the_estimator_is_published_and_its_health_counted(tmp_path, 
     path = scenario_file(tmp_path, "realistic", 2.0)
     ep = _free_endpoint()
     fcu, port = start_fcu(procs, path, "--zenoh-listen", ep)
-    rec = procs("record", "record", "--out", str(tmp_path / "rec.jsonl"), "--until-gone",
+    rec = procs("record", "record", "--out", str(tmp_path / "rec.jsonl"), "--until-sim", "2.0",
                 "--duration", "60", "--zenoh-connect", ep)
     assert rec.wait_line(re.compile("fcu/alive is alive"), 20.0), rec.lines
     sim = procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--no-zenoh")
     sim.wait(60)
     assert sim.proc.returncode == 0
-    time.sleep(0.3)
+    rec.wait(60)  # by itself, every key at 2 s of sim time
+    assert rec.proc.returncode == 0, rec.lines
     fcu.proc.send_signal(signal.SIGTERM)
     fcu.wait(15)
-    rec.wait(30)
-    assert rec.proc.returncode == 0, rec.lines
     samples = read_record(tmp_path / "rec.jsonl")
     # THEN quadsitl/1/fcu/estimator comes with the other keys, at every 20 ms of sim time
     est = samples["quadsitl/1/fcu/estimator"]

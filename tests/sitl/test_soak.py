@@ -25,10 +25,12 @@ def test_a_bounded_soak_loses_no_step_and_grows_nothing():
     assert r["sim_steps"] == r["expected_steps"] == 22_500, r["sim_line"]
     assert r["fcu_steps"] == r["sim_steps"] + 1 and r["fcu_last_t_s"] == 90.0, r["fcu_line"]
     assert r["stale"] == r["restarts"] == r["handler_errors"] == 0, r["fcu_line"]
-    # ... and after the warm-up nothing grew: RSS by less than 2 MB over 72 s of sim time
-    # (the hour's budget is 20 MB), threads and file descriptors not at all
+    # ... and after the warm-up nothing grew: threads and file descriptors not at all, RSS
+    # within the 10 MB that issue 21 allows a day-long run (a leak of one row a step would be
+    # more than 20 MB here; the allocator's own steps are a few hundred kB: a looser bound than the
+    # measured 0.1 MB so the malloc arena is not what the test checks)
     for proc in ("fcu", "sim"):
         p = r[proc]
-        assert p["rss_growth_mb"] < 2.0, (proc, p)
+        assert p["rss_growth_mb"] < 10.0, (proc, p)
         assert p["threads_end"] <= p["threads_base"] and p["fds_end"] <= p["fds_base"], (proc, p)
     assert r["ok"], r["checks"]

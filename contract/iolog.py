@@ -40,3 +40,51 @@ class ErrorLog:
             self.log(f"{self.prefix}: {what}: {exc} ({self._since[what]} since the last line, {n} in all)")
             self._logged_at[what] = now
             self._since[what] = 0
+
+
+class DatagramShell:
+    """The one standard for a UDP shell (an ``asyncio.DatagramProtocol``, or a socket read by
+    hand: ``feed``): every datagram goes to ``handle(data, addr)``, which returns the
+    ``(data, addr)`` pairs to send back; an exception there is counted (``errors``) and logged
+    at a bounded rate, never escapes the receive loop; a send that fails and a socket error
+    (ICMP unreachable, ECONNREFUSED) are counted in ``socket_errors`` and logged at a bounded
+    rate, never silenced. Subclasses write ``handle`` and nothing else of this.
+
+    Used by the fcu's sim and ground sockets, its PX4-plant UDP link and its --spin reader.
+    """
+
+    def __init__(self, log: Callable[[str], None], prefix: str) -> None:
+        self.transport = None
+        self.errors = 0
+        self.socket_errors = ErrorLog(log, prefix)
+        self.handler_errors = ErrorLog(log, prefix)
+
+    # asyncio.DatagramProtocol's interface
+    def connection_made(self, transport) -> None:
+        self.transport = transport
+
+    def connection_lost(self, exc) -> None:
+        if exc is not None:
+            self.socket_errors.note("socket closed", exc)
+
+    def error_received(self, exc) -> None:
+        self.socket_errors.note("socket error", exc)
+
+    def datagram_received(self, data: bytes, addr) -> None:
+        try:
+            replies = self.handle(data, addr)
+        except Exception as exc:  # noqa: BLE001 - one datagram never stops the link
+            self.errors += 1
+            self.handler_errors.note("error handling a datagram", f"from {addr}: {exc!r}")
+            return
+        self.send(replies or ())
+
+    def send(self, pairs) -> None:
+        for data, addr in pairs:
+            try:
+                self.transport.sendto(data, addr)
+            except OSError as exc:
+                self.socket_errors.note(f"send to {addr[0]}:{addr[1]} failed", exc)
+
+    def handle(self, data: bytes, addr):  # pragma: no cover - the subclass's
+        raise NotImplementedError

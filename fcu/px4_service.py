@@ -13,7 +13,7 @@ import sys
 import time
 
 from contract.csvlog import RowLog
-from contract.iolog import ErrorLog
+from contract.iolog import DatagramShell
 from contract.urls import parse_endpoint, px4_port_line
 
 
@@ -81,20 +81,17 @@ async def run_px4_service(client, url: str, log_path: str | None,
     return rc
 
 
-class _Px4Datagrams(asyncio.DatagramProtocol):
+class _Px4Datagrams(DatagramShell, asyncio.DatagramProtocol):
     """UDP to the simulator: ``target`` is where it waits for a heartbeat (udpout), or None
-    to wait for its first datagram (udp)."""
+    to wait for its first datagram (udp). ICMP port unreachable while the simulator is not up
+    yet is expected (keep calling it): counted and said at a bounded rate, like every other
+    socket error."""
 
     def __init__(self, client, target: tuple[str, int] | None) -> None:
+        super().__init__(_log, "fcu: simulator link")
         self.client = client
         self.target = target
         self.peer = None
-        # ICMP port unreachable while the simulator is not up yet is expected (keep calling
-        # it): counted and said at a bounded rate, like every other socket error
-        self.socket_errors = ErrorLog(_log, "fcu: simulator link")
-
-    def connection_made(self, transport) -> None:
-        self.transport = transport
 
     async def heartbeats(self, stop: asyncio.Event, period_s: float = 1.0) -> None:
         """PX4 sends a heartbeat before the simulator's data starts; a simulator waiting
@@ -112,23 +109,19 @@ class _Px4Datagrams(asyncio.DatagramProtocol):
             except TimeoutError:
                 pass
 
-    def error_received(self, exc) -> None:
-        self.socket_errors.note("socket error", exc)
-
-    def datagram_received(self, data: bytes, addr) -> None:
-        try:
-            if addr != self.peer:
-                # a new address is not a restart (the client tells one from its time going
-                # back): the flight goes on, answered where the simulator now talks from
-                if self.peer is not None:
-                    _log(f"fcu: the simulator now talks from {addr[0]}:{addr[1]}")
-                self.peer = addr
-                self.transport.sendto(self.client.hello(), addr)
-            reply = self.client.received(data, stream=False)
-            if reply:
-                self.transport.sendto(reply, addr)
-        except Exception as exc:  # noqa: BLE001
-            _log(f"fcu: error handling a datagram from {addr}: {exc!r}")
+    def handle(self, data: bytes, addr) -> list:
+        out = []
+        if addr != self.peer:
+            # a new address is not a restart (the client tells one from its time going
+            # back): the flight goes on, answered where the simulator now talks from
+            if self.peer is not None:
+                _log(f"fcu: the simulator now talks from {addr[0]}:{addr[1]}")
+            self.peer = addr
+            out.append((self.client.hello(), addr))
+        reply = self.client.received(data, stream=False)
+        if reply:
+            out.append((reply, addr))
+        return out
 
 
 async def _px4_tcp(client, host: str, port: int, connect_timeout_s: float, stop: asyncio.Event) -> None:

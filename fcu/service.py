@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 from contract.codec import Codec
 from contract.csvlog import RowLog
-from contract.iolog import ErrorLog
+from contract.iolog import DatagramShell, ErrorLog
 from contract.urls import gcs_port_line, sim_port_line
 from fcu.autopilot import Autopilot
 from fcu.flight import FCU_COLUMNS, FlightCore
@@ -35,6 +35,7 @@ class _SpinTransport:
     tasks (ground link, watchdog, Zenoh) still run between polls. For a core of its own."""
 
     def __init__(self, host: str, port: int) -> None:
+        self.errors = ErrorLog(_log, "fcu: sim link (--spin)")
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self.sock.bind((host, port))
@@ -50,8 +51,8 @@ class _SpinTransport:
     def sendto(self, data: bytes, addr) -> None:
         try:
             self.sock.sendto(data, addr)
-        except OSError as exc:  # as a datagram transport would: logged, the link heals by resend
-            _log(f"fcu: send to the sim failed: {exc}")
+        except OSError as exc:  # as a datagram transport would: counted, logged, healed by resend
+            self.errors.note("send to the sim failed", exc)
 
     def close(self) -> None:
         if not self.closed:
@@ -67,29 +68,24 @@ class _SpinTransport:
                 await asyncio.sleep(0)
                 continue
             except OSError as exc:
-                _log(f"fcu: receive from the sim failed: {exc}")
+                self.errors.note("receive from the sim failed", exc)
                 await asyncio.sleep(0.01)
                 continue
             proto.datagram_received(data, addr)
 
 
-class SimProtocol(asyncio.DatagramProtocol):
+class SimProtocol(DatagramShell, asyncio.DatagramProtocol):
     """Hands each datagram to the lockstep client and sends its reply to the sender."""
 
     def __init__(self, client: LockstepClient, sim_addr: tuple[str, int] | None = None) -> None:
+        super().__init__(_log, "fcu: sim link")
         self.client = client
         self.sim_addr = sim_addr  # the sim's address when known (--sim-peer): no other is taken
-        self.transport: asyncio.DatagramTransport | None = None
         self.last_rx = time.monotonic()
-        self.errors = 0
         self.foreign = 0  # datagrams from another address while the sim is there
         self.peer = None  # the sim's address, learned from its first datagram
-        self.socket_errors = ErrorLog(_log, "fcu: sim link")
 
-    def connection_made(self, transport) -> None:
-        self.transport = transport
-
-    def datagram_received(self, data: bytes, addr) -> None:
+    def handle(self, data: bytes, addr) -> list:
         # One sim at a time: the first address that talks is the sim's, another one is taken
         # only after the link is lost (a restarted sim on a new port). Until then datagrams
         # from elsewhere are counted and dropped unread: they can neither step the core nor
@@ -99,15 +95,10 @@ class SimProtocol(asyncio.DatagramProtocol):
         if (self.sim_addr is not None and addr[:2] != self.sim_addr) or (
                 self.peer is not None and addr != self.peer and not self.client.link_lost):
             self.foreign += 1
-            return
+            return []
         c = self.client
         before = (c.stats.steps, c.stats.duplicates, c.stats.stale, c.last_time_usec)
-        try:
-            replies = c.datagram_received(data, time.monotonic())
-        except Exception as exc:  # noqa: BLE001 - never let one datagram kill the link
-            self.errors += 1
-            _log(f"fcu: error handling a datagram from {addr}: {exc!r}")
-            return
+        replies = c.datagram_received(data, time.monotonic())
         if (c.stats.steps, c.stats.duplicates, c.stats.stale, c.last_time_usec) != before:
             if addr != self.peer:
                 _log(f"fcu: flying the sim at udp:{addr[0]}:{addr[1]}"
@@ -115,11 +106,7 @@ class SimProtocol(asyncio.DatagramProtocol):
                         "--sim-peer fixes it)"))
             self.peer = addr
             self.last_rx = time.monotonic()
-        for reply in replies:
-            self.transport.sendto(reply, addr)
-
-    def error_received(self, exc) -> None:
-        self.socket_errors.note("socket error", exc)
+        return [(reply, addr) for reply in replies]
 
 
 @dataclass
@@ -147,36 +134,17 @@ class ServiceOptions:
     estimator: object = None  # fcu.estimator.EstimatorConfig ([fcu.estimator]); None: its defaults
 
 
-class GroundProtocol(asyncio.DatagramProtocol):
-    """The ground link's socket: datagrams to the sans-I/O GroundLink, its replies back."""
+class GroundProtocol(DatagramShell, asyncio.DatagramProtocol):
+    """The ground link's socket: datagrams to the sans-I/O GroundLink, its replies back (a GCS
+    output nobody listens on yet refuses, ECONNREFUSED or ICMP unreachable: the telemetry is
+    not owed, but it is counted and said, at a bounded rate)."""
 
     def __init__(self, link) -> None:
+        super().__init__(_log, "fcu: ground link")
         self.link = link
-        self.transport = None
-        self.errors = 0
-        # a GCS output nobody listens on yet refuses (ECONNREFUSED, ICMP unreachable): the
-        # telemetry is not owed, but it is counted and said, at a bounded rate
-        self.socket_errors = ErrorLog(_log, "fcu: ground link")
 
-    def connection_made(self, transport) -> None:
-        self.transport = transport
-
-    def datagram_received(self, data: bytes, addr) -> None:
-        try:
-            self.send(self.link.datagram_received(data, addr, self.link.now_us, time.monotonic()))
-        except Exception as exc:  # noqa: BLE001 - never let one datagram kill the link
-            self.errors += 1
-            _log(f"fcu: ground link error on a datagram from {addr}: {exc!r}")
-
-    def send(self, pairs) -> None:
-        for data, addr in pairs:
-            try:
-                self.transport.sendto(data, addr)
-            except OSError as exc:
-                self.socket_errors.note(f"send to {addr[0]}:{addr[1]} failed", exc)
-
-    def error_received(self, exc) -> None:
-        self.socket_errors.note("socket error", exc)
+    def handle(self, data: bytes, addr):
+        return self.link.datagram_received(data, addr, self.link.now_us, time.monotonic())
 
 
 class _Hooks:

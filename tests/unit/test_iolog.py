@@ -56,3 +56,48 @@ def test_the_wall_clock_period_errors_are_a_bounded_histogram():
         assert pe.quantile_us(q) == np.floor(us[int(q * len(us))])
     assert pe.max_us == us[-1] and abs(pe.total_us / pe.count - us.mean()) < 1e-6
     assert "periods of 1000 us, start error p50" in pe.report(1000)
+
+
+class _Boom:
+    """A sans-I/O core that raises on every datagram (a bug the shell must survive)."""
+
+    now_us = 0
+    link_lost = False
+    last_time_usec = None
+
+    class stats:  # noqa: N801 - the attributes SimProtocol reads
+        steps = duplicates = stale = 0
+
+    def datagram_received(self, *args, **kw):
+        raise ValueError("boom")
+
+    def received(self, *args, **kw):
+        raise ValueError("boom")
+
+    def hello(self):
+        return b"hello"
+
+
+class _Sent:
+    def __init__(self):
+        self.sent = []
+
+    def sendto(self, data, addr):
+        self.sent.append((data, addr))
+
+
+def test_every_datagram_shell_counts_a_failing_handler_and_logs_it_at_a_bounded_rate(capsys):
+    # GIVEN the fcu's three UDP shells on one standard (contract.iolog.DatagramShell), each
+    # over a core that raises on every datagram
+    from fcu.px4_service import _Px4Datagrams
+    from fcu.service import SimProtocol
+
+    for proto in (GroundProtocol(_Boom()), SimProtocol(_Boom()), _Px4Datagrams(_Boom(), None)):
+        proto.connection_made(_Sent())
+        # WHEN 500 datagrams come in
+        for _ in range(500):
+            proto.datagram_received(b"\xfd\x00", ("127.0.0.1", 5000))
+        # THEN none escaped: each is counted, three are said, the rest wait for the next line
+        assert proto.errors == 500 and proto.handler_errors.total == 500, type(proto)
+    said = [line for line in capsys.readouterr().err.splitlines() if "error handling a datagram" in line]
+    assert len(said) == 9 and all("ValueError('boom')" in line for line in said), said

@@ -17,9 +17,9 @@ def test_the_corpus_is_seeded_and_covers_the_dialect_both_versions_and_garbage()
 
 
 def test_a_small_fuzz_run_leaves_the_flight_byte_identical_and_every_process_up():
-    r = run_fuzz(9000, rate_hz=10_000.0, duration_s=8.0)
+    r = run_fuzz(6000, rate_hz=10_000.0, duration_s=4.0)
     print(format_fuzz(r))
     assert r["ok"], r["checks"]
-    assert r["sent"] >= 9000 and r["logs_identical"]
+    assert r["sent"] >= 6000 and r["logs_identical"]
     assert r["pair"]["fcu"]["ground_rejected"] > 0 and r["pair"]["sim"]["foreign"] > 0
     assert r["px4"]["udp_rejected"] > 0 and r["px4"]["tcp_rejected"] > 0

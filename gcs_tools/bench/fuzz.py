@@ -121,6 +121,18 @@ _ERROR = re.compile(r"\bERROR\b|Traceback")
 _PX4_STOP = re.compile(r"fcu: stopped: (\d+) PX4 lockstep steps .*?, (\d+) repeated, (\d+) rejected")
 
 
+def _digest(path) -> tuple[int, str]:
+    """A file's size and SHA-256, read in chunks (the logs run to 100 MB)."""
+    import hashlib
+
+    h, n = hashlib.sha256(), 0
+    with open(path, "rb") as f:
+        while chunk := f.read(1 << 20):
+            h.update(chunk)
+            n += len(chunk)
+    return n, h.hexdigest()
+
+
 def _fly(path: str, tmp, name: str, hostile=None) -> dict:
     """One lockstep flight of the scenario at full speed, both logs written; with ``hostile``
     (a function of the three ports and an alive() check) flooding it while it flies."""
@@ -147,7 +159,7 @@ def _fly(path: str, tmp, name: str, hostile=None) -> dict:
         r["sim_rc"] = st.wait(sim, 1800.0)
         r["fcu_rc"] = st.stop(fcu)
     r["sim_line"], r["fcu_line"] = sim.lines[-1] if sim.lines else "", fcu.lines[-1] if fcu.lines else ""
-    r["logs"] = (fcu_log.read_bytes(), sim_log.read_bytes())
+    r["logs"] = tuple(_digest(p) for p in (fcu_log, sim_log))
     r["errors"] = [line for line in (*fcu.lines, *sim.lines) if _ERROR.search(line)][:5]
     return r
 
@@ -247,9 +259,10 @@ def run_fuzz(datagrams: int = 1_000_000, *, rate_hz: float = 20_000.0, seed: int
 
         fuzzed = _fly(str(path), tmp, "fuzzed", hostile)
         r["pair"] = {k: v for k, v in fuzzed.items() if k != "logs"}
+        r["log_sha256"] = [d for _, d in fuzzed["logs"]]
         r["clean_lines"] = (clean["fcu_line"], clean["sim_line"])
         r["logs_identical"] = clean["logs"] == fuzzed["logs"]
-        r["log_bytes"] = [len(b) for b in fuzzed["logs"]]
+        r["log_bytes"] = [n for n, _ in fuzzed["logs"]]
         r["px4"] = _px4_plant(data, n_px4 // 2, n_px4 - n_px4 // 2, rate_hz / 2, tmp)
     r["wall_s"] = time.monotonic() - t0
     return _fuzz_checks(r)
@@ -309,7 +322,7 @@ def format_fuzz(r: dict) -> str:
         lines.append(f"  sim       {s['exit']}: {s['steps']} steps, {s['foreign']} from other addresses, "
                      f"{s['rejected']} rejected, {s['handler_errors']} handler errors")
     lines.append(f"  logs      fcu {r['log_bytes'][0]} and sim {r['log_bytes'][1]} bytes: "
-                 f"{'byte-identical to' if r['logs_identical'] else 'DIFFERENT from'} the undisturbed flight")
+                 f"{'the same bytes (SHA-256) as' if r['logs_identical'] else 'DIFFERENT from'} the undisturbed flight's")
     lines.append(f"  px4-plant UDP {px4['udp']['sent']} datagrams in {px4['udp']['s']:.1f} s ({px4['udp_rejected']} "
                  f"rejected), TCP {px4['tcp']['sent']} frames in {px4['tcp']['s']:.1f} s ({px4['tcp_rejected']} "
                  f"rejected, {px4['tcp']['read_bytes']} bytes answered)")

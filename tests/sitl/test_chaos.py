@@ -17,11 +17,12 @@ import signal
 import time
 
 from contract.csvlog import read_array, segment_paths
+from sim.scenario import scenario_variant
 
 VEHICLE_PIDS = re.compile(r"up: vehicle sysid (\d+) \(instance \d+\): .*; fcu pid (\d+), sim pid (\d+)")
 RESTART = re.compile(r"up: sysid (\d+): the (fcu|sim) was killed by signal 9; restarting")
 ERROR = re.compile(r"up: sysid (\d+): ERROR: the (fcu|sim) was killed by signal 9 after 2 restarts")
-DONE = re.compile(r"up: sysid (\d+): sim exit 0, fcu exit 0; sim done: 40000 steps to t = 40\.000 s")
+DONE = re.compile(r"up: sysid (\d+): sim exit 0, fcu exit 0; sim done: 10000 steps to t = 40\.000 s")
 SCRIPT = """
 [[step]]
 t_s = 0.2
@@ -58,12 +59,17 @@ def _current(lines) -> dict[int, tuple[int, int]]:
 
 
 def test_random_kills_under_up_vehicles_3_restart_or_stop_each_vehicle_and_reap_every_child(procs, tmp_path):
-    # GIVEN three vehicles, each flying a script (arm, take off to 3 m, land at 14 s) for 40 s
+    # GIVEN three vehicles on the ground scenario (its loops at 250 Hz, physics at 1 ms: a
+    # quarter of the CPU), each flying a script (arm, take off to 3 m, land at 14 s) for 40 s
     # of sim time at twice real time, up restarting a vehicle at most twice
     script = tmp_path / "flight.toml"
     script.write_text(SCRIPT)
+    scenario = tmp_path / "ground.toml"
+    scenario.write_text(scenario_variant("ground", **{"fcu.inner_rate_hz": 250.0, "fcu.outer_rate_hz": 125.0,
+                                                       "sim.physics_dt_s": 1e-3}))
     out = tmp_path / "out"
-    up = procs("up", "up", "--vehicles", "3", "--instance", "60", "--speed", "2", "--duration", "40",
+    up = procs("up", "up", "--scenario", str(scenario), "--vehicles", "3", "--instance", "60", "--speed", "2",
+               "--duration", "40",
                "--script", str(script), "--no-zenoh", "--gcs", "udp:127.0.0.1:9", "--out", str(out),
                "--restarts", str(RESTARTS))
     assert up.wait_line(re.compile(r"up: 3 vehicles up"), 60.0), list(up.lines)

@@ -110,18 +110,16 @@ class _Px4Datagrams(DatagramShell, asyncio.DatagramProtocol):
                 pass
 
     def handle(self, data: bytes, addr) -> list:
-        out = []
         if addr != self.peer:
             # a new address is not a restart (the client tells one from its time going
-            # back): the flight goes on, answered where the simulator now talks from
+            # back): the flight goes on, answered where the simulator now talks from; the
+            # hello goes at once, whatever this datagram turns out to be
             if self.peer is not None:
                 _log(f"fcu: the simulator now talks from {addr[0]}:{addr[1]}")
             self.peer = addr
-            out.append((self.client.hello(), addr))
+            self.send([(self.client.hello(), addr)])
         reply = self.client.received(data, stream=False)
-        if reply:
-            out.append((reply, addr))
-        return out
+        return [(reply, addr)] if reply else []
 
 
 async def _px4_tcp(client, host: str, port: int, connect_timeout_s: float, stop: asyncio.Event) -> None:

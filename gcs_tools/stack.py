@@ -38,42 +38,52 @@ class Tail:
     """The last ``keep`` lines a child printed, indexed as if every line were kept: ``len``
     counts every line ever printed, so ``lines[since:]`` (with ``since`` an earlier
     ``len``) is what came after, and ``lines[-5:]`` the last five. Lines older than the
-    last ``keep`` are gone (a vehicle left running for days prints without end)."""
+    last ``keep`` are gone (a vehicle left running for days prints without end). Safe to read
+    while the reader thread appends: every read works on a snapshot taken under a lock."""
 
     def __init__(self, keep: int = 10_000) -> None:
         import collections
 
         self._kept: collections.deque[str] = collections.deque(maxlen=keep)
         self.dropped = 0  # lines printed before the oldest kept one
+        self._lock = threading.Lock()
 
     def append(self, line: str) -> None:
-        if len(self._kept) == self._kept.maxlen:
-            self.dropped += 1
-        self._kept.append(line)
+        with self._lock:
+            if len(self._kept) == self._kept.maxlen:
+                self.dropped += 1
+            self._kept.append(line)
+
+    def _snapshot(self) -> tuple[list[str], int]:
+        with self._lock:
+            return list(self._kept), self.dropped
 
     def __len__(self) -> int:
-        return self.dropped + len(self._kept)
+        with self._lock:
+            return self.dropped + len(self._kept)
 
     def __iter__(self):
-        return iter(self._kept)
+        return iter(self._snapshot()[0])
 
     def __reversed__(self):
-        return reversed(self._kept)
+        return reversed(self._snapshot()[0])
 
     def __getitem__(self, i):
+        kept, dropped = self._snapshot()
+        n = dropped + len(kept)
         if isinstance(i, slice):
-            start, stop, step = i.indices(len(self))
+            start, stop, step = i.indices(n)
             if step != 1:
                 raise ValueError("Tail slices take no step")
-            lo, hi = max(start - self.dropped, 0), max(stop - self.dropped, 0)
-            return [self._kept[j] for j in range(lo, min(hi, len(self._kept)))]
-        j = (i if i >= 0 else len(self) + i) - self.dropped
-        if not 0 <= j < len(self._kept):
-            raise IndexError(f"line {i} is not kept (lines {self.dropped}..{len(self) - 1} are)")
-        return self._kept[j]
+            return kept[max(start - dropped, 0):max(stop - dropped, 0)]
+        j = (i if i >= 0 else n + i) - dropped
+        if not 0 <= j < len(kept):
+            raise IndexError(f"line {i} is not kept (lines {dropped}..{n - 1} are)")
+        return kept[j]
 
     def __repr__(self) -> str:
-        return f"Tail({list(self._kept)!r}, dropped={self.dropped})"
+        kept, dropped = self._snapshot()
+        return f"Tail({kept!r}, dropped={dropped})"
 
 
 class Child:

@@ -22,7 +22,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from contract.csvlog import read_rows
+from contract.csvlog import read_rows, segment_paths
 from contract.urls import QGC_PORT, InstancePorts
 from gcs_tools.stack import (
     Child,
@@ -183,6 +183,10 @@ def run_up(scenario_path: str | None = None, *, speed: float | None = None, out:
             fcu_args += ["--log", str(out / f"fcu{tag}_log.csv")]
             sim_args += ["--log", str(out / f"sim{tag}_log.csv")]
         v.extra = {"fcu": [*fcu_args, *extra_fcu], "sim": [*sim_args, *extra_sim]}
+        if out is not None:  # a new run in the same directory: the last run's segments go with its logs
+            for log in (out / f"fcu{tag}_log.csv", out / f"sim{tag}_log.csv"):
+                for seg in segment_paths(str(log)):
+                    Path(seg).unlink()
     t0 = time.monotonic()
 
     def start(st: Stack, v: _Vehicle, fcu_too: bool = True) -> None:
@@ -191,7 +195,8 @@ def run_up(scenario_path: str | None = None, *, speed: float | None = None, out:
                                                          name=v.name.format("fcu"))
             if own_gcs and v.gcs_port is None:
                 raise StackError(f"{v.fcu.name} has no ground link: " + " | ".join(v.fcu.lines[-4:]))
-        v.sim = st.start_sim(scenario_path, v.sim_port, speed, v.extra["sim"], stats=True,
+        reset = ["--reset-counter", str((v.ports.sysid * 16 + v.restarts) & 0xFF)]
+        v.sim = st.start_sim(scenario_path, v.sim_port, speed, [*v.extra["sim"], *reset], stats=True,
                              name=v.name.format("sim"))
         if echo:
             outs = (", ".join(gcs) if gcs else
@@ -255,6 +260,8 @@ def _supervise(st: Stack, fleet: list[_Vehicle], max_wall_s: float | None, resta
         now = time.monotonic()
         if st.interrupted is None:
             for v in fleet:
+                if st.interrupted is not None:
+                    break  # a Ctrl-C while restarting one: nothing more is restarted
                 if v.done or v.error is not None:
                     continue
                 src, frc = v.sim.proc.poll(), v.fcu.proc.poll()
@@ -284,11 +291,14 @@ def _supervise(st: Stack, fleet: list[_Vehicle], max_wall_s: float | None, resta
                     args = v.extra[side]
                     if "--log" in args:
                         keep_segment(args[args.index("--log") + 1])
+                started = len(st.children)
                 try:
                     start(v, both)
                 except StackError as exc:
                     v.error = f"the {what} {how}, and its restart failed: {exc}"
                     print(f"{name}: ERROR: {v.error}", file=sys.stderr, flush=True)
+                    for child in st.children[started:]:  # what the failed attempt started
+                        st.stop(child)
             if all(v.done or v.error is not None for v in fleet):
                 return
         sims = [v.sim.proc.poll() for v in fleet]

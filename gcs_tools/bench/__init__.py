@@ -56,8 +56,16 @@ def cmd_bench(args) -> int:
         print(format_inproc(r))
     elif args.what == "fuzz":
         from gcs_tools.bench.fuzz import format_fuzz, run_fuzz
+        from gcs_tools.stack import StackError
 
-        r = run_fuzz(args.datagrams, rate_hz=args.rate)
+        try:
+            r = run_fuzz(args.datagrams, rate_hz=args.rate)
+        except ValueError as exc:
+            print(f"quadsitl: error: {exc}", file=sys.stderr)
+            return 2
+        except StackError as exc:
+            print(f"bench fuzz: FAILED: {exc}", file=sys.stderr)
+            return 1
         print(format_fuzz(r))
     elif args.up:
         from gcs_tools.bench.soak import format_up_soak, run_up_soak

@@ -193,7 +193,10 @@ def _px4_plant(datagrams, n_udp: int, n_tcp: int, rate_hz: float, tmp) -> dict:
             ls.settimeout(30.0)
             tcp = st.start_cli("fcu-px4-tcp", "fcu", "--plant", "px4", "--sim", f"tcp:127.0.0.1:{ls.getsockname()[1]}",
                                "--vehicle", vehicle, "--log", str(tmp / "px4-tcp.csv"))
-            conn, _ = ls.accept()
+            try:
+                conn, _ = ls.accept()
+            except TimeoutError:
+                raise StackError("the PX4-plant fcu did not connect over TCP: " + " | ".join(tcp.lines[-5:])) from None
             with conn:
                 conn.settimeout(5.0)
                 sent, read, t0 = 0, 0, time.monotonic()
@@ -236,6 +239,8 @@ def run_fuzz(datagrams: int = 1_000_000, *, rate_hz: float = 20_000.0, seed: int
 
     from sim.scenario import scenario_variant
 
+    if not rate_hz > 0 or datagrams < 4:
+        raise ValueError(f"bench fuzz needs --rate > 0 and at least 4 datagrams, got {rate_hz}, {datagrams}")
     n_pair = datagrams * 3 // 4
     n_each = n_pair // 3
     n_px4 = datagrams - 3 * n_each

@@ -332,7 +332,12 @@ def _log_rows(path, step_s: float) -> dict:
             next(fh, None)  # the header
             prev = None
             for line in fh:
-                t = float(line[:line.index(",")])
+                comma = line.find(",")
+                try:
+                    t = float(line[:comma])
+                except ValueError:  # a cut last line (a process killed mid-write): not a row
+                    gaps += 1
+                    continue
                 if prev is not None and abs(t - prev - step_s) > 1e-6:
                     gaps += 1
                 prev, rows = t, rows + 1
@@ -377,9 +382,9 @@ def _station_minute(url: str, k: int, items, home, minute_s: float, sim_t: list[
                 g.command("rtl", M.MAV_CMD_NAV_RETURN_TO_LAUNCH)
         elif k % 5 == 4:
             g.command("land", M.MAV_CMD_NAV_LAND)  # a flight that has gone on too long
-        start = g.t_s
+        start, end_wall = g.t_s, time.monotonic() + 600.0  # a visit is bounded in wall time too
         for j in range(1000):
-            if g.t_s - start >= minute_s or not alive():
+            if g.t_s - start >= minute_s or not alive() or time.monotonic() > end_wall:
                 break
             g.wait(lambda: False, 3.0, 30.0)
             sim_t[0] = max(sim_t[0], g.t_s)

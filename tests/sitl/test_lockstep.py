@@ -198,8 +198,10 @@ def test_px4_plant_mode_flies_a_simulator_written_for_px4(tmp_path, procs, trans
     vehicle = str(Path(__file__).resolve().parents[2] / "fcu" / "vehicles" / "generic_quad_x.toml")
     plant_py = str(Path(__file__).with_name("px4_sim.py"))
     log = tmp_path / "px4_sim.csv"
+    # every answer waited for (RotorPy's 10 ms of wall time is a race a loaded machine loses)
+    wait = ["--reply-timeout-ms", "5000"]
     if transport == "tcp":
-        plant = Child("px4_sim", [sys.executable, plant_py, path, "tcp", str(log)], echo=False)
+        plant = Child("px4_sim", [sys.executable, plant_py, path, "tcp", str(log), *wait], echo=False)
         m = plant.wait_line(re.compile(r"listening on tcp:127.0.0.1:(\d+)"), 20.0)
         assert m, plant.lines
         fcu = procs("fcu", "fcu", "--plant", "px4", "--sim", f"tcp:127.0.0.1:{m.group(1)}",
@@ -208,7 +210,7 @@ def test_px4_plant_mode_flies_a_simulator_written_for_px4(tmp_path, procs, trans
         fcu = procs("fcu", "fcu", "--plant", "px4", "--sim", "udp:127.0.0.1:0", "--vehicle", vehicle)
         m = fcu.wait_line(PX4_PORT_LINE, 20.0)
         assert m, fcu.lines
-        plant = Child("px4_sim", [sys.executable, plant_py, path, "udp", m.group(2), str(log)], echo=False)
+        plant = Child("px4_sim", [sys.executable, plant_py, path, "udp", m.group(2), str(log), *wait], echo=False)
     try:
         plant.wait(120)
     finally:

@@ -26,6 +26,7 @@ LISTEN = re.compile(r"px4_sim: listening on (?:tcp|udp):127.0.0.1:(\d+)")
 DURATION_S = 3.0
 RMS_MAX_M = 0.02  # the paper's path (0.5 m circle, 1.5 m climb) on a 0.03 kg vehicle
 MASS_TOL = 0.1  # m_hat within 10 % of 0.03 kg at the end
+REPLY_WAIT_MS = "5000"  # px4_sim's wait for each answer (RotorPy's own: 10 ms)
 
 
 def _free_udp_port() -> int:
@@ -37,8 +38,11 @@ def _free_udp_port() -> int:
 def _plant(tmp_path: Path, name: str, mode: str, duration_s: float, *extra: str) -> Child:
     scenario = tmp_path / f"crazyflie-{duration_s}.toml"
     scenario.write_text(crazyflie_scenario(duration_s))
+    # RotorPy steps with zero motors when no answer comes within 10 ms of wall time: a race a
+    # loaded machine loses now and then (a 0.03 kg vehicle falls), not a property of the
+    # protocol, so the plant here waits for every answer (REPLY_WAIT_MS)
     return Child(name, [sys.executable, PLANT_PY, str(scenario), mode, str(tmp_path / f"{name}.csv"),
-                        "--crazyflie", *extra], echo=False)
+                        "--crazyflie", "--reply-timeout-ms", REPLY_WAIT_MS, *extra], echo=False)
 
 
 def _done(plant: Child, timeout_s: float = 120.0) -> None:

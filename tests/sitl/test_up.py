@@ -160,3 +160,21 @@ def test_a_taken_port_is_refused_before_anything_starts():
 
 if __name__ == "__main__":
     sys.exit(pytest.main([__file__, "-q"]))
+
+
+def test_a_new_run_in_the_same_out_directory_does_not_inherit_the_last_runs_segments(tmp_path):
+    # GIVEN an --out directory where an earlier run left a restarted vehicle's segments
+    from contract.csvlog import read_rows, segment_paths
+    from gcs_tools.up import FREE_GROUND, run_up
+
+    out = tmp_path / "out"
+    out.mkdir()
+    for name in ("fcu_log.seg1.csv", "fcu_log.seg2.csv", "sim_log.seg1.csv"):
+        (out / name).write_text("t_s\n99.0\n")
+    # WHEN a new run writes its logs there
+    r = run_up(scenario_file(tmp_path, "practical", 0.2), speed=0.0, out=out, echo=False, ground_bind=FREE_GROUND,
+               zenoh=False)
+    # THEN its logs are its own: no earlier segment is read as part of them
+    assert r["sim_rc"] == 0 and r["fcu_rc"] == 0
+    assert segment_paths(str(out / "fcu_log.csv")) == [] and segment_paths(str(out / "sim_log.csv")) == []
+    assert read_rows(str(out / "sim_log.csv"))[1][0][0] == 0.0

@@ -39,3 +39,25 @@ def test_a_child_that_prints_without_end_keeps_ten_thousand_lines_and_its_offset
         assert not child.wait_line(re.compile("^marker$"), 0.0, since=since)  # not found again after since
     finally:
         child.stop()
+
+
+def test_a_tail_can_be_read_while_its_reader_thread_appends():
+    import threading
+
+    t = Tail(keep=1000)
+    done = threading.Event()
+
+    def write() -> None:
+        for i in range(200_000):
+            t.append(str(i))
+        done.set()
+
+    writer = threading.Thread(target=write)
+    writer.start()
+    reads = 0
+    while not done.is_set() and reads < 100_000:  # iterating a deque mutated meanwhile raised
+        assert all(line.isdigit() for line in t)
+        assert len(t[-3:]) <= 3
+        reads += 1
+    writer.join(30.0)
+    assert reads > 0 and len(t) == 200_000 and t[-1] == "199999"

@@ -475,8 +475,12 @@ def run_up_soak(sim_seconds: float = 86_400.0, *, instance: int = 9, out_dir: st
         r["wall_s"] = time.monotonic() - t0
         r["ground"] = dict(sorted(ground.items()))
         r["samples"] = samples
-        step_s = 1e-3  # the ground scenario's inner loop, 1 kHz, which both logs follow
-        r["logs"] = {side: _log_rows(out / f"{side}_log.csv", step_s) for side in ("fcu", "sim")}
+        from fcu.config import flight_config_from_table
+        from sim.scenario import load_scenario
+
+        # both logs have a row per inner period of the ground scenario's fcu
+        r["step_us"] = flight_config_from_table(load_scenario("ground").fcu_table).inner_period_us
+        r["logs"] = {side: _log_rows(out / f"{side}_log.csv", r["step_us"] * 1e-6) for side in ("fcu", "sim")}
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
@@ -503,7 +507,7 @@ def _up_soak_checks(r: dict) -> dict:
             checks[f"{proc} threads, fds not growing"] = (p["threads_end"] <= p["threads_base"]
                                                           and p["fds_end"] <= p["fds_base"])
     for side, log in r.get("logs", {}).items():
-        n = round(r["sim_seconds"] * 1000)
+        n = round(r["sim_seconds"] * 1e6 / r["step_us"])
         checks[f"{side} log complete"] = (log["gaps"] == 0 and log["first_t_s"] == 0.0
                                           and log["last_t_s"] is not None
                                           and abs(log["last_t_s"] - r["sim_seconds"]) < 1e-6

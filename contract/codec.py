@@ -195,11 +195,6 @@ def _finite_or_raise(what: str, vals) -> None:
         raise ValueError(f"{what} has non-finite fields")
 
 
-def encode_hil_sensor_msg(mav, imu, baro=None):
-    """HIL_SENSOR as a pymavlink message (the fields: hil_sensor_args)."""
-    return mav.hil_sensor_encode(*hil_sensor_args(imu, baro))
-
-
 def hil_sensor_args(imu, baro=None, mag=None) -> tuple:
     """ImuSample (+ BaroSample and MagSample, if they arrive at this step) -> HIL_SENSOR.
 
@@ -256,11 +251,6 @@ def imu_baro_from_hil_sensor(msg):
         _finite_or_raise("HIL_SENSOR baro", (msg.abs_pressure, msg.pressure_alt))
         baro = BaroSample(int(msg.time_usec), msg.pressure_alt, msg.abs_pressure)
     return imu, baro
-
-
-def encode_mocap_odometry_msg(mav, fix, reset_counter: int):
-    """Mocap ODOMETRY as a pymavlink message (the fields: mocap_odometry_args)."""
-    return mav.odometry_encode(*mocap_odometry_args(fix, reset_counter))
 
 
 def mocap_odometry_args(fix, reset_counter: int) -> tuple:

@@ -424,7 +424,7 @@ async def _watch_sim(client: LockstepClient, proto: SimProtocol, timeout_s: floa
             client.link_lost = True
             t = (client.last_time_usec or 0) * 1e-6
             _log(f"fcu: sim link lost: no ODOMETRY for {silent:.1f} s after t = {t:.4f} s; "
-                 "outputs held at zero, waiting for the sim")
+                 "no command is sent until it steps again (lockstep: the fcu answers each ODOMETRY)")
         if ground is None:
             continue
         if client.link_lost and not ground.sim_lost:

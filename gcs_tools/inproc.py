@@ -55,10 +55,6 @@ COLUMNS = (
 ROWS_CHUNK = 4096  # periods of rows handed to _fly's rows_out at a time
 
 
-class ScenarioFailed(RuntimeError):
-    pass
-
-
 @dataclass
 class RunResult:
     name: str

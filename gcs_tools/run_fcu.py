@@ -20,12 +20,6 @@ def _log(msg: str) -> None:
 
 
 def fcu_config(args: argparse.Namespace):
-    """The fcu's config and reference from --scenario (its [fcu] and [reference] tables
-    only: the fcu never reads the truth) or from --preset; --controller on top."""
-    return _fcu_config(args)[:2]
-
-
-def _fcu_config(args: argparse.Namespace):
     """(FlightConfig, reference, EstimatorConfig or None from [fcu.estimator])."""
     from fcu.config import estimator_config_from_table, flight_config_from_table, preset
     from fcu.core.trajectory import PaperTrajectory, reference_from_table
@@ -178,7 +172,7 @@ def cmd_fcu(args: argparse.Namespace) -> int:
             sim_peer = parse_udp_url(args.sim_peer)
         except ValueError as exc:
             raise ConfigError(f"--sim-peer: {exc}") from None
-    config, reference, estimator = _fcu_config(args)
+    config, reference, estimator = fcu_config(args)
     commander = None
     if args.reference == "ground" or reference is None:
         from fcu.vehicle import Commander

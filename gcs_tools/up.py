@@ -144,76 +144,19 @@ def run_up(scenario_path: str | None = None, *, speed: float | None = None, out:
         out.mkdir(parents=True, exist_ok=True)
     many = vehicles > 1
     fleet = [_Vehicle(p, free_port(), f"{{}}{p.sysid}" if many else "{}") for p in ports]
-    ep = None
-    if zenoh and zenoh_router is not None:
-        ep = zenoh_router
-        if echo:
-            print(f"up: zenoh clients of the router at {ep} (watch it: quadsitl watch --zenoh-mode client "
-                  f"--zenoh-connect {ep}{'; a table per vehicle' if many else ''})", file=sys.stderr, flush=True)
-    elif zenoh:
-        ep = zenoh_ep or zenoh_endpoint()
-        if echo:
-            per = f"a table per vehicle; --sysid {fleet[0].ports.sysid} for one" if many else ""
-            print(f"up: zenoh on {ep} (watch it: quadsitl watch --zenoh-connect {ep}{'; ' + per if per else ''})",
-                  file=sys.stderr, flush=True)
+    ep = _zenoh_announced(zenoh, zenoh_router, zenoh_ep, fleet, echo)
     for k, v in enumerate(fleet):
-        tag = v.name.format("")
-        if not zenoh:
-            zf, zs = ["--no-zenoh"], ["--no-zenoh"]
-        elif zenoh_router is not None:
-            zf = zs = ["--zenoh-mode", "client", "--zenoh-connect", ep]
-        elif k == 0:
-            zf, zs = (["--zenoh-mode", "router"] if many else []) + ["--zenoh-listen", ep], ["--zenoh-connect", ep]
-        else:
-            own = f"tcp/127.0.0.1:{free_port(kind=socket.SOCK_STREAM)}"
-            zf, zs = ["--zenoh-listen", own, "--zenoh-connect", ep], ["--zenoh-connect", ep]
-        fcu_args = [*zf, "--instance", str(v.ports.instance), "--sim-peer", f"udp:127.0.0.1:{v.sim_bind_port}"]
-        if autopilot is not None:
-            fcu_args += ["--autopilot", autopilot]
-        if ground_bind is not None:
-            fcu_args += ["--gcs-bind", ground_bind]
-        elif ground_host is not None:
-            fcu_args += ["--gcs-bind", f"udp:{ground_host}:{v.ports.gcs_port}"]
-        for url in gcs or ():
-            fcu_args += ["--gcs", url]
-        sim_args = [*zs, "--sysid", str(v.ports.sysid), "--bind", f"udp:127.0.0.1:{v.sim_bind_port}"]
-        if sim_duration is not None:
-            sim_args += ["--duration", repr(float(sim_duration))]
-        if out is not None:
-            fcu_args += ["--log", str(out / f"fcu{tag}_log.csv")]
-            sim_args += ["--log", str(out / f"sim{tag}_log.csv")]
+        fcu_args, sim_args = _vehicle_argv(v, _zenoh_args(k, many, ep, zenoh_router), autopilot=autopilot,
+                                           ground_bind=ground_bind, ground_host=ground_host, gcs=gcs,
+                                           sim_duration=sim_duration, out=out)
         v.extra = {"fcu": [*fcu_args, *extra_fcu], "sim": [*sim_args, *extra_sim]}
-        if out is not None:  # a new run in the same directory: the last run's segments go with its logs
-            for log in (out / f"fcu{tag}_log.csv", out / f"sim{tag}_log.csv"):
-                for seg in segment_paths(str(log)):
-                    Path(seg).unlink()
+    launch = _Launch(scenario_path, speed, own_gcs, echo, tuple(gcs or ()), ground_host)
     t0 = time.monotonic()
-
-    def start(st: Stack, v: _Vehicle, fcu_too: bool = True) -> None:
-        if fcu_too:
-            v.fcu, v.sim_port, v.gcs_port = st.start_fcu(scenario_path, v.extra["fcu"], stats=True,
-                                                         name=v.name.format("fcu"))
-            if own_gcs and v.gcs_port is None:
-                raise StackError(f"{v.fcu.name} has no ground link: " + " | ".join(v.fcu.lines[-4:]))
-        reset = ["--reset-counter", str((v.ports.sysid * 16 + v.restarts) & 0xFF)]
-        v.sim = st.start_sim(scenario_path, v.sim_port, speed, [*v.extra["sim"], *reset], stats=True,
-                             name=v.name.format("sim"))
-        if echo:
-            outs = (", ".join(gcs) if gcs else
-                    f"udp:127.0.0.1:{QGC_PORT} and udp:127.0.0.1:{v.ports.api_port}")
-            host = ground_host or "127.0.0.1"
-            link = (f"ground link udp:{host}:{v.gcs_port} (mavproxy.py --master "
-                    f"udpout:{'127.0.0.1' if host == '0.0.0.0' else host}:{v.gcs_port}), telemetry to {outs}"
-                    if v.gcs_port is not None else "no ground link")
-            print(f"up: vehicle sysid {v.ports.sysid} (instance {v.ports.instance}): {link}; "
-                  f"fcu pid {v.fcu.proc.pid}, sim pid {v.sim.proc.pid} on "
-                  f"udp:127.0.0.1:{v.sim_bind_port}", file=sys.stderr, flush=True)
-
     # Ctrl-C goes to every child; the sims then stop, and all are stopped by PID
     with Stack(echo=echo, cpu=pin_cpu, interrupt=False) as st:
         try:
             for v in fleet:
-                start(st, v)
+                launch.start(st, v)
             if echo:
                 until = ("Ctrl-C" if sim_duration == 0 else
                          f"{sim_duration:g} s of sim time or Ctrl-C" if sim_duration else
@@ -221,25 +164,125 @@ def run_up(scenario_path: str | None = None, *, speed: float | None = None, out:
                 pace = "as fast as possible" if speed == 0 else f"x{speed:g} real time"
                 print(f"up: {vehicles} vehicle{'s' if many else ''} up, {pace}, until {until}",
                       file=sys.stderr, flush=True)
-            _supervise(st, fleet, max_wall_s, restarts, lambda v, both: start(st, v, both), echo)
+            _supervise(st, fleet, max_wall_s, restarts, lambda v, both: launch.start(st, v, both), echo)
         finally:
             for v in fleet:  # each sim before its fcu, as the sims end the runs
                 v.extra["sim_rc"] = st.stop(v.sim) if v.sim is not None else None
                 v.extra["fcu_rc"] = st.stop(v.fcu) if v.fcu is not None else None
             wall = time.monotonic() - t0
             interrupted = st.interrupted is not None
-    per = [{"instance": v.ports.instance, "sysid": v.ports.sysid, "port": v.sim_port, "gcs_port": v.gcs_port,
-            "sim_rc": v.extra.get("sim_rc"), "fcu_rc": v.extra.get("fcu_rc"), "restarts": v.restarts,
-            "error": v.error,
-            "sim_lines": list(v.sim.lines) if v.sim is not None else [],
-            "fcu_lines": list(v.fcu.lines) if v.fcu is not None else [],
-            "sim_stats": v.sim.stats if v.sim is not None else None,
-            "fcu_stats": fcu_stats(v.fcu) if v.fcu is not None else None} for v in fleet]
+    per = [_vehicle_result(v) for v in fleet]
     result = {**per[0], "wall_s": wall, "interrupted": interrupted, "vehicles": per, "ground": ground,
               "speed": speed, "duration_s": sim_duration}
     if out is not None and not many and not ground and result["sim_rc"] == 0:
         result["summary"] = summarise_logs(scenario_path, out, extra_fcu)
     return result
+
+
+def _vehicle_argv(v: _Vehicle, zenoh_args: tuple[list[str], list[str]], *, autopilot: str | None,
+                  ground_bind: str | None, ground_host: str | None, gcs: list[str] | None,
+                  sim_duration: float | None, out: Path | None) -> tuple[list[str], list[str]]:
+    """Vehicle v's fcu and sim options (run_up's parameters of the same names)."""
+    zf, zs = zenoh_args
+    fcu_args = [*zf, "--instance", str(v.ports.instance), "--sim-peer", f"udp:127.0.0.1:{v.sim_bind_port}"]
+    if autopilot is not None:
+        fcu_args += ["--autopilot", autopilot]
+    if ground_bind is not None:
+        fcu_args += ["--gcs-bind", ground_bind]
+    elif ground_host is not None:
+        fcu_args += ["--gcs-bind", f"udp:{ground_host}:{v.ports.gcs_port}"]
+    for url in gcs or ():
+        fcu_args += ["--gcs", url]
+    sim_args = [*zs, "--sysid", str(v.ports.sysid), "--bind", f"udp:127.0.0.1:{v.sim_bind_port}"]
+    if sim_duration is not None:
+        sim_args += ["--duration", repr(float(sim_duration))]
+    if out is not None:
+        fcu_args += ["--log", str(_clear_segments(out / f"fcu{v.name.format('')}_log.csv"))]
+        sim_args += ["--log", str(_clear_segments(out / f"sim{v.name.format('')}_log.csv"))]
+    return fcu_args, sim_args
+
+
+def _clear_segments(log: Path) -> Path:
+    """A new run in the same directory: the last run's segments of ``log`` go with it."""
+    for seg in segment_paths(str(log)):
+        Path(seg).unlink()
+    return log
+
+
+def _zenoh_announced(zenoh: bool, router: str | None, ep: str | None, fleet: list[_Vehicle],
+                     echo: bool) -> str | None:
+    """The Zenoh endpoint every process meets on (None without Zenoh), printed with how to watch it."""
+    if not zenoh:
+        return None
+    many = len(fleet) > 1
+    if router is not None:
+        if echo:
+            print(f"up: zenoh clients of the router at {router} (watch it: quadsitl watch --zenoh-mode client "
+                  f"--zenoh-connect {router}{'; a table per vehicle' if many else ''})", file=sys.stderr, flush=True)
+        return router
+    ep = ep or zenoh_endpoint()
+    if echo:
+        per = f"a table per vehicle; --sysid {fleet[0].ports.sysid} for one" if many else ""
+        print(f"up: zenoh on {ep} (watch it: quadsitl watch --zenoh-connect {ep}{'; ' + per if per else ''})",
+              file=sys.stderr, flush=True)
+    return ep
+
+
+def _zenoh_args(k: int, many: bool, ep: str | None, router: str | None) -> tuple[list[str], list[str]]:
+    """Vehicle k's fcu and sim Zenoh options: off, clients of a router, or the first fcu
+    listening (a router when there are several vehicles) and the others connecting to it."""
+    if ep is None:
+        return ["--no-zenoh"], ["--no-zenoh"]
+    if router is not None:
+        return (zf := ["--zenoh-mode", "client", "--zenoh-connect", ep]), list(zf)
+    if k == 0:
+        return (["--zenoh-mode", "router"] if many else []) + ["--zenoh-listen", ep], ["--zenoh-connect", ep]
+    own = f"tcp/127.0.0.1:{free_port(kind=socket.SOCK_STREAM)}"
+    return ["--zenoh-listen", own, "--zenoh-connect", ep], ["--zenoh-connect", ep]
+
+
+@dataclass(frozen=True)
+class _Launch:
+    """How `up` starts a vehicle's processes (the first time and on every restart)."""
+
+    scenario_path: str
+    speed: float
+    own_gcs: bool
+    echo: bool
+    gcs: tuple[str, ...]
+    ground_host: str | None
+
+    def start(self, st: Stack, v: _Vehicle, fcu_too: bool = True) -> None:
+        """Start v's fcu (unless only its sim is restarted) and its sim, with a reset counter
+        of its own per start (the fcu sees a new sim instance)."""
+        if fcu_too:
+            v.fcu, v.sim_port, v.gcs_port = st.start_fcu(self.scenario_path, v.extra["fcu"], stats=True,
+                                                         name=v.name.format("fcu"))
+            if self.own_gcs and v.gcs_port is None:
+                raise StackError(f"{v.fcu.name} has no ground link: " + " | ".join(v.fcu.lines[-4:]))
+        reset = ["--reset-counter", str((v.ports.sysid * 16 + v.restarts) & 0xFF)]
+        v.sim = st.start_sim(self.scenario_path, v.sim_port, self.speed, [*v.extra["sim"], *reset], stats=True,
+                             name=v.name.format("sim"))
+        if self.echo:
+            outs = (", ".join(self.gcs) if self.gcs else
+                    f"udp:127.0.0.1:{QGC_PORT} and udp:127.0.0.1:{v.ports.api_port}")
+            host = self.ground_host or "127.0.0.1"
+            link = (f"ground link udp:{host}:{v.gcs_port} (mavproxy.py --master "
+                    f"udpout:{'127.0.0.1' if host == '0.0.0.0' else host}:{v.gcs_port}), telemetry to {outs}"
+                    if v.gcs_port is not None else "no ground link")
+            print(f"up: vehicle sysid {v.ports.sysid} (instance {v.ports.instance}): {link}; "
+                  f"fcu pid {v.fcu.proc.pid}, sim pid {v.sim.proc.pid} on "
+                  f"udp:127.0.0.1:{v.sim_bind_port}", file=sys.stderr, flush=True)
+
+
+def _vehicle_result(v: _Vehicle) -> dict:
+    return {"instance": v.ports.instance, "sysid": v.ports.sysid, "port": v.sim_port, "gcs_port": v.gcs_port,
+            "sim_rc": v.extra.get("sim_rc"), "fcu_rc": v.extra.get("fcu_rc"), "restarts": v.restarts,
+            "error": v.error,
+            "sim_lines": list(v.sim.lines) if v.sim is not None else [],
+            "fcu_lines": list(v.fcu.lines) if v.fcu is not None else [],
+            "sim_stats": v.sim.stats if v.sim is not None else None,
+            "fcu_stats": fcu_stats(v.fcu) if v.fcu is not None else None}
 
 
 def _supervise(st: Stack, fleet: list[_Vehicle], max_wall_s: float | None, restarts: int, start, echo: bool,

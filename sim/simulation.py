@@ -23,6 +23,12 @@ from sim.wind import Wind
 Vec3 = tuple[float, float, float]
 
 # One row per control period, logged by the in-process runner and by `quadsitl sim --log`.
+# A flight has diverged (the run stops, the row says so) when the pitch leaves the ZYX Euler
+# angles' chart (theta = +-pi/2 is their singularity; eq. 3's W(eta2) is not invertible there) or
+# the vehicle is farther than any scenario flies (10 km): both mean the loop is lost, not flying.
+DIVERGED_PITCH_RAD = 1.5
+DIVERGED_DISTANCE_M = 1e4
+
 SIM_COLUMNS = (
     "t_s", "x_m", "y_m", "z_m", "phi_rad", "theta_rad", "psi_rad", "p_radps", "q_radps", "r_radps",
     "mass_true_kg", "w1_true_p", "w1_true_q", "w1_true_r", "w2_true_p", "w2_true_q", "w2_true_r",
@@ -199,4 +205,4 @@ class Simulation:
         # a finite sum is all finite (checked one by one only when it is not: an overflow)
         if not (math.isfinite(sum(x)) or all(math.isfinite(v) for v in x)):
             return True
-        return abs(x[7]) > 1.5 or max(abs(x[0]), abs(x[1]), abs(x[2])) > 1e4
+        return abs(x[7]) > DIVERGED_PITCH_RAD or max(abs(x[0]), abs(x[1]), abs(x[2])) > DIVERGED_DISTANCE_M

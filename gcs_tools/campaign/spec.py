@@ -31,7 +31,6 @@ anything else is refused with the field named.
 from __future__ import annotations
 
 import hashlib
-import itertools
 import json
 import math
 import tomllib
@@ -45,6 +44,9 @@ import numpy as np
 from fcu.config import CONTROLLERS, ConfigError
 
 WIND_LEVELS = ("none", "light", "moderate", "severe")
+# At most this many samples a SPEC: the store reads the samples done and the report every row
+# into memory (campaign/store.py), about 1 GB at this size; larger studies are several SPECs.
+MAX_SAMPLES = 10_000_000
 DISTRIBUTIONS = ("grid", "uniform", "loguniform", "normal", "randint", "choice")
 
 
@@ -252,8 +254,8 @@ def loads_spec(text: str, source: str = "<spec>", base: Path | None = None,
                 controllers=tuple(ctrls), axes=axes, seed=seed, draws=draws,
                 duration_s=float(duration) if duration is not None else None,
                 description=str(description), script_source=script_source, steps=steps, text=text)
-    if spec.n_samples > 10_000_000:
-        raise SpecError(f"{source}: {spec.n_samples} samples; at most 10,000,000")
+    if spec.n_samples > MAX_SAMPLES:
+        raise SpecError(f"{source}: {spec.n_samples} samples; at most {MAX_SAMPLES:,}")
     # every parameter must make sense on this scenario: check the extremes of each axis now,
     # so a bad SPEC is refused before the first flight, not in the middle of a campaign
     _check_on_scenario(spec, scenario)
@@ -412,10 +414,6 @@ def sample(spec: Spec, k: int) -> Sample:
     return Sample(k, rest // spec.draws, draw, controller, values)
 
 
-def all_samples(spec: Spec):
-    return (sample(spec, k) for k in range(spec.n_samples))
-
-
 def format_values(values: dict) -> str:
     return ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in values.items())
 
@@ -491,7 +489,3 @@ def variant_text(spec: Spec, s: Sample) -> str:
 
     flight_config_from_table(loads_scenario(text, f"{spec.name} sample {s.index}").fcu_table)
     return text
-
-
-def grid_points(spec: Spec):
-    return list(itertools.product(*(a.args for a in spec.grid_axes)))

@@ -23,6 +23,9 @@ M = mavlink
 RESULT = {"ACCEPTED": M.MAV_RESULT_ACCEPTED, "DENIED": M.MAV_RESULT_DENIED,
           "TEMPORARILY_REJECTED": M.MAV_RESULT_TEMPORARILY_REJECTED, "FAILED": M.MAV_RESULT_FAILED}
 ACK_CACHE_MAX = 256
+# COMPONENT_ARM_DISARM param2 that forces arming or disarming past the checks (MAVLink
+# common.xml, MAV_CMD_COMPONENT_ARM_DISARM; PX4's commander tests for it, ArduPilot for 2989)
+ARM_FORCE_MAGIC = 21196
 REPEAT_LONG_US = 2_000_000
 REPEAT_INT_US = 500_000
 
@@ -130,13 +133,13 @@ class VehicleCommands:
     def handle_cmd_component_arm_disarm(self, cmd) -> int:
         """param1 rounded to 1 arms, to 0 disarms; anything else (NaN, inf, 2, -1) is
         refused as PX4's commander refuses it (UNSUPPORTED, "Unsupported ARM_DISARM param").
-        param2 21196 forces."""
+        param2 ARM_FORCE_MAGIC forces."""
         p = cmd.params
         action = _lround(p[0])
         if action not in (0, 1):
             self.commander.text(f"Unsupported ARM_DISARM param: {p[0]:.3f}")
             return M.MAV_RESULT_UNSUPPORTED
-        force = _lround(p[1]) == 21196
+        force = _lround(p[1]) == ARM_FORCE_MAGIC
         return mav_result(self.commander.arm(action == 1, force=force))
 
     def handle_cmd_nav_takeoff(self, cmd) -> int:

@@ -236,45 +236,11 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
     stop = asyncio.Event()
     for s in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(s, stop.set)
-    ground = gproto = gtransport = None
-    if opts.gcs_bind is not None:
-        from fcu.links.ground import DEFAULT_HOME, GroundLink, VehicleLink
-
-        kw = {"system_id": opts.sysid, "outputs": opts.gcs_outputs, "home": opts.home or DEFAULT_HOME,
-              "log": _log, "params_path": opts.params_path}
-        if opts.link_cfg is not None:
-            kw["link_cfg"] = opts.link_cfg
-        kw["signing"] = opts.signing
-        kw["autopilot"] = opts.autopilot
-        ground = (VehicleLink(core, Codec(opts.sysid, 1), commander=opts.commander, **kw)
-                  if opts.commander is not None else GroundLink(core, Codec(opts.sysid, 1), **kw))
-        try:
-            gtransport, gproto = await loop.create_datagram_endpoint(lambda: GroundProtocol(ground),
-                                                                     local_addr=opts.gcs_bind)
-        except OSError as exc:
-            ground = None
-            _log(f"fcu: ERROR: no ground link on udp:{opts.gcs_bind[0]}:{opts.gcs_bind[1]} ({exc}); "
-                 "flying without it (choose another --gcs-bind, or --no-gcs)")
-        else:
-            gh, gp = gtransport.get_extra_info("sockname")[:2]
-            outs = ", ".join(f"udp:{h}:{p}" for h, p in opts.gcs_outputs) or "none"
-            _log(f"{gcs_port_line(gh, gp)}, telemetry to {outs} and to every peer")
+    ground, gproto, gtransport = await _open_ground(loop, core, opts)
     transport = rows = None
     try:  # every socket bound (and the log opened) so far is closed if the start-up fails past here
         hooks = _Hooks([monitor, _GroundTelemetry(ground, gproto) if ground is not None else None])
-        pre_step = None
-        if steps is not None:
-            from fcu.script import ScriptedGround
-
-            if ground is None or opts.commander is None:
-                raise ValueError("--script needs a vehicle flown from the ground (a ground link and --reference ground)")
-            script = ScriptedGround(steps, system_id=opts.sysid, log=_log)
-            _log(f"fcu: script {opts.script_path}: {len(script.steps)} steps on sim time")
-
-            def pre_step(t_us: int) -> None:  # on sim time only: wall_s None keeps it deterministic
-                script.before_step(ground, t_us, None)
-
-            hooks.hooks.append(_ScriptRestart(script))  # a restarted sim: the script from its start
+        pre_step = _script_hook(steps, ground, opts, hooks)
         from fcu.estimator import Estimator
 
         # sensor mode is learned from the wire (a HIL_SENSOR arrives); the estimator waits until then
@@ -328,26 +294,77 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
             print(jitter.report(core.config.inner_period_us), flush=True)
         if rows is not None:
             rows.close()
-        st = client.stats
         wall = time.monotonic() - t0
         last = (client.last_time_usec or 0) * 1e-6
         if monitor is not None:
             monitor.stop()  # drain the Zenoh publisher thread (bounded) before counting
         if opts.stats_json:
             _write_stats(opts.stats_json, client, proto, ground, gproto, monitor, wall, last)
-        print(f"fcu: stopped: {st.steps} steps to t = {last:.4f} s in {wall:.2f} s wall, "
-              f"{st.duplicates} duplicates answered from cache, {st.stale} stale dropped, "
-              f"{st.rejected + client.codec.rejected} rejected, {proto.foreign} from other addresses, "
-              f"{st.restarts} sim restarts, {proto.errors} handler errors"
-              + (f", {monitor.published} zenoh samples ({monitor.dropped} dropped, {monitor.put_errors} put errors)"
-                 if monitor is not None else "")
-              + (f", ground link: {ground.stats.received} received ("
-                 + ", ".join(f"{k} {n}" for k, n in sorted(ground.stats.by_type.items(), key=lambda kv: -kv[1]))
-                 + f"), {ground.stats.commands} commands, "
-                 f"{ground.stats.rejected + ground.codec.rejected} rejected, {gproto.errors} handler errors"
-                 if ground is not None else ""),
-              flush=True)
+        _log_stopped(client, proto, ground, gproto, monitor, wall, last)
     return 0
+
+
+async def _open_ground(loop, core: FlightCore, opts: ServiceOptions):
+    """The ground link (VehicleLink with a Commander, else GroundLink) on opts.gcs_bind:
+    (link, protocol, transport), or three Nones without one or when its port cannot be bound
+    (logged: the vehicle flies without it)."""
+    if opts.gcs_bind is None:
+        return None, None, None
+    from fcu.links.ground import DEFAULT_HOME, GroundLink, VehicleLink
+
+    kw = {"system_id": opts.sysid, "outputs": opts.gcs_outputs, "home": opts.home or DEFAULT_HOME,
+          "log": _log, "params_path": opts.params_path, "signing": opts.signing, "autopilot": opts.autopilot}
+    if opts.link_cfg is not None:
+        kw["link_cfg"] = opts.link_cfg
+    ground = (VehicleLink(core, Codec(opts.sysid, 1), commander=opts.commander, **kw)
+              if opts.commander is not None else GroundLink(core, Codec(opts.sysid, 1), **kw))
+    try:
+        gtransport, gproto = await loop.create_datagram_endpoint(lambda: GroundProtocol(ground),
+                                                                 local_addr=opts.gcs_bind)
+    except OSError as exc:
+        _log(f"fcu: ERROR: no ground link on udp:{opts.gcs_bind[0]}:{opts.gcs_bind[1]} ({exc}); "
+             "flying without it (choose another --gcs-bind, or --no-gcs)")
+        return None, None, None
+    gh, gp = gtransport.get_extra_info("sockname")[:2]
+    outs = ", ".join(f"udp:{h}:{p}" for h, p in opts.gcs_outputs) or "none"
+    _log(f"{gcs_port_line(gh, gp)}, telemetry to {outs} and to every peer")
+    return ground, gproto, gtransport
+
+
+def _script_hook(steps, ground, opts: ServiceOptions, hooks: _Hooks):
+    """--script: the scripted ground station's hook before each step (None without a script);
+    a restarted sim starts the script over."""
+    if steps is None:
+        return None
+    from fcu.script import ScriptedGround
+
+    if ground is None or opts.commander is None:
+        raise ValueError("--script needs a vehicle flown from the ground (a ground link and --reference ground)")
+    script = ScriptedGround(steps, system_id=opts.sysid, log=_log)
+    _log(f"fcu: script {opts.script_path}: {len(script.steps)} steps on sim time")
+
+    def pre_step(t_us: int) -> None:  # on sim time only: wall_s None keeps it deterministic
+        script.before_step(ground, t_us, None)
+
+    hooks.hooks.append(_ScriptRestart(script))
+    return pre_step
+
+
+def _log_stopped(client, proto, ground, gproto, monitor, wall: float, last: float) -> None:
+    """The stop line on stdout (tests and `up` read it: gcs_tools.stack.fcu_stats)."""
+    st = client.stats
+    print(f"fcu: stopped: {st.steps} steps to t = {last:.4f} s in {wall:.2f} s wall, "
+          f"{st.duplicates} duplicates answered from cache, {st.stale} stale dropped, "
+          f"{st.rejected + client.codec.rejected} rejected, {proto.foreign} from other addresses, "
+          f"{st.restarts} sim restarts, {proto.errors} handler errors"
+          + (f", {monitor.published} zenoh samples ({monitor.dropped} dropped, {monitor.put_errors} put errors)"
+             if monitor is not None else "")
+          + (f", ground link: {ground.stats.received} received ("
+             + ", ".join(f"{k} {n}" for k, n in sorted(ground.stats.by_type.items(), key=lambda kv: -kv[1]))
+             + f"), {ground.stats.commands} commands, "
+             f"{ground.stats.rejected + ground.codec.rejected} rejected, {gproto.errors} handler errors"
+             if ground is not None else ""),
+          flush=True)
 
 
 class _Stopped(Exception):

@@ -131,15 +131,8 @@ def run_up(scenario_path: str | None = None, *, speed: float | None = None, out:
     if speed is None:
         speed = 1.0 if ground else 0.0
     sim_duration = duration_s if duration_s is not None else (0.0 if ground else None)
-    try:
-        ports = vehicle_ports(instance, vehicles)
-    except ValueError as exc:
-        raise StackError(str(exc)) from None
     own_gcs = not any(a in ("--gcs-bind", "--no-gcs") for a in extra_fcu)
-    if ground_host is not None and ground_bind is not None:
-        raise StackError("ground_host and ground_bind: give one")
-    if check_ports and own_gcs:
-        check_ground_ports(ports, ground_host or "127.0.0.1")
+    ports = _checked_ports(instance, vehicles, check_ports and own_gcs, ground_host, ground_bind)
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
     many = vehicles > 1
@@ -158,12 +151,7 @@ def run_up(scenario_path: str | None = None, *, speed: float | None = None, out:
             for v in fleet:
                 launch.start(st, v)
             if echo:
-                until = ("Ctrl-C" if sim_duration == 0 else
-                         f"{sim_duration:g} s of sim time or Ctrl-C" if sim_duration else
-                         "the scenario's end or Ctrl-C")
-                pace = "as fast as possible" if speed == 0 else f"x{speed:g} real time"
-                print(f"up: {vehicles} vehicle{'s' if many else ''} up, {pace}, until {until}",
-                      file=sys.stderr, flush=True)
+                _print_up(vehicles, speed, sim_duration)
             _supervise(st, fleet, max_wall_s, restarts, lambda v, both: launch.start(st, v, both), echo)
         finally:
             for v in fleet:  # each sim before its fcu, as the sims end the runs
@@ -200,6 +188,27 @@ def _vehicle_argv(v: _Vehicle, zenoh_args: tuple[list[str], list[str]], *, autop
         fcu_args += ["--log", str(_clear_segments(out / f"fcu{v.name.format('')}_log.csv"))]
         sim_args += ["--log", str(_clear_segments(out / f"sim{v.name.format('')}_log.csv"))]
     return fcu_args, sim_args
+
+
+def _checked_ports(instance: int, vehicles: int, check: bool, ground_host: str | None,
+                   ground_bind: str | None) -> list[InstancePorts]:
+    """The vehicles' ports; StackError for bad options, PortTaken (``check``) for a bound one."""
+    try:
+        ports = vehicle_ports(instance, vehicles)
+    except ValueError as exc:
+        raise StackError(str(exc)) from None
+    if ground_host is not None and ground_bind is not None:
+        raise StackError("ground_host and ground_bind: give one")
+    if check:
+        check_ground_ports(ports, ground_host or "127.0.0.1")
+    return ports
+
+
+def _print_up(vehicles: int, speed: float, sim_duration: float | None) -> None:
+    until = ("Ctrl-C" if sim_duration == 0 else f"{sim_duration:g} s of sim time or Ctrl-C" if sim_duration else
+             "the scenario's end or Ctrl-C")
+    pace = "as fast as possible" if speed == 0 else f"x{speed:g} real time"
+    print(f"up: {vehicles} vehicle{'s' if vehicles > 1 else ''} up, {pace}, until {until}", file=sys.stderr, flush=True)
 
 
 def _clear_segments(log: Path) -> Path:

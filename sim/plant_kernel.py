@@ -277,22 +277,8 @@ def rk4_period(s, prm, t_s, dt_s, substeps):
     on = -1
     for k in range(substeps):
         t0 = t_s + k * h
-        if lag:
-            m1, m2, m3, m4 = s[12], s[13], s[14], s[15]
-            u0, tx0, ty0, tz0 = mix(lagged(c1, m1, a_0), lagged(c2, m2, a_0), lagged(c3, m3, a_0),
-                                    lagged(c4, m4, a_0), dd, cc)
-            e1, e2, e3, e4 = (lagged(c1, m1, a_mid), lagged(c2, m2, a_mid),
-                              lagged(c3, m3, a_mid), lagged(c4, m4, a_mid))
-            um, txm, tym, tzm = mix(e1, e2, e3, e4, dd, cc)
-            e1, e2, e3, e4 = (lagged(c1, m1, a_end), lagged(c2, m2, a_end),
-                              lagged(c3, m3, a_end), lagged(c4, m4, a_end))
-            ue, txe, tye, tze = mix(e1, e2, e3, e4, dd, cc)
-            s[12], s[13], s[14], s[15] = e1, e2, e3, e4
-        else:
-            u0, tx0, ty0, tz0 = mix(c1, c2, c3, c4, dd, cc)
-            um, txm, tym, tzm = u0, tx0, ty0, tz0
-            ue, txe, tye, tze = u0, tx0, ty0, tz0
-            s[12], s[13], s[14], s[15] = c1, c2, c3, c4
+        (u0, tx0, ty0, tz0, um, txm, tym, tzm,
+         ue, txe, tye, tze) = _substep_wrenches(s, c1, c2, c3, c4, lag, a_0, a_mid, a_end, dd, cc)
         z0, z1, z2 = zeta(code, t0)
         deriv(x, u0 / m, tx0, ty0, tz0, w20 * z0, w21 * z1, w22 * z2, prm, k1)
         if soft:
@@ -320,20 +306,45 @@ def rk4_period(s, prm, t_s, dt_s, substeps):
         if soft:
             on = contact_settle(s, prm)
         elif ground != GROUND_NONE:
-            # at or below the ground the vehicle rests on it, no motion, no rotation rate
-            zg = prm[P_GROUND_Z]
-            if x[2] > zg:
-                on = 0
-            else:
-                on = 1
-                x[2] = zg
-                x[3] = 0.0
-                x[4] = 0.0
-                x[5] = 0.0
-                x[9] = 0.0
-                x[10] = 0.0
-                x[11] = 0.0
+            on = _rest_on_rigid_ground(x, prm[P_GROUND_Z])
     return on
+
+
+@njit(cache=True)
+def _substep_wrenches(s, c1, c2, c3, c4, lag, a_0, a_mid, a_end, dd, cc):
+    """The wrench (u, tau) at an RK4 substep's start, midpoint and end from the motor command
+    c1..c4 through the motor lag (its states s[12:16] advanced to the end), or held without one."""
+    if lag:
+        m1, m2, m3, m4 = s[12], s[13], s[14], s[15]
+        u0, tx0, ty0, tz0 = mix(lagged(c1, m1, a_0), lagged(c2, m2, a_0), lagged(c3, m3, a_0),
+                                lagged(c4, m4, a_0), dd, cc)
+        e1, e2, e3, e4 = (lagged(c1, m1, a_mid), lagged(c2, m2, a_mid),
+                          lagged(c3, m3, a_mid), lagged(c4, m4, a_mid))
+        um, txm, tym, tzm = mix(e1, e2, e3, e4, dd, cc)
+        e1, e2, e3, e4 = (lagged(c1, m1, a_end), lagged(c2, m2, a_end),
+                          lagged(c3, m3, a_end), lagged(c4, m4, a_end))
+        ue, txe, tye, tze = mix(e1, e2, e3, e4, dd, cc)
+        s[12], s[13], s[14], s[15] = e1, e2, e3, e4
+        return u0, tx0, ty0, tz0, um, txm, tym, tzm, ue, txe, tye, tze
+    u0, tx0, ty0, tz0 = mix(c1, c2, c3, c4, dd, cc)
+    s[12], s[13], s[14], s[15] = c1, c2, c3, c4
+    return u0, tx0, ty0, tz0, u0, tx0, ty0, tz0, u0, tx0, ty0, tz0
+
+
+@njit(cache=True)
+def _rest_on_rigid_ground(x, zg):
+    """At or below the rigid ground at height zg the vehicle rests on it, no motion, no
+    rotation rate: 1; above it 0."""
+    if x[2] > zg:
+        return 0
+    x[2] = zg
+    x[3] = 0.0
+    x[4] = 0.0
+    x[5] = 0.0
+    x[9] = 0.0
+    x[10] = 0.0
+    x[11] = 0.0
+    return 1
 
 
 @njit(cache=True)

@@ -184,29 +184,8 @@ def parse_scenario(data: dict[str, Any], source: str = "<string>") -> Scenario:
     if ground is not None and pos0[2] < 0.0:
         raise ScenarioError("field 'sim.initial_pos_zup_m'[2] is below the ground")
 
-    dist = top.table("disturbance")
-    shape = dist.string("zeta", "none", ZETA_SHAPES)
-    sched = []
-    for entry in dist.array_of_tables("w2"):
-        t = entry.number("t_s", _REQUIRED, non_negative=True)
-        w2 = entry.vec("w2_radps2", _REQUIRED)
-        entry.check_unknown()
-        sched.append((t, w2))
-    dist.check_unknown()
-    times = [t for t, _ in sched]
-    if times != sorted(times):
-        raise ScenarioError("field 'disturbance.w2' must be sorted by t_s")
-
-    events = []
-    for entry in top.array_of_tables("payload"):
-        trig = entry.string("trigger", "time", TRIGGERS)
-        t = entry.number("t_s", None, non_negative=True)
-        if trig == "time" and t is None:
-            raise ScenarioError(f"missing field '{entry.where}.t_s' (trigger = 'time')")
-        m = entry.number("mass_kg", _REQUIRED, positive=True)
-        j = entry.vec("inertia_kgm2", _REQUIRED, positive=True)
-        entry.check_unknown()
-        events.append(PayloadEvent(m, j, trig, t))
+    disturbance = _parse_disturbance(top.table("disturbance"))
+    events = _parse_payload(top)
 
     if ground is not None:
         _check_ground_step(ground, physics_dt, mass, inertia, events)
@@ -228,10 +207,41 @@ def parse_scenario(data: dict[str, Any], source: str = "<string>") -> Scenario:
         name=name, source=source, duration_s=duration, mass_kg=mass, inertia_kgm2=inertia,
         gravity_mps2=gravity, actuators=actuators, physics_dt_s=physics_dt,
         ground=ground, initial_pos_zup_m=pos0, initial_yaw_zup_rad=yaw0,
-        disturbance=Disturbance(shape, tuple(sched)), payload=tuple(events),
+        disturbance=disturbance, payload=events,
         fitness_window_s=window, fcu_table=fcu_table, reference_table=reference_table,
         description=description, sensors=sensors, wind=wind, drag=drag,
     )
+
+
+def _parse_disturbance(dist: _Table) -> Disturbance:
+    """[disturbance]: zeta's shape and the w2 schedule (sorted by t_s)."""
+    shape = dist.string("zeta", "none", ZETA_SHAPES)
+    sched = []
+    for entry in dist.array_of_tables("w2"):
+        t = entry.number("t_s", _REQUIRED, non_negative=True)
+        w2 = entry.vec("w2_radps2", _REQUIRED)
+        entry.check_unknown()
+        sched.append((t, w2))
+    dist.check_unknown()
+    times = [t for t, _ in sched]
+    if times != sorted(times):
+        raise ScenarioError("field 'disturbance.w2' must be sorted by t_s")
+    return Disturbance(shape, tuple(sched))
+
+
+def _parse_payload(top: _Table) -> tuple[PayloadEvent, ...]:
+    """[[payload]]: the payload events (a time trigger needs its t_s)."""
+    events = []
+    for entry in top.array_of_tables("payload"):
+        trig = entry.string("trigger", "time", TRIGGERS)
+        t = entry.number("t_s", None, non_negative=True)
+        if trig == "time" and t is None:
+            raise ScenarioError(f"missing field '{entry.where}.t_s' (trigger = 'time')")
+        m = entry.number("mass_kg", _REQUIRED, positive=True)
+        j = entry.vec("inertia_kgm2", _REQUIRED, positive=True)
+        entry.check_unknown()
+        events.append(PayloadEvent(m, j, trig, t))
+    return tuple(events)
 
 
 _GROUND_FIELDS = ("ground_stiffness_n_per_m", "ground_damping_ns_per_m", "ground_friction",

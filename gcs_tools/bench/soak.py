@@ -152,6 +152,33 @@ def _fly_cycle(g: _Ground, k: int, items, home) -> None:
     g.count("cycle")
 
 
+class _Sampler:
+    """/proc samples of ``pids`` ({name: pid}) every ``every_s`` of wall time, at most ``n``,
+    appended to ``rows`` as {"wall_s", "sim_s", name: sample...} by a daemon thread until
+    ``stop()`` or a process is gone."""
+
+    def __init__(self, pids: dict[str, int], rows: list[dict], sim_s, t0: float, every_s: float, n: int) -> None:
+        import threading
+
+        self._pids, self._rows, self._sim_s, self._t0, self._every_s, self._n = pids, rows, sim_s, t0, every_s, n
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="soak-sampler", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        for _ in range(self._n):
+            row = {name: _proc_sample(pid) for name, pid in self._pids.items()}
+            if any(v is None for v in row.values()):
+                return
+            self._rows.append({"wall_s": time.monotonic() - self._t0, "sim_s": self._sim_s(), **row})
+            if self._stop.wait(self._every_s):
+                return
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(5.0)
+
+
 def run_soak(sim_seconds: float = 3600.0, *, inner_rate_hz: float | None = None,
              physics_dt_s: float | None = None, warmup_s: float | None = None, sample_s: float = 1.0,
              echo: bool = False, max_wall_s: float | None = None) -> dict:
@@ -168,7 +195,6 @@ def run_soak(sim_seconds: float = 3600.0, *, inner_rate_hz: float | None = None,
     the outer loop at half of it) and ``physics_dt_s`` coarsen the demo scenario for a
     bounded run."""
     import tempfile
-    import threading
     from importlib import resources
     from pathlib import Path
 
@@ -187,7 +213,6 @@ def run_soak(sim_seconds: float = 3600.0, *, inner_rate_hz: float | None = None,
     max_wall_s = max_wall_s if max_wall_s is not None else 600.0 + 20.0 * sim_seconds
     out: dict = {"sim_seconds": sim_seconds, "scenario": "demo", "warmup_s": warmup_s}
     samples: list[dict] = []
-    stop = threading.Event()
     fcu = sim = None
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "soak.toml"
@@ -203,18 +228,8 @@ def run_soak(sim_seconds: float = 3600.0, *, inner_rate_hz: float | None = None,
                 conn = connect(f"udpout:127.0.0.1:{gcs_port}", timeout_s=30.0)
                 g = _Ground(conn, lambda: sim.proc.poll() is None)
                 t0 = time.monotonic()
-
-                def sample() -> None:
-                    for _ in range(int(max_wall_s / sample_s) + 1):
-                        fs, ss = _proc_sample(fcu.proc.pid), _proc_sample(sim.proc.pid)
-                        if fs is None or ss is None:
-                            return
-                        samples.append({"wall_s": time.monotonic() - t0, "sim_s": g.t_s, "fcu": fs, "sim": ss})
-                        if stop.wait(sample_s):
-                            return
-
-                sampler = threading.Thread(target=sample, name="soak-sampler", daemon=True)
-                sampler.start()
+                sampler = _Sampler({"fcu": fcu.proc.pid, "sim": sim.proc.pid}, samples, lambda: g.t_s, t0,
+                                   sample_s, int(max_wall_s / sample_s) + 1)
                 try:
                     home = (items[0].lat_e7 * 1e-7, items[0].lon_e7 * 1e-7, 488.0)
                     for k in range(100_000):
@@ -224,8 +239,7 @@ def run_soak(sim_seconds: float = 3600.0, *, inner_rate_hz: float | None = None,
                     if st.wait(sim, max(1.0, max_wall_s - (time.monotonic() - t0))) is None:
                         out["error"] = f"the sim did not finish within {max_wall_s:.0f} s of wall time"
                 finally:
-                    stop.set()
-                    sampler.join(5.0)
+                    sampler.stop()
                     conn.close()
                 out["wall_s"] = time.monotonic() - t0
                 out["ground"] = dict(sorted(g.counts.items()))
@@ -411,7 +425,6 @@ def run_up_soak(sim_seconds: float = 86_400.0, *, instance: int = 9, out_dir: st
     import re
     import shutil
     import tempfile
-    import threading
     from importlib import resources
     from pathlib import Path
 
@@ -428,7 +441,6 @@ def run_up_soak(sim_seconds: float = 86_400.0, *, instance: int = 9, out_dir: st
     samples: list[dict] = []
     ground: dict[str, int] = {}
     sim_t = [0.0]
-    stop = threading.Event()
     argv = ["up", "--out", str(out), "--speed", "0", "--duration", repr(float(sim_seconds)),
             "--instance", str(instance), "--gcs", "udp:127.0.0.1:9", *([] if zenoh else ["--no-zenoh"])]
     r["command"] = "quadsitl " + " ".join(argv)
@@ -441,18 +453,7 @@ def run_up_soak(sim_seconds: float = 86_400.0, *, instance: int = 9, out_dir: st
                 r["error"] = "up did not start its vehicle: " + " | ".join(up.lines[-5:])
             else:
                 pids = {"up": up.proc.pid, "fcu": int(m.group(1)), "sim": int(m.group(2))}
-
-                def sample() -> None:
-                    for _ in range(int(max_wall_s / sample_s) + 2):
-                        row = {p: _proc_sample(pid) for p, pid in pids.items()}
-                        if any(v is None for v in row.values()):
-                            return
-                        samples.append({"wall_s": time.monotonic() - t0, "sim_s": sim_t[0], **row})
-                        if stop.wait(sample_s):
-                            return
-
-                sampler = threading.Thread(target=sample, name="soak-sampler", daemon=True)
-                sampler.start()
+                sampler = _Sampler(pids, samples, lambda: sim_t[0], t0, sample_s, int(max_wall_s / sample_s) + 2)
                 url = f"udpout:127.0.0.1:{18570 + instance}"
                 try:
                     for k in range(1_000_000):
@@ -469,8 +470,7 @@ def run_up_soak(sim_seconds: float = 86_400.0, *, instance: int = 9, out_dir: st
                     if rc is None:
                         r["error"] = f"up did not finish within {max_wall_s:.0f} s of wall time"
                 finally:
-                    stop.set()
-                    sampler.join(5.0)
+                    sampler.stop()
             r["up_lines"] = [line for line in up.lines if line.startswith("up: ")][-6:]
         r["wall_s"] = time.monotonic() - t0
         r["ground"] = dict(sorted(ground.items()))

@@ -214,26 +214,9 @@ def loads_spec(text: str, source: str = "<spec>", base: Path | None = None,
     except ScenarioError as exc:
         raise SpecError(f"{source}: field 'scenario': {exc}") from None
 
-    ctrls = need("controllers", (list,), f"a list of controllers from {', '.join(CONTROLLERS)}")
-    if not ctrls:
-        raise SpecError(f"{source}: field 'controllers' is empty")
-    for c in ctrls:
-        if c not in CONTROLLERS:
-            raise SpecError(f"{source}: field 'controllers': unknown controller {c!r}; expected some of "
-                            f"{', '.join(CONTROLLERS)}")
-    if len(set(ctrls)) != len(ctrls):
-        raise SpecError(f"{source}: field 'controllers' names a controller twice")
-
-    seed = data.get("seed", 0)
-    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-        raise SpecError(f"{source}: field 'seed' must be an integer >= 0, got {seed!r}")
-    draws = data.get("draws", 1)
-    if not isinstance(draws, int) or isinstance(draws, bool) or not 1 <= draws <= 1_000_000:
-        raise SpecError(f"{source}: field 'draws' must be an integer in 1..1000000, got {draws!r}")
-    duration = data.get("duration_s")
-    if duration is not None and (not isinstance(duration, int | float) or isinstance(duration, bool)
-                                 or not math.isfinite(duration) or duration <= 0):
-        raise SpecError(f"{source}: field 'duration_s' must be a number > 0 (s), got {duration!r}")
+    ctrls = _controllers(need("controllers", (list,), f"a list of controllers from {', '.join(CONTROLLERS)}"),
+                         source)
+    seed, draws, duration = _counts(data, source)
 
     ground = scenario.reference_table.get("kind") == "ground"
     script_source, steps = None, ()
@@ -260,6 +243,34 @@ def loads_spec(text: str, source: str = "<spec>", base: Path | None = None,
     # so a bad SPEC is refused before the first flight, not in the middle of a campaign
     _check_on_scenario(spec, scenario)
     return spec
+
+
+def _controllers(ctrls: list, source: str) -> list:
+    """The SPEC's controllers, each known and named once (SpecError otherwise)."""
+    if not ctrls:
+        raise SpecError(f"{source}: field 'controllers' is empty")
+    for c in ctrls:
+        if c not in CONTROLLERS:
+            raise SpecError(f"{source}: field 'controllers': unknown controller {c!r}; expected some of "
+                            f"{', '.join(CONTROLLERS)}")
+    if len(set(ctrls)) != len(ctrls):
+        raise SpecError(f"{source}: field 'controllers' names a controller twice")
+    return ctrls
+
+
+def _counts(data: dict, source: str) -> tuple[int, int, float | None]:
+    """The SPEC's seed (>= 0), draws (1..1000000) and duration_s (> 0 or None), checked."""
+    seed = data.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise SpecError(f"{source}: field 'seed' must be an integer >= 0, got {seed!r}")
+    draws = data.get("draws", 1)
+    if not isinstance(draws, int) or isinstance(draws, bool) or not 1 <= draws <= 1_000_000:
+        raise SpecError(f"{source}: field 'draws' must be an integer in 1..1000000, got {draws!r}")
+    duration = data.get("duration_s")
+    if duration is not None and (not isinstance(duration, int | float) or isinstance(duration, bool)
+                                 or not math.isfinite(duration) or duration <= 0):
+        raise SpecError(f"{source}: field 'duration_s' must be a number > 0 (s), got {duration!r}")
+    return seed, draws, duration
 
 
 def _script(value, base: Path, source: str):

@@ -5,7 +5,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 # what a pure module never imports: I/O, clocks, the wire and the monitoring plane
-IO_MODULES = {"asyncio", "socket", "time", "pymavlink", "zenoh", "selectors", "threading", "os", "subprocess"}
+IO_MODULES = {"asyncio", "socket", "time", "pymavlink", "zenoh", "selectors", "threading", "os", "subprocess",
+              "pathlib", "shutil", "tempfile", "signal", "multiprocessing", "concurrent", "urllib", "http",
+              "dask", "distributed", "matplotlib", "io"}
 
 
 def _imports(path: Path) -> set[str]:
@@ -25,25 +27,59 @@ def _calls_open(path: Path) -> bool:
                for n in ast.walk(tree))
 
 
-def _pure_files() -> list[Path]:
-    files = [*sorted((ROOT / "fcu" / "core").glob("*.py")), ROOT / "fcu" / "flight.py",
-             ROOT / "fcu" / "config.py", ROOT / "fcu" / "params.py", ROOT / "fcu" / "autopilot.py",
-             ROOT / "contract" / "frames.py", ROOT / "sim" / "plant.py"]
-    for pkg in ("vehicle", "links/ground", "estimator"):
-        d = ROOT / "fcu" / pkg
-        files += sorted(d.glob("*.py")) if d.is_dir() else [ROOT / "fcu" / f"{pkg}.py"]
-    return [f for f in files if f.exists()]
+# The pure layer (HOUSE_STYLE): the laws and the flight core, the vehicle, the estimator, the
+# ground link's protocol modules (sans-I/O; their shell is fcu/links/ground/link.py's datagram
+# protocol, which only adapts), the plant and its models, and the shared frames. Packages are
+# walked recursively, so a new module under them is pure unless listed in NOT_PURE.
+PURE_PACKAGES = ("fcu/core", "fcu/vehicle", "fcu/estimator", "fcu/links/ground")
+PURE_MODULES = ("fcu/flight.py", "fcu/config.py", "fcu/params.py", "fcu/autopilot.py",
+                "contract/frames.py", "contract/frames_kernel.py", "contract/sensors.py",
+                "sim/plant.py", "sim/plant_kernel.py", "sim/payload.py", "sim/disturbance.py", "sim/actuators.py",
+                "sim/wind.py", "sim/sensors.py", "sim/simulation.py")
+NOT_PURE = {"fcu/links/ground/link.py"}  # the asyncio DatagramProtocol over the pure ground link
+
+
+def _pure_files(root: Path = ROOT) -> list[Path]:
+    files = [root / m for m in PURE_MODULES]
+    for pkg in PURE_PACKAGES:
+        files += sorted((root / pkg).rglob("*.py"))
+    return [f for f in files if f.exists() and f.relative_to(root).as_posix() not in NOT_PURE]
+
+
+def _impurities(f: Path) -> list[str]:
+    """What makes ``f`` impure: an I/O module imported, pymavlink outside the ground link's
+    protocol modules (they may carry the codec), a call of open()."""
+    found = sorted(m for m in _imports(f) if m.split(".")[0] in IO_MODULES - {"pymavlink"})
+    if "pymavlink" in {m.split(".")[0] for m in _imports(f)} and f.parent.name != "ground":
+        found.append("pymavlink")
+    if _calls_open(f):
+        found.append("open()")
+    return found
 
 
 def test_cores_vehicle_and_protocols_are_pure():
     files = _pure_files()
-    assert len(files) >= 12
-    for f in files:
-        bad = {m for m in _imports(f) if m.split(".")[0] in IO_MODULES}
-        assert not bad, f"{f.relative_to(ROOT)} imports {bad}"
-        if f.parent.name != "ground":  # the ground link's protocol modules may carry the codec
-            assert "pymavlink" not in {m.split(".")[0] for m in _imports(f)}, f
-        assert not _calls_open(f), f"{f.relative_to(ROOT)} opens files"
+    assert len(files) >= 40
+    bad = {f.relative_to(ROOT).as_posix(): _impurities(f) for f in files if _impurities(f)}
+    assert not bad, f"pure modules with I/O: {bad}"
+
+
+def test_a_pure_module_that_gains_an_io_import_is_caught(tmp_path):
+    """GIVEN a copy of the pure layer WHEN one of its modules (a new one in a sub-package too)
+    imports a socket, a clock or opens a file THEN the check names it."""
+    for rel in (*PURE_MODULES, *(f.relative_to(ROOT).as_posix() for p in PURE_PACKAGES
+                                 for f in (ROOT / p).rglob("*.py"))):
+        dst = tmp_path / rel
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        if (ROOT / rel).exists():
+            dst.write_text((ROOT / rel).read_text())
+    core = tmp_path / "fcu/core/position.py"
+    core.write_text(core.read_text() + "\nimport socket\n")
+    new = tmp_path / "fcu/vehicle/new_mode/hover.py"
+    new.parent.mkdir(parents=True, exist_ok=True)
+    new.write_text("from time import monotonic\n\ndef f():\n    return open('x')\n")
+    bad = {f.relative_to(tmp_path).as_posix(): set(_impurities(f)) for f in _pure_files(tmp_path) if _impurities(f)}
+    assert bad == {"fcu/core/position.py": {"socket"}, "fcu/vehicle/new_mode/hover.py": {"time", "open()"}}
 
 
 def test_fcu_and_sim_never_import_each_other():

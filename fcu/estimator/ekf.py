@@ -85,8 +85,7 @@ from contract.sensors import (
     PositionFix,
     PositionSource,
 )
-
-from .config import EstimatorConfig
+from fcu.estimator.config import EstimatorConfig
 
 Vec3 = tuple[float, float, float]
 _MAX_PENDING = 64       # queued fixes or baro samples beyond this are dropped, oldest first

@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import math
 import struct
-import sys
 from dataclasses import dataclass
+
+from contract.jitcache import lazy_module
 
 Vec3 = tuple[float, float, float]
 
@@ -204,14 +205,9 @@ def _new_odometry(time_usec: int, pos: Vec3, q: tuple[float, float, float, float
     return o
 
 
-def _kernel():
-    """contract.frames_kernel, imported at the first conversion: importing the frames does
-    not pull in numba. (Looked up in sys.modules first: an import statement costs a
-    microsecond, twice per control period.)"""
-    k = sys.modules.get("contract.frames_kernel")
-    if k is None:
-        from contract import frames_kernel as k
-    return k
+# contract.frames_kernel, imported at the first conversion: importing the frames does not
+# pull in numba
+_kernel = lazy_module("contract.frames_kernel")
 
 
 def odometry_fields(pos_zup_m: Vec3, vel_zup_mps: Vec3, euler_zup_rad: Vec3, rate_flu_radps: Vec3) -> tuple:

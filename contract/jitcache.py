@@ -1,8 +1,12 @@
 """numba's on-disk cache, asked whether a compiled function has to be compiled (the first
 run after a checkout, or after its source changed) or loads in milliseconds. Used to start
-compilations early, in parallel, only when there is something to compile."""
+compilations early, in parallel, only when there is something to compile. And the one lazy
+import of a compiled kernel module (``lazy_module``)."""
 
 from __future__ import annotations
+
+import importlib
+import sys
 
 
 def cache_is_cold(dispatcher) -> bool:
@@ -12,3 +16,17 @@ def cache_is_cold(dispatcher) -> bool:
         return not dispatcher._cache._cache_file._load_index()
     except Exception:  # noqa: BLE001 - numba's internals moved: assume warm (compiled where needed, same code)
         return False
+
+
+def lazy_module(name: str):
+    """A function returning the module ``name``, imported at its first call: a module that
+    calls a numba kernel through it does not pull in numba when it is imported (loading a
+    scenario or a config needs none). Looked up in sys.modules first: an import statement
+    costs a microsecond, and the frames convert twice per control period."""
+
+    def module():
+        m = sys.modules.get(name)
+        return importlib.import_module(name) if m is None else m
+
+    module.__doc__ = f"{name}, imported at the first call."
+    return module

@@ -38,17 +38,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from contract.jitcache import lazy_module
 from sim.disturbance import Disturbance
 
 Vec3 = tuple[float, float, float]
 
 
-def _kernel():
-    """sim.plant_kernel, imported when a plant is first built or a read-out first asked for:
-    loading a scenario (sim.scenario) does not pull in numba."""
-    from sim import plant_kernel
-
-    return plant_kernel
+# sim.plant_kernel, imported when a plant is first built or a read-out first asked for:
+# loading a scenario (sim.scenario) does not pull in numba
+_kernel = lazy_module("sim.plant_kernel")
 
 
 GROUND_MODELS = ("rigid", "compliant")

@@ -36,11 +36,17 @@ from fcu.core.attitude import (
 )
 from fcu.core.baselines import build_laws
 from fcu.core.kernel import OVERLOAD_HOLD_S, RAISE_HOVER_FRACTION  # noqa: F401 - re-exported
-from fcu.core.mixer import UNSATURATED, LagCompensator, QuadXMixer, Saturation
-from fcu.core.position import AttitudeTarget, PositionLoop
+from fcu.core.mixer import LagCompensator, QuadXMixer, Saturation, saturation_from_slots
+from fcu.core.position import AttitudeTarget, PositionLoop, target_parts
 from fcu.core.px4 import Px4AttitudeControl, Px4PositionControl, _lpf_alpha, thrust_to_attitude
 from fcu.core.thrust import ThrustStatus
-from fcu.core.trajectory import FlatOutput, PaperTrajectory, Reference, flat_output_from_array
+from fcu.core.trajectory import (
+    FlatOutput,
+    PaperTrajectory,
+    Reference,
+    flat_output_from_array,
+    reference_slots,
+)
 
 Vec3 = tuple[float, float, float]
 Vec4 = tuple[float, float, float, float]
@@ -132,8 +138,9 @@ class FlightStatus:
 
 class FlightCore:
     """The cascade. Its arithmetic is fcu.core.kernel's: each law object keeps its state and
-    gains in small float64 arrays, which the core binds to views of one state buffer ``_x``,
-    one integer buffer ``_i`` (the loops' clocks) and one parameter buffer ``_p``, so a whole
+    gains in small float64 arrays, which it adopts views of one state buffer ``_x``, one
+    integer buffer ``_i`` (the loops' clocks) and one parameter buffer ``_p`` for (the law's
+    ``bind``; the buffers laid out by kernel.X, I and P, the laws' blocks by name), so a whole
     control period is one compiled call (kernel.core_step) on the laws' own state. PX4's
     position and attitude control (fcu/core/px4.py) run in Python around the same clock,
     mixer, lag compensator and overload watch (kernel.tick_*, post_mix, delay_push)."""
@@ -167,14 +174,13 @@ class FlightCore:
         if config.controller == "px4":
             self._px4_pos = Px4PositionControl(config.px4, v.gravity_mps2, self.thrust_law.hover_thrust)
             self._px4_att = Px4AttitudeControl(config.px4)
-        self._x = np.zeros(K.N_X0 + 4 * (config.delay_steps + 1))
-        self._i = np.zeros(K.N_I, dtype=np.int64)
-        self._p = np.zeros(K.N_P)
+        self._x = np.zeros(K.X.size + 4 * (config.delay_steps + 1))  # the last: the delay line's ring
+        self._i = np.zeros(K.I.size, dtype=np.int64)
+        self._p = np.zeros(K.P.size)
         self._bind()
-        self._row_idx = np.array([*range(K.C_REF, K.C_REF + 3), *range(K.C_ITGT, K.C_ITGT + 3),
-                                  *range(K.C_RATE_D, K.C_RATE_D + 3), K.C_THRUST,
-                                  *range(K.C_TORQUE, K.C_TORQUE + 3), K.X_T, *range(K.X_R, K.X_R + 9),
-                                  *range(K.C_OUT, K.C_OUT + 4), K.C_SATURATED])  # FCU_COLUMNS[1:]
+        self._row_idx = self._row_slots()
+        self._ref_slots = self._x[K.span(K.X, "ref")]  # the reference sample (kernel.REF)
+        self._sat_slots = self._x[K.span(K.X, "sat")]  # the mixer's report (kernel.SAT)
         self._ref_src = None  # the reference object last flown
         self._ref_obj: FlatOutput | None = None  # its last sample, when sampled in Python
         self._cache_config()
@@ -186,41 +192,56 @@ class FlightCore:
             K.core_step(self._x.copy(), self._i.copy(), self._p.copy(), z3, z3, z3, z3, 0)
 
     def _bind(self) -> None:
-        """The laws' state and gains become views of the core's buffers (values kept)."""
-        K, x, p = self._K, self._x, self._p
-        laws = [(self.position, K.X_P, K.N_XP, K.P_P, K.N_PP), (self.angle, K.X_A, K.N_XA, K.P_A, K.N_PA)]
+        """Each law adopts views of the core's buffers, its block of each by name (its values
+        copied in)."""
+        laws = [(self.position, "position"), (self.angle, "angle")]
         if self._px4_pos is None:
-            laws += [(self.thrust_law, K.X_T, K.N_XT, K.P_T, K.N_PT), (self.rate_law, K.X_R, K.N_XR, K.P_R, K.N_PR)]
+            laws += [(self.thrust_law, "thrust"), (self.rate_law, "rate")]
         if self.lag_comp is not None:
-            laws.append((self.lag_comp, K.X_L, K.N_XL, K.P_L, K.N_PL))
+            laws.append((self.lag_comp, "lag"))
         if self.inertia_id is not None:
-            laws.append((self.inertia_id, K.X_ID, K.N_XID, K.P_ID, K.N_PID))
-        for law, xo, xn, po, pn in laws:
-            x[xo:xo + xn] = law._s
-            p[po:po + pn] = law._p
-            law._s, law._p = x[xo:xo + xn], p[po:po + pn]
+            laws.append((self.inertia_id, "inertia_id"))
+        X, P = self._K.X, self._K.P
+        for law, block in laws:
+            xo, po = getattr(X, block), getattr(P, block)
+            law.bind(self._x[xo:xo + law.state_layout.size], self._p[po:po + law.param_layout.size])
+
+    def _row_slots(self) -> np.ndarray:
+        """The slots of x that ``row`` reports, in FCU_COLUMNS order (after t_s)."""
+        K = self._K
+        X, REF, TGT, RS = K.X, K.REF, K.TGT, K.RS
+
+        def three(at):
+            return [at, at + 1, at + 2]
+
+        # w1_hat, w2_hat, w3_hat where every rate law's layout has them (kernel: RS_ASMC's too)
+        return np.array([*three(X.ref + REF.pos_zup_m), *three(X.itgt + TGT.euler_zup_rad), *three(X.rate_d_radps),
+                         X.thrust_n, *three(X.torque_nm), X.thrust + K.TS.m_hat_kg, *three(X.rate + RS.w1_hat),
+                         *three(X.rate + RS.w2_hat), *three(X.rate + RS.w3_hat), *range(X.out_n, X.out_n + 4),
+                         X.saturated])
 
     def _cache_config(self) -> None:
-        # What step() asks of the config, in the parameter buffer (kernel.P_* layout).
+        # What step() asks of the config, in the parameter buffer (kernel.P) and the clock's.
         K, p, cfg = self._K, self._p, self.config
+        P, I = K.P, K.I
         v = cfg.vehicle
-        self._i[K.I_INNER_PERIOD] = cfg.inner_period_us
-        self._i[K.I_OUTER_PERIOD] = cfg.outer_period_us
-        self._i[K.I_DELAY_STEPS] = cfg.delay_steps
+        self._i[I.inner_period] = cfg.inner_period_us
+        self._i[I.outer_period] = cfg.outer_period_us
+        self._i[I.delay_steps] = cfg.delay_steps
         self._g = v.gravity_mps2
         self._max_n = v.motor_thrust_max_n
-        p[K.P_D], p[K.P_C] = self.mixer.d, self.mixer.c
-        p[K.P_G] = v.gravity_mps2
-        p[K.P_MAX_ON], p[K.P_MAX_N] = (0.0, 0.0) if self._max_n is None else (1.0, self._max_n)
-        p[K.P_MASS_FLOOR] = 0.1 * v.mass_nominal_kg
-        p[K.P_WEIGHT_NOM] = v.mass_nominal_kg * v.gravity_mps2
+        p[P.arm_d_m], p[P.yaw_c_m] = self.mixer.d, self.mixer.c
+        p[P.g_mps2] = v.gravity_mps2
+        p[P.max_on], p[P.max_n] = (0.0, 0.0) if self._max_n is None else (1.0, self._max_n)
+        p[P.mass_floor_kg] = 0.1 * v.mass_nominal_kg
+        p[P.weight_nom_n] = v.mass_nominal_kg * v.gravity_mps2
         kd = getattr(cfg.thrust, "drag_kd_n_per_mps", None)
-        p[K.P_DRAG_ON] = 0.0 if kd is None else 1.0
-        p[K.P_DRAG_KD], p[K.P_DRAG_KZ] = (0.0, 0.0) if kd is None else (kd, cfg.thrust.drag_kz_n_per_mps)
-        p[K.P_EXTRAPOLATE] = 1.0 if cfg.angle.target_hold == "extrapolate" else 0.0
-        p[K.P_ZETA] = 1.0 if cfg.zeta == "eq37" else 0.0
-        p[K.P_LAG_ON] = 0.0 if self.lag_comp is None else 1.0
-        p[K.P_HALF] = 0.5
+        p[P.drag_on] = 0.0 if kd is None else 1.0
+        p[P.drag_kd_n_per_mps], p[P.drag_kz_n_per_mps] = (0.0, 0.0) if kd is None else (kd, cfg.thrust.drag_kz_n_per_mps)
+        p[P.extrapolate] = 1.0 if cfg.angle.target_hold == "extrapolate" else 0.0
+        p[P.zeta] = 1.0 if cfg.zeta == "eq37" else 0.0
+        p[P.lag_on] = 0.0 if self.lag_comp is None else 1.0
+        p[P.half] = 0.5
 
     def reset(self) -> None:
         self.thrust_law.reset()
@@ -232,16 +253,17 @@ class FlightCore:
         if self.inertia_id is not None:
             self.inertia_id.reset()
         self._sweep: tuple[Sweep, int] | None = None  # the sweep flown (or last flown) and its start, us
-        self._p[self._K.P_SID:self._K.P_SID + self._K.N_PSID] = 0.0
+        self._p[self._K.span(self._K.P, "sweep")] = 0.0
         # sweeps to start, (start us, sweep) by time: the scenario's, or a ground station's
         self._queue = [(round(e.t_s * 1e6), e.sweep) for e in self.config.excitation]
         self._sweep_due_us = self._queue[0][0] if self._queue else _NEVER_US
         K, x, ti = self._K, self._x, self._i
-        x[K.C_REF:] = 0.0
-        x[K.C_SAT:K.C_SAT + 4] = (1.0, 0.0, 1.0, 0.0)  # UNSATURATED
-        periods = ti[K.I_INNER_PERIOD:K.I_DELAY_STEPS + 1].copy()
+        X, I = K.X, K.I
+        x[X.ref:] = 0.0  # the cascade's own fields (the laws' blocks come first) and the delay line
+        self._sat_slots[:] = (1.0, 0.0, 1.0, 0.0)  # UNSATURATED
+        kept = (ti[I.inner_period], ti[I.outer_period], ti[I.delay_steps])
         ti[:] = 0
-        ti[K.I_INNER_PERIOD:K.I_DELAY_STEPS + 1] = periods
+        ti[I.inner_period], ti[I.outer_period], ti[I.delay_steps] = kept
         self._ref_obj = None
         self._now_us = 0
         self._apply_freeze()
@@ -288,24 +310,29 @@ class FlightCore:
 
     def set_adaptation_frozen(self, frozen: bool) -> None:
         """The shell freezes adaptation while disarmed or landed; the core adds saturation."""
-        self._x[self._K.C_SHELL_FROZEN] = 1.0 if frozen else 0.0
+        self._x[self._K.X.shell_frozen] = 1.0 if frozen else 0.0
         self._apply_freeze()
 
     def _apply_freeze(self) -> None:
         K = self._K
         K.apply_freeze(self._x)
         if self._px4_pos is not None:  # PX4's laws keep their own flags
-            self.thrust_law.frozen = bool(self._x[K.X_T + 2])
-            self.rate_law.frozen = bool(self._x[K.X_R + 12])
+            self._px4_freeze()
+
+    def _px4_freeze(self) -> None:
+        """PX4's laws take the freeze from the slots the kernel's laws read it in."""
+        X = self._K.X
+        self.thrust_law.frozen = bool(self._x[X.thrust + self._K.TS.frozen])
+        self.rate_law.frozen = bool(self._x[X.rate + self._K.RS.frozen])
 
     def _set_reference(self, reference: Reference) -> None:
         K = self._K
         self._ref_src = reference
         if isinstance(reference, PaperTrajectory) and self._px4_pos is None:
-            self._p[K.P_REF_KIND] = K.REF_PAPER
-            self._p[K.P_TRAJ:K.P_TRAJ + K.N_PTRAJ] = reference.kernel_params()
+            self._p[K.P.ref_kind] = K.REF_PAPER
+            self._p[K.span(K.P, "traj")] = reference.kernel_params()
         else:
-            self._p[K.P_REF_KIND] = K.REF_PYTHON
+            self._p[K.P.ref_kind] = K.REF_PYTHON
 
     # --- system-identification sweeps (ArduPilot's SYSTEMID; kernel.sweep_sample) ---------------
 
@@ -327,14 +354,14 @@ class FlightCore:
     def stop_sweep(self) -> None:
         """End the sweep now (the rate target goes back to the angle loop's at once) and drop
         the ones queued."""
-        self._p[self._K.P_SID] = 0.0
+        self._p[self._K.P.sweep + self._K.SID.on] = 0.0
         self._sweep = None
         self._queue = []
         self._sweep_due_us = _NEVER_US
 
     def sweep_running(self, now_us: int) -> Sweep | None:
         """The sweep on at sim time ``now_us`` (started, not past its record time), or None."""
-        if self._sweep is None or self._p[self._K.P_SID] == 0.0:
+        if self._sweep is None or self._p[self._K.P.sweep + self._K.SID.on] == 0.0:
             return None
         sweep, start_us = self._sweep
         return sweep if start_us <= now_us <= start_us + round(sweep.t_record_s * 1e6) else None
@@ -357,12 +384,12 @@ class FlightCore:
         while self._queue and self._queue[0][0] <= now_us:
             start_us, sweep = self._queue.pop(0)
             self._sweep = (sweep, start_us)
-            self._p[self._K.P_SID:self._K.P_SID + self._K.N_PSID] = sweep_params(sweep, start_us * 1e-6)
+            self._p[self._K.span(self._K.P, "sweep")] = sweep_params(sweep, start_us * 1e-6)
         self._sweep_due_us = self._queue[0][0] if self._queue else _NEVER_US
 
     def step(self, state: VehicleState, now_us: int, reference: Reference) -> ActuatorCommand:
         self.last_state = state
-        self._now_us = now_us  # == _i[I_NOW] after the step, as the int it was given
+        self._now_us = now_us  # == _i[I.now] after the step, as the int it was given
         if now_us >= self._sweep_due_us:
             self._start_due_sweep(now_us)
         if reference is not self._ref_src:
@@ -370,7 +397,7 @@ class FlightCore:
         if self._px4_pos is not None:
             return self._step_px4(state, now_us, reference)
         K = self._K
-        if self._p[K.P_REF_KIND] == K.REF_PYTHON:
+        if self._p[K.P.ref_kind] == K.REF_PYTHON:
             if K.outer_due(self._i, now_us):
                 self._write_ref(reference.sample(now_us * 1e-6))
         else:
@@ -380,10 +407,7 @@ class FlightCore:
 
     def _write_ref(self, ref: FlatOutput) -> None:
         self._ref_obj = ref
-        K = self._K
-        self._x[K.C_REF:K.C_REF + K.N_REF] = (*ref.pos_zup_m, *ref.vel_zup_mps, *ref.acc_zup_mps2,
-                                             *ref.jerk_zup_mps3, *ref.snap_zup_mps4, ref.yaw_zup_rad,
-                                             ref.yaw_rate_zup_radps, ref.yaw_acc_zup_radps2)
+        self._ref_slots[:] = reference_slots(ref)
 
     def _step_px4(self, state: VehicleState, now_us: int, reference: Reference) -> ActuatorCommand:
         K, x, ti = self._K, self._x, self._i
@@ -392,17 +416,18 @@ class FlightCore:
         if due:
             ref = reference.sample(t_s)
             self._write_ref(ref)
-            ti[K.I_HAS_REF] = 1
+            ti[K.I.has_ref] = 1
             self._outer_px4(state, ref, dt)
         due, dt = K.tick_inner(ti, now_us)
         if due:
             self._inner_px4(state, dt)
             K.delay_push(x, ti)
-        return ActuatorCommand(now_us, tuple(x[K.C_OUT:K.C_OUT + 4].tolist()))
+        o = K.X.out_n
+        return ActuatorCommand(now_us, tuple(x[o:o + 4].tolist()))
 
     def _outer_px4(self, state: VehicleState, ref: FlatOutput, dt_s: float) -> None:
         """PX4's mc_hover_thrust_estimator then mc_pos_control (fcu/core/px4.py)."""
-        K, x = self._K, self._x
+        X, x = self._K.X, self._x
         gk = self.config.px4
         vel = state.vel_zup_mps
         # The state carries no acceleration: the measured one is the finite difference of the
@@ -414,7 +439,7 @@ class FlightCore:
                                   for i in range(3))
         self._px4_vel_prev = vel
         hte = self.thrust_law
-        motors = x[K.C_MOTORS:K.C_MOTORS + 4].tolist()
+        motors = x[X.motors_n:X.motors_n + 4].tolist()
         if gk.use_hte and prev is not None and any(motors):
             # The collective the mixer allocated, its vertical part on the measured attitude.
             r33 = math.cos(state.euler_zup_rad[0]) * math.cos(state.euler_zup_rad[1])
@@ -426,37 +451,38 @@ class FlightCore:
                                    ref.vel_zup_mps, ref.acc_zup_mps2, dt_s)
         qd = thrust_to_attitude(thr, ref.yaw_zup_rad)
         self._px4_qd, self._px4_yawspeed = qd, ref.yaw_rate_zup_radps
-        x[K.C_THRUST] = math.sqrt(thr[0] ** 2 + thr[1] ** 2 + thr[2] ** 2) * hte.airframe.thrust_total_max_n
-        x[K.C_TGT:K.C_TGT + 12] = (*euler_from_quat(qd), 0.0, 0.0, ref.yaw_rate_zup_radps, 0.0, 0.0, 0.0,
-                                   *self._px4_pos.acc_sp)
+        x[X.thrust_n] = math.sqrt(thr[0] ** 2 + thr[1] ** 2 + thr[2] ** 2) * hte.airframe.thrust_total_max_n
+        # the target in kernel.TGT's order: the attitude, its rates (the yaw's), none of its
+        # accelerations, PX4's acceleration setpoint
+        x[X.tgt:X.tgt + self._K.TGT.size] = (*euler_from_quat(qd), 0.0, 0.0, ref.yaw_rate_zup_radps, 0.0, 0.0, 0.0,
+                                             *self._px4_pos.acc_sp)
 
     def _inner_px4(self, state: VehicleState, dt_s: float) -> None:
         """PX4's mc_att_control then mc_rate_control (fcu/core/px4.py), then the mixer."""
         K, x = self._K, self._x
-        x[K.C_ITGT:K.C_ITGT + 12] = x[K.C_TGT:K.C_TGT + 12]
-        self._i[K.I_HAS_ITGT] = 1
+        X = K.X
+        x[X.itgt:X.itgt + K.TGT.size] = x[X.tgt:X.tgt + K.TGT.size]
+        self._i[K.I.has_itgt] = 1
         q = quat_from_euler(state.euler_zup_rad)
         rate_d = self._px4_att.update(q, self._px4_qd, self._px4_yawspeed)
-        x[K.C_RATE_D:K.C_RATE_D + 3] = rate_d
-        x[K.C_TORQUE:K.C_TORQUE + 3] = self.rate_law.update(state.rate_flu_radps, rate_d, dt_s)
+        x[X.rate_d_radps:X.rate_d_radps + 3] = rate_d
+        x[X.torque_nm:X.torque_nm + 3] = self.rate_law.update(state.rate_flu_radps, rate_d, dt_s)
         raise_max = RAISE_HOVER_FRACTION * self.thrust_law.mass_est_kg * self._g
         K.post_mix(x, self._i, self._p, raise_max, float(state.vel_zup_mps[2]), dt_s)
         sat = self.saturation
         rp = sat.roll_pitch_limited
         self.rate_law.limited = (rp, rp, sat.yaw_limited)
-        self.thrust_law.frozen = bool(x[K.X_T + 2])
-        self.rate_law.frozen = bool(x[K.X_R + 12])
-        # what a row reports of PX4's laws
-        rl = self.rate_law
-        x[K.X_T] = self.thrust_law.mass_est_kg
-        x[K.X_R:K.X_R + 9] = (*rl.w1, *rl.w2, *rl.w3)
+        self._px4_freeze()
+        # what a row reports of PX4's laws, in the slots of the kernel's laws
+        rl, RS = self.rate_law, K.RS
+        x[X.thrust + K.TS.m_hat_kg] = self.thrust_law.mass_est_kg
+        for field, w in ((RS.w1_hat, rl.w1), (RS.w2_hat, rl.w2), (RS.w3_hat, rl.w3)):
+            x[X.rate + field:X.rate + field + 3] = w
 
     @property
     def saturation(self) -> Saturation:
         """What of the law's wrench gave in the last inner update (mixer), in priority order."""
-        K = self._K
-        k, shift, scale, saturated = self._x[K.C_SAT:K.C_SAT + 4].tolist()
-        return UNSATURATED if not saturated else Saturation(k, shift, scale, True)
+        return saturation_from_slots(self._sat_slots)
 
     def drag_z_n(self, state: VehicleState, thrust_n: float) -> float:
         """The vertical rotor drag (zup, N) the airframe's identified model predicts for
@@ -464,16 +490,18 @@ class FlightCore:
         takes it: the horizontal air velocity from the position loop's feedback, or its
         integral with integral action); 0 without a drag model."""
         K, p, x = self._K, self._p, self._x
-        if p[K.P_DRAG_ON] == 0.0:
+        X, P = K.X, K.P
+        if p[P.drag_on] == 0.0:
             return 0.0
-        if p[K.P_P + 6] != 0.0:
-            fb0, fb1 = -x[K.X_P], -x[K.X_P + 1]
+        if p[P.position + K.PP.integral_on] != 0.0:
+            i = X.position + K.PS.integral_mps2
+            fb0, fb1 = -x[i], -x[i + 1]
         else:
-            fb0, fb1 = x[K.C_FB_H], x[K.C_FB_H + 1]
+            fb0, fb1 = x[X.fb_h_mps2], x[X.fb_h_mps2 + 1]
         ph, th, ps = state.euler_zup_rad
-        return float(K.drag_force_z(p[K.P_DRAG_KD], p[K.P_DRAG_KZ], ph, th, ps, float(fb0), float(fb1),
-                                    state.vel_zup_mps[2], float(x[K.X_T]), float(thrust_n),
-                                    p[K.P_WEIGHT_NOM], p[K.P_HALF]))
+        return float(K.drag_force_z(p[P.drag_kd_n_per_mps], p[P.drag_kz_n_per_mps], ph, th, ps, float(fb0),
+                                    float(fb1), state.vel_zup_mps[2], float(x[X.thrust + K.TS.m_hat_kg]),
+                                    float(thrust_n), p[P.weight_nom_n], p[P.half]))
 
     def thrust_margin(self) -> float | None:
         """1 - m_hat g / (4 T_max): the fraction of the total thrust left over at hover."""
@@ -496,32 +524,31 @@ class FlightCore:
         return (0.0, 0.0, 0.0) if o is None else (float(o[0]), -float(o[1]), -float(o[2]))
 
     def _reference(self) -> FlatOutput | None:
-        K = self._K
-        if not self._i[K.I_HAS_REF]:
+        if not self._i[self._K.I.has_ref]:
             return None
         if self._ref_obj is None:
-            self._ref_obj = flat_output_from_array(self._x[K.C_REF:K.C_REF + K.N_REF])
+            self._ref_obj = flat_output_from_array(self._ref_slots)
         return self._ref_obj
 
     def status(self) -> FlightStatus:
         K, x = self._K, self._x
+        X = K.X
         margin = self.thrust_margin()
         tgt = None
-        if self._i[K.I_HAS_ITGT]:
-            t = x[K.C_ITGT:K.C_ITGT + 12].tolist()
-            tgt = AttitudeTarget((t[0], t[1], t[2]), (t[3], t[4], t[5]), (t[6], t[7], t[8]), (t[9], t[10], t[11]))
+        if self._i[K.I.has_itgt]:
+            tgt = AttitudeTarget(*target_parts(x[X.itgt:X.itgt + K.TGT.size]))
         return FlightStatus(
             time_usec=self._now_us,
             reference=self._reference(),
             attitude_target=tgt,
-            rate_d_flu_radps=tuple(x[K.C_RATE_D:K.C_RATE_D + 3].tolist()),
-            thrust_n=float(x[K.C_THRUST]),
-            torque_flu_nm=tuple(x[K.C_TORQUE:K.C_TORQUE + 3].tolist()),
-            motor_thrust_n=tuple(x[K.C_OUT:K.C_OUT + 4].tolist()),
-            saturated=bool(x[K.C_SATURATED]),
+            rate_d_flu_radps=tuple(x[X.rate_d_radps:X.rate_d_radps + 3].tolist()),
+            thrust_n=float(x[X.thrust_n]),
+            torque_flu_nm=tuple(x[X.torque_nm:X.torque_nm + 3].tolist()),
+            motor_thrust_n=tuple(x[X.out_n:X.out_n + 4].tolist()),
+            saturated=bool(x[X.saturated]),
             thrust_law=self.thrust_law.status(),
             rate_law=self.rate_law.status(),
             saturation=self.saturation,
             thrust_margin=margin,
-            cannot_carry=bool(x[K.C_OVERLOADED]) or (margin is not None and margin < 1.0 - HOVER_FRACTION_MAX),
+            cannot_carry=bool(x[X.overloaded]) or (margin is not None and margin < 1.0 - HOVER_FRACTION_MAX),
         )

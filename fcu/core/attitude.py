@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fcu.config import AngleGains, InertiaIdGains, RateGains, Sweep
+from fcu.core.blocks import KernelLaw, Slot, Slots, kernel
 from fcu.core.position import AttitudeTarget
 
 Vec3 = tuple[float, float, float]
@@ -43,7 +44,7 @@ Vec3 = tuple[float, float, float]
 def zeta_eq37(t_s: float) -> Vec3:
     """The known disturbance shape of eq. (37): (sin t, sin t, cos t)
     (fcu.core.kernel.zeta_eq37)."""
-    return _kernel().zeta_eq37(float(t_s))
+    return kernel().zeta_eq37(float(t_s))
 
 
 def zeta_none(t_s: float) -> Vec3:
@@ -56,25 +57,18 @@ def gyro_f(rate_flu_radps: Vec3) -> Vec3:
     return (q * r, p * r, p * q)
 
 
-def _kernel():
-    from fcu.core import kernel
-
-    return kernel
-
-
-class AngleLoop:
+class AngleLoop(KernelLaw):
     """eta2 -> desired body rates nu2_d and their derivative nu2_d' (fcu.core.kernel.
-    angle_update; its state, the previous targets and the filter, in ``_s``)."""
+    angle_update; its state, the previous targets and the filter, laid out as kernel.AS)."""
 
     def __init__(self, gains: AngleGains, *, target_derivative: str | None = None) -> None:
         """target_derivative: "analytic" or "difference"; None follows
         ``gains.target_derivative`` where the config has it, else "analytic"."""
         if target_derivative not in (None, "analytic", "difference"):
             raise ValueError(f"target_derivative must be 'analytic' or 'difference', got {target_derivative!r}")
-        K = _kernel()
+        K = kernel()
         self._K = K
-        self._s = np.zeros(K.N_XA)
-        self._p = np.zeros(K.N_PA)
+        self._own_blocks(K.AS, K.AP)
         self._target_derivative = target_derivative
         self.gains = gains
         self.reset()
@@ -89,8 +83,9 @@ class AngleLoop:
         self._gains = gains
         self._difference = self.target_derivative == "difference"
         self._filtered = gains.derivative == "filtered"
-        self._p[:] = (*gains.k_eta_per_s, 1.0 if self._difference else 0.0, 1.0 if self._filtered else 0.0,
-                      gains.derivative_filter_hz)
+        K = self._K
+        self._p[:] = K.pack(K.AP, k_eta=gains.k_eta_per_s, difference=self._difference, filtered=self._filtered,
+                            filter_hz=gains.derivative_filter_hz)
 
     @property
     def target_derivative(self) -> str:
@@ -127,7 +122,7 @@ class RateStatus:
     frozen: bool
 
 
-class AdaptiveRateLaw:
+class AdaptiveRateLaw(KernelLaw):
     """Theorem 2 with the practical options (projection of w3_hat, freeze).
 
     ``use_disturbance = False`` drops w2_hat (the CLATC baseline of ref. [34]);
@@ -135,17 +130,16 @@ class AdaptiveRateLaw:
     ``identifies_inertia = True`` (the controller "ours") hands w3_hat to the inertia
     identifier while ``gains.inertia_id.enabled``: eq. (33)'s w3_hat line is then off
     (Gamma3 written as 0 into the kernel's gains) and InertiaIdentifier moves w3_hat. The arithmetic
-    is fcu.core.kernel.rate_update; the estimates, bound flags and freeze live in ``_s``
-    (kernel.X_R layout: w1, w2, w3 are views of it), the gains in ``_p``.
+    is fcu.core.kernel.rate_update; the estimates, bound flags and freeze are the state
+    (kernel.RS layout: w1, w2, w3 are views of it), the gains the parameters (kernel.RP).
     """
 
     def __init__(self, gains: RateGains, inertia_nominal_kgm2: Vec3, w1_0: Vec3, w2_0: Vec3,
                  w3_0: Vec3, *, use_disturbance: bool = True, adaptive: bool = True,
                  identifies_inertia: bool = False) -> None:
-        K = _kernel()
+        K = kernel()
         self._K = K
-        self._s = np.zeros(K.N_XR)
-        self._p = np.zeros(K.N_PR)
+        self._own_blocks(K.RS, K.RP)
         self.use_disturbance = use_disturbance
         self.adaptive = adaptive
         self.identifies_inertia = identifies_inertia and adaptive
@@ -155,12 +149,11 @@ class AdaptiveRateLaw:
         self.frozen = False
         self.reset()
 
-    w1 = property(lambda self: self._s[0:3], doc="w1_hat (a view of the state)")
-    w2 = property(lambda self: self._s[3:6], doc="w2_hat, rad/s^2 (a view of the state)")
-    w3 = property(lambda self: self._s[6:9], doc="w3_hat, kg m^2 (a view of the state)")
-    w3_at_bound = property(lambda self: [bool(b) for b in self._s[9:12]])
-    frozen = property(lambda self: bool(self._s[12]),
-                      lambda self, v: self._s.__setitem__(12, 1.0 if v else 0.0))
+    w1 = Slots("w1_hat", doc="w1_hat (a view of the state)")
+    w2 = Slots("w2_hat", doc="w2_hat, rad/s^2 (a view of the state)")
+    w3 = Slots("w3_hat", doc="w3_hat, kg m^2 (a view of the state)")
+    w3_at_bound = property(lambda self: [bool(b) for b in self.state_slots("w3_at_bound")])
+    frozen = Slot("frozen", flag=True, doc="the adaptation is frozen (FlightCore's freeze)")
 
     def set_gains(self, gains: RateGains) -> None:
         """New gains (a parameter change); the estimates are kept."""
@@ -172,10 +165,11 @@ class AdaptiveRateLaw:
         else:
             self._w3_lo = self._w3_hi = None
         gamma3 = (0.0, 0.0, 0.0) if self.inertia_identified else gains.gamma3
-        self._p[:] = (self._K.RATE_ADAPTIVE, *gains.k_per_s, *gains.gamma1, *gains.gamma2, *gamma3,
-                      1.0 if self.adaptive else 0.0, 1.0 if self.use_disturbance else 0.0,
-                      0.0 if self._w3_lo is None else 1.0, *(self._w3_lo or (0.0,) * 3),
-                      *(self._w3_hi or (0.0,) * 3), 0.0, 0.0)
+        K = self._K
+        self._p[:] = K.pack(K.RP, kind=K.RATE_ADAPTIVE, k=gains.k_per_s, gamma1=gains.gamma1, gamma2=gains.gamma2,
+                            gamma3=gamma3, adaptive=self.adaptive, use_disturbance=self.use_disturbance,
+                            bounds_on=self._w3_lo is not None, w3_low=self._w3_lo or (0.0,) * 3,
+                            w3_high=self._w3_hi or (0.0,) * 3)
 
     @property
     def inertia_identified(self) -> bool:
@@ -186,7 +180,8 @@ class AdaptiveRateLaw:
         w1, w2, w3 = (list(v) for v in self._init)
         if self._w3_lo is not None:
             w3 = [min(max(w3[i], self._w3_lo[i]), self._w3_hi[i]) for i in range(3)]
-        self._s[0:12] = (*w1, *w2, *w3, 0.0, 0.0, 0.0)
+        self.w1[:], self.w2[:], self.w3[:] = w1, w2, w3
+        self.state_slots("w3_at_bound")[:] = 0.0
 
     def update(self, rate_flu_radps: Vec3, rate_d_flu_radps: Vec3, rate_dot_d_flu_radps2: Vec3,
                zeta: Vec3, dt_s: float) -> Vec3:
@@ -197,9 +192,10 @@ class AdaptiveRateLaw:
                                    *rate_dot_d_flu_radps2, *zeta, dt_s)))
 
     def status(self) -> RateStatus:
-        s = self._s.tolist()
-        return RateStatus((s[0], s[1], s[2]), (s[3], s[4], s[5]), (s[6], s[7], s[8]),
-                          (bool(s[9]), bool(s[10]), bool(s[11])), bool(s[12]))
+        S, s = self.state_layout, self._s.tolist()
+        w1, w2, w3, b = S.w1_hat, S.w2_hat, S.w3_hat, S.w3_at_bound
+        return RateStatus((s[w1], s[w1 + 1], s[w1 + 2]), (s[w2], s[w2 + 1], s[w2 + 2]), (s[w3], s[w3 + 1], s[w3 + 2]),
+                          (bool(s[b]), bool(s[b + 1]), bool(s[b + 2])), bool(s[S.frozen]))
 
     def lyapunov_v(self, e: Vec3, w1_true: Vec3, w2_true: Vec3, inertia_true: Vec3) -> float:
         """V of eq. (35) for given truth: 1/2 e^T e + sum 1/2 Gamma^-1 (w~)^2 (w3 weighted by
@@ -225,7 +221,7 @@ class InertiaIdStatus:
     gain: Vec3
 
 
-class InertiaIdentifier:
+class InertiaIdentifier(KernelLaw):
     """The rate law's inertia identifier (fcu.core.kernel.inertia_id_update): w3_hat, the
     inertia estimate of eq. (32), from a prediction error that includes the motor model.
 
@@ -237,16 +233,15 @@ class InertiaIdentifier:
     whole projection range in tens of milliseconds. The identifier instead fits
     I * (angular acceleration) = (torque), both measured, so what the feed-forward gets
     wrong does not enter, and it fits only while there is something to fit (an excitation
-    check): without excitation it holds. Its state is ``_s`` (kernel.X_ID layout), its
-    parameters ``_p`` (kernel.P_ID layout); FlightCore binds both to its buffers and runs it
-    each inner period before the rate law, on the motor commands as sent.
+    check): without excitation it holds. Its state and parameters are laid out as kernel.IDS
+    and IDP; FlightCore has it bind them to its buffers and runs it each inner period
+    before the rate law, on the motor commands as sent.
     """
 
     def __init__(self, gains: InertiaIdGains) -> None:
-        K = _kernel()
+        K = kernel()
         self._K = K
-        self._s = np.zeros(K.N_XID)
-        self._p = np.zeros(K.N_PID)
+        self._own_blocks(K.IDS, K.IDP)
         self.gains = gains
         self.reset()
 
@@ -258,12 +253,15 @@ class InertiaIdentifier:
     def gains(self, gains: InertiaIdGains) -> None:
         was = getattr(self, "_gains", None)
         self._gains = gains
-        self._p[:] = (1.0 if gains.enabled else 0.0, gains.motor_tau_s, gains.lowpass_hz, gains.highpass_hz,
-                      gains.memory_s, gains.excitation_min_radps2, gains.excitation_window_s, gains.p_max,
-                      gains.p_max, 1.0 if gains.sweep_only else 0.0)
+        K = self._K
+        self._p[:] = K.pack(K.IDP, on=gains.enabled, motor_tau_s=gains.motor_tau_s, lowpass_hz=gains.lowpass_hz,
+                            highpass_hz=gains.highpass_hz, memory_s=gains.memory_s,
+                            excitation_min_radps2=gains.excitation_min_radps2,
+                            excitation_window_s=gains.excitation_window_s, p_max=gains.p_max, p_init=gains.p_max,
+                            sweep_only=gains.sweep_only)
         if was is not None and was.enabled != gains.enabled:
             self.reset()  # switched on: its filters start from the present, not from when it was last on
-        self._s[self._K.ID_DT] = 0.0  # the filter coefficients follow the new gains
+        self._s[K.IDS.dt_s] = 0.0  # the filter coefficients follow the new gains
 
     @property
     def enabled(self) -> bool:
@@ -274,19 +272,22 @@ class InertiaIdentifier:
 
     def status(self) -> InertiaIdStatus:
         K, s = self._K, self._s.tolist()
-        e = tuple(math.sqrt(max(s[8 * i + K.ID_E], 0.0)) for i in range(3))
-        return InertiaIdStatus(tuple(bool(s[K.ID_GATE + i]) for i in range(3)), e,
-                               tuple(s[8 * i + K.ID_P] for i in range(3)))
+        axis = [K.IDS.axes + K.IDA.size * i for i in range(3)]
+        e = tuple(math.sqrt(max(s[b + K.IDA.excitation], 0.0)) for b in axis)
+        return InertiaIdStatus(tuple(bool(s[K.IDS.gate + i]) for i in range(3)), e,
+                               tuple(s[b + K.IDA.gain] for b in axis))
 
 
-def sweep_params(sweep: Sweep, start_s: float) -> tuple[float, ...]:
-    """The kernel's P_SID block for ``sweep`` started at sim time ``start_s``."""
+def sweep_params(sweep: Sweep, start_s: float) -> list[float]:
+    """The kernel's SID block for ``sweep`` started at sim time ``start_s``."""
     tau = 2.0 * math.pi
-    return (1.0, float(sweep.axis_index), sweep.magnitude_radps, tau * sweep.f_start_hz, tau * sweep.f_stop_hz,
-            sweep.t_fade_in_s, sweep.dwell_s, sweep.t_record_s, sweep.t_fade_out_s, start_s)
+    K = kernel()
+    return K.pack(K.SID, on=True, axis=sweep.axis_index, magnitude_radps=sweep.magnitude_radps,
+                  w_start_radps=tau * sweep.f_start_hz, w_stop_radps=tau * sweep.f_stop_hz, fade_in_s=sweep.t_fade_in_s,
+                  dwell_s=sweep.dwell_s, record_s=sweep.t_record_s, fade_out_s=sweep.t_fade_out_s, start_s=start_s)
 
 
 def sweep_sample(sweep: Sweep, start_s: float, t_s: float) -> tuple[float, float]:
     """The sweep's rate offset (rad/s) and its derivative (rad/s^2) at ``t_s``
     (fcu.core.kernel.sweep_sample)."""
-    return _kernel().sweep_sample(np.array(sweep_params(sweep, start_s)), float(t_s))
+    return kernel().sweep_sample(np.array(sweep_params(sweep, start_s)), float(t_s))

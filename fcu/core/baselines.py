@@ -11,10 +11,9 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from fcu.config import AsmcGains, FlightConfig
 from fcu.core.attitude import AdaptiveRateLaw, RateStatus
+from fcu.core.blocks import KernelLaw, Slot, Slots, kernel
 from fcu.core.px4 import Px4Airframe, Px4HoverThrust, Px4RateControl
 from fcu.core.thrust import AdaptiveThrust, FixedMassThrust, ThrustStatus
 
@@ -26,37 +25,31 @@ def nominal_w1(inertia_kgm2: Vec3) -> Vec3:
     return ((iy - iz) / ix, (iz - ix) / iy, (ix - iy) / iz)
 
 
-def _kernel():
-    from fcu.core import kernel
-
-    return kernel
-
-
-class SlidingModeThrust:
+class SlidingModeThrust(KernelLaw):
     """ASMC altitude: s = e2 + lambda e1,
     u = m0 / (cos phi cos theta) (g + z_d'' - lambda e2 - k s - k_hat sw(s)), k_hat' = gamma |s|
-    (sw: the sign function, or sat(s / boundary_layer); fcu.core.kernel.thrust_update)."""
+    (sw: the sign function, or sat(s / boundary_layer); fcu.core.kernel.thrust_update; the
+    kernel.TS_ASMC and TP_ASMC layouts)."""
 
     adaptive = True
 
     def __init__(self, gains: AsmcGains, mass_nominal_kg: float, gravity_mps2: float) -> None:
-        K = _kernel()
+        K = kernel()
         self._K = K
-        self._s = np.zeros(K.N_XT)  # the law's mass (the nominal one, fixed), k_hat, frozen
-        self._p = np.zeros(K.N_PT)
+        self._own_blocks(K.TS_ASMC, K.TP_ASMC)
         self.gains = gains
         self.m0 = mass_nominal_kg
-        self._s[0] = mass_nominal_kg
+        self._s[K.TS_ASMC.m_hat_kg] = mass_nominal_kg  # the law's mass: the nominal one, fixed
         self.g = gravity_mps2
-        self._p[:8] = (K.THRUST_ASMC, gravity_mps2, gains.lambda_z_per_s, gains.k_z_per_s,
-                       gains.k_switch_z0_mps2, gains.gamma_z, gains.boundary_layer, mass_nominal_kg)
+        self._p[:] = K.pack(K.TP_ASMC, kind=K.THRUST_ASMC, g_mps2=gravity_mps2, lambda_z=gains.lambda_z_per_s,
+                            k_z=gains.k_z_per_s, gamma_z=gains.gamma_z, boundary_layer=gains.boundary_layer,
+                            m0_kg=mass_nominal_kg)
         self.frozen = False
         self.reset()
 
-    mass_est_kg = property(lambda self: float(self._s[0]))
-    k_hat = property(lambda self: float(self._s[1]), lambda self, v: self._s.__setitem__(1, v))
-    frozen = property(lambda self: bool(self._s[2]),
-                      lambda self, v: self._s.__setitem__(2, 1.0 if v else 0.0))
+    mass_est_kg = Slot("m_hat_kg", writable=False)
+    k_hat = Slot("k_hat", doc="the switching gain, m/s^2")
+    frozen = Slot("frozen", flag=True)
 
     def reset(self) -> None:
         self.k_hat = self.gains.k_switch_z0_mps2
@@ -70,38 +63,36 @@ class SlidingModeThrust:
         return ThrustStatus(self.m0, False, self.frozen)
 
 
-class SlidingModeRateLaw:
+class SlidingModeRateLaw(KernelLaw):
     """ASMC attitude on s = nu2 - nu2_d:
     tau = I0 (-w1_0 f + nu2_d' - K s - k_hat sw(s)), k_hat' = gamma |s| per axis
-    (fcu.core.kernel.rate_update)."""
+    (fcu.core.kernel.rate_update; the kernel.RS_ASMC and RP_ASMC layouts)."""
 
     adaptive = True
 
     def __init__(self, gains: AsmcGains, inertia_nominal_kgm2: Vec3) -> None:
-        K = _kernel()
+        K = kernel()
         self._K = K
-        # what a log row reports as w1_hat, w2_hat, w3_hat (status()): the nominal w1, none,
-        # the nominal inertia; then k_hat and the freeze (kernel.X_R layout)
-        self._s = np.zeros(K.N_XR)
-        self._p = np.zeros(K.N_PR)
+        self._own_blocks(K.RS_ASMC, K.RP_ASMC)
         self.gains = gains
         self.inertia = inertia_nominal_kgm2
         w1 = nominal_w1(inertia_nominal_kgm2)
-        self._s[0:9] = (*w1, 0.0, 0.0, 0.0, *inertia_nominal_kgm2)
-        self._p[:14] = (K.RATE_ASMC, *gains.k_rate_per_s, *gains.gamma_rate, gains.boundary_layer,
-                        *inertia_nominal_kgm2, *w1)
+        # what a log row reports as w1_hat, w2_hat, w3_hat (status()): the nominal w1, none,
+        # the nominal inertia
+        self.w1[:], self.w2[:], self.w3[:] = w1, (0.0, 0.0, 0.0), inertia_nominal_kgm2
+        self._p[:] = K.pack(K.RP_ASMC, kind=K.RATE_ASMC, k=gains.k_rate_per_s, gamma=gains.gamma_rate,
+                            boundary_layer=gains.boundary_layer, inertia_kgm2=inertia_nominal_kgm2, w1_nominal=w1)
         self.frozen = False
         self.reset()
 
-    w1 = property(lambda self: self._s[0:3])
-    w2 = property(lambda self: self._s[3:6])
-    w3 = property(lambda self: self._s[6:9])
-    k_hat = property(lambda self: self._s[9:12])
-    frozen = property(lambda self: bool(self._s[12]),
-                      lambda self, v: self._s.__setitem__(12, 1.0 if v else 0.0))
+    w1 = Slots("w1_hat")
+    w2 = Slots("w2_hat")
+    w3 = Slots("w3_hat")
+    k_hat = Slots("k_hat", doc="the switching gains per axis, rad/s^2")
+    frozen = Slot("frozen", flag=True)
 
     def reset(self) -> None:
-        self._s[9:12] = self.gains.k_switch0_radps2
+        self.k_hat[:] = self.gains.k_switch0_radps2
 
     def update(self, rate_flu_radps: Vec3, rate_d_flu_radps: Vec3, rate_dot_d_flu_radps2: Vec3,
                zeta: Vec3, dt_s: float) -> Vec3:

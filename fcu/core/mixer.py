@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fcu.core.blocks import KernelLaw, kernel
+
 Vec4 = tuple[float, float, float, float]
 Vec3 = tuple[float, float, float]
 
@@ -58,13 +60,9 @@ class Saturation:
 UNSATURATED = Saturation()
 
 
-def _kernel():
-    from fcu.core import kernel
-
-    return kernel
-
-
-def _saturation(sat) -> Saturation:
+def saturation_from_slots(sat) -> Saturation:
+    """The Saturation a kernel report holds (4 floats, kernel.SAT: Saturation's fields in
+    their order)."""
     k, shift, scale, saturated = sat.tolist()
     return UNSATURATED if not saturated else Saturation(k, shift, scale, True)
 
@@ -76,7 +74,7 @@ class QuadXMixer:
 
     def wrench_from_motors(self, thrust_n: Vec4) -> tuple[float, Vec3]:
         """Four motor thrusts (N) -> (u in N, tau FLU in N m) (fcu.core.kernel.wrench)."""
-        u, tp, tq, tr = _kernel().wrench(self.d, self.c, *map(float, thrust_n))
+        u, tp, tq, tr = kernel().wrench(self.d, self.c, *map(float, thrust_n))
         return u, (tp, tq, tr)
 
     def motors_from_wrench(self, thrust_n: float, torque_flu_nm: Vec3) -> Vec4:
@@ -108,21 +106,21 @@ class QuadXMixer:
         where they fit. Whatever room is left goes to yaw.
         """
         out, sat = np.empty(4), np.empty(4)
-        _kernel().mix(self.d, self.c, float(thrust_n), *map(float, torque_flu_nm), max_n is not None,
+        kernel().mix(self.d, self.c, float(thrust_n), *map(float, torque_flu_nm), max_n is not None,
                       float(max_n or 0.0), raise_max_n is not None, float(raise_max_n or 0.0), out, sat)
-        return tuple(out.tolist()), _saturation(sat)
+        return tuple(out.tolist()), saturation_from_slots(sat)
 
     def limit_motors(self, thrust_n: Vec4, max_n: float | None,
                      raise_max_n: float | None = None) -> tuple[Vec4, Saturation]:
         """Motor thrusts (N) brought within [0, max_n] with the priority of ``mix``: as they
         are when they fit, else the wrench they make, mixed again."""
         out, sat = np.empty(4), np.empty(4)
-        _kernel().limit_motors(self.d, self.c, *map(float, thrust_n), max_n is not None, float(max_n or 0.0),
+        kernel().limit_motors(self.d, self.c, *map(float, thrust_n), max_n is not None, float(max_n or 0.0),
                                raise_max_n is not None, float(raise_max_n or 0.0), out, sat)
-        return tuple(out.tolist()), _saturation(sat)
+        return tuple(out.tolist()), saturation_from_slots(sat)
 
 
-class LagCompensator:
+class LagCompensator(KernelLaw):
     """Compensates a first-order motor lag of time constant tau_c (DESIGN 3).
 
     With ``boost_max = None`` the command inverts the model exactly over one period:
@@ -140,10 +138,9 @@ class LagCompensator:
 
     def __init__(self, tau_s: float, max_n: float | None, boost_max: float | None = None, *,
                  mixer: QuadXMixer | None = None) -> None:
-        K = _kernel()
+        K = kernel()
         self._K = K
-        self._s = np.zeros(K.N_XL)  # model (4), set, saturation (4) (kernel.X_L layout)
-        self._p = np.zeros(K.N_PL)
+        self._own_blocks(K.LS, K.LP)  # the motor model and the last report; the parameters
         self._out = np.zeros(4)
         self.mixer = mixer
         self._tau_s, self._max_n, self._boost_max = tau_s, max_n, boost_max
@@ -161,21 +158,23 @@ class LagCompensator:
         self._params()
 
     def _params(self) -> None:
-        m = self.mixer
-        self._p[:] = (self._tau_s, 0.0 if self._max_n is None else 1.0, self._max_n or 0.0,
-                      0.0 if self._boost_max is None else 1.0, self._boost_max or 0.0, 0.0 if m is None else 1.0,
-                      0.0 if m is None else m.d, 0.0 if m is None else m.c)
+        m, K = self.mixer, self._K
+        self._p[:] = K.pack(K.LP, tau_s=self._tau_s, limit_on=self._max_n is not None, max_n=self._max_n or 0.0,
+                            boost_on=self._boost_max is not None, boost_max=self._boost_max or 0.0,
+                            mixer_on=m is not None, arm_d_m=0.0 if m is None else m.d,
+                            yaw_c_m=0.0 if m is None else m.c)
 
     @property
     def model_n(self) -> list[float] | None:
-        return self._s[0:4].tolist() if self._s[4] else None
+        return self.state_slots("model_n").tolist() if self._s[self.state_layout.model_set] else None
 
     @property
     def saturation(self) -> Saturation:
-        return _saturation(self._s[5:9])
+        return saturation_from_slots(self.state_slots("sat"))
 
     def reset(self) -> None:
-        self._s[:] = (0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0)
+        self._s[:] = 0.0
+        self.state_slots("sat")[:] = (1.0, 0.0, 1.0, 0.0)  # UNSATURATED
 
     def update(self, desired_n: Vec4, dt_s: float, raise_max_n: float | None = None) -> Vec4:
         """desired_n: the motor thrusts wanted (N, PX4 order); dt_s: the period (s);

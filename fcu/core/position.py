@@ -18,7 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from fcu.config import PositionGains
-from fcu.core.trajectory import FlatOutput
+from fcu.core.blocks import KernelLaw, kernel
+from fcu.core.trajectory import FlatOutput, reference_slots
 
 Vec3 = tuple[float, float, float]
 
@@ -41,10 +42,17 @@ class AttitudeTarget:
         return AttitudeTarget(e, d, self.euler_acc_zup_radps2, self.accel_cmd_zup_mps2)
 
 
+def target_parts(t) -> tuple[Vec3, Vec3, Vec3, Vec3]:
+    """An AttitudeTarget's fields from the 12 floats of kernel.TGT (its fields in their
+    order, 3 each)."""
+    r = t.tolist()
+    return (r[0], r[1], r[2]), (r[3], r[4], r[5]), (r[6], r[7], r[8]), (r[9], r[10], r[11])
+
+
 def extrapolate(e: Vec3, d: Vec3, dd: Vec3, dt_s: float) -> tuple[Vec3, Vec3]:
     """Angles e and rates d dt_s later along the second-order expansion with dd
     (``AttitudeTarget.extrapolated``; fcu.core.kernel.extrapolate)."""
-    r = _kernel().extrapolate(*map(float, (*e, *d, *dd, dt_s)))
+    r = kernel().extrapolate(*map(float, (*e, *d, *dd, dt_s)))
     return (r[0], r[1], r[2]), (r[3], r[4], r[5])
 
 
@@ -67,7 +75,7 @@ def attitude_from_accel(
     -------
     (phi_d, theta_d, psi_d) and their first and second derivatives.
     """
-    r = _kernel().attitude_from_accel(*map(float, (*U, *dU, *ddU, *yaw, g)))
+    r = kernel().attitude_from_accel(*map(float, (*U, *dU, *ddU, *yaw, g)))
     return (r[0], r[1], r[2]), (r[3], r[4], r[5]), (r[6], r[7], r[8])
 
 
@@ -78,17 +86,11 @@ def limit_tilt(U, dU, ddU, tilt_max_rad: float, g: float):
     the scaled vector (the second derivative is scaled, not differentiated through the
     limit). Clipping phi_d and theta_d one by one instead turns the thrust off the path and
     zeroes their rates, which destabilised fast segments. (fcu.core.kernel.limit_tilt)"""
-    r = _kernel().limit_tilt(*map(float, (*U, *dU, *ddU, tilt_max_rad, g)))
+    r = kernel().limit_tilt(*map(float, (*U, *dU, *ddU, tilt_max_rad, g)))
     return [r[0], r[1], r[2]], [r[3], r[4], r[5]], [r[6], r[7], r[8]]
 
 
-def _kernel():
-    from fcu.core import kernel
-
-    return kernel
-
-
-class PositionLoop:
+class PositionLoop(KernelLaw):
     """Virtual PD (eq. 9) -> attitude target (eq. 19). No state but the gains, unless
     ``gains.ki_per_s3`` adds integral action (an option, off in the paper's law):
 
@@ -100,11 +102,10 @@ class PositionLoop:
     """
 
     def __init__(self, gains: PositionGains, gravity_mps2: float) -> None:
-        K = _kernel()
+        K = kernel()
         self._K = K
-        self._s = np.zeros(K.N_XP)  # the integral (kernel.X_P layout)
-        self._p = np.zeros(K.N_PP)
-        self._out = np.zeros(12)
+        self._own_blocks(K.PS, K.PP)  # the integral; the gains
+        self._out = np.zeros(K.TGT.size)
         self.g = gravity_mps2
         self.gains = gains
 
@@ -117,12 +118,14 @@ class PositionLoop:
         self._gains = gains
         ki = gains.ki_per_s3
         tilt = gains.tilt_max_rad
-        self._p[:] = (*gains.kp_per_s2, *gains.kd_per_s, 0.0 if ki is None else 1.0, *(ki or (0.0,) * 3),
-                      gains.integral_max_mps2, 0.0 if tilt is None else 1.0, tilt or 0.0, self.g)
+        K = self._K
+        self._p[:] = K.pack(K.PP, k_p=gains.kp_per_s2, k_d=gains.kd_per_s, integral_on=ki is not None,
+                            k_i=ki or (0.0,) * 3, integral_max_mps2=gains.integral_max_mps2, tilt_on=tilt is not None,
+                            tilt_max_rad=tilt or 0.0, g_mps2=self.g)
 
     @property
     def integral_mps2(self) -> list[float]:
-        return self._s.tolist()
+        return self.state_slots("integral_mps2").tolist()
 
     def reset(self) -> None:
         self._s[:] = 0.0
@@ -145,11 +148,8 @@ class PositionLoop:
         def f3(v):
             return (float(v[0]), float(v[1]), float(v[2]))
 
-        refv = np.array((*ref.pos_zup_m, *ref.vel_zup_mps, *ref.acc_zup_mps2, *ref.jerk_zup_mps3,
-                         *ref.snap_zup_mps4, ref.yaw_zup_rad, ref.yaw_rate_zup_radps, ref.yaw_acc_zup_radps2),
-                        dtype=float)
+        refv = np.array(reference_slots(ref), dtype=float)
         o = self._out
         self._K.position_update(self._s, self._p, f3(pos_zup_m), f3(vel_zup_mps), f3(acc_zup_mps2),
                                 f3(jerk_zup_mps3), refv, float(dt_s), bool(integrate), o)
-        r = o.tolist()
-        return (r[0], r[1], r[2]), (r[3], r[4], r[5]), (r[6], r[7], r[8]), (r[9], r[10], r[11])
+        return target_parts(o)

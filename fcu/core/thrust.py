@@ -17,6 +17,7 @@ import numpy as np
 from scipy.linalg import solve_continuous_lyapunov
 
 from fcu.config import ThrustGains
+from fcu.core.blocks import KernelLaw, Slot, kernel
 
 
 def lyapunov_p(ka: float, kb: float, mass_kg: float, q_diag: tuple[float, float]) -> np.ndarray:
@@ -33,22 +34,20 @@ class ThrustStatus:
     frozen: bool
 
 
-class AdaptiveThrust:
+class AdaptiveThrust(KernelLaw):
     """Theorem 1. ``update`` returns the collective thrust u in newtons.
 
     The arithmetic is fcu.core.kernel.thrust_update; the state (m_hat, at_bound, frozen) and
-    the gains live in the float64 arrays ``_s`` and ``_p`` (kernel.X_T and P_T layouts),
-    which FlightCore binds to views of its own buffers."""
+    the gains live in the law's blocks (kernel.TS and TP layouts), which FlightCore has it
+    bind to views of its own buffers."""
 
     adaptive = True
 
     def __init__(self, gains: ThrustGains, mass_nominal_kg: float, gravity_mps2: float,
                  mass0_kg: float) -> None:
-        from fcu.core import kernel as K
-
+        K = kernel()
         self._K = K
-        self._s = np.zeros(K.N_XT)
-        self._p = np.zeros(K.N_PT)
+        self._own_blocks(K.TS, K.TP)
         self.g = gravity_mps2
         self.mass_nominal_kg = mass_nominal_kg
         self.set_gains(gains)
@@ -57,12 +56,9 @@ class AdaptiveThrust:
         self.frozen = False
         self.at_bound = False
 
-    mass_est_kg = property(lambda self: float(self._s[0]),
-                           lambda self, v: self._s.__setitem__(0, v), doc="m_hat, kg")
-    at_bound = property(lambda self: bool(self._s[1]),
-                        lambda self, v: self._s.__setitem__(1, 1.0 if v else 0.0))
-    frozen = property(lambda self: bool(self._s[2]),
-                      lambda self, v: self._s.__setitem__(2, 1.0 if v else 0.0))
+    mass_est_kg = Slot("m_hat_kg", doc="m_hat, kg")
+    at_bound = Slot("at_bound", flag=True, doc="m_hat was held at a bound in the last update")
+    frozen = Slot("frozen", flag=True, doc="the adaptation is frozen (FlightCore's freeze)")
 
     def set_gains(self, gains: ThrustGains) -> None:
         """New gains (a parameter change); the estimate is kept."""
@@ -75,9 +71,11 @@ class AdaptiveThrust:
         self.p12 = float(P[0, 1])
         self.p22 = float(P[1, 1])
         bounds = gains.mass_bounds_kg
-        self._p[:11] = (self._K.THRUST_ADAPTIVE, self.g, gains.ka_n_per_m, gains.kb_ns_per_m, gains.gamma,
-                        self.p12, self.p22, 1.0 if self.adaptive else 0.0, 0.0 if bounds is None else 1.0,
-                        *(bounds or (0.0, 0.0)))
+        lo, hi = bounds or (0.0, 0.0)
+        K = self._K
+        self._p[:] = K.pack(K.TP, kind=K.THRUST_ADAPTIVE, g_mps2=self.g, k_a=gains.ka_n_per_m, k_b=gains.kb_ns_per_m,
+                            gamma=gains.gamma, p_m12=self.p12, p_m22=self.p22, adaptive=self.adaptive,
+                            bounds_on=bounds is not None, m_low_kg=lo, m_high_kg=hi)
 
     def reset(self) -> None:
         self.mass_est_kg = self.mass0_kg

@@ -11,6 +11,9 @@ from typing import Protocol
 
 import numpy as np
 
+from contract.jitcache import lazy_module
+
+_kernel = lazy_module("fcu.core.kernel")
 Vec3 = tuple[float, float, float]
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
 
@@ -61,25 +64,35 @@ class PaperTrajectory:
     yaw_amp_rad: float = 0.25
     yaw_freq_radps: float = 0.5
 
-    def kernel_params(self) -> tuple[float, ...]:
-        """The parameter vector of fcu.core.kernel.paper_sample (its last entry, 2.0, is
-        the exponent of two squares: kernel module docstring)."""
-        return (float(self.radius_m), float(self.phase_rate_radps), float(self.ramp_tau_s), float(self.z_amp_m),
-                float(self.z_half_period_s), float(self.yaw_amp_rad), float(self.yaw_freq_radps), 2.0)
+    def kernel_params(self) -> list[float]:
+        """The parameter block of fcu.core.kernel.paper_sample (kernel.TRAJ; its last field,
+        2.0, is the exponent of two squares: kernel module docstring)."""
+        K = _kernel()
+        return K.pack(K.TRAJ, radius_m=self.radius_m, phase_rate_radps=self.phase_rate_radps,
+                      ramp_tau_s=self.ramp_tau_s, z_amp_m=self.z_amp_m, z_half_period_s=self.z_half_period_s,
+                      yaw_amp_rad=self.yaw_amp_rad, yaw_freq_radps=self.yaw_freq_radps, two=2.0)
 
     def sample(self, t_s: float) -> FlatOutput:
         """phase(t) = integral of w(t), its derivatives to fourth order; x_d and y_d by the
         chain rule through it (fcu.core.kernel.paper_sample, which FlightCore runs inside
         its compiled step)."""
-        from fcu.core import kernel
-
-        out = np.empty(kernel.N_REF)
-        kernel.paper_sample(np.array(self.kernel_params()), float(t_s), out)
+        K = _kernel()
+        out = np.empty(K.REF.size)
+        K.paper_sample(np.array(self.kernel_params()), float(t_s), out)
         return flat_output_from_array(out)
 
 
+# kernel.REF holds a FlatOutput as its fields in their order, 3 floats each but the yaw's 1
+# (tests/unit/test_core_kernel.py holds the two to each other).
+
+def reference_slots(ref: FlatOutput) -> tuple[float, ...]:
+    """The 18 floats of kernel.REF for ``ref``."""
+    return (*ref.pos_zup_m, *ref.vel_zup_mps, *ref.acc_zup_mps2, *ref.jerk_zup_mps3, *ref.snap_zup_mps4,
+            ref.yaw_zup_rad, ref.yaw_rate_zup_radps, ref.yaw_acc_zup_radps2)
+
+
 def flat_output_from_array(r) -> FlatOutput:
-    """A FlatOutput from the 18 floats of fcu.core.kernel's reference layout (C_REF)."""
+    """A FlatOutput from the 18 floats of kernel.REF."""
     v = r.tolist()
     return FlatOutput((v[0], v[1], v[2]), (v[3], v[4], v[5]), (v[6], v[7], v[8]), (v[9], v[10], v[11]),
                       (v[12], v[13], v[14]), v[15], v[16], v[17])

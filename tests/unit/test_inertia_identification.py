@@ -165,7 +165,7 @@ def test_qs_inid_on_switches_between_the_identifier_and_eq33_in_flight():
     from fcu.params import BY_ID, with_param
 
     core = FlightCore(practical_preset())
-    g3 = core.rate_law._p[10:13]  # the kernel's Gamma3 slots (kernel.P_R layout)
+    g3 = core.rate_law.param_slots("gamma3")  # the kernel's Gamma3 (a view: it follows the law)
     # GIVEN the practical preset: the identifier moves w3_hat, eq. 33's line is off
     assert core.rate_law.inertia_identified and list(g3) == [0.0, 0.0, 0.0]
     # WHEN QS_INID_ON = 0 arrives THEN eq. 33's Gamma3 is back and the identifier is off

@@ -107,14 +107,6 @@ def rotation_from_euler(euler_rad: Vec3) -> tuple[Vec3, Vec3, Vec3]:
     )
 
 
-def mat_vec(m: tuple[Vec3, Vec3, Vec3], v: Vec3) -> Vec3:
-    return (
-        m[0][0] * v[0] + m[0][1] * v[1] + m[0][2] * v[2],
-        m[1][0] * v[0] + m[1][1] * v[1] + m[1][2] * v[2],
-        m[2][0] * v[0] + m[2][1] * v[1] + m[2][2] * v[2],
-    )
-
-
 def mat_t_vec(m: tuple[Vec3, Vec3, Vec3], v: Vec3) -> Vec3:
     """m^T v."""
     return (
@@ -169,7 +161,7 @@ def f32(v: tuple[float, ...]) -> tuple[float, ...]:
 
 # --- the odometry conversions, flattened --------------------------------------------------
 # The hot path of every run (each control period: sim state -> ODOMETRY -> fcu state). They do
-# exactly the arithmetic of quat_from_euler / euler_from_quat / rotation_from_euler / mat_vec /
+# exactly the arithmetic of quat_from_euler / euler_from_quat / rotation_from_euler / R v /
 # mat_t_vec / flip_yz, in the same order, on plain floats: no matrix tuples, no intermediate
 # dataclasses. tests/unit/test_frames.py holds them to the composed functions bit for bit.
 

@@ -4,7 +4,7 @@ ODOMETRY the codec packs or unpacks.
 
 This is the one flattened implementation; frames.odometry_fields, state_from_fields and
 state_through_odometry call it. It does exactly the arithmetic of quat_from_euler /
-euler_from_quat / rotation_from_euler / mat_vec / mat_t_vec / flip_yz, in the same order,
+euler_from_quat / rotation_from_euler / R v / mat_t_vec / flip_yz, in the same order,
 on plain floats (tests/unit/test_frames.py holds it to the composed functions bit for bit).
 ``cache=True``, no fastmath (IEEE in the order written; sin, cos, atan2, asin and sqrt from
 the same libm as CPython).
@@ -80,7 +80,7 @@ def state_fields(px, py, pz, qw, qx, qy, qz, vx, vy, vz, p, q, r):
     s = s if s > -1.0 else -1.0  # == max(-1.0, s)
     theta = math.asin(s)
     psi = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    # rotation_from_euler((phi, theta, psi)), then mat_vec with the FRD velocity
+    # rotation_from_euler((phi, theta, psi)), then R v with the FRD velocity
     cph, sph = math.cos(phi), math.sin(phi)
     cth, sth = math.cos(theta), math.sin(theta)
     cps, sps = math.cos(psi), math.sin(psi)

@@ -47,16 +47,6 @@ def zeta_eq37(t_s: float) -> Vec3:
     return kernel().zeta_eq37(float(t_s))
 
 
-def zeta_none(t_s: float) -> Vec3:
-    return (0.0, 0.0, 0.0)
-
-
-def gyro_f(rate_flu_radps: Vec3) -> Vec3:
-    """f(nu2) = (q r, p r, p q) of eq. (6)."""
-    p, q, r = rate_flu_radps
-    return (q * r, p * r, p * q)
-
-
 class AngleLoop(KernelLaw):
     """eta2 -> desired body rates nu2_d and their derivative nu2_d' (fcu.core.kernel.
     angle_update; its state, the previous targets and the filter, laid out as kernel.AS)."""

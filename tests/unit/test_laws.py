@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fcu.config import AngleGains, RateGains, ThrustGains
-from fcu.core.attitude import AdaptiveRateLaw, AngleLoop, gyro_f
+from fcu.core.attitude import AdaptiveRateLaw, AngleLoop
 from fcu.core.mixer import LagCompensator, QuadXMixer
 from fcu.core.position import AttitudeTarget, attitude_from_accel
 from fcu.core.thrust import AdaptiveThrust, lyapunov_p
@@ -140,11 +140,17 @@ def test_mass_projection_holds_bounds():
     assert law.mass_est_kg == before
 
 
+def _gyro_f(rate_flu_radps):
+    """f(nu2) = (q r, p r, p q) of eq. (6): the plant's, written here apart from the law's."""
+    p, q, r = rate_flu_radps
+    return (q * r, p * r, p * q)
+
+
 def _rate_step(nu, tau, zeta, w1, w2, inertia, dt):
     """eq. (5) over dt by the midpoint rule, torque held."""
 
     def f(n):
-        return (np.array(w1) * np.array(gyro_f(tuple(n))) + np.array(w2) * np.array(zeta)
+        return (np.array(w1) * np.array(_gyro_f(tuple(n))) + np.array(w2) * np.array(zeta)
                 + tau / np.array(inertia))
 
     return nu + dt * f(nu + 0.5 * dt * f(nu))

@@ -11,9 +11,8 @@ from typing import Protocol
 
 import numpy as np
 
-from contract.jitcache import lazy_module
+from fcu.core.blocks import kernel
 
-_kernel = lazy_module("fcu.core.kernel")
 Vec3 = tuple[float, float, float]
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
 
@@ -67,7 +66,7 @@ class PaperTrajectory:
     def kernel_params(self) -> list[float]:
         """The parameter block of fcu.core.kernel.paper_sample (kernel.TRAJ; its last field,
         2.0, is the exponent of two squares: kernel module docstring)."""
-        K = _kernel()
+        K = kernel()
         return K.pack(K.TRAJ, radius_m=self.radius_m, phase_rate_radps=self.phase_rate_radps,
                       ramp_tau_s=self.ramp_tau_s, z_amp_m=self.z_amp_m, z_half_period_s=self.z_half_period_s,
                       yaw_amp_rad=self.yaw_amp_rad, yaw_freq_radps=self.yaw_freq_radps, two=2.0)
@@ -76,7 +75,7 @@ class PaperTrajectory:
         """phase(t) = integral of w(t), its derivatives to fourth order; x_d and y_d by the
         chain rule through it (fcu.core.kernel.paper_sample, which FlightCore runs inside
         its compiled step)."""
-        K = _kernel()
+        K = kernel()
         out = np.empty(K.REF.size)
         K.paper_sample(np.array(self.kernel_params()), float(t_s), out)
         return flat_output_from_array(out)

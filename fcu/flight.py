@@ -138,10 +138,10 @@ class FlightStatus:
 
 class FlightCore:
     """The cascade. Its arithmetic is fcu.core.kernel's: each law object keeps its state and
-    gains in small float64 arrays, which it adopts views of one state buffer ``_x``, one
-    integer buffer ``_i`` (the loops' clocks) and one parameter buffer ``_p`` for (the law's
-    ``bind``; the buffers laid out by kernel.X, I and P, the laws' blocks by name), so a whole
-    control period is one compiled call (kernel.core_step) on the laws' own state. PX4's
+    gains in small float64 arrays laid out by name, and adopts as those arrays views of its
+    blocks of one state buffer ``_x``, one integer buffer ``_i`` (the loops' clocks) and one
+    parameter buffer ``_p`` (the law's ``bind``; the buffers laid out by kernel.X, I and P),
+    so a whole control period is one compiled call (kernel.core_step) on the laws' own state. PX4's
     position and attitude control (fcu/core/px4.py) run in Python around the same clock,
     mixer, lag compensator and overload watch (kernel.tick_*, post_mix, delay_push)."""
 

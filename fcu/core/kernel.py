@@ -34,12 +34,12 @@ from contract.frames_kernel import rotation_zyx
 
 # --- the layouts: every buffer slot by name -------------------------------------------------
 # Each law's state and parameters are declared once below, as a layout: the offsets of its
-# named fields laid end to end, and its size. The kernel indexes with them (``s[TS.m_hat]``),
+# named fields laid end to end, and its size. The kernel indexes with them (``s[TS.m_hat_kg]``),
 # the law classes build and read their blocks through them (``pack``, ``span``), and the
 # cascade's buffers x, ti and p are composed of the law blocks by name (X, I, P).
 #
 # The layouts must stay in this file: numba compiles a global namedtuple of ints as constants
-# (the machine code of ``s[TS.m_hat]`` is that of ``s[0]``), and ``cache=True`` keys a cached
+# (the machine code of ``s[TS.m_hat_kg]`` is that of ``s[0]``), and ``cache=True`` keys a cached
 # function on its own source file's timestamp only. A layout imported from another module
 # would be baked into the cached machine code without invalidating it when that module
 # changed: the cache would then index the old offsets.

@@ -9,11 +9,25 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields, is_dataclass, replace
+from enum import StrEnum
 from typing import Any, Literal
 
 Vec3 = tuple[float, float, float]
 
-CONTROLLERS = ("ours", "clatc", "asmc", "pd", "px4")
+
+class Controller(StrEnum):
+    """The control law FlightCore flies (``FlightConfig.controller``; fcu.core.baselines).
+    Values are the names scenarios, campaign specs and ``--controller`` write, so a TOML
+    string or a comparison with one (``controller == "px4"``) keeps working."""
+
+    OURS = "ours"  # the paper's adaptive cascade: eq. 9/19, the mass law (Thm 1), the rate law (Thm 2)
+    CLATC = "clatc"  # ref. [34]: the adaptive inertia law without the disturbance estimate, fixed mass
+    ASMC = "asmc"  # ref. [35]: adaptive sliding mode on altitude and body rates
+    PD = "pd"  # the fixed nominal model, no adaptation
+    PX4 = "px4"  # PX4's multicopter cascade with its hover-thrust estimator (fcu/core/px4.py)
+
+
+CONTROLLERS = tuple(c.value for c in Controller)  # the names, as the CLI offers them
 MASS_LAWS = ("lyapunov", "paper")
 PRESETS = ("paper", "practical")
 
@@ -445,7 +459,7 @@ class FlightConfig:
     """The whole cascade: which controller, at which rates, with which gains."""
 
     preset: str = "paper"
-    controller: Literal["ours", "clatc", "asmc", "pd", "px4"] = "ours"
+    controller: Controller = Controller.OURS  # a name ("ours", ...) is taken and kept as the enum
     inner_rate_hz: float = 10_000.0
     outer_rate_hz: float = 10_000.0
     delay_steps: int = 0
@@ -468,10 +482,12 @@ class FlightConfig:
             raise ConfigError(f"sysid must be a table, got {self.sysid!r}")
         if not all(isinstance(e, ScheduledSweep) for e in self.excitation):
             raise ConfigError("excitation must be a list of sweeps (scenario [[fcu.excitation]] entries)")
-        if self.excitation and self.controller == "px4":
+        if self.excitation and self.controller == Controller.PX4:
             raise ConfigError("excitation: the px4 controller's rate loop (PX4's) takes no sweep")
-        if self.controller not in CONTROLLERS:
-            raise ConfigError(f"controller must be one of {CONTROLLERS}, got {self.controller!r}")
+        try:
+            object.__setattr__(self, "controller", Controller(self.controller))
+        except ValueError:
+            raise ConfigError(f"controller must be one of {CONTROLLERS}, got {self.controller!r}") from None
         if self.zeta not in ("eq37", "none"):
             raise ConfigError(f"zeta must be 'eq37' or 'none', got {self.zeta!r}")
         _positive("inner_rate_hz", self.inner_rate_hz)

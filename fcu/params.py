@@ -15,6 +15,7 @@ import struct
 from dataclasses import dataclass
 
 from fcu.config import ConfigError, FlightConfig, VehicleModel, preset
+from fcu.vehicle.config import TAKEOFF_ALT_RANGE_M, FenceAction, LinkLossAction, StickInputMode
 
 
 @dataclass(frozen=True, slots=True)
@@ -27,7 +28,7 @@ class ParamSpec:
     hi: float
     live: bool = True  # False: needs a restart (rates, delay, airframe)
     scale: float = 1.0  # wire value = config value * scale (e.g. rad -> deg)
-    choices: tuple[str, ...] = ()  # an enum field: wire value is the index
+    choices: tuple = ()  # an enum field (its StrEnum's members, or the values): wire value is the index
     owner: str = "flight"  # whose field: "flight" (FlightConfig), "commander" (CommanderConfig), "link"
     # the FlightCore attribute this parameter tunes ("lag_comp"): without it (None) the
     # parameter would be accepted and do nothing, so the ground link refuses it
@@ -136,11 +137,10 @@ PRESET_RANGES: dict[str, dict[str, tuple[float, float]]] = {"paper": _PAPER}
 # ground only.
 VEHICLE_PARAMS: tuple[ParamSpec, ...] = tuple(ParamSpec(*a, owner="commander", **kw) for *a, kw in (
     ("COM_DL_LOSS_T", "dl_loss_s", None, "s", 1.0, 300.0, {}),
-    ("NAV_DLL_ACT", "dl_action", None, "enum", 0, 3, {"choices": ("off", "hold", "rtl", "land")}),
+    ("NAV_DLL_ACT", "dl_action", None, "enum", 0, 3, {"choices": tuple(LinkLossAction)}),
     ("COM_FAIL_ACT_T", "failsafe_act_s", None, "s", 0.0, 60.0, {}),
     ("COM_OF_LOSS_T", "offboard_timeout_s", None, "s", 0.1, 60.0, {}),
-    ("GF_ACTION", "fence_action", None, "enum", 0, 5,
-     {"choices": ("none", "warn", "hold", "rtl", "terminate", "land")}),
+    ("GF_ACTION", "fence_action", None, "enum", 0, 5, {"choices": tuple(FenceAction)}),
     ("GF_MAX_HOR_DIST", "fence_radius_m", None, "m", 0.0, 1e4, {}),
     ("GF_MAX_VER_DIST", "fence_alt_m", None, "m", 0.0, 1e4, {}),
     ("MPC_XY_CRUISE", "speed_mps", None, "m/s", 0.1, 20.0, {}),
@@ -150,16 +150,15 @@ VEHICLE_PARAMS: tuple[ParamSpec, ...] = tuple(ParamSpec(*a, owner="commander", *
     ("MPC_JERK_AUTO", "jerk_mps3", None, "m/s^3", 0.5, 200.0, {}),
     ("NAV_ACC_RAD", "acceptance_m", None, "m", 0.05, 50.0, {}),
     ("RTL_RETURN_ALT", "rtl_alt_m", None, "m", 0.5, 500.0, {}),
-    ("MIS_TAKEOFF_ALT", "takeoff_alt_m", None, "m", 0.5, 120.0, {}),
+    ("MIS_TAKEOFF_ALT", "takeoff_alt_m", None, "m", *TAKEOFF_ALT_RANGE_M, {}),
     ("COM_DISARM_LAND", "disarm_after_land_s", None, "s", 0.0, 60.0, {}),
     # the take-off (fcu.vehicle.takeoff): PX4's ranges and defaults (1 s, 3 s)
     ("COM_SPOOLUP_TIME", "spoolup_s", None, "s", 0.0, 30.0, {}),
     ("MPC_TKO_RAMP_T", "takeoff_ramp_s", None, "s", 0.0, 5.0, {}),
     # stick input (MANUAL_CONTROL) and POSCTL / ALTCTL (fcu.vehicle.manual)
-    ("COM_RC_IN_MODE", "rc_in_mode", None, "enum", 0, 4,
-     {"choices": ("rc", "joystick", "fallback", "keep_first", "disabled")}),
+    ("COM_RC_IN_MODE", "rc_in_mode", None, "enum", 0, 4, {"choices": tuple(StickInputMode)}),
     ("COM_RC_LOSS_T", "rc_loss_s", None, "s", 0.1, 35.0, {}),
-    ("NAV_RCL_ACT", "rc_loss_action", None, "enum", 1, 3, {"choices": ("off", "hold", "rtl", "land")}),
+    ("NAV_RCL_ACT", "rc_loss_action", None, "enum", 1, 3, {"choices": tuple(LinkLossAction)}),
     ("MPC_VEL_MANUAL", "manual_speed_mps", None, "m/s", 0.5, 20.0, {}),
     ("MPC_MAN_TILT_MAX", "manual_tilt_max_rad", None, "deg", 1.0, 85.0, {"scale": 180.0 / math.pi}),
     ("MPC_MAN_Y_MAX", "manual_yaw_rate_max_radps", None, "deg/s", 1.0, 400.0, {"scale": 180.0 / math.pi}),

@@ -2,7 +2,8 @@
 
 - ``modes``: Mode and THE PX4 custom-mode table (PX4_MODE, px4_custom_mode, mode_from_px4)
 - ``results``: Result, what every command returns
-- ``config``: CommanderConfig (frozen, checked)
+- ``config``: CommanderConfig (frozen, checked), its enums (LinkLossAction, FenceAction,
+  StickInputMode) and TAKEOFF_ALT_RANGE_M
 - ``setpoints``: Segment, Path, VelocityFollower and the leg planning
 - ``mission``: MissionItem, the mission commands, MissionRunner
 - ``failsafe``: LinkTimer and the pure Failsafe (Action by precedence)
@@ -18,7 +19,13 @@
 
 from fcu.core.trajectory import FlatOutput
 from fcu.vehicle.commander import Commander
-from fcu.vehicle.config import DL_ACTIONS, FENCE_ACTIONS, CommanderConfig
+from fcu.vehicle.config import (
+    TAKEOFF_ALT_RANGE_M,
+    CommanderConfig,
+    FenceAction,
+    LinkLossAction,
+    StickInputMode,
+)
 from fcu.vehicle.failsafe import Action, Failsafe, FailsafeFlags, FailsafeReason, LinkTimer
 from fcu.vehicle.geofence import ALT_RANGE_M, MAX_RANGE_M, reachable
 from fcu.vehicle.land_detector import LandDetector
@@ -56,11 +63,12 @@ DISARMED, IDLE, TAKEOFF, HOLD, MISSION, OFFBOARD, RTL, LAND, LANDED = (
     Mode.LANDED)
 
 __all__ = [
-    "ALT_RANGE_M", "DISARMED", "DL_ACTIONS", "DO_CHANGE_SPEED", "DO_GRIPPER", "FENCE_ACTIONS", "HOLD", "IDLE",
+    "ALT_RANGE_M", "DISARMED", "DO_CHANGE_SPEED", "DO_GRIPPER", "HOLD", "IDLE",
     "LAND", "LANDED", "MAX_RANGE_M", "MISSION", "MISSION_COMMANDS", "NAV_LAND", "NAV_LOITER_TIME",
     "NAV_RETURN_TO_LAUNCH", "NAV_TAKEOFF", "NAV_WAYPOINT", "OFFBOARD", "PEAK_ACC", "PEAK_JERK", "PEAK_VEL",
-    "PX4_MODE", "RAMP_ACC", "RAMP_JERK", "RTL", "SPEED_MAX_MPS", "SPEED_MIN_MPS", "TAKEOFF", "Action",
-    "Commander", "CommanderConfig", "Failsafe", "FailsafeFlags", "FailsafeReason", "FlatOutput", "LandDetector",
+    "PX4_MODE", "RAMP_ACC", "RAMP_JERK", "RTL", "SPEED_MAX_MPS", "SPEED_MIN_MPS", "TAKEOFF", "TAKEOFF_ALT_RANGE_M", "Action",
+    "Commander", "CommanderConfig", "Failsafe", "FailsafeFlags", "FailsafeReason", "FenceAction", "FlatOutput",
+    "LandDetector", "LinkLossAction", "StickInputMode",
     "LinkTimer", "MissionItem", "MissionRunner", "Mode", "Path", "Result", "Segment", "Vec3", "VelocityFollower",
     "mode_from_px4", "px4_custom_mode", "px4_main_sub", "reachable",
 ]

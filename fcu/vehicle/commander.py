@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-from fcu.vehicle.config import CommanderConfig
+from fcu.vehicle.config import TAKEOFF_ALT_RANGE_M, CommanderConfig
 from fcu.vehicle.failsafe import FailsafeReason, LinkTimer
 from fcu.vehicle.failsafe_handler import FailsafeHandler
 from fcu.vehicle.geofence import LIMITS_TEXT, outside_fence, reachable
@@ -40,8 +40,6 @@ from fcu.vehicle.sysid import SysIdRequest, SysIdRequests
 from fcu.vehicle.takeoff import TakeoffHandling, TakeoffState
 
 Vec3 = tuple[float, float, float]
-
-TAKEOFF_ALT_RANGE_M = (0.5, 120.0)
 
 
 class Commander(Navigator):

@@ -9,17 +9,54 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from enum import StrEnum
 
 from fcu.config import ConfigError
 
-DL_ACTIONS = ("off", "hold", "rtl", "land")  # NAV_DLL_ACT
-FENCE_ACTIONS = ("none", "warn", "hold", "rtl", "terminate", "land")  # GF_ACTION
-RCL_ACTIONS = ("off", "hold", "rtl", "land")  # NAV_RCL_ACT (PX4's 1..3; 0 is not offered, as in PX4)
-# COM_RC_IN_MODE, PX4's values 0..4: RC only, joystick (MANUAL_CONTROL) only, RC and joystick with
-# fallback, RC or joystick keep the first, stick input disabled. There is no RC here.
-RC_IN_MODES = ("rc", "joystick", "fallback", "keep_first", "disabled")
-_CHOICES = {"dl_action": DL_ACTIONS, "fence_action": FENCE_ACTIONS, "rc_loss_action": RCL_ACTIONS,
-            "rc_in_mode": RC_IN_MODES}
+
+class LinkLossAction(StrEnum):
+    """What a lost link leads to: NAV_DLL_ACT (the ground link) and NAV_RCL_ACT (the sticks).
+    In PX4's order (its values 0..3), which is the parameter's wire value (fcu.params)."""
+
+    OFF = "off"  # nothing (NAV_RCL_ACT does not offer it, as PX4: its range starts at HOLD)
+    HOLD = "hold"
+    RTL = "rtl"
+    LAND = "land"
+
+
+class FenceAction(StrEnum):
+    """GF_ACTION, in PX4's order (its values 0..5, the parameter's wire value)."""
+
+    NONE = "none"
+    WARN = "warn"
+    HOLD = "hold"  # stop at the fence, settle inside
+    RTL = "rtl"
+    TERMINATE = "terminate"
+    LAND = "land"
+
+
+class StickInputMode(StrEnum):
+    """COM_RC_IN_MODE, in PX4's order (0..4): RC only, joystick (MANUAL_CONTROL) only, RC and
+    joystick with fallback, RC or joystick keep the first, stick input disabled. There is no
+    RC here."""
+
+    RC = "rc"
+    JOYSTICK = "joystick"
+    FALLBACK = "fallback"
+    KEEP_FIRST = "keep_first"
+    DISABLED = "disabled"
+
+
+# the fields a name is given for (a TOML string, a parameter's choice), kept as the enum
+_CHOICES: dict[str, type[StrEnum]] = {"rc_loss_action": LinkLossAction, "rc_in_mode": StickInputMode,
+                                      "dl_action": LinkLossAction, "fence_action": FenceAction}
+
+# MIS_TAKEOFF_ALT's range (m above the ground), checked by the parameter (fcu.params) and by a
+# take-off command (TAKEOFF). PX4 declares only a minimum of 0 (navigator/mission_params.c; older
+# releases a maximum of 80 too); these bounds are this project's: a take-off to 0.5 m or more ends
+# well clear of the land detector's band (land_alt_max_m + land_rise_m, 0.18 m by default), and
+# 120 m is the 400 ft ceiling most rules set for small drones.
+TAKEOFF_ALT_RANGE_M = (0.5, 120.0)
 
 # fields that must be finite and > 0, and those that must be finite and >= 0
 _POSITIVE = ("takeoff_alt_m", "speed_mps", "accel_mps2", "jerk_mps3", "climb_mps", "land_mps", "acceptance_m",
@@ -39,7 +76,8 @@ class CommanderConfig:
     fcu.config.ConfigError
         (a ValueError) naming the field, for a speed, acceleration, distance or time that
         is not finite and positive (or non-negative where 0 means "at once" or "off"), or
-        an action not among DL_ACTIONS / FENCE_ACTIONS.
+        an action or mode that is not one of its enum's names (LinkLossAction, FenceAction,
+        StickInputMode).
     """
 
     takeoff_alt_m: float = 2.5  # MIS_TAKEOFF_ALT, above the ground
@@ -59,9 +97,9 @@ class CommanderConfig:
     offboard_timeout_s: float = 0.5  # COM_OF_LOSS_T: offboard setpoints lost -> hold
     # failsafes (PX4's parameters, on sim time)
     dl_loss_s: float = 10.0  # COM_DL_LOSS_T: no ground heartbeat for this long -> hold ...
-    dl_action: str = "rtl"  # NAV_DLL_ACT: ... then, after failsafe_act_s: off | hold | rtl | land
+    dl_action: LinkLossAction = LinkLossAction.RTL  # NAV_DLL_ACT: ... then, after failsafe_act_s
     failsafe_act_s: float = 5.0  # COM_FAIL_ACT_T
-    fence_action: str = "hold"  # GF_ACTION: none | warn | hold (at the fence) | rtl | terminate | land
+    fence_action: FenceAction = FenceAction.HOLD  # GF_ACTION
     fence_radius_m: float = 0.0  # GF_MAX_HOR_DIST from home; 0: no limit
     fence_alt_m: float = 0.0  # GF_MAX_VER_DIST above home; 0: no limit
     # the land detector: on the ground below this height above it and vertical speed ...
@@ -78,8 +116,8 @@ class CommanderConfig:
     stick_expo_z: float = 0.6  # MPC_Z_MAN_EXPO
     stick_expo_yaw: float = 0.6  # MPC_YAW_EXPO
     rc_loss_s: float = 0.5  # COM_RC_LOSS_T: no MANUAL_CONTROL this long (both clocks) in POSCTL/ALTCTL ...
-    rc_loss_action: str = "rtl"  # NAV_RCL_ACT: ... then hold | rtl | land
-    rc_in_mode: str = "keep_first"  # COM_RC_IN_MODE (PX4's default 3): the first joystick is the source
+    rc_loss_action: LinkLossAction = LinkLossAction.RTL  # NAV_RCL_ACT: ... then hold, rtl or land
+    rc_in_mode: StickInputMode = StickInputMode.KEEP_FIRST  # COM_RC_IN_MODE (PX4's default 3): the first joystick
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -100,10 +138,10 @@ class CommanderConfig:
             v = getattr(self, name)
             if not (v < 1.0 or (v == 1.0 and name != "stick_deadzone")):
                 raise ConfigError(f"{name} must be <= 1 (the deadzone < 1), got {v!r}")
-        for name in ("rc_loss_action", "rc_in_mode"):
-            if getattr(self, name) not in _CHOICES[name]:
-                raise ConfigError(f"{name} must be one of {_CHOICES[name]}, got {getattr(self, name)!r}")
-        if self.dl_action not in DL_ACTIONS:
-            raise ConfigError(f"dl_action must be one of {DL_ACTIONS}, got {self.dl_action!r}")
-        if self.fence_action not in FENCE_ACTIONS:
-            raise ConfigError(f"fence_action must be one of {FENCE_ACTIONS}, got {self.fence_action!r}")
+        for name, choice in _CHOICES.items():
+            v = getattr(self, name)
+            try:
+                object.__setattr__(self, name, choice(v))
+            except ValueError:
+                names = tuple(c.value for c in choice)
+                raise ConfigError(f"{name} must be one of {names}, got {v!r}") from None

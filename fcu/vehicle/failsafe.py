@@ -20,7 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import IntEnum, StrEnum
 
-from fcu.vehicle.config import CommanderConfig
+from fcu.vehicle.config import CommanderConfig, FenceAction, LinkLossAction
 from fcu.vehicle.modes import Mode
 
 FENCE_CLEAR_M = 0.25  # a latched fence breach clears this far inside (hysteresis)
@@ -46,9 +46,11 @@ class FailsafeReason(StrEnum):
     POSITION_LOST = "position lost"
 
 
-_DL_ACTION = {"off": Action.NONE, "hold": Action.HOLD, "rtl": Action.RTL, "land": Action.LAND}
-_FENCE_ACTION = {"none": Action.NONE, "warn": Action.WARN, "hold": Action.HOLD, "rtl": Action.RTL,
-                 "terminate": Action.TERMINATE, "land": Action.LAND}
+# the configured actions (NAV_DLL_ACT, GF_ACTION) as the failsafe's
+_DL_ACTION = {LinkLossAction.OFF: Action.NONE, LinkLossAction.HOLD: Action.HOLD, LinkLossAction.RTL: Action.RTL,
+              LinkLossAction.LAND: Action.LAND}
+_FENCE_ACTION = {FenceAction.NONE: Action.NONE, FenceAction.WARN: Action.WARN, FenceAction.HOLD: Action.HOLD,
+                 FenceAction.RTL: Action.RTL, FenceAction.TERMINATE: Action.TERMINATE, FenceAction.LAND: Action.LAND}
 
 
 @dataclass
@@ -112,7 +114,7 @@ class FailsafeFlags:
 def fence_checked(flags: FailsafeFlags, cfg: CommanderConfig) -> bool:
     """Whether the fence is checked now: set, with an action, in the air, and neither
     returning nor landing. The Commander computes the fence flags only then."""
-    return (flags.fence_enabled and cfg.fence_action != "none" and flags.in_air
+    return (flags.fence_enabled and cfg.fence_action != FenceAction.NONE and flags.in_air
             and flags.mode not in (Mode.RTL, Mode.LAND))
 
 
@@ -160,7 +162,7 @@ class Failsafe:
         cfg = self.cfg
         if not flags.gcs_link_lost:
             self.link_lost_s = self._link_act_s = None
-        elif self.link_lost_s is None and flags.in_air and cfg.dl_action != "off":
+        elif self.link_lost_s is None and flags.in_air and cfg.dl_action != LinkLossAction.OFF:
             self.link_lost_s, self._link_act_s = t_s, t_s + cfg.failsafe_act_s
         if fence_checked(flags, cfg):
             if flags.fence_breached or flags.fence_ahead:

@@ -24,7 +24,7 @@ import math
 from dataclasses import dataclass
 
 from fcu.core.trajectory import FlatOutput
-from fcu.vehicle.config import CommanderConfig
+from fcu.vehicle.config import CommanderConfig, StickInputMode
 from fcu.vehicle.failsafe import LinkTimer
 from fcu.vehicle.setpoints import VelocityFollower
 
@@ -128,14 +128,14 @@ class StickInput:
         self.sticks: Sticks | None = None
         self.source: tuple[int, int] | None = None  # the first joystick (keep_first)
 
-    def accept(self, sticks: Sticks, source: tuple[int, int], rc_in_mode: str, t_s: float,
+    def accept(self, sticks: Sticks, source: tuple[int, int], rc_in_mode: StickInputMode, t_s: float,
                wall_s: float | None) -> str | None:
         """Take the sticks; why not (a text), or None when taken."""
-        if rc_in_mode == "rc":
+        if rc_in_mode == StickInputMode.RC:
             return "stick input refused: COM_RC_IN_MODE is RC only (there is no RC: set 1, 2 or 3)"
-        if rc_in_mode == "disabled":
+        if rc_in_mode == StickInputMode.DISABLED:
             return "stick input refused: COM_RC_IN_MODE 4 disables it"
-        if rc_in_mode == "keep_first" and self.source is not None and source != self.source:
+        if rc_in_mode == StickInputMode.KEEP_FIRST and self.source is not None and source != self.source:
             return f"stick input from {source[0]}/{source[1]} ignored: {self.source[0]}/{self.source[1]} came first"
         self.source = self.source or source
         self.sticks = sticks

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from typing import Protocol
 
-from fcu.vehicle.config import CommanderConfig
+from fcu.vehicle.config import CommanderConfig, LinkLossAction
 from fcu.vehicle.manual import (
     YAW_LEAD_S,
     AltitudeSetpoint,
@@ -143,7 +143,7 @@ class ManualModes:
         if self._lost(v):
             action = cfg.rc_loss_action
             v.text(f"manual control lost ({cfg.rc_loss_s:g} s): {action}")
-            {"rtl": v.rtl, "land": v.land}.get(action, v.hold)()
+            {LinkLossAction.RTL: v.rtl, LinkLossAction.LAND: v.land}.get(action, v.hold)()
             return
         st = self.sticks.sticks or Sticks()
         seg = v.segment

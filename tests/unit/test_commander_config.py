@@ -6,8 +6,16 @@ import math
 import pytest
 
 from fcu.config import ConfigError
-from fcu.params import BY_ID, with_param
-from fcu.vehicle import Commander, CommanderConfig, Result
+from fcu.params import BY_ID, value_of, with_param
+from fcu.vehicle import (
+    TAKEOFF_ALT_RANGE_M,
+    Commander,
+    CommanderConfig,
+    FenceAction,
+    LinkLossAction,
+    Result,
+    StickInputMode,
+)
 
 
 def test_defaults_are_valid_and_frozen():
@@ -38,6 +46,46 @@ def test_a_parameter_set_builds_a_new_config_or_refuses_and_keeps_the_old():
     assert with_param(cfg, BY_ID["NAV_DLL_ACT"], 3.0).dl_action == "land"
     with pytest.raises(ConfigError, match="MPC_XY_CRUISE"):
         with_param(cfg, BY_ID["MPC_XY_CRUISE"], 50.0)
+
+
+def test_actions_and_the_stick_input_mode_are_enums_given_by_their_names():
+    # GIVEN the names a scenario's [commander] table writes
+    cfg = CommanderConfig(dl_action="land", fence_action="warn", rc_loss_action="hold", rc_in_mode="joystick")
+    # THEN the config holds the enums, which still compare equal to those names
+    assert cfg.dl_action is LinkLossAction.LAND and cfg.fence_action is FenceAction.WARN
+    assert cfg.rc_loss_action is LinkLossAction.HOLD and cfg.rc_in_mode is StickInputMode.JOYSTICK
+    assert cfg.dl_action == "land" and f"{cfg.fence_action}" == "warn"
+    assert dataclasses.replace(cfg, dl_action="off").dl_action is LinkLossAction.OFF
+
+
+@pytest.mark.parametrize(("pid", "field", "px4_values"), [
+    ("NAV_DLL_ACT", "dl_action", {0: LinkLossAction.OFF, 1: LinkLossAction.HOLD, 2: LinkLossAction.RTL,
+                                  3: LinkLossAction.LAND}),
+    ("NAV_RCL_ACT", "rc_loss_action", {1: LinkLossAction.HOLD, 2: LinkLossAction.RTL, 3: LinkLossAction.LAND}),
+    ("GF_ACTION", "fence_action", {0: FenceAction.NONE, 1: FenceAction.WARN, 2: FenceAction.HOLD,
+                                   3: FenceAction.RTL, 4: FenceAction.TERMINATE, 5: FenceAction.LAND}),
+    ("COM_RC_IN_MODE", "rc_in_mode", {0: StickInputMode.RC, 1: StickInputMode.JOYSTICK,
+                                      2: StickInputMode.FALLBACK, 3: StickInputMode.KEEP_FIRST,
+                                      4: StickInputMode.DISABLED}),
+])
+def test_an_enum_parameter_is_px4s_number_for_the_enum(pid, field, px4_values):
+    # GIVEN PX4's values of the parameter WHEN each is set THEN the config holds that enum and
+    # the parameter reads back the same number; one past the range is refused
+    spec, cfg = BY_ID[pid], CommanderConfig()
+    for wire, member in px4_values.items():
+        new = with_param(cfg, spec, float(wire))
+        assert getattr(new, field) is member and value_of(new, spec) == wire
+    with pytest.raises(ConfigError, match=pid):
+        with_param(cfg, spec, float(max(px4_values) + 1))
+
+
+def test_mis_takeoff_alt_is_checked_against_the_one_takeoff_range():
+    # the parameter's range is the one the take-off command checks
+    spec, (lo, hi) = BY_ID["MIS_TAKEOFF_ALT"], TAKEOFF_ALT_RANGE_M
+    assert (spec.lo, spec.hi) == (lo, hi)
+    assert with_param(CommanderConfig(), spec, hi).takeoff_alt_m == hi
+    with pytest.raises(ConfigError, match="MIS_TAKEOFF_ALT"):
+        with_param(CommanderConfig(), spec, lo - 0.1)
 
 
 def test_change_speed_overrides_the_cruise_speed_until_reset():

@@ -16,20 +16,20 @@ from dataclasses import dataclass
 from contract.codec import mavlink
 from contract.frames import euler_ned_to_zup
 from fcu.vehicle.modes import PX4_CUSTOM_MAIN_MODE_AUTO, Mode, mode_from_px4
+from fcu.vehicle.results import Result
 from fcu.vehicle.sysid import axes_from_bits
 
 M = mavlink
-# The Commander answers with its result's string value (a StrEnum or a str): both compare so.
-RESULT = {"ACCEPTED": M.MAV_RESULT_ACCEPTED, "DENIED": M.MAV_RESULT_DENIED,
-          "TEMPORARILY_REJECTED": M.MAV_RESULT_TEMPORARILY_REJECTED, "FAILED": M.MAV_RESULT_FAILED}
+RESULT = {Result.ACCEPTED: M.MAV_RESULT_ACCEPTED, Result.DENIED: M.MAV_RESULT_DENIED,
+          Result.TEMPORARILY_REJECTED: M.MAV_RESULT_TEMPORARILY_REJECTED, Result.FAILED: M.MAV_RESULT_FAILED}
 ACK_CACHE_MAX = 256
 REPEAT_LONG_US = 2_000_000
 REPEAT_INT_US = 500_000
 
 
-def mav_result(result) -> int:
-    """MAV_RESULT of a Commander result ("ACCEPTED", ... or the enum with those values)."""
-    return RESULT[str(getattr(result, "value", result))]
+def mav_result(result: Result | str) -> int:
+    """MAV_RESULT of a Commander result (a Result, or its name: "ACCEPTED", ...)."""
+    return RESULT[Result(result)]
 
 
 @dataclass(frozen=True, slots=True)

@@ -9,7 +9,8 @@ in-process runner, the benches and the tests used to write out each on their own
 2. a system-identification request of the Commander handed to the core (sweeps started or
    stopped; the Commander is told when the last one ends), then the adaptation freeze the
    shell decides (disarmed or landed; the core adds saturation);
-3. FlightCore's step (the cascade of the paper's laws, on the Commander or the reference);
+3. FlightCore's step (the cascade of the paper's laws, on the Commander's navigator or the
+   reference);
 4. the motor override (disarmed: zero; after arming: the spool-up to idle; armed on the
    ground: idle thrust; during the take-off ramp: idle + p (the core's command - idle));
 5. the gripper channel (+1 grab, -1 release, 0 nothing) for the sim's payload events.
@@ -49,8 +50,8 @@ _AIRBORNE_THRUST = 0.9  # a scripted flight is airborne once the thrust holds th
 
 class Autopilot:
     """One vehicle: a FlightCore flown on a scripted ``reference`` or by a ``commander``
-    (fcu.vehicle.Commander: then it is the reference and has the last word on the motors
-    and the adaptation)."""
+    (fcu.vehicle.Commander: then its navigator is the reference and the Commander has the
+    last word on the motors and the adaptation)."""
 
     def __init__(self, core: FlightCore, reference: Reference | None = None, commander=None,
                  estimator=None) -> None:
@@ -60,7 +61,8 @@ class Autopilot:
         self.commander = commander
         if commander is not None:
             commander.sweeps_supported = core.sweeps_supported
-        self.reference = commander if commander is not None else reference
+        # the Commander's navigator gives the setpoint FlightCore flies
+        self.reference = commander.navigator if commander is not None else reference
         # fcu.estimator.Estimator for sensor mode; None: one with the default configuration
         # is made when the first measurements arrive (the wire says which mode it is).
         self.estimator = estimator
@@ -169,7 +171,7 @@ class Autopilot:
             n, d = self.estimator.reset_delta
             if n != self._resets_seen:
                 if n > self._resets_seen:  # (fewer: the estimator was reset, no step)
-                    c.on_position_reset(pos_ned_to_zup(d))
+                    c.navigator.on_position_reset(pos_ned_to_zup(d))
                 self._resets_seen = n
         c.update(state, now_us * 1e-6, wall_s)
         request = c.take_sysid_request()
@@ -177,7 +179,7 @@ class Autopilot:
             self._sysid(request, now_us)
         frozen = c.adaptation_frozen
         self.core.set_adaptation_frozen(frozen)
-        cmd = self.core.step(state, now_us, c)
+        cmd = self.core.step(state, now_us, c.navigator)
         if c.sysid_active and not self.core.sweeps_pending(now_us):
             c.sysid_finished()
         self._override = c.motor_override()

@@ -1,14 +1,14 @@
-"""The Commander: the vehicle's state machine and the reference FlightCore flies (sans I/O,
-on sim time).
+"""The Commander: the vehicle's state machine, composing the navigator whose setpoint FlightCore
+flies (sans I/O, on sim time).
 
 Phases (``mode``): DISARMED -> (arm) IDLE on the ground -> TAKEOFF -> HOLD, MISSION, OFFBOARD,
 POSCTL, ALTCTL, RTL, LAND -> LANDED -> auto-disarm; what it reports (``nav_state``, as PX4's)
 is the mode selected, through the phases of that mode (modes.py). A point is reached when its
 segment is done and the vehicle is inside the acceptance radius. The Commander composes the
-land detector, the failsafe handler, the mission runner and the manual modes, and extends the
-Navigator (setpoints, speeds); each tick (``update``) detects landing, applies the failsafe
-action, and runs the current phase's handler. It is the Reference FlightCore
-flies (``sample(t_s)``), and tells the shell what to send the motors (``motor_override``,
+navigator (the setpoint, the speed limits: FlightCore flies ``navigator.sample(t_s)``), the
+land detector, the failsafe handler, the mission runner and the manual modes; each tick
+(``update``) detects landing, applies the failsafe action, and runs the current phase's
+handler. It tells the shell what to send the motors (``motor_override``,
 ``takeoff_ramp``), whether adaptation is frozen (disarmed, on or near the ground, not taken
 off yet) and the gripper channel. As PX4's TakeoffHandling (fcu.vehicle.takeoff), the motors
 spool up over COM_SPOOLUP_TIME after arming and ramp from idle over MPC_TKO_RAMP_T before a
@@ -31,7 +31,7 @@ from fcu.vehicle.land_detector import LandDetector
 from fcu.vehicle.manual import StickInput, Sticks
 from fcu.vehicle.manual_modes import ManualModes
 from fcu.vehicle.mission import LAND_BELOW_M, MissionItem, MissionRunner
-from fcu.vehicle.modes import GROUND_STATES, MANUAL_MODES, REFUSED, Mode
+from fcu.vehicle.modes import GROUND_STATES, MANUAL_MODES, NOT_KEPT_AFTER_DISARM, REFUSED, Mode
 from fcu.vehicle.navigator import Navigator
 from fcu.vehicle.offboard import OffboardInput
 from fcu.vehicle.results import Result
@@ -42,13 +42,34 @@ from fcu.vehicle.takeoff import TakeoffHandling, TakeoffState
 Vec3 = tuple[float, float, float]
 
 
-class Commander(Navigator):
-    """The vehicle flown from the ground: modes, commands, mission, failsafes and landing on
-    top of the Navigator's setpoints (same parameters)."""
+class Commander:
+    """The vehicle flown from the ground: modes, commands, mission, failsafes and landing,
+    composing the Navigator (``navigator``: the setpoint, the speed limits) it tells where to
+    go.
+
+    Parameters
+    ----------
+    cfg : CommanderConfig, optional
+        Limits, timeouts and failsafe actions; ``cfg`` is replaced whole (never mutated)
+        when a parameter changes.
+    ground_z_m : float
+        Height of the ground (zup, m).
+    log : callable, optional
+        Called with each text the vehicle reports ("fcu: ...").
+    """
 
     def __init__(self, cfg: CommanderConfig | None = None, ground_z_m: float = 0.0,
                  log: Callable[[str], None] | None = None) -> None:
-        super().__init__(cfg, ground_z_m, log)
+        self.navigator = Navigator(cfg, ground_z_m)
+        self.log = log or (lambda msg: None)
+        self.mode = Mode.DISARMED  # the internal phase flown now (LAND also in an RTL, IDLE on the ground)
+        self.nav_state = Mode.HOLD  # what PX4 would report (its vehicle_status.nav_state): see set_mode
+        self._nav_after_disarm = Mode.HOLD  # what nav_state returns to on disarming (PX4's UserModeIntention)
+        self.armed = False
+        self.gripper = 0.0  # +1 grab, -1 release, 0 nothing
+        self.events: list[tuple[str, object]] = []  # ("reached", seq), ("text", str), ("current", seq)
+        self.wall_s: float | None = None  # the wall clock at the last update (None: in process)
+        self.mode_since_s = 0.0  # sim time the current mode was entered
         self.offboard = OffboardInput()  # the last offboard setpoint
         self.gcs_heard = LinkTimer()  # the last ground-station heartbeat
         self._armed_mode: Mode | None = None  # OFFBOARD selected disarmed, flown on arming
@@ -63,6 +84,44 @@ class Commander(Navigator):
         self._takeoff = TakeoffHandling()  # the spool-up and take-off ramp (PX4's TakeoffHandling)
         self._sysid = SysIdRequests()
         self.sweeps_supported = True  # the vehicle tick says whether its FlightCore takes sweeps
+
+    # -- the vehicle's state, kept by the navigator -----------------------------------------
+    @property
+    def cfg(self) -> CommanderConfig:
+        return self.navigator.cfg
+
+    @cfg.setter
+    def cfg(self, cfg: CommanderConfig) -> None:
+        """A PARAM_SET's new config, between ticks: the navigator plans with it at once."""
+        self.navigator.cfg = cfg
+
+    @property
+    def t_s(self) -> float:
+        """Sim time of the last update (s)."""
+        return self.navigator.t_s
+
+    @property
+    def state(self):
+        """The vehicle's state at the last update (VehicleState, zup; None before the first)."""
+        return self.navigator.state
+
+    @property
+    def ground_z_m(self) -> float:
+        return self.navigator.ground_z_m
+
+    @property
+    def home_zup_m(self) -> Vec3:
+        """Where the vehicle armed (zup, m)."""
+        return self.navigator.home_zup_m
+
+    @home_zup_m.setter
+    def home_zup_m(self, p: Vec3) -> None:
+        self.navigator.home_zup_m = p
+
+    @property
+    def takeoff_held(self) -> bool:
+        """A mode that leaves the ground waits on the ground for the motors."""
+        return self.navigator.takeoff_held
 
     # -- state others read or set ------------------------------------------------------
     @property
@@ -160,9 +219,6 @@ class Commander(Navigator):
             return None
         return self._takeoff.ramp_fraction(self.t_s, self.cfg.takeoff_ramp_s)
 
-    def _holds_takeoff(self) -> bool:
-        return self._takeoff.state < TakeoffState.FLIGHT
-
     # -- the tick ------------------------------------------------------------------------
     def update(self, state, t_s: float, wall_s: float | None = None) -> None:
         """Before each control step: landed detection, failsafes, arrivals, timeouts.
@@ -177,15 +233,15 @@ class Commander(Navigator):
             The runner's wall clock (s, any origin), for the ground-link timeouts; None in
             process, where sim time alone counts.
         """
-        self.t_s, self.wall_s, self.state = t_s, wall_s, state
+        nav = self.navigator
+        nav.update(state, t_s)
+        self.wall_s = wall_s
         cfg = self.cfg
-        if self.takeoff_held:
-            self._ground_hold_ticks += 1
         st = self._takeoff.update(t_s, self.armed, self.takeoff_held, self.mode in GROUND_STATES, cfg.spoolup_s,
                                   cfg.takeoff_ramp_s)
         if self.takeoff_held and st == TakeoffState.FLIGHT:
-            self.release_ground_hold(t_s)
-        seg = self.segment
+            nav.release_ground_hold(t_s)
+        seg = nav.segment
         self._land.cfg = cfg
         climbing_modes = (Mode.TAKEOFF, Mode.MISSION, Mode.OFFBOARD, *MANUAL_MODES)
         climb_to = (seg.p1[2] if seg is not None and self.mode in climbing_modes and not self.takeoff_held
@@ -195,8 +251,7 @@ class Commander(Navigator):
         if self.takeoff_held:  # waiting on the ground for the motors: only losing the input calls it off
             self._on_held(state, t_s)
             return
-        if self._pending is not None and self.segment.done(t_s):
-            self.fly_to(*self._pending)
+        nav.follow_pending(t_s)
         handler = _MODE_HANDLERS.get(self.mode)
         if handler is not None:
             handler(self, state, t_s)
@@ -209,16 +264,15 @@ class Commander(Navigator):
             self._on_offboard(state, t_s)
         elif self.mode in MANUAL_MODES and self._manual.sticks.lost(t_s, self.wall_s, self.cfg.rc_loss_s):
             self.text("manual control lost on the ground: takeoff called off")
-            self.rest_on_ground()
+            self.navigator.rest_on_ground()
             self.set_mode(Mode.IDLE, nav_state=self.nav_state)
 
     def _arrived(self, state, t_s: float) -> bool:
-        seg = self.segment
-        return seg is not None and seg.done(t_s) and math.dist(state.pos_zup_m, seg.p1) < self.cfg.acceptance_m
+        return self.navigator.arrived(state, t_s)
 
     def _on_takeoff(self, state, t_s: float) -> None:
         if self._arrived(state, t_s):
-            self.hold_here()
+            self.navigator.hold_here()
             self.set_mode(Mode.HOLD)
 
     def _on_rtl(self, state, t_s: float) -> None:
@@ -233,22 +287,22 @@ class Commander(Navigator):
     def _on_landed(self, state, t_s: float) -> None:
         if self._manual.on_ground(self):
             return
-        if t_s - self._mode_since_s > self.cfg.disarm_after_land_s:
+        if t_s - self.mode_since_s > self.cfg.disarm_after_land_s:
             self.text("landed: auto-disarm")
-            self._disarm()
+            self.disarm()
 
     def _on_idle(self, state, t_s: float) -> None:
         if self._manual.on_ground(self):
             return
-        if t_s - self._mode_since_s > self.cfg.disarm_idle_s:
+        if t_s - self.mode_since_s > self.cfg.disarm_idle_s:
             self.text("no takeoff: auto-disarm")
-            self._disarm()
+            self.disarm()
 
     def _on_offboard(self, state, t_s: float) -> None:
         if self.offboard.lost(t_s, self.wall_s, self.cfg.offboard_timeout_s):
             self.text("offboard setpoints lost: hold")
             if self.landed:  # still on the ground: back to idle, as armed, in AUTO.LOITER
-                self.hold_here()
+                self.navigator.hold_here()
                 self.set_mode(Mode.IDLE, nav_state=Mode.HOLD)
             else:
                 self.hold()
@@ -258,6 +312,57 @@ class Commander(Navigator):
 
     def _on_mission(self, state, t_s: float) -> None:
         self._mission.on_tick(self, t_s, self._arrived(state, t_s))
+
+    # -- the mode, and what the vehicle reports ---------------------------------------------
+    def text(self, text: str) -> None:
+        """Report a text (to the log and, as an event, to the ground)."""
+        self.log(f"fcu: {text}")
+        self.events.append(("text", text))
+
+    def set_mode(self, mode: Mode, nav_state: Mode | None = None, why: str | None = None) -> None:
+        """Enter the internal phase ``mode``; the reported ``nav_state`` follows it unless
+        told otherwise (a phase of another mode: an RTL's descent, a mission's land item,
+        its end) or unless ``mode`` is a ground state (DISARMED, IDLE, LANDED), which PX4
+        never reports: it keeps the mode it was in (and on disarming, see ``disarm``).
+        Leaving the ground before the motors may take off holds the new mode's setpoint on
+        the ground (the navigator's ``hold_on_ground``). The log says the phase, and why."""
+        if nav_state is None and mode not in GROUND_STATES:
+            nav_state = mode
+        nav = self.navigator
+        if mode in GROUND_STATES:
+            nav.cancel_ground_hold()  # a take-off held on the ground was called off
+        elif (self.mode in GROUND_STATES and self.armed and not nav.takeoff_held
+              and self._takeoff.state < TakeoffState.FLIGHT):
+            nav.hold_on_ground()
+        if mode == self.mode and nav_state is not None and nav_state != self.nav_state:
+            self.text(f"{nav_state} selected ({mode})")
+        if nav_state is not None:
+            self.nav_state = nav_state
+            if nav_state not in NOT_KEPT_AFTER_DISARM:
+                self._nav_after_disarm = nav_state
+        if mode != self.mode:
+            self.text(f"mode {self.mode} -> {mode}{f' ({why})' if why else ''}")
+            self.mode = mode
+            self.mode_since_s = self.t_s
+
+    def disarm(self) -> None:
+        """Motors off, now (an auto-disarm, a termination); the reported mode goes back to the
+        last one not preventing arming (PX4's UserModeIntention::onDisarm): after an RTL or a
+        landing, the mode before it."""
+        self.armed = False
+        self.set_mode(Mode.DISARMED, nav_state=self._nav_after_disarm)
+
+    def change_speed(self, speed_type: int, speed_mps: float) -> Result:
+        """MAV_CMD_DO_CHANGE_SPEED (the navigator's speed limits, fcu.vehicle.speeds): param1
+        0/1 horizontal, 2 climb, 3 descent; param2 m/s, -1 no change, -2 the parameter's."""
+        result, text = self.navigator.change_speed(speed_type, speed_mps)
+        if text is not None:
+            self.text(text)
+        return result
+
+    def reset_overrides(self) -> None:
+        """Forget DO_CHANGE_SPEED's overrides: the parameters' speeds apply again."""
+        self.navigator.reset_overrides()
 
     # -- failsafes ------------------------------------------------------------------------
     def gcs_heartbeat(self, t_s: float, wall_s: float | None = None) -> None:
@@ -287,7 +392,7 @@ class Commander(Navigator):
             self._takeoff.arm(self.t_s)
             if self.state is not None:
                 self.home_zup_m = self.state.pos_zup_m
-            self.hold_here()
+            self.navigator.hold_here()
             self.set_mode(Mode.IDLE)
             pending, self._armed_mode = self._armed_mode, None
             if pending == Mode.OFFBOARD:
@@ -298,7 +403,7 @@ class Commander(Navigator):
         if not self.landed and not force:
             self.text("disarm refused: in the air")
             return Result.DENIED
-        self._disarm()
+        self.disarm()
         return Result.ACCEPTED
 
     def takeoff(self, alt_rel_m: float | None = None) -> Result:
@@ -312,11 +417,12 @@ class Commander(Navigator):
         if not lo <= alt <= hi:
             self.text(f"takeoff altitude {alt:g} m out of [{lo:g}, {hi:g}]")
             return Result.DENIED
-        p, _ = self.setpoint_now()
+        nav = self.navigator
+        p, _ = nav.setpoint_now()
         if self.outside_fence((p[0], p[1], self.ground_z_m + alt)):
             self.text("takeoff refused: above the geofence")
             return Result.DENIED
-        self.fly_to((p[0], p[1], self.ground_z_m + alt), speed=self.climb_mps)
+        nav.fly_to((p[0], p[1], self.ground_z_m + alt), speed=nav.climb_mps)
         self.set_mode(Mode.TAKEOFF)
         return Result.ACCEPTED
 
@@ -356,8 +462,9 @@ class Commander(Navigator):
     def descend(self, nav_state: Mode | None = None, why: str | None = None) -> None:
         """Down where the setpoint is, at the landing speed: the LAND phase (of AUTO.LAND, or
         of ``nav_state``: an RTL's descent)."""
-        p, _ = self.setpoint_now()
-        self.fly_to((p[0], p[1], self.ground_z_m - LAND_BELOW_M), speed=self.land_mps)
+        nav = self.navigator
+        p, _ = nav.setpoint_now()
+        nav.fly_to((p[0], p[1], self.ground_z_m - LAND_BELOW_M), speed=nav.land_mps)
         self.set_mode(Mode.LAND, nav_state=nav_state, why=why)
 
     def descend_blind(self) -> None:
@@ -392,9 +499,9 @@ class Commander(Navigator):
     def rtl(self) -> Result:
         if not self.armed or self.landed:
             return Result.DENIED
-        h = self.home_zup_m
-        p, _ = self.setpoint_now()
-        self.fly_to((h[0], h[1], max(p[2], self.ground_z_m + self.cfg.rtl_alt_m)))
+        h, nav = self.home_zup_m, self.navigator
+        p, _ = nav.setpoint_now()
+        nav.fly_to((h[0], h[1], max(p[2], self.ground_z_m + self.cfg.rtl_alt_m)))
         self.set_mode(Mode.RTL)
         return Result.ACCEPTED
 
@@ -404,12 +511,12 @@ class Commander(Navigator):
         self._armed_mode = None
         if not self.armed or self.landed:
             if self.mode in (Mode.OFFBOARD, *MANUAL_MODES) or self.takeoff_held:
-                self.hold_here()
+                self.navigator.hold_here()
                 self.set_mode(Mode.IDLE, nav_state=Mode.HOLD)
             elif self.mode in GROUND_STATES:
                 self.set_mode(self.mode, nav_state=Mode.HOLD)
             return Result.ACCEPTED
-        self.hold_here()
+        self.navigator.hold_here()
         self.set_mode(Mode.HOLD)
         return Result.ACCEPTED
 
@@ -425,7 +532,7 @@ class Commander(Navigator):
         if self.outside_fence(target):
             self.text("goto refused: outside the geofence")
             return Result.DENIED
-        self.fly_to(target, yaw, speed)
+        self.navigator.fly_to(target, yaw, speed)
         self.set_mode(Mode.HOLD)
         return Result.ACCEPTED
 
@@ -454,7 +561,8 @@ class Commander(Navigator):
 
     def offboard_velocity(self, vel_zup_mps: Vec3, yaw: float | None, wall_s: float | None = None) -> None:
         """A velocity setpoint (m/s, zup), capped at the speed and climb limits."""
-        self.offboard.velocity(vel_zup_mps, yaw, self.t_s, wall_s, self.speed_mps, self.climb_mps)
+        nav = self.navigator
+        self.offboard.velocity(vel_zup_mps, yaw, self.t_s, wall_s, nav.speed_mps, nav.climb_mps)
         if self.mode == Mode.OFFBOARD:
             self._follow_offboard()
 
@@ -463,15 +571,15 @@ class Commander(Navigator):
         would restart from rest every time and never arrive); a velocity target steers the
         VelocityFollower, started from the setpoint's own state."""
         kind, target, yaw = self.offboard.target
+        nav = self.navigator
         if kind == "vel":
-            if not isinstance(self.segment, VelocityFollower):
-                self._pending = None
-                self.segment = VelocityFollower(self.setpoint_state(), self.t_s)
-            self.segment.command(target, yaw)
+            if not isinstance(nav.segment, VelocityFollower):
+                nav.follow(VelocityFollower(nav.setpoint_state(), self.t_s))
+            nav.segment.command(target, yaw)
             return
-        goal = self._pending[0] if self._pending is not None else self.segment.p1 if self.segment else None
+        goal = nav.pending[0] if nav.pending is not None else nav.segment.p1 if nav.segment else None
         if goal is None or math.dist(goal, target) > 0.02:
-            self.fly_to(target, yaw)
+            nav.fly_to(target, yaw)
 
     def start_offboard(self) -> Result:
         """OFFBOARD once setpoints stream (COM_OF_LOSS_T), as PX4: in the air, armed on the
@@ -485,7 +593,7 @@ class Commander(Navigator):
             self.set_mode(self.mode, nav_state=Mode.OFFBOARD)
             return Result.ACCEPTED
         self.set_mode(Mode.OFFBOARD)
-        self.hold_here()
+        self.navigator.hold_here()
         self._follow_offboard()
         return Result.ACCEPTED
 

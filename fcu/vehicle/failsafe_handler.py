@@ -21,6 +21,7 @@ from fcu.vehicle.failsafe import (
 )
 from fcu.vehicle.geofence import fence_enabled, pull_inside
 from fcu.vehicle.modes import GROUND_STATES, Mode
+from fcu.vehicle.navigator import Navigator
 from fcu.vehicle.results import Result
 from fcu.vehicle.setpoints import Setpoint, far_stop_point, stop_segment
 
@@ -33,21 +34,19 @@ class FailsafeVehicle(Protocol):
     cfg: CommanderConfig
     mode: Mode
     armed: bool
-    t_s: float
     wall_s: float | None
-    home_zup_m: Vec3
-    segment: object
-    _pending: tuple | None
+    navigator: Navigator
     gcs_heard: LinkTimer
+    position_valid: bool
+
+    @property
+    def t_s(self) -> float: ...
+
+    @property
+    def home_zup_m(self) -> Vec3: ...
 
     @property
     def landed(self) -> bool: ...
-
-    def setpoint_state(self): ...
-
-    def setpoint_now(self) -> tuple[Vec3, float]: ...
-
-    def _limits(self): ...
 
     def outside_fence(self, p: Vec3, margin_m: float = 0.0) -> bool: ...
 
@@ -55,7 +54,7 @@ class FailsafeVehicle(Protocol):
 
     def text(self, text: str) -> None: ...
 
-    def _disarm(self) -> None: ...
+    def disarm(self) -> None: ...
 
     def hold(self) -> Result: ...
 
@@ -102,10 +101,11 @@ class FailsafeHandler:
     def _fence_flags(self, v: FailsafeVehicle, state) -> dict[str, bool]:
         """Predictive, as PX4's GF_PREDICT: a breach is ahead when braking now would only
         stop outside; near the fence the stop is planned exactly (and kept, for the hold)."""
-        now = v.setpoint_state()
+        nav = v.navigator
+        now = nav.setpoint_state()
         hold = None
         if v.outside_fence(far_stop_point(now, v.cfg.accel_mps2)):
-            hold = stop_segment(now, v.t_s, v._limits())
+            hold = stop_segment(now, v.t_s, nav.limits())
         stop = hold.p1 if hold is not None else state.pos_zup_m
         self._fence_stop = (hold, stop)
         breached = v.outside_fence(state.pos_zup_m)
@@ -137,12 +137,13 @@ class FailsafeHandler:
     def _apply(self, v: FailsafeVehicle, action: Action, reason: FailsafeReason | None) -> None:
         if action == Action.TERMINATE:
             v.text("flight termination: motors off")
-            v._disarm()
+            v.disarm()
         elif reason == FailsafeReason.GEOFENCE and action == Action.HOLD:
-            hold, stop = self._fence_stop or (None, v.setpoint_now()[0])
-            v.segment = hold if hold is not None else stop_segment(v.setpoint_state(), v.t_s,
-                                                                  v._limits())  # stops at the fence ...
-            v._pending = (pull_inside(v.cfg, v.home_zup_m, stop, 0.5), None, None)  # ... settles inside
+            nav = v.navigator
+            hold, stop = self._fence_stop or (None, nav.setpoint_now()[0])
+            nav.segment = hold if hold is not None else stop_segment(nav.setpoint_state(), v.t_s,
+                                                                    nav.limits())  # stops at the fence ...
+            nav.pending = (pull_inside(v.cfg, v.home_zup_m, stop, 0.5), None, None)  # ... settles inside
             v.set_mode(Mode.HOLD)
         elif reason == FailsafeReason.GCS_LINK_LOST and v.mode in (Mode.RTL, Mode.LAND):
             pass  # already on the way down

@@ -30,6 +30,7 @@ from fcu.vehicle.manual import (
     position_command,
 )
 from fcu.vehicle.modes import MANUAL_MODES, Mode
+from fcu.vehicle.navigator import Navigator
 from fcu.vehicle.results import Result
 
 Vec3 = tuple[float, float, float]
@@ -43,23 +44,19 @@ class ManualVehicle(Protocol):
     mode: Mode
     nav_state: Mode
     armed: bool
-    t_s: float
     wall_s: float | None
-    state: object
-    segment: object
-    _pending: tuple | None
+    navigator: Navigator
+
+    @property
+    def t_s(self) -> float: ...
+
+    @property
+    def state(self): ...
 
     @property
     def landed(self) -> bool: ...
 
-    @property
-    def climb_mps(self) -> float: ...
-
     def landed_for_s(self) -> float: ...
-
-    def setpoint_state(self): ...
-
-    def rest_on_ground(self) -> None: ...
 
     def set_mode(self, mode: Mode, nav_state: Mode | None = None, why: str | None = None) -> None: ...
 
@@ -106,7 +103,7 @@ class ManualModes:
             if v.mode in (Mode.IDLE, Mode.LANDED):
                 v.set_mode(v.mode, nav_state=mode)
             else:  # taking off (TAKEOFF, OFFBOARD, a manual takeoff) but still on the ground
-                v.rest_on_ground()
+                v.navigator.rest_on_ground()
                 v.set_mode(Mode.IDLE, nav_state=mode)
             return Result.ACCEPTED
         if mode != v.mode:
@@ -115,13 +112,14 @@ class ManualModes:
 
     def _fly(self, v: ManualVehicle, mode: Mode, why: str | None = None) -> None:
         """Steer a new setpoint from the sticks, from where the setpoint is now."""
-        now = v.setpoint_state()
-        v._pending = None
-        v.segment = PositionSetpoint(now, v.t_s) if mode == Mode.POSCTL else AltitudeSetpoint(now, v.t_s)
-        if isinstance(v.segment, PositionSetpoint):
-            v.segment.command(now.vel_zup_mps, None)
+        nav = v.navigator
+        now = nav.setpoint_state()
+        seg = PositionSetpoint(now, v.t_s) if mode == Mode.POSCTL else AltitudeSetpoint(now, v.t_s)
+        nav.follow(seg)
+        if isinstance(seg, PositionSetpoint):
+            seg.command(now.vel_zup_mps, None)
         elif v.state is not None:
-            v.segment.track(v.state.pos_zup_m, v.state.vel_zup_mps)
+            seg.track(v.state.pos_zup_m, v.state.vel_zup_mps)
         self._steered_t_s = v.t_s
         v.set_mode(mode, why=why)
 
@@ -146,17 +144,18 @@ class ManualModes:
             {LinkLossAction.RTL: v.rtl, LinkLossAction.LAND: v.land}.get(action, v.hold)()
             return
         st = self.sticks.sticks or Sticks()
-        seg = v.segment
+        nav = v.navigator
+        seg = nav.segment
         if isinstance(seg, PositionSetpoint):
-            vel, yaw_rate = position_command(st, seg.y[0], cfg, v.climb_mps)
+            vel, yaw_rate = position_command(st, seg.y[0], cfg, nav.climb_mps)
             climbing = vel[2] > 0.0
             seg.steer(vel, yaw_rate, t_s, cfg.accel_mps2, self._steered_t_s)
         else:
             seg.track(state.pos_zup_m, state.vel_zup_mps)
-            acc, vz, yaw_rate = altitude_command(st, seg.yaw_zup_rad, cfg, v.climb_mps)
+            acc, vz, yaw_rate = altitude_command(st, seg.yaw_zup_rad, cfg, nav.climb_mps)
             climbing = vz > 0.0
             seg.command(acc, vz, seg.yaw_zup_rad + yaw_rate * YAW_LEAD_S)
         self._steered_t_s = t_s
         if v.landed and not climbing and v.landed_for_s() > cfg.land_confirm_s:
-            v.rest_on_ground()
+            nav.rest_on_ground()
             v.set_mode(Mode.LANDED, why="touched down")  # still POSCTL/ALTCTL: COM_DISARM_LAND disarms

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from fcu.vehicle.modes import Mode
+from fcu.vehicle.navigator import Navigator
 from fcu.vehicle.results import Result
 
 Vec3 = tuple[float, float, float]
@@ -71,17 +72,13 @@ class MissionVehicle(Protocol):
     events: list
     mode: Mode
     armed: bool
-    ground_z_m: float
+    navigator: Navigator
+
+    @property
+    def ground_z_m(self) -> float: ...
 
     @property
     def landed(self) -> bool: ...
-
-    @property
-    def climb_mps(self) -> float: ...
-
-    def setpoint_now(self) -> tuple[Vec3, float]: ...
-
-    def fly_to(self, target: Vec3, yaw: float | None = None, speed: float | None = None) -> None: ...
 
     def rtl(self) -> Result: ...
 
@@ -179,19 +176,20 @@ class MissionRunner:
             if it.command == DO_LAND_START:  # a marker: where MAV_CMD_DO_LAND_START jumps to
                 self.advance(nav)
                 continue
+            n = nav.navigator
             if it.command == NAV_TAKEOFF:
                 if nav.landed or nav.mode == Mode.IDLE:
-                    p, _ = nav.setpoint_now()
-                    nav.fly_to((p[0], p[1], it.pos_zup_m[2]), speed=nav.climb_mps)
+                    p, _ = n.setpoint_now()
+                    n.fly_to((p[0], p[1], it.pos_zup_m[2]), speed=n.climb_mps)
                 else:
-                    nav.fly_to(it.pos_zup_m)
+                    n.fly_to(it.pos_zup_m)
             elif it.command in (NAV_WAYPOINT, NAV_LOITER_TIME):
-                nav.fly_to(it.pos_zup_m, it.params[3])
+                n.fly_to(it.pos_zup_m, it.params[3])
             elif it.command == NAV_RETURN_TO_LAUNCH:
                 nav.rtl()
             elif it.command == NAV_LAND:
-                p = it.pos_zup_m if it.pos_zup_m is not None else nav.setpoint_now()[0]
-                nav.fly_to((p[0], p[1], nav.ground_z_m - LAND_BELOW_M), speed=None)
+                p = it.pos_zup_m if it.pos_zup_m is not None else n.setpoint_now()[0]
+                n.fly_to((p[0], p[1], nav.ground_z_m - LAND_BELOW_M), speed=None)
                 nav.set_mode(Mode.LAND, nav_state=Mode.MISSION, why="mission land item")  # PX4: AUTO.MISSION
             return
         nav.text("mission complete")

@@ -28,7 +28,7 @@ def _target_alt_m(commander) -> float:
     """Where the take-off climbs to (zup m): the pending target while the motors spool up,
     else the leg's end."""
     pending = getattr(commander, "_pending", None)
-    return pending[0][2] if pending else commander.segment.p1[2]
+    return pending[0][2] if pending else commander.navigator.segment.p1[2]
 
 
 def _armed(link_commander=None):
@@ -68,15 +68,15 @@ CASES = [
     ("takeoff disarmed", M.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, NAN, NAN, NAN, NAN), False, DEN,
      lambda c: not c.armed),
     # DO_CHANGE_SPEED: capped at each parameter's top, refused for a non-finite speed
-    ("speed 100 m/s", M.MAV_CMD_DO_CHANGE_SPEED, (1, 100), False, ACC, lambda c: c.speed_mps == SPEED_MAX_MPS),
-    ("climb 15 m/s", M.MAV_CMD_DO_CHANGE_SPEED, (2, 15), False, ACC, lambda c: c.climb_mps == CLIMB_MAX_MPS),
-    ("descent 15 m/s", M.MAV_CMD_DO_CHANGE_SPEED, (3, 15), False, ACC, lambda c: c.land_mps == DESCENT_MAX_MPS),
+    ("speed 100 m/s", M.MAV_CMD_DO_CHANGE_SPEED, (1, 100), False, ACC, lambda c: c.navigator.speed_mps == SPEED_MAX_MPS),
+    ("climb 15 m/s", M.MAV_CMD_DO_CHANGE_SPEED, (2, 15), False, ACC, lambda c: c.navigator.climb_mps == CLIMB_MAX_MPS),
+    ("descent 15 m/s", M.MAV_CMD_DO_CHANGE_SPEED, (3, 15), False, ACC, lambda c: c.navigator.land_mps == DESCENT_MAX_MPS),
     ("descent 5 m/s: the boundary", M.MAV_CMD_DO_CHANGE_SPEED, (3, 5), False, ACC,
-     lambda c: c.land_mps == DESCENT_MAX_MPS),
-    ("speed NaN", M.MAV_CMD_DO_CHANGE_SPEED, (1, NAN), False, DEN, lambda c: c.speed_mps == c.cfg.speed_mps),
-    ("speed +inf", M.MAV_CMD_DO_CHANGE_SPEED, (1, INF), False, DEN, lambda c: c.speed_mps == c.cfg.speed_mps),
-    ("speed -inf", M.MAV_CMD_DO_CHANGE_SPEED, (1, -INF), False, DEN, lambda c: c.speed_mps == c.cfg.speed_mps),
-    ("speed type 7", M.MAV_CMD_DO_CHANGE_SPEED, (7, 3), False, DEN, lambda c: c.speed_mps == c.cfg.speed_mps),
+     lambda c: c.navigator.land_mps == DESCENT_MAX_MPS),
+    ("speed NaN", M.MAV_CMD_DO_CHANGE_SPEED, (1, NAN), False, DEN, lambda c: c.navigator.speed_mps == c.cfg.speed_mps),
+    ("speed +inf", M.MAV_CMD_DO_CHANGE_SPEED, (1, INF), False, DEN, lambda c: c.navigator.speed_mps == c.cfg.speed_mps),
+    ("speed -inf", M.MAV_CMD_DO_CHANGE_SPEED, (1, -INF), False, DEN, lambda c: c.navigator.speed_mps == c.cfg.speed_mps),
+    ("speed type 7", M.MAV_CMD_DO_CHANGE_SPEED, (7, 3), False, DEN, lambda c: c.navigator.speed_mps == c.cfg.speed_mps),
     # DO_GRIPPER: param2 0 release, 1 grab, else refused
     ("gripper NaN", M.MAV_CMD_DO_GRIPPER, (1, NAN), True, DEN, None),
     ("gripper 2", M.MAV_CMD_DO_GRIPPER, (1, 2), True, DEN, None),

@@ -91,38 +91,38 @@ def test_mis_takeoff_alt_is_checked_against_the_one_takeoff_range():
 def test_change_speed_overrides_the_cruise_speed_until_reset():
     # GIVEN MPC_XY_CRUISE 2 m/s
     c = Commander()
-    assert c.speed_mps == 2.0
+    assert c.navigator.speed_mps == 2.0
     # WHEN DO_CHANGE_SPEED ground speed 4 m/s THEN it applies
-    assert c.change_speed(1, 4.0) == Result.ACCEPTED and c.speed_mps == 4.0
+    assert c.change_speed(1, 4.0) == Result.ACCEPTED and c.navigator.speed_mps == 4.0
     # -1 is no change, and accepted
-    assert c.change_speed(1, -1.0) == Result.ACCEPTED and c.speed_mps == 4.0
+    assert c.change_speed(1, -1.0) == Result.ACCEPTED and c.navigator.speed_mps == 4.0
     # the parameter changing does not undo an override ...
     c.cfg = dataclasses.replace(c.cfg, speed_mps=3.0)
-    assert c.speed_mps == 4.0
+    assert c.navigator.speed_mps == 4.0
     # ... -2 returns to the parameter, which is live
-    assert c.change_speed(0, -2.0) == Result.ACCEPTED and c.speed_mps == 3.0
+    assert c.change_speed(0, -2.0) == Result.ACCEPTED and c.navigator.speed_mps == 3.0
     c.cfg = dataclasses.replace(c.cfg, speed_mps=2.5)
-    assert c.speed_mps == 2.5
+    assert c.navigator.speed_mps == 2.5
 
 
 def test_change_speed_refuses_below_the_floor_and_caps_at_the_ceiling():
     c = Commander()
     for bad in (0.05, 0.0, -3.0, math.nan, math.inf):
         assert c.change_speed(1, bad) == Result.DENIED
-    assert c.speed_mps == 2.0
-    assert c.change_speed(1, 0.1) == Result.ACCEPTED and c.speed_mps == 0.1
-    assert c.change_speed(1, 40.0) == Result.ACCEPTED and c.speed_mps == 15.0
+    assert c.navigator.speed_mps == 2.0
+    assert c.change_speed(1, 0.1) == Result.ACCEPTED and c.navigator.speed_mps == 0.1
+    assert c.change_speed(1, 40.0) == Result.ACCEPTED and c.navigator.speed_mps == 15.0
     with pytest.raises(AttributeError):
-        c.speed_mps = 3.0  # read-only: change_speed is the way
+        c.navigator.speed_mps = 3.0  # read-only: change_speed is the way
 
 
 def test_change_speed_types_climb_and_descent_set_their_own_limit():
     c = Commander()
     assert c.change_speed(2, 2.5) == Result.ACCEPTED
     assert c.change_speed(3, 0.4) == Result.ACCEPTED
-    assert (c.speed_mps, c.climb_mps, c.land_mps) == (2.0, 2.5, 0.4)
-    assert c.change_speed(2, -2.0) == Result.ACCEPTED and c.climb_mps == c.cfg.climb_mps
+    assert (c.navigator.speed_mps, c.navigator.climb_mps, c.navigator.land_mps) == (2.0, 2.5, 0.4)
+    assert c.change_speed(2, -2.0) == Result.ACCEPTED and c.navigator.climb_mps == c.cfg.climb_mps
     assert c.change_speed(4, 1.0) == Result.DENIED and c.change_speed(math.nan, 1.0) == Result.DENIED
     c.change_speed(1, 5.0)
     c.reset_overrides()
-    assert (c.speed_mps, c.climb_mps, c.land_mps) == (c.cfg.speed_mps, c.cfg.climb_mps, c.cfg.land_mps)
+    assert (c.navigator.speed_mps, c.navigator.climb_mps, c.navigator.land_mps) == (c.cfg.speed_mps, c.cfg.climb_mps, c.cfg.land_mps)

@@ -178,7 +178,7 @@ def test_the_commander_descends_blind_and_goes_back_to_its_mode(mode):
     c.update(air, 0.2)
     # THEN it descends where it is, reported as AUTO.LAND (PX4's Descend), and says why
     assert c.mode == Mode.LAND and c.nav_state == Mode.LAND and c.failsafe == "position lost"
-    target = c._pending[0] if c._pending is not None else c.segment.p1  # (an RTL brakes first)
+    target = c.navigator.pending[0] if c.navigator.pending is not None else c.navigator.segment.p1  # (an RTL brakes first)
     assert target[2] < 0.0
     texts = [e for k, e in c.events if k == "text"]
     assert any("position lost" in t for t in texts)

@@ -116,10 +116,10 @@ def test_command_int_reposition_in_a_relative_frame_is_above_home():
     # WHEN it is sent 10 m above home in MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
     # THEN it is accepted, and the target is 10 m above home
     assert reposition(M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 10.0) == M.MAV_RESULT_ACCEPTED
-    assert commander.segment.p1[2] == pytest.approx(10.0, abs=1e-6)
+    assert commander.navigator.segment.p1[2] == pytest.approx(10.0, abs=1e-6)
     # and the same altitude as AMSL in MAV_FRAME_GLOBAL_INT is the same point
     assert reposition(M.MAV_FRAME_GLOBAL_INT, DEFAULT_HOME[2] + 12.0) == M.MAV_RESULT_ACCEPTED
-    assert commander.segment.p1[2] == pytest.approx(12.0, abs=1e-3)
+    assert commander.navigator.segment.p1[2] == pytest.approx(12.0, abs=1e-3)
 
 
 # -- 3. mission altitudes by frame ----------------------------------------------------------
@@ -291,20 +291,20 @@ def test_do_change_speed_follows_its_definition_and_storage_reset_clears_it():
     cruise = commander.cfg.speed_mps
     # WHEN a ground speed of 1e-12 m/s is asked: refused (below the floor), nothing sticks
     assert gcs.command(M.MAV_CMD_DO_CHANGE_SPEED, 1, 1e-12) == M.MAV_RESULT_DENIED
-    assert commander.speed_mps == cruise
+    assert commander.navigator.speed_mps == cruise
     # a climb speed never sets the horizontal one
     assert gcs.command(M.MAV_CMD_DO_CHANGE_SPEED, 2, 0.5) == M.MAV_RESULT_ACCEPTED
-    assert commander.speed_mps == cruise
+    assert commander.navigator.speed_mps == cruise
     # -1: no change; a ground speed sticks; -2: back to the default
     assert gcs.command(M.MAV_CMD_DO_CHANGE_SPEED, 1, 3.0) == M.MAV_RESULT_ACCEPTED
     assert gcs.command(M.MAV_CMD_DO_CHANGE_SPEED, 1, -1) == M.MAV_RESULT_ACCEPTED
-    assert commander.speed_mps == 3.0
+    assert commander.navigator.speed_mps == 3.0
     assert gcs.command(M.MAV_CMD_DO_CHANGE_SPEED, 1, -2) == M.MAV_RESULT_ACCEPTED
-    assert commander.speed_mps == cruise
+    assert commander.navigator.speed_mps == cruise
     # THEN MPC_XY_CRUISE stays live, and PREFLIGHT_STORAGE 2 clears an override
     assert gcs.command(M.MAV_CMD_DO_CHANGE_SPEED, 1, 4.0) == M.MAV_RESULT_ACCEPTED
     assert gcs.command(M.MAV_CMD_PREFLIGHT_STORAGE, 2) == M.MAV_RESULT_ACCEPTED
-    assert commander.speed_mps == cruise
+    assert commander.navigator.speed_mps == cruise
     assert isinstance(commander.cfg, CommanderConfig)
 
 

@@ -37,25 +37,25 @@ def test_commander_land_while_braking_comes_down_within_a_few_centimetres_of_whe
     c = Commander()
     c.update(S((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)), 0.0)
     assert c.arm(True) == "ACCEPTED"
-    c.fly_to((0.0, 0.0, 2.5))
+    c.navigator.fly_to((0.0, 0.0, 2.5))
     c.set_mode("HOLD")
     t = 0.0
     for _ in range(200):  # climb
         t += 0.05
-        sp = c.sample(t)
+        sp = c.navigator.sample(t)
         c.update(S(sp.pos_zup_m, sp.vel_zup_mps), t)
-    c.fly_to((4.0, 0.0, 3.0), speed=2.0)
-    t_end = t + c.segment.duration_s
+    c.navigator.fly_to((4.0, 0.0, 3.0), speed=2.0)
+    t_end = t + c.navigator.segment.duration_s
     while t < t_end - 0.7:
         t += 0.01
-        sp = c.sample(t)
+        sp = c.navigator.sample(t)
         c.update(S(sp.pos_zup_m, sp.vel_zup_mps), t)
     stop_x = sp.pos_zup_m[0]
     assert c.land() == "ACCEPTED"
     peak = 0.0
     for _ in range(4000):  # 40 s: the brake, then the descent to the ground
         t += 0.01
-        sp = c.sample(t)
+        sp = c.navigator.sample(t)
         c.update(S(sp.pos_zup_m, sp.vel_zup_mps), t)
         peak = max(peak, abs(sp.pos_zup_m[0] - stop_x), abs(sp.pos_zup_m[1]))
         if sp.pos_zup_m[2] < 0.05:

@@ -72,7 +72,7 @@ def test_do_land_start_continues_the_mission_from_its_landing_sequence():
                  MissionItem(2, NAV_WAYPOINT, (1.0, 1.0, 2.0), (0.0, 0.0, 0.0, math.nan))]
     assert c.land_start() == "ACCEPTED"
     assert c.mode == MISSION and c.current == 2
-    goal = c._pending[0] if c._pending is not None else c.segment.p1  # straight there, or stop first
+    goal = c.navigator.pending[0] if c.navigator.pending is not None else c.navigator.segment.p1  # straight there, or stop first
     assert goal == pytest.approx((1.0, 1.0, 2.0))
 
 
@@ -81,7 +81,7 @@ def test_do_land_start_without_a_landing_sequence_lands_here():
     _in_air(c, (3.0, 0.0, 2.0))
     assert c.land_start() == "ACCEPTED"
     assert c.mode == LAND
-    assert c.segment.p1[:2] == pytest.approx((3.0, 0.0), abs=1e-6)
+    assert c.navigator.segment.p1[:2] == pytest.approx((3.0, 0.0), abs=1e-6)
     c2 = Commander()
     c2.update(_state(), 0.0)
     assert c2.land_start() == "DENIED"  # on the ground
@@ -98,7 +98,7 @@ def test_offboard_on_the_ground_once_setpoints_stream_then_flies_them():
     # as PX4, the take-off waits for the spool-up (COM_SPOOLUP_TIME) and the ramp (MPC_TKO_RAMP_T)
     assert c.takeoff_held and c.motor_override() == (0.0,) * 4
     c.offboard_setpoint((0.0, 0.0, 5.0), 0.0)
-    assert c.segment.p1 == pytest.approx((0.0, 0.0, 5.0))
+    assert c.navigator.segment.p1 == pytest.approx((0.0, 0.0, 5.0))
     for k in range(1, 42):  # the stream goes on, every 0.1 s
         c.offboard_setpoint((0.0, 0.0, 5.0), 0.0)
         c.update(_state(), 0.1 * k)

@@ -140,7 +140,7 @@ def _track(link, commander, gcs, t0_s: float, t1_s: float, dt_s: float = 0.02) -
     while t < t1_s:
         if round(t / dt_s) % round(1.0 / dt_s) == 0:
             commander.gcs_heartbeat(t)
-        f = commander.sample(t)
+        f = commander.navigator.sample(t)
         pos = (f.pos_zup_m[0], f.pos_zup_m[1], max(0.0, f.pos_zup_m[2]))
         vel = f.vel_zup_mps if f.pos_zup_m[2] > 0 else (0.0, 0.0, 0.0)
         commander.update(_state(pos, vel), t)
@@ -204,7 +204,7 @@ def _fly_reading_heartbeats(link, commander, t0_s: float, t1_s: float, dt_s: flo
     while t < t1_s:
         if round(t / dt_s) % round(1.0 / dt_s) == 0:
             commander.gcs_heartbeat(t)
-        f = commander.sample(t)
+        f = commander.navigator.sample(t)
         pos = (f.pos_zup_m[0], f.pos_zup_m[1], max(0.0, f.pos_zup_m[2]))
         vel = f.vel_zup_mps if f.pos_zup_m[2] > 0 else (0.0, 0.0, 0.0)
         commander.update(_state(pos, vel), t)

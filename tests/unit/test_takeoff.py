@@ -67,7 +67,7 @@ def _hold_then_ramp(c: Commander, t_ask: float) -> dict:
     for k in range(601):
         t = round(t_ask + 0.01 * k, 6)
         c.update(_state(), t)
-        log[round(t - 1.0, 2)] = (c.sample(t).pos_zup_m[2], c.motor_override(), c.takeoff_ramp(), c.landed,
+        log[round(t - 1.0, 2)] = (c.navigator.sample(t).pos_zup_m[2], c.motor_override(), c.takeoff_ramp(), c.landed,
                                   c.adaptation_frozen, c.takeoff_state)
     return log
 
@@ -128,7 +128,7 @@ def test_offboard_selected_disarmed_waits_for_the_spoolup_after_arming():
         t = round(1.0 + 0.01 * k, 6)
         c.offboard_setpoint((0.0, 0.0, 2.0), 0.0)  # the stream goes on
         c.update(_state(), t)
-        log[round(t - 1.0, 2)] = (c.sample(t).pos_zup_m[2], c.motor_override(), c.takeoff_ramp(), c.landed,
+        log[round(t - 1.0, 2)] = (c.navigator.sample(t).pos_zup_m[2], c.motor_override(), c.takeoff_ramp(), c.landed,
                                   c.adaptation_frozen, c.takeoff_state)
     _check_waits_for_spoolup_and_ramp(log, 0.0)
 
@@ -160,7 +160,7 @@ def test_hold_during_the_ramp_calls_the_takeoff_off():
     assert c.select_mode(Mode.HOLD) == "ACCEPTED"
     c.update(_state(), 3.11)
     assert c.mode == Mode.IDLE and c.takeoff_state == TakeoffState.READY_FOR_TAKEOFF
-    assert c.motor_override() == (IDLE_N,) * 4 and c.sample(3.11).pos_zup_m == pytest.approx(GROUND)
+    assert c.motor_override() == (IDLE_N,) * 4 and c.navigator.sample(3.11).pos_zup_m == pytest.approx(GROUND)
 
 
 def test_zero_spoolup_and_ramp_times_are_the_old_behaviour():
@@ -173,10 +173,10 @@ def test_zero_spoolup_and_ramp_times_are_the_old_behaviour():
     c.update(_state(), 1.001)
     assert c.motor_override() == (IDLE_N,) * 4 and c.takeoff_state == TakeoffState.READY_FOR_TAKEOFF
     assert c.takeoff(2.0) == "ACCEPTED"
-    t0 = c.segment.t0_s
+    t0 = c.navigator.segment.t0_s
     c.update(_state(), 1.002)
     assert c.takeoff_state == TakeoffState.FLIGHT and c.motor_override() is None and c.takeoff_ramp() is None
-    assert not c.landed and c.segment.t0_s == t0 == 1.001
+    assert not c.landed and c.navigator.segment.t0_s == t0 == 1.001
 
 
 # -- flown on the demo's airframe ---------------------------------------------------------

@@ -54,19 +54,19 @@ def test_segment_from_rest_is_the_degree_9_smoothstep():
 
 def test_replanning_mid_segment_continues_every_derivative():
     c = Commander()
-    c.armed, c.mode, c.t_s = True, HOLD, 0.0
-    c.fly_to((3.0, 0.0, 2.0), yaw=0.5)
+    c.armed, c.mode, c.navigator.t_s = True, HOLD, 0.0
+    c.navigator.fly_to((3.0, 0.0, 2.0), yaw=0.5)
     for t, target in ((0.8, (0.0, 3.0, 2.5)), (1.3, (-1.0, -1.0, 1.0))):
-        before = _derivs(c.segment.sample(t))
-        c.t_s = t
-        c.fly_to(target, yaw=-0.3)
-        np.testing.assert_allclose(_derivs(c.segment.sample(t)), before, atol=1e-9)
-    c.t_s = 2.0
-    before = _derivs(c.segment.sample(2.0))
+        before = _derivs(c.navigator.segment.sample(t))
+        c.navigator.t_s = t
+        c.navigator.fly_to(target, yaw=-0.3)
+        np.testing.assert_allclose(_derivs(c.navigator.segment.sample(t)), before, atol=1e-9)
+    c.navigator.t_s = 2.0
+    before = _derivs(c.navigator.segment.sample(2.0))
     c.hold()
-    np.testing.assert_allclose(_derivs(c.segment.sample(2.0)), before, atol=1e-9)
-    end = c.segment.t0_s + c.segment.duration_s
-    assert np.abs(_derivs(c.segment.sample(end - 1e-9))[3:15]).max() < 1e-4
+    np.testing.assert_allclose(_derivs(c.navigator.segment.sample(2.0)), before, atol=1e-9)
+    end = c.navigator.segment.t0_s + c.navigator.segment.duration_s
+    assert np.abs(_derivs(c.navigator.segment.sample(end - 1e-9))[3:15]).max() < 1e-4
 
 
 def _fly(script, until_s):
@@ -138,7 +138,7 @@ def test_land_on_the_ground_in_a_flying_mode_is_accepted_and_disarms():
             c.arm(True)
             c.takeoff(1.5)
         if abs(t - 10.0) < 5e-4:
-            c.fly_to((0.0, 0.0, -0.05), speed=0.7)  # down onto the ground, still in HOLD
+            c.navigator.fly_to((0.0, 0.0, -0.05), speed=0.7)  # down onto the ground, still in HOLD
         if abs(t - 16.0) < 5e-4:
             seen["before"] = (c.mode, c.landed, c.armed)
             seen["land"] = c.land()
@@ -152,13 +152,13 @@ def test_land_on_the_ground_in_a_flying_mode_is_accepted_and_disarms():
 def test_a_position_reset_steps_the_setpoint_with_it_then_joins_the_plan():
     # GIVEN a leg to (3, 0, 2) under way; WHEN the estimate is reset by (1, -2, 0) mid-leg
     c = Commander()
-    c.armed, c.mode, c.t_s = True, HOLD, 0.0
-    c.fly_to((3.0, 0.0, 2.0))
-    plan = c.segment
-    c.t_s = 1.0
-    before = c.setpoint_state()
-    c.on_position_reset((1.0, -2.0, 0.0))
-    after = c.setpoint_state()
+    c.armed, c.mode, c.navigator.t_s = True, HOLD, 0.0
+    c.navigator.fly_to((3.0, 0.0, 2.0))
+    plan = c.navigator.segment
+    c.navigator.t_s = 1.0
+    before = c.navigator.setpoint_state()
+    c.navigator.on_position_reset((1.0, -2.0, 0.0))
+    after = c.navigator.setpoint_state()
     # THEN the setpoint took the same step, its derivatives did not (nothing steps against
     # the estimate in what the laws see) ...
     np.testing.assert_allclose(np.subtract(after.pos_zup_m, before.pos_zup_m), (1.0, -2.0, 0.0), atol=1e-9)
@@ -166,24 +166,24 @@ def test_a_position_reset_steps_the_setpoint_with_it_then_joins_the_plan():
     np.testing.assert_allclose(after.acc_zup_mps2, before.acc_zup_mps2, atol=1e-9)
     # ... it converges back onto the plan smoothly, within the limits, and ends at its target
     t = np.arange(1.0, 12.0, 0.001)
-    p = np.array([c.segment.sample(x).pos_zup_m for x in t])
+    p = np.array([c.navigator.segment.sample(x).pos_zup_m for x in t])
     dev = np.linalg.norm(p - np.array([plan.sample(x).pos_zup_m for x in t]), axis=1)
     assert np.all(np.diff(dev[:-1]) <= 1e-9)  # the offset only shrinks
     assert np.abs(np.diff(p, axis=0)).max() < 0.005  # m per ms: no step after the reset's
-    assert c.segment.p1 == (3.0, 0.0, 2.0) and c.segment.done(12.0)
-    assert c.segment.sample(12.0).pos_zup_m == pytest.approx((3.0, 0.0, 2.0))
+    assert c.navigator.segment.p1 == (3.0, 0.0, 2.0) and c.navigator.segment.done(12.0)
+    assert c.navigator.segment.sample(12.0).pos_zup_m == pytest.approx((3.0, 0.0, 2.0))
     # ... and a followed setpoint (offboard velocity) keeps the step
-    c.segment = VelocityFollower(c.setpoint_state(), c.t_s)
-    p0 = c.setpoint_state().pos_zup_m
-    c.on_position_reset((0.0, 0.5, 0.0))
-    assert c.setpoint_state().pos_zup_m[1] == pytest.approx(p0[1] + 0.5)
+    c.navigator.segment = VelocityFollower(c.navigator.setpoint_state(), c.t_s)
+    p0 = c.navigator.setpoint_state().pos_zup_m
+    c.navigator.on_position_reset((0.0, 0.5, 0.0))
+    assert c.navigator.setpoint_state().pos_zup_m[1] == pytest.approx(p0[1] + 0.5)
 
 
 def test_a_long_leg_cruises_at_the_speed_limit_and_stays_smooth():
     c = Commander()
-    c.armed, c.mode, c.t_s = True, HOLD, 5.0
-    c.fly_to((10.0, 0.0, 3.0), yaw=1.0, speed=3.0)
-    path = c.segment
+    c.armed, c.mode, c.navigator.t_s = True, HOLD, 5.0
+    c.navigator.fly_to((10.0, 0.0, 3.0), yaw=1.0, speed=3.0)
+    path = c.navigator.segment
     assert isinstance(path, Path)
     t = np.arange(5.0, 5.0 + path.duration_s + 0.5, 1e-3)
     f = np.array([_derivs(path.sample(x)) for x in t])
@@ -204,19 +204,19 @@ def test_a_long_leg_cruises_at_the_speed_limit_and_stays_smooth():
 
 def test_offboard_velocity_follows_smoothly_and_a_hold_brakes():
     c = Commander()
-    c.armed, c.mode, c.t_s = True, HOLD, 0.0
-    c.state = None
+    c.armed, c.mode, c.navigator.t_s = True, HOLD, 0.0
+    c.navigator.state = None
     c.offboard_setpoint((0.0, 0.0, 2.0), 0.0)
     assert c.start_offboard() == "ACCEPTED"
     rows = []
     for k in range(1, 12001):
         t = k * 1e-3
-        c.t_s = t
+        c.navigator.t_s = t
         if t < 8.0:
             c.offboard_velocity((5.0, 0.0, -3.0), 0.5)  # capped at 2 m/s and the 1 m/s climb
         elif abs(t - 8.0) < 5e-4:
             assert c.hold() == "ACCEPTED"
-        rows.append(_derivs(c.sample(t)))
+        rows.append(_derivs(c.navigator.sample(t)))
     f = np.array(rows)
     assert f[7000, 3] == pytest.approx(2.0, abs=0.01) and f[7000, 5] == pytest.approx(-1.0, abs=0.01)
     assert f[7000, 15] == pytest.approx(0.5, abs=0.01)
@@ -226,8 +226,8 @@ def test_offboard_velocity_follows_smoothly_and_a_hold_brakes():
 
 def test_targets_beyond_range_are_refused_whatever_the_fence():
     c = Commander()
-    c.armed, c.mode, c.t_s = True, HOLD, 0.0
-    c.segment = Segment((0.0, 0.0, 2.0), (0.0, 0.0, 2.0), 0.0, 0.0, 0.0, 1e-3)
+    c.armed, c.mode, c.navigator.t_s = True, HOLD, 0.0
+    c.navigator.segment = Segment((0.0, 0.0, 2.0), (0.0, 0.0, 2.0), 0.0, 0.0, 0.0, 1e-3)
     for far in ((0.0, 0.0, 1e30), (6000.0, 0.0, 2.0), (0.0, 0.0, -200.0), (math.inf, 0.0, 2.0)):
         assert c.goto(far) == "DENIED"
         assert c.offboard_setpoint(far, None) is False
@@ -293,14 +293,14 @@ def test_a_mission_change_speed_item_overrides_the_speed_as_the_command_does():
     from fcu.vehicle import DO_CHANGE_SPEED, NAV_WAYPOINT, MissionItem
 
     c = Commander()
-    c.armed, c.mode, c.t_s = True, HOLD, 0.0
+    c.armed, c.mode, c.navigator.t_s = True, HOLD, 0.0
     c.mission = [MissionItem(0, DO_CHANGE_SPEED, None, (1.0, 3.0, -1.0, 0.0)),
                  MissionItem(1, DO_CHANGE_SPEED, None, (2.0, 0.5, -1.0, 0.0)),
                  MissionItem(2, NAV_WAYPOINT, (20.0, 0.0, 0.0), (0.0, 0.0, 0.0, math.nan))]
     assert c.start_mission() == "ACCEPTED"
-    assert (c.speed_mps, c.climb_mps, c.current) == (3.0, 0.5, 2)
-    assert isinstance(c.segment, Path)
-    assert c.segment.peaks()[0] == pytest.approx(3.0, rel=1e-6)  # the leg cruises at the new speed
+    assert (c.navigator.speed_mps, c.navigator.climb_mps, c.current) == (3.0, 0.5, 2)
+    assert isinstance(c.navigator.segment, Path)
+    assert c.navigator.segment.peaks()[0] == pytest.approx(3.0, rel=1e-6)  # the leg cruises at the new speed
 
 
 def test_the_land_detector_waits_for_a_climbing_takeoff():

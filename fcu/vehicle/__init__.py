@@ -5,15 +5,20 @@
 - ``config``: CommanderConfig (frozen, checked), its enums (LinkLossAction, FenceAction,
   StickInputMode) and TAKEOFF_ALT_RANGE_M
 - ``setpoints``: Segment, Path, VelocityFollower and the leg planning
-- ``mission``: MissionItem, the mission commands, MissionRunner
+- ``navigator``: Navigator, the setpoint flown, the legs to the next one, the speed limits
+- ``flight_mode``: what a flight mode is (on_enter, on_tick) and what it may use of the vehicle
+- ``mode_takeoff``, ``mode_hold``, ``mode_mission``, ``mode_rtl``, ``mode_land``,
+  ``mode_offboard``, ``mode_manual``: one flight mode each (TAKEOFF, HOLD, MISSION, RTL,
+  LAND, OFFBOARD, POSCTL/ALTCTL); ``mode_ground``: the ground states IDLE and LANDED
+- ``mission``: MissionItem, the mission commands, MISSION_CURRENT's state
 - ``failsafe``: LinkTimer and the pure Failsafe (Action by precedence)
 - ``failsafe_handler``: FailsafeHandler, the failsafe's flags gathered and its action applied
 - ``land_detector``: LandDetector
 - ``takeoff``: TakeoffHandling, the motors' spool-up after arming and the take-off ramp
 - ``geofence``: the target limits (MAX_RANGE_M, ALT_RANGE_M) and the fence
 - ``manual``: the sticks, their laws and the POSCTL / ALTCTL setpoints
-- ``manual_modes``: ManualModes, POSCTL and ALTCTL as modes (selection, manual takeoff, landing)
-- ``commander``: Commander, composing them; its ``mode`` is the internal phase, its
+- ``commander``: Commander, composing the navigator, the failsafe handler, the land
+  detector, the take-off handling and the modes; its ``mode`` is the internal phase, its
   ``nav_state`` the mode reported (PX4's vehicle_status.nav_state)
 """
 
@@ -39,9 +44,10 @@ from fcu.vehicle.mission import (
     NAV_TAKEOFF,
     NAV_WAYPOINT,
     MissionItem,
-    MissionRunner,
 )
+from fcu.vehicle.mode_mission import MissionMode
 from fcu.vehicle.modes import PX4_MODE, Mode, mode_from_px4, px4_custom_mode, px4_main_sub
+from fcu.vehicle.navigator import Navigator
 from fcu.vehicle.results import Result
 from fcu.vehicle.setpoints import (
     PEAK_ACC,
@@ -69,6 +75,6 @@ __all__ = [
     "PX4_MODE", "RAMP_ACC", "RAMP_JERK", "RTL", "SPEED_MAX_MPS", "SPEED_MIN_MPS", "TAKEOFF", "TAKEOFF_ALT_RANGE_M", "Action",
     "Commander", "CommanderConfig", "Failsafe", "FailsafeFlags", "FailsafeReason", "FenceAction", "FlatOutput",
     "LandDetector", "LinkLossAction", "StickInputMode",
-    "LinkTimer", "MissionItem", "MissionRunner", "Mode", "Path", "Result", "Segment", "Vec3", "VelocityFollower",
+    "LinkTimer", "MissionItem", "MissionMode", "Mode", "Navigator", "Path", "Result", "Segment", "Vec3", "VelocityFollower",
     "mode_from_px4", "px4_custom_mode", "px4_main_sub", "reachable",
 ]

@@ -1,41 +1,48 @@
-"""The Commander: the vehicle's state machine, composing the navigator whose setpoint FlightCore
-flies (sans I/O, on sim time).
+"""The Commander: the vehicle's state machine (as PX4's commander: arming, the mode, the
+failsafes), composing the navigator whose setpoint FlightCore flies, the land detector, the
+failsafe handler, the take-off handling and one object per flight mode (sans I/O, on sim
+time).
 
 Phases (``mode``): DISARMED -> (arm) IDLE on the ground -> TAKEOFF -> HOLD, MISSION, OFFBOARD,
 POSCTL, ALTCTL, RTL, LAND -> LANDED -> auto-disarm; what it reports (``nav_state``, as PX4's)
-is the mode selected, through the phases of that mode (modes.py). A point is reached when its
-segment is done and the vehicle is inside the acceptance radius. The Commander composes the
-navigator (the setpoint, the speed limits: FlightCore flies ``navigator.sample(t_s)``), the
-land detector, the failsafe handler, the mission runner and the manual modes; each tick
-(``update``) detects landing, applies the failsafe action, and runs the current phase's
-handler. It tells the shell what to send the motors (``motor_override``,
-``takeoff_ramp``), whether adaptation is frozen (disarmed, on or near the ground, not taken
-off yet) and the gripper channel. As PX4's TakeoffHandling (fcu.vehicle.takeoff), the motors
-spool up over COM_SPOOLUP_TIME after arming and ramp from idle over MPC_TKO_RAMP_T before a
-take-off's climb: a mode that leaves the ground (TAKEOFF, MISSION, OFFBOARD, a stick
-take-off) selected meanwhile is accepted at once and its setpoint waits on the ground
-(``takeoff_held``) until then.
+is the mode selected, through the phases of that mode (modes.py). Each mode is its own
+module (flight_mode.py: ``on_enter`` when a command selects it, ``on_tick`` each tick in it):
+mode_takeoff, mode_hold, mode_mission, mode_rtl, mode_land, mode_offboard, mode_manual, and
+mode_ground for IDLE and LANDED. Each tick (``update``) the Commander advances the take-off
+handling, detects landing, applies the failsafe action (failsafe_handler), and runs the
+current mode's ``on_tick``. FlightCore flies ``navigator.sample(t_s)``; the Commander tells
+the shell what to send the motors (``motor_override``, ``takeoff_ramp``), whether adaptation
+is frozen (disarmed, on or near the ground, not taken off yet) and the gripper channel. As
+PX4's TakeoffHandling (fcu.vehicle.takeoff), the motors spool up over COM_SPOOLUP_TIME after
+arming and ramp from idle over MPC_TKO_RAMP_T before a take-off's climb: a mode that leaves
+the ground (TAKEOFF, MISSION, OFFBOARD, a stick take-off) selected meanwhile is accepted at
+once and its setpoint waits on the ground (``takeoff_held``) until then.
 Positions are zup (m) relative to the origin of the sim; yaw zup (rad).
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 
-from fcu.vehicle.config import TAKEOFF_ALT_RANGE_M, CommanderConfig
+from fcu.vehicle.config import CommanderConfig
 from fcu.vehicle.failsafe import FailsafeReason, LinkTimer
 from fcu.vehicle.failsafe_handler import FailsafeHandler
-from fcu.vehicle.geofence import LIMITS_TEXT, outside_fence, reachable
+from fcu.vehicle.flight_mode import FlightMode
+from fcu.vehicle.geofence import outside_fence, reachable
 from fcu.vehicle.land_detector import LandDetector
 from fcu.vehicle.manual import StickInput, Sticks
-from fcu.vehicle.manual_modes import ManualModes
-from fcu.vehicle.mission import LAND_BELOW_M, MissionItem, MissionRunner
+from fcu.vehicle.mission import MissionItem
+from fcu.vehicle.mode_ground import GroundState
+from fcu.vehicle.mode_hold import HoldMode
+from fcu.vehicle.mode_land import LandMode, descend
+from fcu.vehicle.mode_manual import ManualMode
+from fcu.vehicle.mode_mission import MissionMode
+from fcu.vehicle.mode_offboard import OffboardMode
+from fcu.vehicle.mode_rtl import RtlMode
+from fcu.vehicle.mode_takeoff import TakeoffMode
 from fcu.vehicle.modes import GROUND_STATES, MANUAL_MODES, NOT_KEPT_AFTER_DISARM, REFUSED, Mode
 from fcu.vehicle.navigator import Navigator
-from fcu.vehicle.offboard import OffboardInput
 from fcu.vehicle.results import Result
-from fcu.vehicle.setpoints import VelocityFollower
 from fcu.vehicle.sysid import SysIdRequest, SysIdRequests
 from fcu.vehicle.takeoff import TakeoffHandling, TakeoffState
 
@@ -43,9 +50,9 @@ Vec3 = tuple[float, float, float]
 
 
 class Commander:
-    """The vehicle flown from the ground: modes, commands, mission, failsafes and landing,
-    composing the Navigator (``navigator``: the setpoint, the speed limits) it tells where to
-    go.
+    """The vehicle flown from the ground: arming, mode selection, failsafes and landing,
+    composing the Navigator (``navigator``: the setpoint, the speed limits) and the flight
+    modes that tell it where to go.
 
     Parameters
     ----------
@@ -70,20 +77,27 @@ class Commander:
         self.events: list[tuple[str, object]] = []  # ("reached", seq), ("text", str), ("current", seq)
         self.wall_s: float | None = None  # the wall clock at the last update (None: in process)
         self.mode_since_s = 0.0  # sim time the current mode was entered
-        self.offboard = OffboardInput()  # the last offboard setpoint
         self.gcs_heard = LinkTimer()  # the last ground-station heartbeat
-        self._armed_mode: Mode | None = None  # OFFBOARD selected disarmed, flown on arming
-        self._mission = MissionRunner()
-        self._land = LandDetector(self.cfg)
-        self._failsafes = FailsafeHandler(self.cfg)
         # the estimator's horizontal position is valid (the vehicle tick sets it each period;
         # the exact state always is): without it the vehicle descends blind (failsafe.py)
         self.position_valid = True
-        self._intended: tuple[Mode, Mode] | None = None  # (mode, nav_state) a blind descent interrupted
-        self._manual = ManualModes()
-        self._takeoff = TakeoffHandling()  # the spool-up and take-off ramp (PX4's TakeoffHandling)
-        self._sysid = SysIdRequests()
         self.sweeps_supported = True  # the vehicle tick says whether its FlightCore takes sweeps
+        self._armed_mode: Mode | None = None  # OFFBOARD selected disarmed, flown on arming
+        self._intended: tuple[Mode, Mode] | None = None  # (mode, nav_state) a blind descent interrupted
+        self._land_detector = LandDetector(self.cfg)
+        self._failsafes = FailsafeHandler(self.cfg)
+        self._takeoff_handling = TakeoffHandling()  # the spool-up and take-off ramp (PX4's TakeoffHandling)
+        self._sysid = SysIdRequests()
+        # the flight modes, one object each (those with an input or a progress keep it)
+        self._takeoff_mode, self._hold_mode, self._rtl_mode = TakeoffMode(), HoldMode(), RtlMode()
+        self._mission_mode, self._offboard_mode, self._manual_mode = MissionMode(), OffboardMode(), ManualMode()
+        self._land_mode = LandMode(self._mission_mode)
+        self._modes: dict[Mode, FlightMode] = {
+            Mode.TAKEOFF: self._takeoff_mode, Mode.HOLD: self._hold_mode, Mode.MISSION: self._mission_mode,
+            Mode.RTL: self._rtl_mode, Mode.LAND: self._land_mode, Mode.OFFBOARD: self._offboard_mode,
+            Mode.POSCTL: self._manual_mode, Mode.ALTCTL: self._manual_mode,
+            Mode.IDLE: GroundState(Mode.IDLE, self._manual_mode),
+            Mode.LANDED: GroundState(Mode.LANDED, self._manual_mode)}
 
     # -- the vehicle's state, kept by the navigator -----------------------------------------
     @property
@@ -126,25 +140,25 @@ class Commander:
     # -- state others read or set ------------------------------------------------------
     @property
     def mission(self) -> list[MissionItem]:
-        return self._mission.items
+        return self._mission_mode.items
 
     @mission.setter
     def mission(self, items: list[MissionItem]) -> None:
-        self._mission.items = items
+        self._mission_mode.items = items
 
     @property
-    def mission_runner(self) -> MissionRunner:
-        """The mission's runner (read-only use: the last item reached, finished)."""
-        return self._mission
+    def mission_runner(self) -> MissionMode:
+        """The mission mode (read-only use: the last item reached, finished)."""
+        return self._mission_mode
 
     @property
     def current(self) -> int:
         """The current mission item's index."""
-        return self._mission.current
+        return self._mission_mode.current
 
     @current.setter
     def current(self, seq: int) -> None:
-        self._mission.current = seq
+        self._mission_mode.current = seq
 
     @property
     def failsafe(self) -> FailsafeReason | None:
@@ -158,16 +172,16 @@ class Commander:
     @property
     def sticks(self) -> StickInput:
         """The last MANUAL_CONTROL (sticks, source, when)."""
-        return self._manual.sticks
+        return self._manual_mode.sticks
 
     # -- outputs to the shell --------------------------------------------------------
     @property
     def landed(self) -> bool:
-        return self._land.landed
+        return self._land_detector.landed
 
     def landed_for_s(self) -> float:
         """How long the land detector has said landed (s; 0 in the air)."""
-        return self._land.landed_for_s(self.t_s)
+        return self._land_detector.landed_for_s(self.t_s)
 
     @property
     def ready_to_arm(self) -> bool:
@@ -179,7 +193,7 @@ class Commander:
     @property
     def takeoff_state(self) -> TakeoffState:
         """Where the spool-up and take-off are (fcu.vehicle.takeoff)."""
-        return self._takeoff.state
+        return self._takeoff_handling.state
 
     def near_ground(self) -> bool:
         """Within the land detector's height band above the ground (cfg.land_alt_max_m)."""
@@ -193,7 +207,7 @@ class Commander:
         law would take for a lighter vehicle. PX4's hover-thrust estimator likewise runs only
         once the vehicle has been 1 m up, since "the landed flag of the land detector does
         not guarantee that the vehicle does not touch the ground anymore"."""
-        return (not self.armed or self.landed or self._takeoff.state < TakeoffState.FLIGHT
+        return (not self.armed or self.landed or self._takeoff_handling.state < TakeoffState.FLIGHT
                 or self.near_ground())
 
     def motor_override(self) -> tuple[float, float, float, float] | None:
@@ -202,9 +216,9 @@ class Commander:
         during the take-off ramp (``takeoff_ramp``)."""
         if not self.armed:
             return (0.0, 0.0, 0.0, 0.0)
-        st, idle = self._takeoff.state, self.cfg.idle_thrust_n
+        st, idle = self._takeoff_handling.state, self.cfg.idle_thrust_n
         if st == TakeoffState.SPOOLUP:
-            return (idle * self._takeoff.spoolup_fraction(self.t_s, self.cfg.spoolup_s),) * 4
+            return (idle * self._takeoff_handling.spoolup_fraction(self.t_s, self.cfg.spoolup_s),) * 4
         if st == TakeoffState.RAMPUP:
             return None
         if st < TakeoffState.FLIGHT or self.mode in (Mode.IDLE, Mode.LANDED):
@@ -217,11 +231,12 @@ class Commander:
         otherwise."""
         if not self.armed:
             return None
-        return self._takeoff.ramp_fraction(self.t_s, self.cfg.takeoff_ramp_s)
+        return self._takeoff_handling.ramp_fraction(self.t_s, self.cfg.takeoff_ramp_s)
 
     # -- the tick ------------------------------------------------------------------------
     def update(self, state, t_s: float, wall_s: float | None = None) -> None:
-        """Before each control step: landed detection, failsafes, arrivals, timeouts.
+        """Before each control step: the take-off handling, landed detection, failsafes, then
+        the current mode's tick (arrivals, timeouts).
 
         Parameters
         ----------
@@ -237,81 +252,33 @@ class Commander:
         nav.update(state, t_s)
         self.wall_s = wall_s
         cfg = self.cfg
-        st = self._takeoff.update(t_s, self.armed, self.takeoff_held, self.mode in GROUND_STATES, cfg.spoolup_s,
-                                  cfg.takeoff_ramp_s)
+        st = self._takeoff_handling.update(t_s, self.armed, self.takeoff_held, self.mode in GROUND_STATES,
+                                           cfg.spoolup_s, cfg.takeoff_ramp_s)
         if self.takeoff_held and st == TakeoffState.FLIGHT:
             nav.release_ground_hold(t_s)
         seg = nav.segment
-        self._land.cfg = cfg
+        self._land_detector.cfg = cfg
         climbing_modes = (Mode.TAKEOFF, Mode.MISSION, Mode.OFFBOARD, *MANUAL_MODES)
         climb_to = (seg.p1[2] if seg is not None and self.mode in climbing_modes and not self.takeoff_held
                     else None)
-        self._land.update(t_s, state.pos_zup_m[2], state.vel_zup_mps[2], self.ground_z_m, climb_to)
+        self._land_detector.update(t_s, state.pos_zup_m[2], state.vel_zup_mps[2], self.ground_z_m, climb_to)
         self._failsafes.check(self, state, t_s)
         if self.takeoff_held:  # waiting on the ground for the motors: only losing the input calls it off
-            self._on_held(state, t_s)
+            self._tick_held(state, t_s)
             return
         nav.follow_pending(t_s)
-        handler = _MODE_HANDLERS.get(self.mode)
-        if handler is not None:
-            handler(self, state, t_s)
+        mode = self._modes.get(self.mode)
+        if mode is not None:
+            mode.on_tick(self, state, t_s)
         self._sysid.on_tick(self)
 
-    def _on_held(self, state, t_s: float) -> None:
+    def _tick_held(self, state, t_s: float) -> None:
         """A take-off waiting for the spool-up or the ramp: the offboard stream or the sticks
         lost meanwhile call it off (back to idle on the ground, as when they are lost there)."""
         if self.mode == Mode.OFFBOARD:
-            self._on_offboard(state, t_s)
-        elif self.mode in MANUAL_MODES and self._manual.sticks.lost(t_s, self.wall_s, self.cfg.rc_loss_s):
-            self.text("manual control lost on the ground: takeoff called off")
-            self.navigator.rest_on_ground()
-            self.set_mode(Mode.IDLE, nav_state=self.nav_state)
-
-    def _arrived(self, state, t_s: float) -> bool:
-        return self.navigator.arrived(state, t_s)
-
-    def _on_takeoff(self, state, t_s: float) -> None:
-        if self._arrived(state, t_s):
-            self.navigator.hold_here()
-            self.set_mode(Mode.HOLD)
-
-    def _on_rtl(self, state, t_s: float) -> None:
-        if self._arrived(state, t_s):
-            self.descend(nav_state=Mode.RTL, why="RTL descent")  # PX4 stays in AUTO.RTL
-
-    def _on_land(self, state, t_s: float) -> None:
-        if self.landed and self._land.landed_for_s(t_s) > self.cfg.land_confirm_s:
-            self.set_mode(Mode.LANDED)
-            self._mission.on_landed(self)
-
-    def _on_landed(self, state, t_s: float) -> None:
-        if self._manual.on_ground(self):
-            return
-        if t_s - self.mode_since_s > self.cfg.disarm_after_land_s:
-            self.text("landed: auto-disarm")
-            self.disarm()
-
-    def _on_idle(self, state, t_s: float) -> None:
-        if self._manual.on_ground(self):
-            return
-        if t_s - self.mode_since_s > self.cfg.disarm_idle_s:
-            self.text("no takeoff: auto-disarm")
-            self.disarm()
-
-    def _on_offboard(self, state, t_s: float) -> None:
-        if self.offboard.lost(t_s, self.wall_s, self.cfg.offboard_timeout_s):
-            self.text("offboard setpoints lost: hold")
-            if self.landed:  # still on the ground: back to idle, as armed, in AUTO.LOITER
-                self.navigator.hold_here()
-                self.set_mode(Mode.IDLE, nav_state=Mode.HOLD)
-            else:
-                self.hold()
-
-    def _on_manual(self, state, t_s: float) -> None:
-        self._manual.on_tick(self, state, t_s)
-
-    def _on_mission(self, state, t_s: float) -> None:
-        self._mission.on_tick(self, t_s, self._arrived(state, t_s))
+            self._offboard_mode.on_tick(self, state, t_s)
+        elif self.mode in MANUAL_MODES:
+            self._manual_mode.on_held(self, t_s)
 
     # -- the mode, and what the vehicle reports ---------------------------------------------
     def text(self, text: str) -> None:
@@ -332,7 +299,7 @@ class Commander:
         if mode in GROUND_STATES:
             nav.cancel_ground_hold()  # a take-off held on the ground was called off
         elif (self.mode in GROUND_STATES and self.armed and not nav.takeoff_held
-              and self._takeoff.state < TakeoffState.FLIGHT):
+              and self._takeoff_handling.state < TakeoffState.FLIGHT):
             nav.hold_on_ground()
         if mode == self.mode and nav_state is not None and nav_state != self.nav_state:
             self.text(f"{nav_state} selected ({mode})")
@@ -351,6 +318,11 @@ class Commander:
         landing, the mode before it."""
         self.armed = False
         self.set_mode(Mode.DISARMED, nav_state=self._nav_after_disarm)
+
+    def select_on_arming(self, mode: Mode) -> None:
+        """``mode`` (OFFBOARD) selected disarmed: reported now, flown once armed."""
+        self._armed_mode = mode
+        self.set_mode(self.mode, nav_state=mode)
 
     def change_speed(self, speed_type: int, speed_mps: float) -> Result:
         """MAV_CMD_DO_CHANGE_SPEED (the navigator's speed limits, fcu.vehicle.speeds): param1
@@ -378,95 +350,6 @@ class Commander:
         """True if p (zup, m) is within MAX_RANGE_M and ALT_RANGE_M of home."""
         return reachable(self.home_zup_m, p)
 
-    # -- commands --------------------------------------------------------------------------
-    def arm(self, arm: bool, force: bool = False) -> Result:
-        if arm:
-            if self.armed:
-                return Result.ACCEPTED
-            if not self.ready_to_arm:  # even forced: there is nothing to fly on
-                self.text("Arming denied: no vehicle state yet (sim not stepping, or estimator not initialised)")
-                return Result.TEMPORARILY_REJECTED
-            if not self.landed and not force:
-                return Result.TEMPORARILY_REJECTED
-            self.armed = True
-            self._takeoff.arm(self.t_s)
-            if self.state is not None:
-                self.home_zup_m = self.state.pos_zup_m
-            self.navigator.hold_here()
-            self.set_mode(Mode.IDLE)
-            pending, self._armed_mode = self._armed_mode, None
-            if pending == Mode.OFFBOARD:
-                self.start_offboard()
-            return Result.ACCEPTED
-        if not self.armed:
-            return Result.ACCEPTED
-        if not self.landed and not force:
-            self.text("disarm refused: in the air")
-            return Result.DENIED
-        self.disarm()
-        return Result.ACCEPTED
-
-    def takeoff(self, alt_rel_m: float | None = None) -> Result:
-        """Climb to alt_rel_m above the ground (m; None or NaN: MIS_TAKEOFF_ALT)."""
-        if not self.armed:
-            return Result.DENIED
-        if self.mode not in (Mode.IDLE, Mode.LANDED, Mode.HOLD):
-            return Result.TEMPORARILY_REJECTED
-        alt = alt_rel_m if alt_rel_m is not None and math.isfinite(alt_rel_m) else self.cfg.takeoff_alt_m
-        lo, hi = TAKEOFF_ALT_RANGE_M
-        if not lo <= alt <= hi:
-            self.text(f"takeoff altitude {alt:g} m out of [{lo:g}, {hi:g}]")
-            return Result.DENIED
-        nav = self.navigator
-        p, _ = nav.setpoint_now()
-        if self.outside_fence((p[0], p[1], self.ground_z_m + alt)):
-            self.text("takeoff refused: above the geofence")
-            return Result.DENIED
-        nav.fly_to((p[0], p[1], self.ground_z_m + alt), speed=nav.climb_mps)
-        self.set_mode(Mode.TAKEOFF)
-        return Result.ACCEPTED
-
-    def start_sysid(self, axes: tuple[str, ...] | None = None) -> Result:
-        """System-identification sweeps on ``axes`` in turn (None: the configured axis,
-        QS_SID_AXIS), shaped by the QS_SID_* parameters; armed and in the air only."""
-        return self._sysid.start(self, axes, self.sweeps_supported)
-
-    def stop_sysid(self) -> Result:
-        return self._sysid.stop(self)
-
-    @property
-    def sysid_active(self) -> bool:
-        """Sweeps were started and have not finished or been stopped."""
-        return self._sysid.active
-
-    def take_sysid_request(self) -> SysIdRequest | None:
-        """The sweep request for the vehicle tick to hand to FlightCore (once), or None."""
-        return self._sysid.take()
-
-    def sysid_finished(self) -> None:
-        """The vehicle tick saw the last sweep end."""
-        self._sysid.finished(self)
-
-    def land(self) -> Result:
-        """AUTO.LAND where it is. On the ground and armed, accepted as PX4 does: idle or
-        landed already, nothing changes (its auto-disarm follows); in a flying mode that
-        ended on the ground (a hold the blind descent brought down) it lands there, and the
-        land detector's LANDED and auto-disarm follow."""
-        if not self.armed:
-            return Result.DENIED
-        if self.landed and self.mode in GROUND_STATES:
-            return Result.ACCEPTED
-        self.descend()
-        return Result.ACCEPTED
-
-    def descend(self, nav_state: Mode | None = None, why: str | None = None) -> None:
-        """Down where the setpoint is, at the landing speed: the LAND phase (of AUTO.LAND, or
-        of ``nav_state``: an RTL's descent)."""
-        nav = self.navigator
-        p, _ = nav.setpoint_now()
-        nav.fly_to((p[0], p[1], self.ground_z_m - LAND_BELOW_M), speed=nav.land_mps)
-        self.set_mode(Mode.LAND, nav_state=nav_state, why=why)
-
     def descend_blind(self) -> None:
         """The position is lost: down where it is at the landing speed, reported as AUTO.LAND
         (PX4's Descend), remembering what it was doing. It holds the horizontal estimate it
@@ -474,7 +357,7 @@ class Commander:
         if self._intended is None:
             self._intended = (self.mode, self.nav_state)
         self.text("position lost: descend")
-        self.descend(nav_state=Mode.LAND, why="position lost")
+        descend(self, nav_state=Mode.LAND, why="position lost")
 
     def resume_intended(self) -> None:
         """The position is valid again: back to the mode the blind descent interrupted, as
@@ -496,105 +379,101 @@ class Commander:
         else:
             self.hold()
 
-    def rtl(self) -> Result:
-        if not self.armed or self.landed:
+    # -- commands --------------------------------------------------------------------------
+    def arm(self, arm: bool, force: bool = False) -> Result:
+        """Arm (on the ground, with a vehicle state: IDLE, home here, an OFFBOARD selected
+        disarmed then flown) or disarm (on the ground); ``force`` (a forced arming) skips the
+        on-the-ground checks."""
+        if arm:
+            if self.armed:
+                return Result.ACCEPTED
+            if not self.ready_to_arm:  # even forced: there is nothing to fly on
+                self.text("Arming denied: no vehicle state yet (sim not stepping, or estimator not initialised)")
+                return Result.TEMPORARILY_REJECTED
+            if not self.landed and not force:
+                return Result.TEMPORARILY_REJECTED
+            self.armed = True
+            self._takeoff_handling.arm(self.t_s)
+            if self.state is not None:
+                self.home_zup_m = self.state.pos_zup_m
+            self.navigator.hold_here()
+            self.set_mode(Mode.IDLE)
+            pending, self._armed_mode = self._armed_mode, None
+            if pending == Mode.OFFBOARD:
+                self.start_offboard()
+            return Result.ACCEPTED
+        if not self.armed:
+            return Result.ACCEPTED
+        if not self.landed and not force:
+            self.text("disarm refused: in the air")
             return Result.DENIED
-        h, nav = self.home_zup_m, self.navigator
-        p, _ = nav.setpoint_now()
-        nav.fly_to((h[0], h[1], max(p[2], self.ground_z_m + self.cfg.rtl_alt_m)))
-        self.set_mode(Mode.RTL)
+        self.disarm()
         return Result.ACCEPTED
+
+    def takeoff(self, alt_rel_m: float | None = None) -> Result:
+        """AUTO.TAKEOFF to alt_rel_m above the ground (m; None or NaN: MIS_TAKEOFF_ALT): mode_takeoff."""
+        return self._takeoff_mode.on_enter(self, alt_rel_m)
 
     def hold(self) -> Result:
-        """HOLD (AUTO.LOITER); on the ground (disarmed or armed) accepted, as PX4: it stays
-        there, in AUTO.LOITER."""
+        """HOLD (AUTO.LOITER): mode_hold; on the ground (disarmed or armed) accepted, as PX4:
+        it stays there, in AUTO.LOITER. No longer OFFBOARD on arming."""
         self._armed_mode = None
-        if not self.armed or self.landed:
-            if self.mode in (Mode.OFFBOARD, *MANUAL_MODES) or self.takeoff_held:
-                self.navigator.hold_here()
-                self.set_mode(Mode.IDLE, nav_state=Mode.HOLD)
-            elif self.mode in GROUND_STATES:
-                self.set_mode(self.mode, nav_state=Mode.HOLD)
-            return Result.ACCEPTED
-        self.navigator.hold_here()
-        self.set_mode(Mode.HOLD)
-        return Result.ACCEPTED
+        return self._hold_mode.on_enter(self)
 
     def goto(self, target: Vec3, yaw: float | None = None, speed: float | None = None) -> Result:
-        """Fly to target (zup, m), facing yaw (zup, rad) at the end, at speed (m/s)."""
-        if not self.armed or self.landed:
-            return Result.DENIED
-        if not self.reachable(target):
-            self.text(f"goto refused: {LIMITS_TEXT}")
-            return Result.DENIED
-        if speed is not None and not (math.isfinite(speed) and speed > 0):
-            speed = None
-        if self.outside_fence(target):
-            self.text("goto refused: outside the geofence")
-            return Result.DENIED
-        self.navigator.fly_to(target, yaw, speed)
-        self.set_mode(Mode.HOLD)
-        return Result.ACCEPTED
+        """Fly to target (zup, m), facing yaw (zup, rad) at the end, at speed (m/s), and hold
+        there (DO_REPOSITION: mode_hold)."""
+        return self._hold_mode.reposition(self, target, yaw, speed)
+
+    def rtl(self) -> Result:
+        """AUTO.RTL: home, then land there (mode_rtl)."""
+        return self._rtl_mode.on_enter(self)
+
+    def land(self) -> Result:
+        """AUTO.LAND where it is (mode_land)."""
+        return self._land_mode.on_enter(self)
 
     def start_mission(self, first: int | None = None) -> Result:
-        """AUTO.MISSION from item ``first`` (None: the current one; past the end: 0)."""
-        return self._mission.start(self, first)
+        """AUTO.MISSION from item ``first`` (None: the current one; past the end: 0): mode_mission."""
+        return self._mission_mode.on_enter(self, first)
 
     def set_current(self, seq: int) -> bool:
         """Make mission item seq current; False if out of range."""
-        return self._mission.set_current(self, seq)
+        return self._mission_mode.set_current(self, seq)
+
+    def land_start(self) -> Result:
+        """MAV_CMD_DO_LAND_START (mode_mission.MissionMode.land_start)."""
+        return self._mission_mode.land_start(self)
+
+    def start_offboard(self) -> Result:
+        """OFFBOARD once setpoints stream (mode_offboard)."""
+        return self._offboard_mode.on_enter(self)
+
+    def offboard_setpoint(self, pos_zup_m: Vec3, yaw: float | None, wall_s: float | None = None) -> bool:
+        """An offboard position target (zup, m); False (and ignored) beyond MAX_RANGE_M /
+        ALT_RANGE_M from home. ``wall_s``: the wall clock when it arrived (None: sim time alone)."""
+        return self._offboard_mode.position(self, pos_zup_m, yaw, wall_s)
+
+    def offboard_velocity(self, vel_zup_mps: Vec3, yaw: float | None, wall_s: float | None = None) -> None:
+        """An offboard velocity target (m/s, zup), capped at the speed and climb limits."""
+        self._offboard_mode.velocity(self, vel_zup_mps, yaw, wall_s)
+
+    def start_manual(self, mode: Mode) -> Result:
+        """POSCTL or ALTCTL, flown from MANUAL_CONTROL (mode_manual): with sticks heard
+        within COM_RC_LOSS_T; disarmed, on the ground (the throttle takes off) or in the air."""
+        result = self._manual_mode.on_enter(self, mode)
+        if result == Result.ACCEPTED:
+            self._armed_mode = None  # no longer OFFBOARD on arming
+        return result
+
+    def manual_control(self, sticks: Sticks, source: tuple[int, int], wall_s: float | None = None) -> bool:
+        """A MANUAL_CONTROL from ``source`` (sysid, compid); False (with a text, once per
+        source) if COM_RC_IN_MODE does not take it."""
+        return self._manual_mode.accept(self, sticks, source, wall_s)
 
     def set_gripper(self, grab: bool) -> Result:
         self.gripper = 1.0 if grab else -1.0
         self.text(f"gripper: {'grab' if grab else 'release'}")
-        return Result.ACCEPTED
-
-    def offboard_setpoint(self, pos_zup_m: Vec3, yaw: float | None, wall_s: float | None = None) -> bool:
-        """False (and ignored) for a target beyond MAX_RANGE_M / ALT_RANGE_M from home.
-        ``wall_s``: the wall clock when it arrived (None: sim time alone)."""
-        if not self.reachable(pos_zup_m):
-            return False
-        self.offboard.position(pos_zup_m, yaw, self.t_s, wall_s)
-        if self.mode == Mode.OFFBOARD:
-            self._follow_offboard()
-        return True
-
-    def offboard_velocity(self, vel_zup_mps: Vec3, yaw: float | None, wall_s: float | None = None) -> None:
-        """A velocity setpoint (m/s, zup), capped at the speed and climb limits."""
-        nav = self.navigator
-        self.offboard.velocity(vel_zup_mps, yaw, self.t_s, wall_s, nav.speed_mps, nav.climb_mps)
-        if self.mode == Mode.OFFBOARD:
-            self._follow_offboard()
-
-    def _follow_offboard(self) -> None:
-        """A new segment only when the target moves (re-planning each setpoint of a stream
-        would restart from rest every time and never arrive); a velocity target steers the
-        VelocityFollower, started from the setpoint's own state."""
-        kind, target, yaw = self.offboard.target
-        nav = self.navigator
-        if kind == "vel":
-            if not isinstance(nav.segment, VelocityFollower):
-                nav.follow(VelocityFollower(nav.setpoint_state(), self.t_s))
-            nav.segment.command(target, yaw)
-            return
-        goal = nav.pending[0] if nav.pending is not None else nav.segment.p1 if nav.segment else None
-        if goal is None or math.dist(goal, target) > 0.02:
-            nav.fly_to(target, yaw)
-
-    def start_offboard(self) -> Result:
-        """OFFBOARD once setpoints stream (COM_OF_LOSS_T), as PX4: in the air, armed on the
-        ground (the setpoints then take it off), or disarmed (flown on arming)."""
-        if self.offboard.lost(self.t_s, self.wall_s, self.cfg.offboard_timeout_s):
-            self.text("offboard refused: no recent setpoints")
-            return Result.TEMPORARILY_REJECTED
-        if not self.armed:
-            self._armed_mode = Mode.OFFBOARD
-            self.text("offboard selected: flown on arming")
-            self.set_mode(self.mode, nav_state=Mode.OFFBOARD)
-            return Result.ACCEPTED
-        self.set_mode(Mode.OFFBOARD)
-        self.navigator.hold_here()
-        self._follow_offboard()
         return Result.ACCEPTED
 
     # -- mode selection (every mode request: DO_SET_MODE, SET_MODE, scripts) -------------
@@ -612,32 +491,24 @@ class Commander:
             return Result.DENIED
         return action()
 
-    def start_manual(self, mode: Mode) -> Result:
-        """POSCTL or ALTCTL, flown from MANUAL_CONTROL (manual_modes): with sticks heard
-        within COM_RC_LOSS_T; disarmed, on the ground (the throttle takes off) or in the air."""
-        result = self._manual.select(self, mode)
-        if result == Result.ACCEPTED:
-            self._armed_mode = None  # no longer OFFBOARD on arming
-        return result
+    # -- system identification (sysid.py) ---------------------------------------------------
+    def start_sysid(self, axes: tuple[str, ...] | None = None) -> Result:
+        """System-identification sweeps on ``axes`` in turn (None: the configured axis,
+        QS_SID_AXIS), shaped by the QS_SID_* parameters; armed and in the air only."""
+        return self._sysid.start(self, axes, self.sweeps_supported)
 
-    def manual_control(self, sticks: Sticks, source: tuple[int, int], wall_s: float | None = None) -> bool:
-        """A MANUAL_CONTROL from ``source`` (sysid, compid); False (with a text, once per
-        source) if COM_RC_IN_MODE does not take it."""
-        return self._manual.accept(self, sticks, source, wall_s)
+    def stop_sysid(self) -> Result:
+        return self._sysid.stop(self)
 
-    def land_start(self) -> Result:
-        """MAV_CMD_DO_LAND_START (mission.MissionRunner.land_start)."""
-        return self._mission.land_start(self)
+    @property
+    def sysid_active(self) -> bool:
+        """Sweeps were started and have not finished or been stopped."""
+        return self._sysid.active
 
+    def take_sysid_request(self) -> SysIdRequest | None:
+        """The sweep request for the vehicle tick to hand to FlightCore (once), or None."""
+        return self._sysid.take()
 
-_MODE_HANDLERS: dict[Mode, Callable[[Commander, object, float], None]] = {
-    Mode.TAKEOFF: Commander._on_takeoff,
-    Mode.RTL: Commander._on_rtl,
-    Mode.LAND: Commander._on_land,
-    Mode.LANDED: Commander._on_landed,
-    Mode.IDLE: Commander._on_idle,
-    Mode.OFFBOARD: Commander._on_offboard,
-    Mode.MISSION: Commander._on_mission,
-    Mode.POSCTL: Commander._on_manual,
-    Mode.ALTCTL: Commander._on_manual,
-}
+    def sysid_finished(self) -> None:
+        """The vehicle tick saw the last sweep end."""
+        self._sysid.finished(self)

@@ -1,5 +1,6 @@
-"""POSCTL and ALTCTL as modes of the vehicle (sans I/O, on sim time): selecting them, the
-manual takeoff and landing, stick loss. The stick laws and setpoints are in ``manual``.
+"""POSCTL and ALTCTL, flown from the sticks (as PX4's position and altitude modes; sans I/O,
+on sim time): selecting them, the manual take-off and landing, stick loss. The stick laws
+and setpoints are in ``manual``.
 
 As PX4 does it:
 
@@ -17,9 +18,8 @@ As PX4 does it:
 
 from __future__ import annotations
 
-from typing import Protocol
-
-from fcu.vehicle.config import CommanderConfig, LinkLossAction
+from fcu.vehicle.config import LinkLossAction
+from fcu.vehicle.flight_mode import ModeVehicle
 from fcu.vehicle.manual import (
     YAW_LEAD_S,
     AltitudeSetpoint,
@@ -30,54 +30,20 @@ from fcu.vehicle.manual import (
     position_command,
 )
 from fcu.vehicle.modes import MANUAL_MODES, Mode
-from fcu.vehicle.navigator import Navigator
 from fcu.vehicle.results import Result
 
-Vec3 = tuple[float, float, float]
 TAKEOFF_THROTTLE = 0.65  # FlightTaskManualAltitude::_checkTakeoff: stick z < -0.3 (throttle above 65 %)
 
 
-class ManualVehicle(Protocol):
-    """What the manual modes need of the vehicle (the Commander)."""
-
-    cfg: CommanderConfig
-    mode: Mode
-    nav_state: Mode
-    armed: bool
-    wall_s: float | None
-    navigator: Navigator
-
-    @property
-    def t_s(self) -> float: ...
-
-    @property
-    def state(self): ...
-
-    @property
-    def landed(self) -> bool: ...
-
-    def landed_for_s(self) -> float: ...
-
-    def set_mode(self, mode: Mode, nav_state: Mode | None = None, why: str | None = None) -> None: ...
-
-    def text(self, text: str) -> None: ...
-
-    def hold(self) -> Result: ...
-
-    def rtl(self) -> Result: ...
-
-    def land(self) -> Result: ...
-
-
-class ManualModes:
-    """The sticks (StickInput) and the POSCTL / ALTCTL mode logic the Commander delegates to."""
+class ManualMode:
+    """POSCTL and ALTCTL (one mode, two stick laws) and the sticks they fly (StickInput)."""
 
     def __init__(self) -> None:
         self.sticks = StickInput()  # the last MANUAL_CONTROL
         self._steered_t_s = 0.0  # the last tick a manual mode steered its setpoint
         self._refused: tuple | None = None  # the last stick refusal told (why, source)
 
-    def accept(self, v: ManualVehicle, sticks: Sticks, source: tuple[int, int], wall_s: float | None) -> bool:
+    def accept(self, v: ModeVehicle, sticks: Sticks, source: tuple[int, int], wall_s: float | None) -> bool:
         """A MANUAL_CONTROL from ``source``; False (with a text, once per source) if
         COM_RC_IN_MODE does not take it."""
         why = self.sticks.accept(sticks, source, v.cfg.rc_in_mode, v.t_s, wall_s)
@@ -88,10 +54,10 @@ class ManualModes:
             return False
         return True
 
-    def _lost(self, v: ManualVehicle) -> bool:
+    def _lost(self, v: ModeVehicle) -> bool:
         return self.sticks.lost(v.t_s, v.wall_s, v.cfg.rc_loss_s)
 
-    def select(self, v: ManualVehicle, mode: Mode) -> Result:
+    def on_enter(self, v: ModeVehicle, mode: Mode) -> Result:
         """POSCTL or ALTCTL asked for: disarmed, armed on the ground or in the air."""
         if self._lost(v):
             v.text(f"{mode} refused: no manual control (MANUAL_CONTROL) within {v.cfg.rc_loss_s:g} s")
@@ -110,7 +76,7 @@ class ManualModes:
             self._fly(v, mode)
         return Result.ACCEPTED
 
-    def _fly(self, v: ManualVehicle, mode: Mode, why: str | None = None) -> None:
+    def _fly(self, v: ModeVehicle, mode: Mode, why: str | None = None) -> None:
         """Steer a new setpoint from the sticks, from where the setpoint is now."""
         nav = v.navigator
         now = nav.setpoint_state()
@@ -123,7 +89,7 @@ class ManualModes:
         self._steered_t_s = v.t_s
         v.set_mode(mode, why=why)
 
-    def on_ground(self, v: ManualVehicle) -> bool:
+    def on_ground(self, v: ModeVehicle) -> bool:
         """Armed on the ground (IDLE, LANDED) in POSCTL/ALTCTL: take off once the throttle
         is above TAKEOFF_THROTTLE. True if it did."""
         if v.nav_state not in MANUAL_MODES or self.sticks.sticks is None or self._lost(v):
@@ -133,7 +99,15 @@ class ManualModes:
         self._fly(v, v.nav_state, why="throttle up: takeoff")
         return True
 
-    def on_tick(self, v: ManualVehicle, state, t_s: float) -> None:
+    def on_held(self, v: ModeVehicle, t_s: float) -> None:
+        """A stick take-off waiting for the motors (the spool-up, the ramp): the sticks lost
+        meanwhile call it off, back to idle on the ground."""
+        if self.sticks.lost(t_s, v.wall_s, v.cfg.rc_loss_s):
+            v.text("manual control lost on the ground: takeoff called off")
+            v.navigator.rest_on_ground()
+            v.set_mode(Mode.IDLE, nav_state=v.nav_state)
+
+    def on_tick(self, v: ModeVehicle, state, t_s: float) -> None:
         """POSCTL / ALTCTL flying: steer the setpoint from the last sticks; a touchdown with
         the throttle not climbing lands; without sticks for COM_RC_LOSS_T (both clocks),
         NAV_RCL_ACT."""

@@ -18,6 +18,7 @@ from fcu.vehicle import (
     PEAK_VEL,
     RAMP_ACC,
     Commander,
+    Navigator,
     Path,
     Segment,
     VelocityFollower,
@@ -151,14 +152,13 @@ def test_land_on_the_ground_in_a_flying_mode_is_accepted_and_disarms():
 
 def test_a_position_reset_steps_the_setpoint_with_it_then_joins_the_plan():
     # GIVEN a leg to (3, 0, 2) under way; WHEN the estimate is reset by (1, -2, 0) mid-leg
-    c = Commander()
-    c.armed, c.mode, c.navigator.t_s = True, HOLD, 0.0
-    c.navigator.fly_to((3.0, 0.0, 2.0))
-    plan = c.navigator.segment
-    c.navigator.t_s = 1.0
-    before = c.navigator.setpoint_state()
-    c.navigator.on_position_reset((1.0, -2.0, 0.0))
-    after = c.navigator.setpoint_state()
+    nav = Navigator()
+    nav.fly_to((3.0, 0.0, 2.0))
+    plan = nav.segment
+    nav.t_s = 1.0
+    before = nav.setpoint_state()
+    nav.on_position_reset((1.0, -2.0, 0.0))
+    after = nav.setpoint_state()
     # THEN the setpoint took the same step, its derivatives did not (nothing steps against
     # the estimate in what the laws see) ...
     np.testing.assert_allclose(np.subtract(after.pos_zup_m, before.pos_zup_m), (1.0, -2.0, 0.0), atol=1e-9)
@@ -166,31 +166,31 @@ def test_a_position_reset_steps_the_setpoint_with_it_then_joins_the_plan():
     np.testing.assert_allclose(after.acc_zup_mps2, before.acc_zup_mps2, atol=1e-9)
     # ... it converges back onto the plan smoothly, within the limits, and ends at its target
     t = np.arange(1.0, 12.0, 0.001)
-    p = np.array([c.navigator.segment.sample(x).pos_zup_m for x in t])
+    p = np.array([nav.segment.sample(x).pos_zup_m for x in t])
     dev = np.linalg.norm(p - np.array([plan.sample(x).pos_zup_m for x in t]), axis=1)
     assert np.all(np.diff(dev[:-1]) <= 1e-9)  # the offset only shrinks
     assert np.abs(np.diff(p, axis=0)).max() < 0.005  # m per ms: no step after the reset's
-    assert c.navigator.segment.p1 == (3.0, 0.0, 2.0) and c.navigator.segment.done(12.0)
-    assert c.navigator.segment.sample(12.0).pos_zup_m == pytest.approx((3.0, 0.0, 2.0))
+    assert nav.segment.p1 == (3.0, 0.0, 2.0) and nav.segment.done(12.0)
+    assert nav.segment.sample(12.0).pos_zup_m == pytest.approx((3.0, 0.0, 2.0))
     # ... and a followed setpoint (offboard velocity) keeps the step
-    c.navigator.segment = VelocityFollower(c.navigator.setpoint_state(), c.t_s)
-    p0 = c.navigator.setpoint_state().pos_zup_m
-    c.navigator.on_position_reset((0.0, 0.5, 0.0))
-    assert c.navigator.setpoint_state().pos_zup_m[1] == pytest.approx(p0[1] + 0.5)
+    nav.segment = VelocityFollower(nav.setpoint_state(), nav.t_s)
+    p0 = nav.setpoint_state().pos_zup_m
+    nav.on_position_reset((0.0, 0.5, 0.0))
+    assert nav.setpoint_state().pos_zup_m[1] == pytest.approx(p0[1] + 0.5)
 
 
 def test_a_long_leg_cruises_at_the_speed_limit_and_stays_smooth():
-    c = Commander()
-    c.armed, c.mode, c.navigator.t_s = True, HOLD, 5.0
-    c.navigator.fly_to((10.0, 0.0, 3.0), yaw=1.0, speed=3.0)
-    path = c.navigator.segment
+    nav = Navigator()
+    nav.t_s = 5.0
+    nav.fly_to((10.0, 0.0, 3.0), yaw=1.0, speed=3.0)
+    path = nav.segment
     assert isinstance(path, Path)
     t = np.arange(5.0, 5.0 + path.duration_s + 0.5, 1e-3)
     f = np.array([_derivs(path.sample(x)) for x in t])
     speed = np.linalg.norm(f[:, 3:6], axis=1)
     assert speed.max() == pytest.approx(min(3.0, 1.0 * math.dist((0, 0, 0), (10, 0, 3)) / 3.0), rel=1e-6)
-    assert np.linalg.norm(f[:, 6:9], axis=1).max() <= c.cfg.accel_mps2 * 1.001
-    assert np.linalg.norm(f[:, 9:12], axis=1).max() <= c.cfg.jerk_mps3 * 1.001
+    assert np.linalg.norm(f[:, 6:9], axis=1).max() <= nav.cfg.accel_mps2 * 1.001
+    assert np.linalg.norm(f[:, 9:12], axis=1).max() <= nav.cfg.jerk_mps3 * 1.001
     # no step anywhere (the joints between ramps and cruise included): per 1 ms, each
     # derivative moves by at most its next derivative's bound times 1 ms
     assert np.abs(np.diff(f[:, 3:15], axis=0)).max() < 0.1
@@ -198,7 +198,7 @@ def test_a_long_leg_cruises_at_the_speed_limit_and_stays_smooth():
     assert f[-1, 15] == pytest.approx(1.0) and np.abs(f[-1, 3:15]).max() == 0.0
     # the leg takes D / v plus one ramp (v / a 2.19 here), against 2.46 D / v for one polynomial
     D = math.dist((0, 0, 0), (10, 0, 3))
-    assert path.duration_s == pytest.approx(D / 3.0 + RAMP_ACC * 3.0 / c.cfg.accel_mps2)
+    assert path.duration_s == pytest.approx(D / 3.0 + RAMP_ACC * 3.0 / nav.cfg.accel_mps2)
     assert path.duration_s < 0.8 * PEAK_VEL * D / 3.0
 
 

@@ -9,17 +9,13 @@ Deterministic: run it twice, get the same numbers; run the script with `quadsitl
 
 from __future__ import annotations
 
-import json
 import sys
 import time
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
-
-def _shipped(name: str) -> str:
-    return str(resources.files("sim.scenarios").joinpath(name))
+from gcs_tools.files import shipped, write_json
 
 
 class StreamedFlight:
@@ -134,7 +130,6 @@ def run_demo_inprocess(out: Path, *, scenario_path: str | None = None, script_pa
         summarise_flight,
     )
     from gcs_tools.inproc import COLUMNS, run_ground_inproc
-    from gcs_tools.paper import _json_safe
     from sim.scenario import load_scenario
 
     out.mkdir(parents=True, exist_ok=True)
@@ -145,11 +140,11 @@ def run_demo_inprocess(out: Path, *, scenario_path: str | None = None, script_pa
         print(f"demo: {exc}", file=sys.stderr)
         return 2
     try:
-        steps = load_script(script_path or _shipped("demo_script.toml"))
+        steps = load_script(script_path or shipped("demo_script.toml"))
     except ScriptError as exc:
         print(f"demo: {exc}", file=sys.stderr)
         return 2
-    print(f"demo: in process on sim time, scenario {scenario.name}, mission {Path(_shipped('demo.plan')).name} "
+    print(f"demo: in process on sim time, scenario {scenario.name}, mission {Path(shipped('demo.plan')).name} "
           f"with a payload pickup and drop", flush=True)
     texts: list[str] = []
     child = StreamedFlight.start(out, plots)
@@ -172,7 +167,7 @@ def run_demo_inprocess(out: Path, *, scenario_path: str | None = None, script_pa
     summary["mode"] = "in-process"
     summary["scenario"] = scenario.name
     summary["wall_s"] = time.perf_counter() - t0
-    (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2))
+    write_json(out / "summary.json", summary)
     print(f"flew {cols['t_s'][-1]:.2f} s of sim time in {run.wall_s:.2f} s wall ({run.steps} steps)")
     print(format_summary(summary), flush=True)
     if child is None:

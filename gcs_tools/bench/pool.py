@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import json
 import multiprocessing
 import sys
 from collections.abc import Callable, Iterable
@@ -27,7 +26,7 @@ def report_cli(args, run: Callable[[], dict], format_report: Callable[[dict], st
     """A target-checking bench's command: run it (a ValueError is a bad option, exit 2), print
     the report, write --json (NaN as null) and --markdown; exit 0 if its targets were met,
     else 1."""
-    from gcs_tools.paper import _json_safe
+    from gcs_tools.files import write_json
 
     try:
         summary = run()
@@ -37,7 +36,7 @@ def report_cli(args, run: Callable[[], dict], format_report: Callable[[dict], st
     text = format_report(summary)
     print(text)
     if args.json:
-        Path(args.json).write_text(json.dumps(_json_safe(summary), indent=2))
+        write_json(args.json, summary)
     if args.markdown:
         Path(args.markdown).write_text(text + "\n")
     return 0 if summary["aggregate"]["targets_met"] else 1

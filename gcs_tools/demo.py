@@ -8,7 +8,6 @@ ground link, readable by mavlogdump.py), zenoh.jsonl, summary.json and the figur
 
 from __future__ import annotations
 
-import json
 import sys
 from importlib import resources
 from pathlib import Path
@@ -16,11 +15,17 @@ from pathlib import Path
 import numpy as np
 
 from contract.csvlog import read_array
+from gcs_tools.files import shipped, write_json
+from gcs_tools.metrics import (
+    SETTLED_AFTER_S,
+    PayloadEvent,
+    event_metrics,
+    judged_until_s,
+    payload_events,
+    z_dip_mm,
+    z_error_m,
+)
 from gcs_tools.stack import Stack, StackError, free_port, zenoh_endpoint
-
-
-def _shipped(name: str) -> str:
-    return str(resources.files("sim.scenarios").joinpath(name))
 
 
 def join_logs(out: Path) -> dict[str, np.ndarray]:
@@ -70,11 +75,6 @@ def write_flight_csv(out: Path) -> None:
             fh.write(",".join(pick(fields)) + "\n")
 
 
-def payload_events(cols) -> list[int]:
-    m = cols["mass_true_kg"]
-    return [int(i) + 1 for i in np.nonzero(np.diff(m) != 0.0)[0]]
-
-
 GROUND_Z_M = 0.0  # the sim's ground plane (sim.plant.GroundContact)
 
 
@@ -90,30 +90,6 @@ def _rms(e: np.ndarray) -> float | None:
 
 
 HOVER_SPEED_MPS = 0.05  # a setpoint moving slower than this is a hover (the tracking summary)
-SETTLE_WINDOW_S = 1.0  # m_hat is judged from this long after an event (issue 20: within 1.0 s)
-
-
-def _segment_mass(cols, t, i: int, j: int, t_at: float) -> dict:
-    """The mass since the event (fcu.core.payload_mass) and its std at t_at (the end of the
-    hover after it), and at the segment's end; None without a measurement."""
-    if "mass_seg_kg" not in cols:
-        return {}
-    out = {}
-    for key, tt in (("hover", t_at), ("end", t[j - 1])):
-        k = min(j - 1, max(i, int(np.searchsorted(t, tt)) - 1))
-        m, s = float(cols["mass_seg_kg"][k]), float(cols["mass_seg_std_kg"][k])
-        out[f"mass_seg_{key}_kg"] = m if np.isfinite(m) else None
-        out[f"mass_seg_{key}_std_kg"] = s if np.isfinite(s) else None
-    return out
-
-
-def _dip(z_d: np.ndarray, z: np.ndarray, pre: np.ndarray, sel: np.ndarray) -> float | None:
-    """The largest z_d - z over ``sel`` against its mean over ``pre`` (m); None without data."""
-    ok_pre, ok_sel = pre & np.isfinite(z) & np.isfinite(z_d), sel & np.isfinite(z) & np.isfinite(z_d)
-    if not ok_sel.any():
-        return None
-    offset = float(np.mean(z_d[ok_pre] - z[ok_pre])) if ok_pre.any() else 0.0
-    return float(np.max(z_d[ok_sel] - z[ok_sel]) - offset)
 
 
 def _setpoint_speed(cols) -> np.ndarray:
@@ -122,58 +98,51 @@ def _setpoint_speed(cols) -> np.ndarray:
         return np.zeros_like(t)
     with np.errstate(invalid="ignore"):
         return np.sqrt(sum(np.gradient(cols[c], t) ** 2 for c in ("x_m_d", "y_m_d", "z_m_d")))
+
+
 AIRBORNE_M = 0.1  # the tracking summary counts the flight from this true height above the ground
 
 
+def _hold_after(cols, ev: PayloadEvent, speed: np.ndarray) -> dict:
+    """m_hat while the vehicle holds the point after ``ev``: from SETTLED_AFTER_S after it
+    to the setpoint starting to move again (or the segment's end), what a user reads off
+    there; its largest |error| (%), the hold's length, and the mass since the event
+    (fcu.core.payload_mass) with its std at the hold's end (None without a measurement)."""
+    t, i, j = cols["t_s"], ev.start, ev.stop
+    moving = np.nonzero((t[i:j] > ev.t_s + SETTLED_AFTER_S) & (speed[i:j] >= HOVER_SPEED_MPS))[0]
+    hold_end = t[i + moving[0]] if len(moving) else t[j - 1]
+    hv = (t[i:j] >= ev.t_s + SETTLED_AFTER_S) & (t[i:j] <= hold_end)
+    err = np.abs(cols["mass_est_kg"][i:j][hv] - ev.mass_after_kg) / ev.mass_after_kg
+    out = {"mhat_max_err_hold_pct": float(100 * np.max(err)) if len(err) else None,
+           "hold_s": float(hold_end - ev.t_s)}
+    if "mass_seg_kg" in cols:
+        k = min(j - 1, max(i, int(np.searchsorted(t, hold_end)) - 1))
+        m, s = float(cols["mass_seg_kg"][k]), float(cols["mass_seg_std_kg"][k])
+        out.update(mseg_hold_kg=m if np.isfinite(m) else None, mseg_hold_std_kg=s if np.isfinite(s) else None)
+    return out
+
+
+def event_summary(cols, ev: PayloadEvent, speed: np.ndarray) -> dict:
+    """One payload event of the demo summary: gcs_tools.metrics.event_metrics (the figures
+    every tool gives), the same dip of the flown state (the estimate: on a GPS the truth's
+    carries the receiver's own drift, which no controller sees), m_hat at the segment's end
+    and its signed error, and the hold after the event (_hold_after)."""
+    m_end = float(cols["mass_est_kg"][ev.stop - 1])
+    return {**event_metrics(cols, ev).as_dict(),
+            "z_dip_est_mm": z_dip_mm(cols["t_s"], z_error_m(cols, "z_m_est"), ev),
+            "mass_est_end_kg": m_end, "mass_est_error_end_pct": 100 * (m_end - ev.mass_after_kg) / ev.mass_after_kg,
+            **_hold_after(cols, ev, speed)}
+
+
 def summarise_flight(cols, flight) -> dict:
+    """The demo's summary of a flight table and its ground station's record (``reached``,
+    ``landed_disarmed_s``): each payload event (event_summary) judged up to the touchdown
+    (gcs_tools.metrics.judged_until_s), the tracking error per leg and over the flight."""
     t = cols["t_s"]
-    events = payload_events(cols)
     x, y, z = _local_truth(cols)
     speed = _setpoint_speed(cols)
-    out_events = []
-    for k, i in enumerate(events):
-        j = events[k + 1] if k + 1 < len(events) else len(t)
-        true_after = cols["mass_true_kg"][i]
-        err = np.abs(cols["mass_est_kg"][i:j] - true_after) / true_after
-        outside = np.nonzero(err > 0.02)[0]
-        settle = 0.0 if len(outside) == 0 else (float(t[i + outside[-1] + 1] - t[i]) if outside[-1] + 1 < j - i else None)
-        first = np.nonzero(err <= 0.02)[0]
-        # on sensors m_hat wanders with the gusts and never stays in a 2 % band: its mean and
-        # spread from 0.5 s after the event to the next event (or the touchdown) say more
-        t_end = t[j - 1]
-        if k + 1 == len(events) and flight.landed_disarmed_s is not None:
-            t_end = min(t_end, flight.landed_disarmed_s - 2.0)
-        win = (t[i:j] >= t[i] + 0.5) & (t[i:j] <= t_end)
-        rel = (cols["mass_est_kg"][i:j][win] - true_after) / true_after if win.any() else np.array([np.nan])
-        dip_sel = (t >= t[i]) & (t <= t[i] + 3.0)
-        # the dip the event caused: the altitude error against its mean over the 0.5 s before
-        # (on a GPS the truth sits a constant offset from the setpoints' frame: the origin's
-        # height error; on the truth and mocap that mean is a few tenths of a millimetre)
-        pre = (t >= t[i] - 0.5) & (t < t[i])
-        offset = float(np.mean(cols["z_m_d"][pre] - z[pre])) if pre.any() else 0.0
-        # m_hat from 1 s after the event to the end of the hover there (the setpoint starting
-        # to move again): what a user reads off while the vehicle holds the point
-        moving = np.nonzero((t[i:j] > t[i] + SETTLE_WINDOW_S) & (speed[i:j] >= HOVER_SPEED_MPS))[0]
-        hover_end = t[i + moving[0]] if len(moving) else t_end
-        hv = (t[i:j] >= t[i] + SETTLE_WINDOW_S) & (t[i:j] <= hover_end)
-        hover_err = err[hv] if hv.any() else np.array([np.nan])
-        out_events.append({
-            "t_s": float(t[i]), "mass_before_kg": float(cols["mass_true_kg"][i - 1]),
-            "mass_after_kg": float(true_after), "mass_est_end_kg": float(cols["mass_est_kg"][j - 1]),
-            # signed: the estimate's error at the end (err is its size)
-            "mass_est_error_end_pct": float(100 * (cols["mass_est_kg"][j - 1] - true_after) / true_after),
-            "settle_2pct_s": settle,
-            "first_within_2pct_s": float(t[i + first[0]] - t[i]) if len(first) else None,
-            "mass_est_mean_error_pct": float(100 * np.mean(rel)), "mass_est_std_pct": float(100 * np.std(rel)),
-            "mass_est_max_error_pct": float(100 * np.max(np.abs(rel))),
-            "max_altitude_dip_m": float(np.max(cols["z_m_d"][dip_sel] - z[dip_sel]) - offset),
-            # the same dip of the flown state (the estimate): on a GPS the truth's carries the
-            # receiver's own drift over those 3 s, which no controller sees
-            "max_altitude_dip_est_m": _dip(cols["z_m_d"], cols["z_m_est"], pre, dip_sel),
-            "mass_est_max_error_hover_pct": float(100 * np.max(hover_err)),
-            "hover_s": float(hover_end - t[i]),
-            **_segment_mass(cols, t, i, j, hover_end),
-        })
+    out_events = [event_summary(cols, ev, speed)
+                  for ev in payload_events(cols, judged_until_s(flight.landed_disarmed_s))]
     legs = []
     marks = [(seq, ts) for seq, ts in flight.reached]
     start = 0.0
@@ -227,6 +196,26 @@ def tracking_summary(cols, flight) -> dict:
             "gps_rms_z_m": _rms(cols["gps_err_z_m"][sel])}
 
 
+def _event_lines(e: dict, on_gps: bool) -> list[str]:
+    st = "not within 2 %" if e["settle_s"] is None else f"within 2 % after {e['settle_s']:.2f} s"
+    dip = "-" if e["z_dip_mm"] is None else f"{e['z_dip_mm']:+.0f} mm"
+    flown = f" (the estimate's {e['z_dip_est_mm']:+.0f} mm)" if on_gps and e["z_dip_est_mm"] is not None else ""
+    fw = "never" if e["first_within_s"] is None else f"{e['first_within_s']:.2f} s"
+    lines = [f"  t = {e['t_s']:6.2f} s  {e['mass_before_kg']:.3f} -> {e['mass_after_kg']:.3f} kg: "
+             f"m_hat {e['mass_est_end_kg']:.3f} kg ({e['mass_est_error_end_pct']:+.2f} %) {st}; "
+             f"z dip {dip}{flown}; first within 2 % after {fw}"]
+    if e["mhat_err_pct"] is not None:
+        lines.append(f"      from {SETTLED_AFTER_S:g} s on: m_hat mean error {e['mhat_err_pct']:+.2f} %, std "
+                     f"{e['mhat_std_pct']:.2f} %, max |error| {e['mhat_max_err_pct']:.2f} %; while it holds the "
+                     f"point ({e['hold_s']:.1f} s): max |error| {e['mhat_max_err_hold_pct']:.2f} %")
+    parts = [f"{e[f'mseg_{k}kg']:.3f} ± {e[f'mseg_{k}std_kg']:.3f} kg {where}"
+             for k, where in (("hold_", "at the end of that hold"), ("", "at the next event (or the landing)"))
+             if e.get(f"mseg_{k}kg") is not None and e.get(f"mseg_{k}std_kg") is not None]
+    if parts:
+        lines.append(f"      the mass since the event (1 sigma): {', '.join(parts)}")
+    return lines
+
+
 def format_summary(s: dict) -> str:
     # on sensors also the flown state's (the estimate's) error: the truth's carries the
     # estimate's own error, on a GPS metres of it
@@ -242,25 +231,7 @@ def format_summary(s: dict) -> str:
     lines.append("Payload events: m_hat against the true mass")
     on_gps = (s.get("tracking") or {}).get("gps_rms_m") is not None
     for e in s["payload_events"]:
-        st = "not within 2 %" if e["settle_2pct_s"] is None else f"within 2 % after {e['settle_2pct_s']:.2f} s"
-        dip_est = e.get("max_altitude_dip_est_m")
-        flown = f" (the estimate's {round(1000 * dip_est)} mm)" if on_gps and dip_est is not None else ""
-        lines.append(f"  t = {e['t_s']:6.2f} s  {e['mass_before_kg']:.3f} -> {e['mass_after_kg']:.3f} kg: "
-                     f"m_hat {e['mass_est_end_kg']:.3f} kg ({e['mass_est_error_end_pct']:+.2f} %) {st}; "
-                     f"largest altitude dip {round(1000 * e['max_altitude_dip_m'])} mm{flown}")
-        if "mass_est_mean_error_pct" in e:
-            fw = "never" if e.get("first_within_2pct_s") is None else f"{e['first_within_2pct_s']:.2f} s"
-            lines.append(f"      from 0.5 s on: m_hat mean error {e['mass_est_mean_error_pct']:+.2f} %, std "
-                         f"{e['mass_est_std_pct']:.2f} %, max |error| {e['mass_est_max_error_pct']:.2f} %; "
-                         f"first within 2 % after {fw}")
-            if "mass_est_max_error_hover_pct" in e:
-                lines.append(f"      from 1 s on while it holds the point ({e['hover_s']:.1f} s): max |error| "
-                             f"{e['mass_est_max_error_hover_pct']:.2f} %")
-            parts = [f"{e[f'mass_seg_{k}_kg']:.3f} ± {e[f'mass_seg_{k}_std_kg']:.3f} kg {where}"
-                     for k, where in (("hover", "at the end of that hold"), ("end", "at the next event"))
-                     if e.get(f"mass_seg_{k}_kg") is not None and e.get(f"mass_seg_{k}_std_kg") is not None]
-            if parts:
-                lines.append(f"      the mass since the event (1 sigma): {', '.join(parts)}")
+        lines += _event_lines(e, on_gps)
     tr = s.get("tracking") or {}
     if tr.get("nav_rms_m") is not None:
 
@@ -288,17 +259,17 @@ def demo_ok(summary: dict, on_sensors: bool) -> bool:
     if len(events) != 2:
         return False
     if on_sensors:
-        return all(abs(e["mass_est_mean_error_pct"]) <= MASS_MEAN_TOL_PCT for e in events)
-    return all(e["settle_2pct_s"] is not None for e in events)
+        return all(e["mhat_err_pct"] is not None and abs(e["mhat_err_pct"]) <= MASS_MEAN_TOL_PCT for e in events)
+    return all(e["settle_s"] is not None for e in events)
 
 
 def resolve_scenario(name_or_path: str | None) -> str:
     """--scenario: a file, or a shipped scenario by name (default: demo)."""
     if not name_or_path:
-        return _shipped("demo.toml")
+        return shipped("demo.toml")
     p = Path(name_or_path)
     if not p.exists() and not p.suffix and resources.files("sim.scenarios").joinpath(f"{name_or_path}.toml").is_file():
-        return _shipped(f"{name_or_path}.toml")
+        return shipped(f"{name_or_path}.toml")
     return str(p)
 
 
@@ -464,21 +435,33 @@ def _plot_zenoh(out: Path) -> None:
 
 def run_demo(out: Path, *, speed: float = 0.0, progress: bool = True, timeout_s: float = 300.0,
              scenario: str | None = None) -> int:
-    from gcs_tools.fly import fly, format_flight
-    from gcs_tools.mission import MissionError, Tlog, connect, load_plan
-    from gcs_tools.paper import _json_safe
-
-    out.mkdir(parents=True, exist_ok=True)
+    """`quadsitl demo`: the mission flown in lockstep from the ground link (_fly_lockstep),
+    then the run's files, summary and figures (_write_run); exit code 0 if it landed and
+    m_hat followed both payload events (demo_ok)."""
     import time
 
     from sim.scenario import load_scenario
 
+    out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    scenario, plan = resolve_scenario(scenario), _shipped("demo.plan")
+    scenario, plan = resolve_scenario(scenario), shipped("demo.plan")
     sc = load_scenario(scenario)
     ep = zenoh_endpoint()
     print(f"demo: sim and fcu in lockstep (--speed {speed:g}), scenario {sc.name}, mission {Path(plan).name} with a payload "
           f"pickup and drop; watch it live: quadsitl watch --zenoh-connect {ep}", flush=True)
+    flown = _fly_lockstep(out, scenario, plan, ep, speed=speed, progress=progress, timeout_s=timeout_s)
+    if flown is None:
+        return 1
+    return _write_run(out, sc, *flown, t0)
+
+
+def _fly_lockstep(out: Path, scenario: str, plan: str, ep: str, *, speed: float, progress: bool,
+                  timeout_s: float):
+    """The recorder, the fcu and the sim started, the plan flown over the ground link, all
+    stopped; (flight log, mission items), or None if it failed (said on stderr)."""
+    from gcs_tools.fly import fly
+    from gcs_tools.mission import MissionError, Tlog, connect, load_plan
+
     with Stack(echo=False) as st:
         rec = fcu = sim = None
         failed = False
@@ -519,14 +502,20 @@ def run_demo(out: Path, *, speed: float = 0.0, progress: bool = True, timeout_s:
             st.stop_together([c for c in (sim, fcu) if c is not None])
             if rec is not None and not failed:
                 st.wait(rec, 10.0)
-    if failed:
-        return 1
+    return None if failed else (flight, items)
+
+
+def _write_run(out: Path, sc, flight, items, t0: float) -> int:
+    """flight.csv, summary.json and the figures of a lockstep demo from its two logs."""
+    import time
+
+    from gcs_tools import background
+    from gcs_tools.fly import format_flight
+
     print(format_flight(flight, items))
     # flight.csv from the two logs' text by a forked child, while this process reads them
     # as numbers and makes the summary and the plots; the Zenoh figures (a second or two of
     # the plotting library) by another child meanwhile (no fork: here, in turn)
-    from gcs_tools import background
-
     writer = background.start(write_flight_csv, out) or write_flight_csv(out)
     cols = join_logs(out)
     zplots = background.start(_plot_zenoh, out) or _plot_zenoh(out)
@@ -534,7 +523,7 @@ def run_demo(out: Path, *, speed: float = 0.0, progress: bool = True, timeout_s:
     summary["mode"] = "lockstep"
     summary["scenario"] = sc.name
     summary["flight_wall_s"] = time.perf_counter() - t0
-    (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2))
+    write_json(out / "summary.json", summary)
     print(format_summary(summary))
     plot_flight(cols, out)
     for child, what in ((writer, out / "flight.csv"), (zplots, out / "zenoh" / "*.png")):

@@ -8,7 +8,6 @@ mass-estimate settling time, and writes summary.json, one CSV per run and the fi
 from __future__ import annotations
 
 import dataclasses
-import json
 import sys
 from pathlib import Path
 
@@ -18,14 +17,18 @@ from contract.csvlog import write_rows
 from fcu.config import FlightConfig
 from fcu.core.thrust import lyapunov_p
 from gcs_tools import background
+from gcs_tools.files import json_safe as _json_safe  # noqa: F401  (gcs_tools.up imports it from here)
+from gcs_tools.files import write_json
 from gcs_tools.inproc import COLUMNS, RunResult, run_inproc, scenario_config
 from gcs_tools.metrics import (
+    EFFORT_KEYS,
     FITNESS_STATES,
+    SETTLED_AFTER_S,
     effort_table,
     fitness_table,
     payload_event_metrics,
-    settle_time_s,
     sweep_metrics,
+    z_error_m,
 )
 from sim.scenario import Scenario
 
@@ -45,7 +48,6 @@ PAPER_TABLE3 = {
     "asmc": {"tau_p": 2.4230e3, "tau_q": 2.4419e5, "tau_r": 4.9736e5, "u": 1.6565e5},
     "ours": {"tau_p": 106.9775, "tau_q": 9.8360, "tau_r": 7.7383e3, "u": 1.4615e4},
 }
-RUN_ORDER = ("ours-lyapunov", "ours-paper", "clatc", "asmc", "pd")
 
 
 def run_configs(base: FlightConfig, controllers: list[str]) -> list[FlightConfig]:
@@ -75,17 +77,22 @@ def paper_law(base: FlightConfig) -> FlightConfig:
 
 
 def summarise(result: RunResult, scenario: Scenario) -> dict:
+    """One run's summary: Table 2's fitness over the scenario's window, Table 3's effort,
+    the figures of each payload event (gcs_tools.metrics), ``mass_settle_s`` the first
+    event's settling time, ``z_offset_after_step_m`` the mean of z - z_d over the first
+    event's statistics window (from SETTLED_AFTER_S after it to the next); None where the
+    run diverged."""
     c = result.cols
-    steps = scenario.payload_step_times_s()
-    settle = None
-    if steps and result.diverged_at_s is None:
-        settle = settle_time_s(c["t_s"], c["mass_est_kg"], c["mass_true_kg"], steps[0])
     ok = result.diverged_at_s is None
     fit = fitness_table(c, scenario.fitness_window_s) if ok else {k: None for k in (*FITNESS_STATES, "avg")}
-    eff = effort_table(c, result.dt_s) if ok else {k: None for k in ("u", "tau_p", "tau_q", "tau_r")}
-    t = c["t_s"]
-    after = t >= (steps[0] + 1.0 if steps else t[-1])
-    z_offset = float(np.mean(c["z_m"][after] - c["z_m_d"][after])) if ok and after.any() else None
+    eff = effort_table(c, result.dt_s) if ok else {k: None for k in EFFORT_KEYS}
+    events = payload_event_metrics(c) if ok else []
+    z_offset = None
+    if events:
+        t, first = c["t_s"], events[0]
+        nxt = events[1].t_s if len(events) > 1 else np.inf
+        after = (t >= first.t_s + SETTLED_AFTER_S - 1e-9) & (t < nxt - 1e-9)
+        z_offset = float(np.mean(z_error_m(c)[after])) if after.any() else None
     return {
         "controller": result.config.controller,
         "run": result.name,
@@ -93,14 +100,14 @@ def summarise(result: RunResult, scenario: Scenario) -> dict:
                      else "hover-thrust-ekf" if result.config.controller == "px4" else "fixed"),
         "fitness_pct": fit,
         "effort": eff,
-        "mass_settle_s": settle,
-        "payload_events": payload_event_metrics(c, steps) if ok else [],
+        "mass_settle_s": events[0].settle_s if events else None,
+        "payload_events": [e.as_dict() for e in events],
         "mass_est_final_kg": float(c["mass_est_kg"][-1]),
         "mass_true_final_kg": float(c["mass_true_kg"][-1]),
         "z_offset_after_step_m": z_offset,
         "w3_hat_final_kgm2": [float(c[f"w3_hat_{a}"][-1]) for a in "pqr"],
         "w3_at_bound_pct": _w3_at_bound_pct(c, result.config) if ok else None,
-        "sweeps": sweep_metrics(c, result.config.excitation, steps) if ok else [],
+        "sweeps": sweep_metrics(c, result.config.excitation) if ok else [],
         "saturated_fraction": float(np.mean(c["saturated"])),
         "diverged_at_s": result.diverged_at_s,
         "wall_s": result.wall_s,
@@ -169,7 +176,7 @@ def format_tables(summary: dict) -> str:
             st = f"within 2 % in {e['settle_s']:.3f} s" if e["settle_s"] is not None else "not within 2 % before the next"
             stats = (f", then mean {e['mhat_err_pct']:+.2f} % std {e['mhat_std_pct']:.2f} %"
                      if e["mhat_err_pct"] is not None else "")
-            lines.append(f"      {e['kind']} at {e['t_s']:.2f} s (true {e['mass_true_kg']:.3f} kg): {st}{stats}, "
+            lines.append(f"      {e['kind']} at {e['t_s']:.2f} s (true {e['mass_after_kg']:.3f} kg): {st}{stats}, "
                          f"z dip {e['z_dip_mm']:+.1f} mm")
     bounded = [r for r in runs if r.get("w3_at_bound_pct") is not None and r["controller"] in ("ours", "clatc")]
     if bounded:
@@ -229,7 +236,7 @@ def run_paper(scenario: Scenario, preset_name: str | None, controllers: list[str
         "paper_table3": PAPER_TABLE3,
     }
     if out_dir is not None:
-        (out_dir / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2))
+        write_json(out_dir / "summary.json", summary)
         for r, w in zip(results, writers, strict=True):
             if w is None:
                 write_csv(out_dir / f"{r.name}.csv", r.cols)
@@ -242,13 +249,3 @@ def run_paper(scenario: Scenario, preset_name: str | None, controllers: list[str
             raise RuntimeError(f"writing a run's CSV in {out_dir} failed")
     return summary
 
-
-def _json_safe(obj):
-    """NaN and inf become null: summary.json stays strict JSON."""
-    if isinstance(obj, float):
-        return obj if np.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_json_safe(v) for v in obj]
-    return obj

@@ -13,7 +13,7 @@ sensors' seed (1 .. ``--seeds``), the controller, and the position source:
   against.
 
 Per flight, from gcs_tools.demo.summarise_flight: landed and disarmed, the estimate against
-the setpoint (RMS in hover and on the move), the altitude dip after each payload event (of the
+the setpoint (RMS in hover and on the move), the size of the z dip after each payload event (of the
 truth, and of the estimate: on a GPS the truth's carries the receiver's drift), m_hat's first
 time within 2 %, its largest error while the vehicle holds the point, its spread, the mass
 since the event at the end of that hold with its std, the estimate against the truth beside
@@ -51,10 +51,9 @@ SOURCE_CHANGES = {
 
 def fly_job(job: dict) -> dict:
     """One flight (``job``: index, source, controller, seed, text, scenario); never raises."""
-    from importlib import resources
-
     from fcu.script import load_script
     from gcs_tools.demo import summarise_flight
+    from gcs_tools.files import shipped
     from gcs_tools.inproc import run_ground_inproc
     from sim.scenario import loads_scenario
 
@@ -63,7 +62,7 @@ def fly_job(job: dict) -> dict:
     t0 = time.perf_counter()
     try:
         sc = loads_scenario(job["text"], job["scenario"])
-        steps = load_script(str(resources.files("sim.scenarios").joinpath("demo_script.toml")))
+        steps = load_script(shipped("demo_script.toml"))
         run, record = run_ground_inproc(sc, steps)
         s = summarise_flight(run.cols, record)
         tr = s["tracking"]
@@ -72,9 +71,8 @@ def fly_job(job: dict) -> dict:
                    nav_xy_m=tr.get("nav_rms_xy_m"), nav_z_m=tr.get("nav_rms_z_m"),
                    gps_xy_m=tr.get("gps_rms_xy_m"), gps_z_m=tr.get("gps_rms_z_m"),
                    events=[{k: e.get(k) for k in (
-                       "t_s", "mass_after_kg", "max_altitude_dip_m", "max_altitude_dip_est_m", "first_within_2pct_s",
-                       "mass_est_max_error_hover_pct", "mass_est_std_pct", "mass_est_mean_error_pct",
-                       "mass_seg_hover_kg", "mass_seg_hover_std_kg")} for e in s["payload_events"]])
+                       "t_s", "mass_after_kg", "z_dip_mm", "z_dip_est_mm", "first_within_s", "mhat_max_err_hold_pct",
+                       "mhat_std_pct", "mhat_err_pct", "mseg_hold_kg", "mseg_hold_std_kg")} for e in s["payload_events"]])
     except Exception as exc:  # a flight that raises is a result, not a failed bench
         out["error"] = f"{type(exc).__name__}: {exc}"
     out["wall_s"] = time.perf_counter() - t0
@@ -130,10 +128,13 @@ def aggregate(flights: list[dict]) -> dict:
             if not fl:
                 continue
             ok = [f for f in fl if f["error"] is None]
-            seg_err = [abs(e["mass_seg_hover_kg"] / e["mass_after_kg"] - 1) * 100 for f in ok for e in f["events"]
-                       if e.get("mass_seg_hover_kg") is not None]
-            seg_std = [e["mass_seg_hover_std_kg"] / e["mass_after_kg"] * 100 for f in ok for e in f["events"]
-                       if e.get("mass_seg_hover_std_kg") is not None]
+            seg_err = [abs(e["mseg_hold_kg"] / e["mass_after_kg"] - 1) * 100 for f in ok for e in f["events"]
+                       if e.get("mseg_hold_kg") is not None]
+            seg_std = [e["mseg_hold_std_kg"] / e["mass_after_kg"] * 100 for f in ok for e in f["events"]
+                       if e.get("mseg_hold_std_kg") is not None]
+            # the size of each dip, a grab's sag and a release's rise alike
+            dips = [abs(v) * 1e-3 for v in _evals(ok, "z_dip_mm")]
+            dips_est = [abs(v) * 1e-3 for v in _evals(ok, "z_dip_est_mm")]
 
             def mean(x):
                 return float(np.mean(x)) if x else None
@@ -147,14 +148,12 @@ def aggregate(flights: list[dict]) -> dict:
                 "diverged": sum(f["diverged_at_s"] is not None for f in ok),
                 "hover_m": mean(_vals(ok, "hover_m")), "hover_max_m": worst(_vals(ok, "hover_m")),
                 "moving_m": mean(_vals(ok, "moving_m")), "moving_max_m": worst(_vals(ok, "moving_m")),
-                "dip_max_m": worst(_evals(ok, "max_altitude_dip_m")),
-                "dip_est_m": mean(_evals(ok, "max_altitude_dip_est_m")),
-                "dip_est_max_m": worst(_evals(ok, "max_altitude_dip_est_m")),
-                "first_within_max_s": (None if any(e.get("first_within_2pct_s") is None for f in ok for e in f["events"])
-                                       else worst(_evals(ok, "first_within_2pct_s"))),
-                "hold_err_max_pct": worst(_evals(ok, "mass_est_max_error_hover_pct")),
-                "mhat_std_pct": mean(_evals(ok, "mass_est_std_pct")),
-                "mhat_mean_err_pct": mean(_evals(ok, "mass_est_mean_error_pct")),
+                "dip_max_m": worst(dips), "dip_est_m": mean(dips_est), "dip_est_max_m": worst(dips_est),
+                "first_within_max_s": (None if any(e.get("first_within_s") is None for f in ok for e in f["events"])
+                                       else worst(_evals(ok, "first_within_s"))),
+                "hold_err_max_pct": worst(_evals(ok, "mhat_max_err_hold_pct")),
+                "mhat_std_pct": mean(_evals(ok, "mhat_std_pct")),
+                "mhat_mean_err_pct": mean(_evals(ok, "mhat_err_pct")),
                 "seg_err_max_pct": worst(seg_err), "seg_std_pct": float(np.median(seg_std)) if seg_std else None,
                 "nav_xy_m": mean(_vals(ok, "nav_xy_m")), "nav_z_m": mean(_vals(ok, "nav_z_m")),
                 "gps_xy_m": mean(_vals(ok, "gps_xy_m")), "gps_z_m": mean(_vals(ok, "gps_z_m")),

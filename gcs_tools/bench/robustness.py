@@ -17,22 +17,14 @@ the same seeds, changed only by:
 ``--seed N`` sets the sensors' seed to N and the wind's to N + 1 in every cell (default: the
 scenario's seeds). A run is deterministic: the same grid and seed give the same numbers.
 
-Per run (the metrics of the payload-event study, /tmp/rs/measure.py):
+Per run, gcs_tools.metrics.run_metrics (each figure defined in the README's "Metrics"):
+``fitness_avg_pct`` and ``fitness_pct`` (eq. 38 over the scenario's fitness window, as
+`quadsitl paper`), per payload event (``events``) its z dip, m_hat's settling time, mean
+error and spread, the mass since the event; ``peak_tilt_deg``; ``effort`` (Table 3, ``tau``
+the torques' total). m_hat is the thrust law's ``mass_est_kg``: the adaptive estimate for
+ours, the mass equivalent of the hover-thrust estimate for px4 (m = hover_thrust 4 T_max / g),
+the fixed nominal mass for pd, clatc and asmc. And:
 
-* ``fitness_avg_pct``: eq. (38) averaged over the eight states, over the scenario's fitness
-  window, as `quadsitl paper` (``fitness_pct`` has every state);
-* per payload event at ``t_e`` (the next event, or the run's end, at ``t_n``):
-  ``z_dip_mm``: the extreme of z - z_d over [t_e, t_e + 1 s) in the direction the event
-  pushes (the minimum after a grab, the maximum after a release), signed, mm;
-  ``settle_s``: time from t_e until m_hat stays within 2 % of the true mass up to t_n
-  (gcs_tools.metrics.settle_time_s; None: not within t_n);
-  ``mhat_err_pct``, ``mhat_std_pct``: the mean error and standard deviation of m_hat over
-  [t_e + 1 s, t_n), % of the true mass. m_hat is the thrust law's ``mass_est_kg``: the
-  adaptive estimate for ours, the mass equivalent of the hover-thrust estimate for px4
-  (m = hover_thrust 4 T_max / g), the fixed nominal mass for pd, clatc and asmc;
-* ``peak_tilt_deg``: the largest tilt, acos(cos phi cos theta), over the run;
-* ``effort``: Table 3's integral of the square of u and tau_p, tau_q, tau_r over the run
-  (``tau`` their sum);
 * ``diverged``: the plant left its envelope and the sim stopped the run (no metrics), the
   run raised (``error``; no metrics), or it flew to the end but lost: a non-finite state, a
   tilt beyond 90 deg or a position error beyond 5 m (the metrics kept);
@@ -42,7 +34,6 @@ Per run (the metrics of the payload-event study, /tmp/rs/measure.py):
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import sys
 import time
@@ -52,6 +43,8 @@ import numpy as np
 
 from fcu.config import CONTROLLERS, ConfigError
 from gcs_tools.bench.pool import map_jobs
+from gcs_tools.files import write_json
+from gcs_tools.metrics import DIP_WINDOW_S, SETTLED_AFTER_S, run_metrics, tilt_deg
 
 DEFAULT_SCENARIO = "realistic"
 DEFAULT_CONTROLLERS = ("ours", "px4", "pd")
@@ -139,24 +132,6 @@ def cell_changes(scenario, scale: float, wind: str, seed: int | None) -> dict:
 # ---------------------------------------------------------------------------------------------
 # one run
 
-def _none_if_nan(v):
-    return None if v is None or not math.isfinite(v) else float(v)
-
-
-def run_metrics(cols: dict, scenario, dt_s: float) -> dict:
-    """The per-run metrics (module docstring) from the run's columns."""
-    from gcs_tools.metrics import effort_table, fitness_table, payload_event_metrics
-
-    fit = fitness_table(cols, scenario.fitness_window_s)
-    eff = effort_table(cols, dt_s)
-    eff["tau"] = eff["tau_p"] + eff["tau_q"] + eff["tau_r"]
-    events = payload_event_metrics(cols, scenario.payload_step_times_s())
-    tilt = np.degrees(np.arccos(np.clip(np.cos(cols["phi_rad"]) * np.cos(cols["theta_rad"]), -1.0, 1.0)))
-    return {"fitness_avg_pct": _none_if_nan(fit["avg"]),
-            "fitness_pct": {k: _none_if_nan(v) for k, v in fit.items()},
-            "events": events, "peak_tilt_deg": float(np.max(tilt)), "effort": eff}
-
-
 def lost(cols: dict) -> tuple[float, str] | None:
     """(time, why) of the first sample where a run the sim did not stop is lost anyway:
     a non-finite state, a tilt beyond 90 deg (flipped) or a position error beyond
@@ -164,7 +139,7 @@ def lost(cols: dict) -> tuple[float, str] | None:
     t = cols["t_s"]
     pos = np.stack([cols[c] for c in ("x_m", "y_m", "z_m")])
     err = np.linalg.norm(pos - np.stack([cols[c + "_d"] for c in ("x_m", "y_m", "z_m")]), axis=0)
-    tilt = np.degrees(np.arccos(np.clip(np.cos(cols["phi_rad"]) * np.cos(cols["theta_rad"]), -1.0, 1.0)))
+    tilt = tilt_deg(cols)
     checks = ((~np.isfinite(pos).all(axis=0) | ~np.isfinite(tilt), "a non-finite state"),
               (tilt > 90.0, "flipped (tilt > 90 deg)"),
               (err > LOST_POS_ERR_M, f"position error > {LOST_POS_ERR_M:g} m"))
@@ -193,7 +168,7 @@ def run_cell(job: dict) -> dict:
             out.update(diverged=True, diverged_at_s=float(result.diverged_at_s),
                        diverged_reason="the plant left its envelope (sim.diverged)")
         else:
-            out.update(run_metrics(result.cols, scenario, result.dt_s))
+            out.update(run_metrics(result.cols, scenario.fitness_window_s, result.dt_s))
             why = lost(result.cols)
             if why is not None:
                 out.update(diverged=True, diverged_at_s=why[0], diverged_reason=why[1])
@@ -323,8 +298,8 @@ def caption(summary: dict) -> str:
     seeds = f"sensors seed {summary['sensors_seed']}, wind seed {summary['wind_seed']}"
     return (f"robustness on {summary['scenario']} ({summary['duration_s']:g} s, fitness over "
             f"{summary['fitness_window_s']} s, payload events at {ev}; {seeds}). Per event "
-            f"'a / b': z dip = extreme of z - z_d within 1 s (mm), m̂ ±2 % = settling time (s; – never), "
-            f"m̂ err/std over [t_e + 1 s, next event) in % of the true mass (px4: the hover-thrust mass; "
+            f"'a / b': z dip = extreme of z - z_d within {DIP_WINDOW_S:g} s (mm), m̂ ±2 % = settling time (s; – "
+            f"never), m̂ err/std over [t_e + {SETTLED_AFTER_S:g} s, next event) in % of the true mass (px4: the hover-thrust mass; "
             f"pd: fixed). {summary['noise_note']}. {summary['wind_note']}. Effort: Table 3, ∫u² and "
             f"∫(τp² + τq² + τr²).")
 
@@ -365,8 +340,6 @@ def print_table(summary: dict, file=None) -> None:
 
 def cmd_robustness(args) -> int:
     """`quadsitl bench robustness`: fly the grid, print the table, write --json / --markdown."""
-    from gcs_tools.paper import _json_safe
-
     changes = {}
     if args.duration is not None:
         from sim.scenario import loads_scenario, scenario_variant
@@ -381,7 +354,7 @@ def cmd_robustness(args) -> int:
                              progress=not args.no_progress)
     print_table(summary)
     if args.json:
-        Path(args.json).write_text(json.dumps(_json_safe(summary), indent=2))
+        write_json(args.json, summary)
     if args.markdown:
         Path(args.markdown).write_text(format_markdown(summary))
     return 0

@@ -7,8 +7,8 @@ tells from mass on a few seconds (DESIGN 7b), so one flight says little: the fig
 in their wind and sensor seeds (wind seed = sensors seed = base + k, k = 1..N). Per flight and
 payload event at t_e (the next at t_n):
 
-* m_hat's mean error over [t_e + 1 s, t_n) (gcs_tools.metrics.payload_event_metrics), % of
-  the true mass; the target: its mean over the seeds within +-1 %;
+* m_hat's mean error (gcs_tools.metrics, README "Metrics"), % of the true mass; the target:
+  its mean over the seeds within +-1 %;
 * the mass since the event (fcu.core.payload_mass; the ``mass_seg_kg`` and ``mass_seg_std_kg``
   columns) at t_e + 1, 2 and 3 s: does [m - 2 sigma, m + 2 sigma] hold the true mass? The
   target: in 90-98 % of the checks at each of the three times;
@@ -72,8 +72,8 @@ def fly_seed(job: dict) -> dict:
         sigma_f = float(np.std(force)) if air.any() else math.nan
         tau_f = correlation_time_s(force, dt) if air.any() else math.nan
         out.update(sigma_force_n=sigma_f, tau_force_s=tau_f, diverged_at_s=run.diverged_at_s)
-        for ev in payload_event_metrics(c, sc.payload_step_times_s()):
-            te, m = ev["t_s"], ev["mass_true_kg"]
+        for ev in (e.as_dict() for e in payload_event_metrics(c)):
+            te, m = ev["t_s"], ev["mass_after_kg"]
             checks = {}
             for dt_check in CHECKS_S:
                 k = int(np.searchsorted(t, te + dt_check - 1e-9))

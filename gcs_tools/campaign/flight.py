@@ -7,15 +7,14 @@ float32 as the wire does (``quantise=True``), so `quadsitl up --scenario` of the
 sample flies the same trajectory in lockstep. It returns one flat row (ROW_FIELDS) and never
 raises: a run that raises or diverges is a row with its status, reason and error.
 
-The metrics are those of `quadsitl bench robustness` (gcs_tools.bench.robustness.run_metrics):
+The metrics are gcs_tools.metrics.run_metrics (as `quadsitl bench robustness`; each figure
+defined in the README's "Metrics"), a mission's payload events judged up to its touchdown
+(judged_until_s), in row_metrics:
 
 * ``fitness_avg_pct``: eq. (38) over the scenario's fitness window, averaged over 8 states;
 * per payload event, the first grab (``grab_*``) and the first release (``release_*``):
-  ``z_dip_mm`` the extreme of z - z_d over the second after it, ``settle_s`` the time until
-  m_hat stays within 2 % of the true mass up to the next event (None: never),
-  ``mhat_err_pct``/``mhat_std_pct`` m_hat's mean error and spread from 1 s after it;
-  ``mseg_kg``/``mseg_std_kg``/``mseg_err_pct`` the mass since the event with its std
-  (fcu.core.payload_mass) just before the next event, and its error;
+  ``t_s``, ``z_dip_mm``, ``settle_s``, ``mhat_err_pct``, ``mhat_std_pct``, ``mseg_kg``,
+  ``mseg_std_kg``, ``mseg_err_pct``;
 * ``peak_tilt_deg``, ``saturated_s`` (time with a motor at its limit), ``effort_u``,
   ``effort_tau`` (Table 3's integrals of u^2 and of the torques' squares);
 * ``status``: ``ok``; ``diverged`` (the plant left its envelope, or the run is lost: a
@@ -39,6 +38,8 @@ import time
 
 import numpy as np
 
+from gcs_tools.metrics import EventKind, finite_or_none, judged_until_s, run_metrics
+
 # (name, type) of every row; the SPEC's parameters follow as p_<name> (gcs_tools.campaign.store)
 ROW_FIELDS = (
     ("sample", "int"), ("controller", "str"), ("grid_index", "int"), ("draw", "int"),
@@ -60,10 +61,6 @@ EVENT_KEYS = ("t_s", "z_dip_mm", "settle_s", "mhat_err_pct", "mhat_std_pct", "ms
               "mseg_err_pct")
 
 
-def _finite(v):
-    return None if v is None or not np.isfinite(v) else float(v)
-
-
 def fly_sample(spec, k: int) -> dict:
     """Fly sample ``k`` of ``spec``; the row (ROW_FIELDS + the parameters). Never raises."""
     from gcs_tools.campaign.spec import sample
@@ -83,69 +80,62 @@ def fly_sample(spec, k: int) -> dict:
 
 
 def _fly(spec, s, row: dict) -> None:
-    from gcs_tools.bench.robustness import lost, run_metrics
     from gcs_tools.campaign.spec import variant_text
     from gcs_tools.inproc import run_ground_inproc, run_inproc, scenario_config
     from sim.scenario import loads_scenario
 
     text = variant_text(spec, s)
     scenario = loads_scenario(text, f"{spec.name} sample {s.index}")
+    record = None
     if spec.steps:
         run, record = run_ground_inproc(scenario, list(spec.steps), quantise=True)
         row["landed"] = record.landed_disarmed_s is not None
     else:
         config, reference = scenario_config(scenario)
         run = run_inproc(scenario, config, reference, quantise=True)
-    cols = run.cols
     row["steps"] = run.steps
-    row["sim_t_end_s"] = float(cols["t_s"][-1]) if len(cols.get("t_s", ())) else 0.0
+    row["sim_t_end_s"] = float(run.cols["t_s"][-1]) if len(run.cols.get("t_s", ())) else 0.0
     if run.diverged_at_s is not None:
         row.update(status="diverged", crashed=True, diverged_at_s=float(run.diverged_at_s),
                    reason="the plant left its envelope (sim.diverged)")
         return
-    times = scenario.payload_step_times_s() if not spec.steps else event_times_s(cols)
-    m = run_metrics(cols, _Events(scenario.fitness_window_s, times), run.dt_s)
-    row["fitness_avg_pct"] = _finite(m["fitness_avg_pct"])
-    for kind in ("grab", "release"):
+    row.update(row_metrics(run.cols, scenario.fitness_window_s, run.dt_s, record))
+
+
+def row_metrics(cols: dict, fitness_window_s: tuple[float, float], dt_s: float, record=None) -> dict:
+    """The row's figures (the module docstring) of a flight that flew to its end: the
+    metrics, ``status`` (ok, or diverged when lost: gcs_tools.bench.robustness.lost),
+    ``mhat_settled``, ``final_pos_err_m``, ``success`` and its ``reason``. ``record``: a
+    mission's ground-station record (fcu.script.FlightRecord), None for a scripted reference."""
+    from gcs_tools.bench.robustness import lost
+
+    landed = None if record is None else record.landed_disarmed_s is not None
+    m = run_metrics(cols, fitness_window_s, dt_s, judged_until_s(record.landed_disarmed_s if record else None))
+    row = {"fitness_avg_pct": m["fitness_avg_pct"]}
+    for kind in EventKind:
         ev = next((e for e in m["events"] if e["kind"] == kind), None)
         if ev is not None:
-            row.update({f"{kind}_{key}": _finite(ev[key]) for key in EVENT_KEYS})
-    row["peak_tilt_deg"] = _finite(m["peak_tilt_deg"])
-    row["effort_u"] = _finite(m["effort"]["u"])
-    row["effort_tau"] = _finite(m["effort"]["tau"])
-    row["saturated_s"] = float(np.count_nonzero(cols["saturated"][:-1]) * run.dt_s)
+            row.update({f"{kind}_{key}": finite_or_none(ev[key]) for key in EVENT_KEYS})
+    row["peak_tilt_deg"] = finite_or_none(m["peak_tilt_deg"])
+    row["effort_u"] = finite_or_none(m["effort"]["u"])
+    row["effort_tau"] = finite_or_none(m["effort"]["tau"])
+    row["saturated_s"] = float(np.count_nonzero(cols["saturated"][:-1]) * dt_s)
     why = lost(cols)
     if why is not None:
         row.update(status="diverged", crashed=True, diverged_at_s=why[0], reason=why[1])
-        return
+        return row
     row["status"] = "ok"
     row["mhat_settled"] = all(e["settle_s"] is not None for e in m["events"])
     t = cols["t_s"]
     last = t >= t[-1] - FINAL_WINDOW_S
     err = np.linalg.norm(np.stack([cols[c][last] - cols[c + "_d"][last] for c in ("x_m", "y_m", "z_m")]), axis=0)
     row["final_pos_err_m"] = float(err.max())
-    row["success"] = bool(row["final_pos_err_m"] < SUCCESS_POS_ERR_M and row["landed"] is not False)
+    row["success"] = bool(row["final_pos_err_m"] < SUCCESS_POS_ERR_M and landed is not False)
     if row["final_pos_err_m"] >= SUCCESS_POS_ERR_M:
         row["reason"] = f"position error {row['final_pos_err_m']:.3f} m over the last second"
-    elif row["landed"] is False:
+    elif landed is False:
         row["reason"] = "did not land and disarm"
-
-
-class _Events:
-    """What run_metrics reads of a scenario: the fitness window and the payload events' times."""
-
-    def __init__(self, window, times) -> None:
-        self.fitness_window_s = window
-        self._times = times
-
-    def payload_step_times_s(self) -> list[float]:
-        return self._times
-
-
-def event_times_s(cols: dict) -> list[float]:
-    """The times the true mass changed: payload events on time and the gripper's alike."""
-    m = cols["mass_true_kg"]
-    return [float(cols["t_s"][i]) for i in np.nonzero(np.diff(m) != 0.0)[0] + 1]
+    return row
 
 
 def trivial(k: int) -> int:

@@ -233,14 +233,13 @@ def test_a_replayed_sample_flies_the_same_trajectory_in_lockstep(tmp_path):
     header, data = read_rows(str(tmp_path / "up" / "pd.csv"))
     cols = {h: np.array(data)[:, i] for i, h in enumerate(header)}
     # THEN its metrics are the campaign's row for that sample, exactly: the same trajectory
-    from gcs_tools.bench.robustness import run_metrics
-    from gcs_tools.campaign.flight import _Events
+    from gcs_tools.metrics import run_metrics
     from sim.scenario import load_scenario
 
     row = next(x for x in rows_of(out) if x["sample"] == 7)
     assert row["controller"] == "pd"
     sc = load_scenario(replay)
-    m = run_metrics(cols, _Events(sc.fitness_window_s, sc.payload_step_times_s()), 1e-3)
+    m = run_metrics(cols, sc.fitness_window_s, 1e-3)
     assert m["fitness_avg_pct"] == row["fitness_avg_pct"]
     assert m["events"][0]["z_dip_mm"] == row["grab_z_dip_mm"]
     assert float(np.max(m["peak_tilt_deg"])) == row["peak_tilt_deg"]

@@ -164,7 +164,7 @@ def test_the_demo_mission_flies_to_the_end(tmp_path):
     assert rc == 0
     assert [e["mass_after_kg"] for e in s["payload_events"]] == [3.13, 2.33]
     for e in s["payload_events"]:
-        assert e["settle_2pct_s"] is not None and e["settle_2pct_s"] < 1.0
+        assert e["settle_s"] is not None and e["settle_s"] < 1.0
         assert abs(e["mass_est_error_end_pct"]) < 2.0
     assert s["landed_disarmed_s"] is not None
     assert max(leg["max_error_m"] for leg in s["legs"]) < 0.1
@@ -188,4 +188,4 @@ def test_the_realistic_demo_lands_and_disarms(tmp_path):
     assert s["landed_disarmed_s"] is not None and s["landed_disarmed_s"] < 60.0
     assert [e["mass_after_kg"] for e in s["payload_events"]] == [3.13, 2.33]
     for e in s["payload_events"]:
-        assert abs(e["mass_est_mean_error_pct"]) <= MASS_MEAN_TOL_PCT, e
+        assert abs(e["mhat_err_pct"]) <= MASS_MEAN_TOL_PCT, e

@@ -125,7 +125,8 @@ def test_one_sample_flies_and_its_row_has_the_metrics_of_the_run():
     # THEN it flew to the end, held its reference, m_hat settled, the parameters are in the row
     assert row["status"] == "ok" and row["success"] and row["crashed"] is False, row
     assert row["steps"] == 1500 and row["sim_t_end_s"] == pytest.approx(1.5)
-    assert row["grab_t_s"] == pytest.approx(row["p_payload_t_s"])
+    # the event where the table shows it: the first 1 ms period at or after its scheduled time
+    assert row["p_payload_t_s"] - 1e-9 <= row["grab_t_s"] < row["p_payload_t_s"] + 1e-3
     assert row["grab_z_dip_mm"] < 0.0 and row["grab_settle_s"] is not None and row["mhat_settled"]
     assert row["p_payload_fraction"] == 0.2 and row["p_motor_tau_s"] == 0.01
     assert 90.0 < row["fitness_avg_pct"] <= 100.0 and row["peak_tilt_deg"] > 0.0

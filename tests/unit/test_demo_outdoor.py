@@ -60,13 +60,13 @@ def test_m_hat_and_the_mass_since_the_event_follow_each_payload_event(demo):
     for e in events:
         # measured: within 2 % 0.36 / 0.35 s after the event, 0.94 / 0.73 % at worst while it
         # holds the point, dips of 19 / 4 mm against the pre-event height error
-        assert e["first_within_2pct_s"] is not None and e["first_within_2pct_s"] < 1.0, e
-        assert e["mass_est_max_error_hover_pct"] < 2.0, e
-        assert e["max_altitude_dip_m"] < 0.05, e
+        assert e["first_within_s"] is not None and e["first_within_s"] < 1.0, e
+        assert e["mhat_max_err_hold_pct"] < 2.0, e
+        assert abs(e["z_dip_mm"]) < 50.0, e
         # the mass since the event: within 1 % of the truth at the end of the hold, its
         # stated std below 1 % and the truth within 3 of them (measured 3.123 +- 0.007 kg for
         # 3.130, 2.333 +- 0.007 kg for 2.330)
-        seg, std, true = e["mass_seg_hover_kg"], e["mass_seg_hover_std_kg"], e["mass_after_kg"]
+        seg, std, true = e["mseg_hold_kg"], e["mseg_hold_std_kg"], e["mass_after_kg"]
         assert abs(seg / true - 1) < 0.01 and 0 < std < 0.01 * true, e
         assert abs(seg - true) < 3 * std + 0.002, e
     # ... and the ground station got it (NAMED_VALUE_FLOAT MASS_SEG and MASS_STD) after each

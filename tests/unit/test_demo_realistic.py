@@ -57,9 +57,9 @@ def test_m_hat_follows_each_payload_event(flown):
     assert [(e["mass_before_kg"], e["mass_after_kg"]) for e in events] == [(2.33, 3.13), (3.13, 2.33)]
     for e in events:
         # measured (sensor seed 1, wind seed 2): mean error -2.0 % after both, std ~6 %
-        assert abs(e["mass_est_mean_error_pct"]) <= MASS_MEAN_TOL_PCT, e
-        assert e["first_within_2pct_s"] is not None and e["first_within_2pct_s"] < 1.0, e
-        assert e["max_altitude_dip_m"] < 0.05, e
+        assert abs(e["mhat_err_pct"]) <= MASS_MEAN_TOL_PCT, e
+        assert e["first_within_s"] is not None and e["first_within_s"] < 1.0, e
+        assert abs(e["z_dip_mm"]) < 50.0, e
         # the end error is signed (an estimate below the truth is negative)
         assert e["mass_est_error_end_pct"] == pytest.approx(100 * (e["mass_est_end_kg"] / e["mass_after_kg"] - 1))
     assert all(leg["rms_error_m"] < 0.2 for leg in s["legs"]), s["legs"]

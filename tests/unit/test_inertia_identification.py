@@ -89,7 +89,7 @@ def test_sweeps_identify_the_inertia_before_and_after_a_payload_event(truth, dur
     # 0.19/0.19/0.37 kg m^2), the sweeps again (and the release, the sweeps again)
     sc, cfg, c = _sweeps_flight(truth, duration_s, still)
     # WHEN each sweep's estimate is read against the truth up to the next payload event
-    events = sweep_metrics(c, cfg.excitation, sc.payload_step_times_s())
+    events = sweep_metrics(c, cfg.excitation)
     assert len(events) == (9 if duration_s > 53.5 else 6)
     # THEN every inertia estimate is within 15 % of the truth at the end of its sweep and
     # stays there, from at most 10 s after the sweep started, before and after each event

@@ -38,7 +38,7 @@ def test_one_short_flight_gives_its_figures():
     assert f["gps_xy_m"] > 0.3  # the receiver's own metre-class error
     (grab,) = f["events"]
     assert grab["mass_after_kg"] == pytest.approx(3.13)
-    assert grab["first_within_2pct_s"] < 1.0 and grab["mass_seg_hover_std_kg"] > 0.0
+    assert grab["first_within_s"] < 1.0 and grab["mseg_hold_std_kg"] > 0.0
     # a broken job is a result, not an exception
     bad = ob.fly_job({"index": 1, "source": "gps", "controller": "ours", "seed": 1, "scenario": "x",
                       "text": "not toml ["})
@@ -46,9 +46,9 @@ def test_one_short_flight_gives_its_figures():
 
 
 def _flight(source, ctrl, seed, hover=0.04, moving=0.05, dip=0.02, first=0.3, std=0.5):
-    ev = {"t_s": 18.5, "mass_after_kg": 3.13, "max_altitude_dip_m": dip, "max_altitude_dip_est_m": dip / 2,
-          "first_within_2pct_s": first, "mass_est_max_error_hover_pct": 1.0, "mass_est_std_pct": std,
-          "mass_est_mean_error_pct": 0.1, "mass_seg_hover_kg": 3.12, "mass_seg_hover_std_kg": 0.01}
+    ev = {"t_s": 18.5, "mass_after_kg": 3.13, "z_dip_mm": -1e3 * dip, "z_dip_est_mm": -1e3 * dip / 2,
+          "first_within_s": first, "mhat_max_err_hold_pct": 1.0, "mhat_std_pct": std,
+          "mhat_err_pct": 0.1, "mseg_hold_kg": 3.12, "mseg_hold_std_kg": 0.01}
     return {"index": 0, "source": source, "controller": ctrl, "seed": seed, "error": None, "landed_s": 55.0,
             "diverged_at_s": None, "hover_m": hover, "moving_m": moving, "nav_xy_m": 1.9, "nav_z_m": 1.0,
             "gps_xy_m": 1.9, "gps_z_m": 2.7, "events": [ev, copy.deepcopy(ev)], "wall_s": 1.0}

@@ -18,8 +18,8 @@ def test_a_grab_and_a_release_are_each_reported_with_their_settling():
     s = summarise(run_inproc(sc, cfg, ref), sc)
     # THEN both events are there, in order, each settled before the next
     grab, release = s["payload_events"]
-    assert (grab["kind"], grab["t_s"], grab["mass_true_kg"]) == ("grab", 1.0, 3.495)
-    assert (release["kind"], release["t_s"], release["mass_true_kg"]) == ("release", 2.5, 2.33)
+    assert (grab["kind"], grab["t_s"], grab["mass_after_kg"]) == ("grab", 1.0, 3.495)
+    assert (release["kind"], release["t_s"], release["mass_after_kg"]) == ("release", 2.5, 2.33)
     assert 0.0 < grab["settle_s"] < 1.0 and 0.0 < release["settle_s"] < 1.0
     assert grab["z_dip_mm"] < 0.0 < release["z_dip_mm"]
     assert abs(grab["mhat_err_pct"]) < 1.0 and abs(release["mhat_err_pct"]) < 1.0

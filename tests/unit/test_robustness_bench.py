@@ -42,8 +42,8 @@ def test_tiny_grid_gives_every_metric(tiny):
         assert all(v > 0 for v in r["effort"].values())
         assert 0.0 < r["peak_tilt_deg"] < 30.0
         grab, release = r["events"]
-        assert (grab["kind"], grab["mass_true_kg"]) == ("grab", 3.13)
-        assert (release["kind"], release["mass_true_kg"]) == ("release", 2.33)
+        assert (grab["kind"], grab["mass_after_kg"]) == ("grab", 3.13)
+        assert (release["kind"], release["mass_after_kg"]) == ("release", 2.33)
         assert -100.0 < grab["z_dip_mm"] < 0.0 < release["z_dip_mm"] < 100.0  # a sag, then a rise
         for e in (grab, release):
             assert e["settle_s"] is None or 0.0 <= e["settle_s"] < 1.5
@@ -52,9 +52,9 @@ def test_tiny_grid_gives_every_metric(tiny):
     std = [sum(e["mhat_std_pct"] for e in r["events"]) for r in (quiet, noisy)]
     assert std[1] > std[0]  # the noise shows in m_hat
     assert noisy["effort"]["tau"] > quiet["effort"]["tau"]  # and in the torques
-    from gcs_tools.paper import _json_safe
+    from gcs_tools.files import json_safe
 
-    assert json.loads(json.dumps(_json_safe(tiny)))["n_runs"] == 2
+    assert json.loads(json.dumps(json_safe(tiny)))["n_runs"] == 2
     md = rb.format_markdown(tiny)
     assert md.count("| ours-lyapunov |") == 2 and "| ×0 | none |" in md and "runs/s" in md
 

@@ -23,8 +23,9 @@ The vehicle *survives* a value when all of these hold (the thresholds a user wou
 3. the mass estimate sane in a still hover: m̂ within 10 % of the true mass over
    0.3 to 1.0 s and over 4.0 to 4.3 s (the estimate neither wanders nor bangs between its
    bounds);
-4. the payload held: altitude never more than 0.3 m below the target after the payload
-   step, and within 0.1 m of it again over 5.2 to 5.5 s;
+4. the payload held: its sag under 0.3 m (the z dip of gcs_tools.metrics, README "Metrics":
+   the lowest z - z_d over the second after the payload step, against its mean over the
+   0.5 s before), and within 0.1 m of the target again over 5.2 to 5.5 s;
 5. the command saturated (mixer or lag compensator) in at most 15 % of the periods (the
    defaults: 7 %, from the start offset; a bang-bang loop: 60 to 100 %);
 6. no "cannot carry" (FlightCore.status().cannot_carry, what the ground link's monitor
@@ -76,17 +77,19 @@ import math
 import time
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from contract.frames import state_from_odometry
 from fcu.autopilot import Autopilot
 from fcu.config import ConfigError, FlightConfig, paper_preset, practical_preset
 from fcu.core.trajectory import FlatOutput
 from fcu.flight import FlightCore
 from fcu.params import BY_ID, range_of, value_of, with_param
+from gcs_tools.metrics import payload_events, z_dip_mm, z_error_m
 from sim.scenario import Scenario, loads_scenario, scenario_variant
 from sim.simulation import Simulation
 
 # -- the survival flight -------------------------------------------------------------------
-HOVER_END_S = 1.0
 STEP_S = (1.0, 3.5)  # start, end of the rest-to-rest step
 STEP_ZUP_M = (1.0, 0.0, 1.0)  # x north, y west, z up
 PAYLOAD_S = 4.3
@@ -166,7 +169,7 @@ class Verdict:
 
 def fly(config: FlightConfig, scenario: Scenario | None = None) -> Verdict:
     """Fly the survival flight (of ``config.preset`` unless given) with ``config``; the
-    verdict by the module's criteria."""
+    verdict by the module's criteria (verdict)."""
     scenario = scenario or survival_scenario(config.preset)
     sim = Simulation(scenario, config.inner_period_us)
     core = FlightCore(config)
@@ -175,11 +178,12 @@ def fly(config: FlightConfig, scenario: Scenario | None = None) -> Verdict:
     m_true0 = scenario.mass_kg
     target = STEP_ZUP_M
     over = [0.0, 0.0, 0.0]
-    settled_err = hover_mass_err = settled_mass_err = recovered_err = dip = 0.0
+    settled_err = hover_mass_err = settled_mass_err = recovered_err = 0.0
     max_err = 0.0
     n = n_sat = 0
     carry_at = None
     diverged_at = None
+    trace = {"t_s": [], "z_m": [], "z_m_d": [], "mass_true_kg": []}  # for the payload dip
     while True:
         now_us = sim.time_usec
         t = now_us * 1e-6
@@ -204,8 +208,8 @@ def fly(config: FlightConfig, scenario: Scenario | None = None) -> Verdict:
         if SETTLED_WINDOW_S[0] <= t <= SETTLED_WINDOW_S[1]:
             settled_err = max(settled_err, err)
             settled_mass_err = max(settled_mass_err, abs(m_hat - m_true0) / m_true0)
-        if t >= PAYLOAD_S:
-            dip = max(dip, r[2] - p[2])
+        for key, v in zip(trace, (t, p[2], r[2], sim.plant.mass_kg), strict=True):
+            trace[key].append(v)
         if RECOVERED_WINDOW_S[0] <= t <= RECOVERED_WINDOW_S[1]:
             recovered_err = max(recovered_err, err)
         if carry_at is None and st.cannot_carry:
@@ -216,32 +220,46 @@ def fly(config: FlightConfig, scenario: Scenario | None = None) -> Verdict:
         if sim.diverged():
             diverged_at = sim.time_usec * 1e-6
             break
-    v = Verdict(True)
-    v.metrics = {"overshoot_z_m": over[2], "overshoot_x_m": over[0], "settled_m": settled_err,
-                 "hover_mass_err": hover_mass_err, "settled_mass_err": settled_mass_err,
-                 "payload_dip_m": dip, "recovered_m": recovered_err,
-                 "saturated": n_sat / max(n, 1), "cannot_carry_at_s": carry_at, "max_err_m": max_err,
-                 "diverged_at_s": diverged_at}
-    why = v.reasons
-    if diverged_at is not None:
-        why.append(f"diverged at {diverged_at:.2f} s")
+    return verdict({"overshoot_z_m": over[2], "overshoot_x_m": over[0], "settled_m": settled_err,
+                    "hover_mass_err": hover_mass_err, "settled_mass_err": settled_mass_err,
+                    "payload_dip_m": _payload_sag_m(trace), "recovered_m": recovered_err,
+                    "saturated": n_sat / max(n, 1), "cannot_carry_at_s": carry_at, "max_err_m": max_err,
+                    "diverged_at_s": diverged_at})
+
+
+def _payload_sag_m(trace: dict[str, list[float]]) -> float:
+    """How far the payload step pulled the vehicle below its target: minus the z dip of
+    gcs_tools.metrics (its sag over DIP_WINDOW_S against the DIP_BASELINE_S before), m; 0
+    before the step (a flight that diverged first)."""
+    cols = {k: np.asarray(v, dtype=float) for k, v in trace.items()}
+    events = payload_events(cols) if len(cols["t_s"]) > 1 else []
+    dip_mm = z_dip_mm(cols["t_s"], z_error_m(cols), events[0]) if events else None
+    return 0.0 if dip_mm is None else max(0.0, -dip_mm * 1e-3)
+
+
+def verdict(m: dict) -> Verdict:
+    """Whether a survival flight's figures ``m`` (fly) pass the module's criteria, and why not."""
+    why = []
+    if m["diverged_at_s"] is not None:
+        why.append(f"diverged at {m['diverged_at_s']:.2f} s")
     else:
-        if max(over) >= OVERSHOOT_MAX_M:
-            why.append(f"overshoot {max(over):.2f} m")
-        if settled_err >= SETTLED_M:
-            why.append(f"not settled ({settled_err:.2f} m)")
-        if max(hover_mass_err, settled_mass_err) >= MASS_TOL:
-            why.append(f"m_hat off by {100 * max(hover_mass_err, settled_mass_err):.0f} % in hover")
-        if dip >= DIP_MAX_M:
-            why.append(f"payload dip {dip:.2f} m")
-        if recovered_err >= SETTLED_M:
-            why.append(f"not recovered after payload ({recovered_err:.2f} m)")
-    if n_sat / max(n, 1) > SATURATED_MAX:
-        why.append(f"saturated {100 * n_sat / max(n, 1):.0f} %")
-    if carry_at is not None:
-        why.append(f"false 'cannot carry' at {carry_at:.2f} s")
-    v.survives = not why
-    return v
+        over = max(m["overshoot_z_m"], m["overshoot_x_m"])
+        mass_err = max(m["hover_mass_err"], m["settled_mass_err"])
+        if over >= OVERSHOOT_MAX_M:
+            why.append(f"overshoot {over:.2f} m")
+        if m["settled_m"] >= SETTLED_M:
+            why.append(f"not settled ({m['settled_m']:.2f} m)")
+        if mass_err >= MASS_TOL:
+            why.append(f"m_hat off by {100 * mass_err:.0f} % in hover")
+        if m["payload_dip_m"] >= DIP_MAX_M:
+            why.append(f"payload dip {m['payload_dip_m']:.2f} m")
+        if m["recovered_m"] >= SETTLED_M:
+            why.append(f"not recovered after payload ({m['recovered_m']:.2f} m)")
+    if m["saturated"] > SATURATED_MAX:
+        why.append(f"saturated {100 * m['saturated']:.0f} %")
+    if m["cannot_carry_at_s"] is not None:
+        why.append(f"false 'cannot carry' at {m['cannot_carry_at_s']:.2f} s")
+    return Verdict(not why, why, m)
 
 
 # -- what is swept ----------------------------------------------------------------------------

@@ -26,12 +26,11 @@ hover, on the move, in the estimate's dip and in m_hat's spread (the means over 
 from __future__ import annotations
 
 import math
-import sys
 import time
 
 import numpy as np
 
-from gcs_tools.bench.pool import map_jobs, report_cli
+from gcs_tools.bench.pool import map_jobs_in_order, report_cli
 
 SCENARIO = "demo_outdoor"
 SOURCES = ("gps", "rtk", "mocap")
@@ -90,25 +89,6 @@ def jobs_for(seeds: int, controllers: list[str], scenario: str = SCENARIO) -> li
                 jobs.append({"index": len(jobs), "source": source, "controller": ctrl, "seed": k,
                              "scenario": scenario, "text": scenario_variant(scenario, **changes)})
     return jobs
-
-
-def _run(jobs: list[dict], workers: int, progress: bool) -> list[dict]:
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(jobs), desc="outdoor", file=sys.stderr)
-    out = []
-    try:
-        for r in map_jobs(fly_job, jobs, workers):
-            out.append(r)
-            if bar is not None:
-                bar.update(1)
-    finally:
-        if bar is not None:
-            bar.close()
-    out.sort(key=lambda f: f["index"])
-    return out
 
 
 def _vals(flights, key) -> list[float]:
@@ -196,7 +176,7 @@ def run_outdoor(seeds: int = DEFAULT_SEEDS, controllers: str = DEFAULT_CONTROLLE
         raise ValueError(f"--controllers: expected some of {', '.join(CONTROLLERS)}, got {controllers!r}")
     jobs = jobs_for(seeds, ctrl)
     t0 = time.perf_counter()
-    flights = _run(jobs, workers, progress)
+    flights = map_jobs_in_order(fly_job, jobs, workers, "outdoor", progress)
     return {"scenario": SCENARIO, "seeds": seeds, "controllers": ctrl, "workers": workers,
             "wall_s": time.perf_counter() - t0, "flights": flights, "aggregate": aggregate(flights)}
 

@@ -22,6 +22,27 @@ def map_jobs(fn: Callable, jobs: list, workers: int) -> Iterable:
         yield from pool.imap_unordered(fn, jobs, chunksize=1)
 
 
+def map_jobs_in_order(fn: Callable, jobs: list[dict], workers: int, desc: str, progress: bool) -> list[dict]:
+    """map_jobs's results sorted by each job's ``index``, with a progress bar (``desc``) on
+    stderr if ``progress``."""
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(jobs), desc=desc, file=sys.stderr)
+    out = []
+    try:
+        for r in map_jobs(fn, jobs, workers):
+            out.append(r)
+            if bar is not None:
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+    out.sort(key=lambda f: f["index"])
+    return out
+
+
 def report_cli(args, run: Callable[[], dict], format_report: Callable[[dict], str]) -> int:
     """A target-checking bench's command: run it (a ValueError is a bad option, exit 2), print
     the report, write --json (NaN as null) and --markdown; exit 0 if its targets were met,

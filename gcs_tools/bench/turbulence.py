@@ -22,12 +22,11 @@ payload event at t_e (the next at t_n):
 from __future__ import annotations
 
 import math
-import sys
 import time
 
 import numpy as np
 
-from gcs_tools.bench.pool import map_jobs, report_cli
+from gcs_tools.bench.pool import map_jobs_in_order, report_cli
 
 DEFAULT_SCENARIO = "realistic"
 DEFAULT_SEEDS = 40
@@ -112,30 +111,11 @@ def run_turbulence(scenario: str = DEFAULT_SCENARIO, seeds: int = DEFAULT_SEEDS,
         text = scenario_variant(scenario, **{**(changes or {}), "wind.seed": s, "sensors.seed": s})
         jobs.append({"index": k - 1, "seed": s, "text": text, "source": source})
     t0 = time.perf_counter()
-    flights = _run(jobs, workers, progress)
-    flights.sort(key=lambda f: f["index"])
+    flights = map_jobs_in_order(fly_seed, jobs, workers, "turbulence", progress)
     wall = time.perf_counter() - t0
     return {"scenario": base.name, "source": source, "seeds": seeds, "base_seed": base_seed,
             "turbulence": base.wind.turbulence, "workers": workers, "wall_s": wall,
             "flights": flights, "aggregate": aggregate(flights)}
-
-
-def _run(jobs, workers: int, progress: bool) -> list[dict]:
-    out = []
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(jobs), desc="turbulence", file=sys.stderr)
-    try:
-        for r in map_jobs(fly_seed, jobs, workers):
-            out.append(r)
-            if bar is not None:
-                bar.update(1)
-    finally:
-        if bar is not None:
-            bar.close()
-    return out
 
 
 def aggregate(flights: list[dict]) -> dict:

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import json
 import multiprocessing
 import sys
 from collections.abc import Callable, Iterable
@@ -23,11 +22,32 @@ def map_jobs(fn: Callable, jobs: list, workers: int) -> Iterable:
         yield from pool.imap_unordered(fn, jobs, chunksize=1)
 
 
+def map_jobs_in_order(fn: Callable, jobs: list[dict], workers: int, desc: str, progress: bool) -> list[dict]:
+    """map_jobs's results sorted by each job's ``index``, with a progress bar (``desc``) on
+    stderr if ``progress``."""
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(jobs), desc=desc, file=sys.stderr)
+    out = []
+    try:
+        for r in map_jobs(fn, jobs, workers):
+            out.append(r)
+            if bar is not None:
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+    out.sort(key=lambda f: f["index"])
+    return out
+
+
 def report_cli(args, run: Callable[[], dict], format_report: Callable[[dict], str]) -> int:
     """A target-checking bench's command: run it (a ValueError is a bad option, exit 2), print
     the report, write --json (NaN as null) and --markdown; exit 0 if its targets were met,
     else 1."""
-    from gcs_tools.paper import _json_safe
+    from gcs_tools.files import write_json
 
     try:
         summary = run()
@@ -37,7 +57,7 @@ def report_cli(args, run: Callable[[], dict], format_report: Callable[[dict], st
     text = format_report(summary)
     print(text)
     if args.json:
-        Path(args.json).write_text(json.dumps(_json_safe(summary), indent=2))
+        write_json(args.json, summary)
     if args.markdown:
         Path(args.markdown).write_text(text + "\n")
     return 0 if summary["aggregate"]["targets_met"] else 1

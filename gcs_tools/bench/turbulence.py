@@ -7,8 +7,8 @@ tells from mass on a few seconds (DESIGN 7b), so one flight says little: the fig
 in their wind and sensor seeds (wind seed = sensors seed = base + k, k = 1..N). Per flight and
 payload event at t_e (the next at t_n):
 
-* m_hat's mean error over [t_e + 1 s, t_n) (gcs_tools.metrics.payload_event_metrics), % of
-  the true mass; the target: its mean over the seeds within +-1 %;
+* m_hat's mean error (gcs_tools.metrics, README "Metrics"), % of the true mass; the target:
+  its mean over the seeds within +-1 %;
 * the mass since the event (fcu.core.payload_mass; the ``mass_seg_kg`` and ``mass_seg_std_kg``
   columns) at t_e + 1, 2 and 3 s: does [m - 2 sigma, m + 2 sigma] hold the true mass? The
   target: in 90-98 % of the checks at each of the three times;
@@ -22,12 +22,11 @@ payload event at t_e (the next at t_n):
 from __future__ import annotations
 
 import math
-import sys
 import time
 
 import numpy as np
 
-from gcs_tools.bench.pool import map_jobs, report_cli
+from gcs_tools.bench.pool import map_jobs_in_order, report_cli
 
 DEFAULT_SCENARIO = "realistic"
 DEFAULT_SEEDS = 40
@@ -72,8 +71,8 @@ def fly_seed(job: dict) -> dict:
         sigma_f = float(np.std(force)) if air.any() else math.nan
         tau_f = correlation_time_s(force, dt) if air.any() else math.nan
         out.update(sigma_force_n=sigma_f, tau_force_s=tau_f, diverged_at_s=run.diverged_at_s)
-        for ev in payload_event_metrics(c, sc.payload_step_times_s()):
-            te, m = ev["t_s"], ev["mass_true_kg"]
+        for ev in (e.as_dict() for e in payload_event_metrics(c)):
+            te, m = ev["t_s"], ev["mass_after_kg"]
             checks = {}
             for dt_check in CHECKS_S:
                 k = int(np.searchsorted(t, te + dt_check - 1e-9))
@@ -112,30 +111,11 @@ def run_turbulence(scenario: str = DEFAULT_SCENARIO, seeds: int = DEFAULT_SEEDS,
         text = scenario_variant(scenario, **{**(changes or {}), "wind.seed": s, "sensors.seed": s})
         jobs.append({"index": k - 1, "seed": s, "text": text, "source": source})
     t0 = time.perf_counter()
-    flights = _run(jobs, workers, progress)
-    flights.sort(key=lambda f: f["index"])
+    flights = map_jobs_in_order(fly_seed, jobs, workers, "turbulence", progress)
     wall = time.perf_counter() - t0
     return {"scenario": base.name, "source": source, "seeds": seeds, "base_seed": base_seed,
             "turbulence": base.wind.turbulence, "workers": workers, "wall_s": wall,
             "flights": flights, "aggregate": aggregate(flights)}
-
-
-def _run(jobs, workers: int, progress: bool) -> list[dict]:
-    out = []
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(jobs), desc="turbulence", file=sys.stderr)
-    try:
-        for r in map_jobs(fly_seed, jobs, workers):
-            out.append(r)
-            if bar is not None:
-                bar.update(1)
-    finally:
-        if bar is not None:
-            bar.close()
-    return out
 
 
 def aggregate(flights: list[dict]) -> dict:

@@ -18,8 +18,7 @@ in-process runner, the benches and the tests used to write out each on their own
 In sensor mode (the sim sends IMU samples and position fixes instead of the exact state)
 ``step_measurements(meas, now_us, wall_s)`` first feeds the state estimator
 (fcu/estimator) and, once it returns a state, runs the same ``step``; until then no law
-runs (the adaptation stays where it started), the motors get zero thrust and
-``awaiting_estimate`` says so.
+runs (the adaptation stays where it started) and the motors get zero thrust.
 
 It is the module wrapper around the flight core, as PX4's mc_pos_control wraps
 PositionControl: time and the wall clock are arguments, it owns no socket, and ``status()``
@@ -95,11 +94,6 @@ class Autopilot:
     def last_state(self) -> VehicleState | None:
         return self.core.last_state
 
-    @property
-    def awaiting_estimate(self) -> bool:
-        """Sensor mode and the estimator not initialised yet: zero thrust, laws not run."""
-        return self._awaiting
-
     def estimator_status(self):
         """The estimator's status (fcu.estimator.EstimatorStatus) in sensor mode, else None."""
         return self.estimator.status() if self._sensor_mode and self.estimator is not None else None
@@ -121,10 +115,6 @@ class Autopilot:
         self._gripper = 0.0
         self._airborne = False
 
-    def mass_estimate(self) -> MassEstimate:
-        """The mass since the last payload event with its std (fcu.core.payload_mass)."""
-        return self._current_mass()
-
     def _current_mass(self) -> MassEstimate:
         if self._mass_estimate is None:
             self._mass_estimate = self.mass.estimate()
@@ -143,7 +133,7 @@ class Autopilot:
         """One control period in sensor mode: ``meas`` (contract.sensors.Measurements, this
         period's IMU sample and the fixes that arrived) to the estimator, then ``step`` on its
         state. Before the estimator has a state: zero thrust, no gripper, no law stepped (so
-        the adaptation is frozen at its initial values) and ``awaiting_estimate`` True."""
+        the adaptation is frozen at its initial values)."""
         state = self.estimate(meas)
         self.core.state_source = self.estimator
         self._accel_frd = meas.imu[-1].accel_frd_mps2 if meas.imu else None

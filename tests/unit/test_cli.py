@@ -28,7 +28,7 @@ def test_paper_command_writes_summary_csvs_and_figures(tmp_path):
     assert set(runs) == {"ours-lyapunov", "ours-paper", "pd"}
     for r in runs.values():
         assert set(r["fitness_pct"]) == {"p", "q", "r", "phi", "theta", "x", "y", "z", "avg"}
-        assert set(r["effort"]) == {"u", "tau_p", "tau_q", "tau_r"}
+        assert set(r["effort"]) == {"u", "tau", "tau_p", "tau_q", "tau_r"}
         assert {"controller", "mass_law", "mass_settle_s", "wall_s", "steps"} <= set(r)
         assert r["steps"] == 500
     with (out / "ours-lyapunov.csv").open() as fh:

@@ -1,7 +1,7 @@
 """What the sim's sensors measure and the fcu's estimator reads (issue "Flying on sensors").
 
 Plain frozen values in MAVLink's frames (NED world, FRD body), SI units in the names. The
-sim produces them (sim/sensors.py), the lockstep codec carries them as PX4's own simulator
+sim produces them (sim/sensor_models.py), the lockstep codec carries them as PX4's own simulator
 messages (HIL_SENSOR for the IMU and the barometer, ODOMETRY with covariance and quality
 for an external position source such as motion capture, HIL_GPS for a GPS), and the fcu's
 estimator (fcu/estimator/) turns them into a VehicleState for the laws. In truth mode

@@ -24,7 +24,7 @@ class Controller(StrEnum):
     CLATC = "clatc"  # ref. [34]: the adaptive inertia law without the disturbance estimate, fixed mass
     ASMC = "asmc"  # ref. [35]: adaptive sliding mode on altitude and body rates
     PD = "pd"  # the fixed nominal model, no adaptation
-    PX4 = "px4"  # PX4's multicopter cascade with its hover-thrust estimator (fcu/core/px4.py)
+    PX4 = "px4"  # PX4's multicopter cascade with its hover-thrust estimator (fcu/core/px4_cascade.py)
 
 
 CONTROLLERS = tuple(c.value for c in Controller)  # the names, as the CLI offers them
@@ -335,7 +335,7 @@ class AsmcGains:
 
 @dataclass(frozen=True, slots=True)
 class Px4Gains:
-    """PX4's multicopter cascade (controller "px4", fcu/core/px4.py) with PX4's default
+    """PX4's multicopter cascade (controller "px4", fcu/core/px4_cascade.py) with PX4's default
     parameters, named after them (PX4-Autopilot, src/modules/mc_pos_control/
     multicopter_*_params.c, mc_att_control_params.c, mc_rate_control_params.c,
     mc_hover_thrust_estimator/hover_thrust_estimator_params.c, sensors/.../imu_gyro_params.c).

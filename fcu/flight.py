@@ -38,7 +38,12 @@ from fcu.core.baselines import build_laws
 from fcu.core.kernel import OVERLOAD_HOLD_S, RAISE_HOVER_FRACTION  # noqa: F401 - re-exported
 from fcu.core.mixer import LagCompensator, QuadXMixer, Saturation, saturation_from_slots
 from fcu.core.position import AttitudeTarget, PositionLoop, target_parts
-from fcu.core.px4 import Px4AttitudeControl, Px4PositionControl, _lpf_alpha, thrust_to_attitude
+from fcu.core.px4_cascade import (
+    Px4AttitudeControl,
+    Px4PositionControl,
+    _lpf_alpha,
+    thrust_to_attitude,
+)
 from fcu.core.thrust import ThrustStatus
 from fcu.core.trajectory import (
     FlatOutput,
@@ -142,7 +147,7 @@ class FlightCore:
     blocks of one state buffer ``_x``, one integer buffer ``_i`` (the loops' clocks) and one
     parameter buffer ``_p`` (the law's ``bind``; the buffers laid out by kernel.X, I and P),
     so a whole control period is one compiled call (kernel.core_step) on the laws' own state. PX4's
-    position and attitude control (fcu/core/px4.py) run in Python around the same clock,
+    position and attitude control (fcu/core/px4_cascade.py) run in Python around the same clock,
     mixer, lag compensator and overload watch (kernel.tick_*, post_mix, delay_push)."""
 
     def __init__(self, config: FlightConfig) -> None:
@@ -167,7 +172,7 @@ class FlightCore:
             else None
         )
         # controller "px4": PX4's position and attitude control in place of eq. 9/19, the
-        # thrust law and the angle loop (fcu/core/px4.py; the laws' slots hold its hover-
+        # thrust law and the angle loop (fcu/core/px4_cascade.py; the laws' slots hold its hover-
         # thrust estimator and rate PID). None for every other controller.
         self._px4_pos: Px4PositionControl | None = None
         self._px4_att: Px4AttitudeControl | None = None
@@ -426,7 +431,7 @@ class FlightCore:
         return ActuatorCommand(now_us, tuple(x[o:o + 4].tolist()))
 
     def _outer_px4(self, state: VehicleState, ref: FlatOutput, dt_s: float) -> None:
-        """PX4's mc_hover_thrust_estimator then mc_pos_control (fcu/core/px4.py)."""
+        """PX4's mc_hover_thrust_estimator then mc_pos_control (fcu/core/px4_cascade.py)."""
         X, x = self._K.X, self._x
         gk = self.config.px4
         vel = state.vel_zup_mps
@@ -458,7 +463,7 @@ class FlightCore:
                                              *self._px4_pos.acc_sp)
 
     def _inner_px4(self, state: VehicleState, dt_s: float) -> None:
-        """PX4's mc_att_control then mc_rate_control (fcu/core/px4.py), then the mixer."""
+        """PX4's mc_att_control then mc_rate_control (fcu/core/px4_cascade.py), then the mixer."""
         K, x = self._K, self._x
         X = K.X
         x[X.itgt:X.itgt + K.TGT.size] = x[X.tgt:X.tgt + K.TGT.size]

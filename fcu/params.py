@@ -15,7 +15,12 @@ import struct
 from dataclasses import dataclass
 
 from fcu.config import ConfigError, FlightConfig, VehicleModel, preset
-from fcu.vehicle.config import TAKEOFF_ALT_RANGE_M, FenceAction, LinkLossAction, StickInputMode
+from fcu.vehicle.commander_config import (
+    TAKEOFF_ALT_RANGE_M,
+    FenceAction,
+    LinkLossAction,
+    StickInputMode,
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -50,11 +55,11 @@ def _axes(prefix: str, path: str, unit: str, lo: float, hi: float, names: str = 
     return [ParamSpec(f"{prefix}_{n}", path, i, unit, lo, hi, **kw) for i, n in enumerate(names)]
 
 
-# The ranges a vehicle survives (issue 10.8), found by `python -m gcs_tools.param_sweep`: the
+# The ranges a vehicle survives (issue 10.8), found by `python -m gcs_tools.analysis.param_sweep`: the
 # practical preset flown in process through a hover, a 1 m step and a payload step with one
 # parameter moved at a time (criteria in that module). The ranges below are the practical
 # preset's on its own airframe (2.33 kg, 1 kHz); PRESET_RANGES holds where the paper preset
-# (10 kHz, its continuous-time gains) differs, found by `python -m gcs_tools.param_sweep
+# (10 kHz, its continuous-time gains) differs, found by `python -m gcs_tools.analysis.param_sweep
 # --preset paper` (the same flight on the paper scenario, ideal actuators; the parameters whose
 # paper value lies above the practical range). ``scales``: ranges of parameters that
 # scaled_to_vehicle scales with the airframe (mass; per axis inertia) scale by the same factor
@@ -92,7 +97,7 @@ PARAMS: tuple[ParamSpec, ...] = (
     _one("QS_LAG_BOOST", "rate.lag_comp_boost_max", "", 1.0, 100.0, needs="lag_comp"),
     # The inertia identifier (fcu.config.InertiaIdGains) and the system-identification sweep a
     # ground station starts (MAV_CMD_DO_AUTOTUNE_ENABLE; fcu.config.Sweep, after ArduPilot's
-    # SID_* parameters). Not from the sweep of gcs_tools.param_sweep: they act only while a
+    # SID_* parameters). Not from the sweep of gcs_tools.analysis.param_sweep: they act only while a
     # sweep runs; the ranges are ArduPilot's SID_* ranges where it has them, else what the
     # identifier's filters and fit stay meaningful at (issue 20 item 5).
     _one("QS_INID_ON", "rate.inertia_id.enabled", "enum", 0, 1, choices=(False, True), needs="inertia_id"),
@@ -119,7 +124,7 @@ PARAMS: tuple[ParamSpec, ...] = (
     _one("QS_DELAY_STEPS", "delay_steps", "", 0, 4, live=False),
 )
 # Where a preset's range differs from the table's (the practical preset's): the paper preset's
-# from `python -m gcs_tools.param_sweep --preset paper` (86 flights, 290 s on 2 cores), on its
+# from `python -m gcs_tools.analysis.param_sweep --preset paper` (86 flights, 290 s on 2 cores), on its
 # own airframe. "span": nothing failed within the search span (x 1e-3 .. x 1e3 of the paper
 # value, within the pre-sweep range), so that end is the span's, not a failure.
 _PAPER = {

@@ -22,7 +22,7 @@ from contract.iolog import DatagramShell, ErrorLog
 from contract.urls import gcs_port_line, sim_port_line
 from fcu.autopilot import Autopilot
 from fcu.flight import FCU_COLUMNS, FlightCore
-from fcu.links.lockstep import LockstepClient
+from fcu.links.lockstep_client import LockstepClient
 
 
 def _log(msg: str) -> None:
@@ -351,7 +351,7 @@ def _script_hook(steps, ground, opts: ServiceOptions, hooks: _Hooks):
 
 
 def _log_stopped(client, proto, ground, gproto, monitor, wall: float, last: float) -> None:
-    """The stop line on stdout (tests and `up` read it: gcs_tools.stack.fcu_stats)."""
+    """The stop line on stdout (tests and `up` read it: gcs_tools.launch.stack.fcu_stats)."""
     st = client.stats
     print(f"fcu: stopped: {st.steps} steps to t = {last:.4f} s in {wall:.2f} s wall, "
           f"{st.duplicates} duplicates answered from cache, {st.stale} stale dropped, "

@@ -28,7 +28,7 @@ def _paper(sub) -> None:
                    help="shorten the run to this many seconds of sim time (s; default: the scenario's)")
     p.add_argument("--no-plots", action="store_true", help="no figures (default: figures with --out)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (default: shown)")
-    p.set_defaults(func="gcs_tools.paper_cmd:cmd_paper")
+    p.set_defaults(func="gcs_tools.analysis.report_cmds:cmd_paper")
 
 
 def _demo(sub) -> None:
@@ -40,7 +40,7 @@ def _demo(sub) -> None:
                    help="a ground-flown scenario, TOML file or shipped name: demo, or demo_realistic (sensors, "
                         "wind, drag; the fcu flies on its estimator) (default: demo)")
     p.add_argument("--in-process", action="store_true",
-                   help="fly it in this process, no sockets (gcs_tools.demo_inproc; default: sim and fcu "
+                   help="fly it in this process, no sockets (gcs_tools.analysis.demo_inproc; default: sim and fcu "
                         "as two processes in lockstep)")
     p.add_argument("--compare", action="store_true",
                    help="also the in-process comparison with the baselines (default: off)")
@@ -48,7 +48,7 @@ def _demo(sub) -> None:
                    help="fly the mission with this control law (px4: PX4's cascade) instead of the "
                         "scenario's (default: the scenario's, ours)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (default: shown)")
-    p.set_defaults(func="gcs_tools.demo:cmd_demo")
+    p.set_defaults(func="gcs_tools.analysis.demo:cmd_demo")
 
 
 def _sim(sub) -> None:
@@ -87,7 +87,7 @@ def _sim(sub) -> None:
                    help="write the stop statistics (steps, t_end_s, resends, ..., exit) to this JSON "
                         "file at exit (default: none)")
     add_zenoh_arguments(p, connect_default=(DEFAULT_ENDPOINT,))
-    p.set_defaults(func="gcs_tools.run_sim:cmd_sim")
+    p.set_defaults(func="gcs_tools.launch.sim_main:cmd_sim")
 
 
 def _fcu(sub) -> None:
@@ -165,7 +165,7 @@ def _fcu(sub) -> None:
                    help="parameter file (QGroundControl .params, or NAME VALUE lines): loaded at start, "
                         "written by MAV_CMD_PREFLIGHT_STORAGE param1=1, re-read by param1=0 (default: none)")
     add_zenoh_arguments(p, listen_default=(DEFAULT_ENDPOINT,))
-    p.set_defaults(func="gcs_tools.run_fcu:cmd_fcu")
+    p.set_defaults(func="gcs_tools.launch.fcu_main:cmd_fcu")
 
 
 UP_EPILOG = """\
@@ -244,7 +244,7 @@ def _up(sub) -> None:
                    help="every fcu signs its ground link with this 32-byte key (fcu --signing-key) (default: unsigned)")
     p.add_argument("--insecure", action="store_true",
                    help="allow --ground-host outside loopback without --signing-key (default: refused)")
-    p.set_defaults(func="gcs_tools.up:cmd_up")
+    p.set_defaults(func="gcs_tools.launch.up:cmd_up")
 
 
 def _monitoring(sub) -> None:
@@ -254,7 +254,7 @@ def _monitoring(sub) -> None:
     p.add_argument("--plain", action="store_true",
                    help="a line per second instead of a live table (default: a table on a terminal)")
     add_zenoh_arguments(p, connect_default=(DEFAULT_ENDPOINT,))
-    p.set_defaults(func="gcs_tools.monitor:cmd_watch")
+    p.set_defaults(func="gcs_tools.ground.zenoh_tools:cmd_watch")
 
     p = sub.add_parser("record", help="record the Zenoh samples to JSONL (or CSV per key)")
     p.add_argument("--out", required=True,
@@ -267,12 +267,12 @@ def _monitoring(sub) -> None:
                    help="stop once every key with a sim time has had a sample at or past S s of sim time "
                         "(default: off)")
     add_zenoh_arguments(p, connect_default=(DEFAULT_ENDPOINT,))
-    p.set_defaults(func="gcs_tools.monitor:cmd_record")
+    p.set_defaults(func="gcs_tools.ground.zenoh_tools:cmd_record")
 
     p = sub.add_parser("plot", help="PNGs from a `quadsitl record` JSONL file")
     p.add_argument("file", help="the JSONL file")
     p.add_argument("--out", help="output directory (default: next to the file, its name without .jsonl)")
-    p.set_defaults(func="gcs_tools.monitor:cmd_plot")
+    p.set_defaults(func="gcs_tools.ground.zenoh_tools:cmd_plot")
 
 
 def _ground_args(p) -> None:
@@ -289,19 +289,19 @@ def _ground(sub) -> None:
     p.add_argument("file", nargs="?", default="mission.plan",
                    help="the mission file, .plan or .waypoints (default: mission.plan)")
     _ground_args(p)
-    p.set_defaults(func="gcs_tools.ground_cmds:cmd_mission")
+    p.set_defaults(func="gcs_tools.ground.station_cmds:cmd_mission")
 
     p = sub.add_parser("fly", help="upload a mission, arm, fly it, wait until landed; a table per waypoint")
     p.add_argument("file", help="the mission file, .plan or .waypoints")
     p.add_argument("--flight-timeout", type=float, default=600.0,
                    help="give up on the flight after this long (s of wall time; default: %(default)s)")
     _ground_args(p)
-    p.set_defaults(func="gcs_tools.ground_cmds:cmd_fly")
+    p.set_defaults(func="gcs_tools.ground.station_cmds:cmd_fly")
 
     p = sub.add_parser("telemetry", help="a live view of mode, position, attitude and m_hat")
     p.add_argument("--duration", type=float, help="stop after this long (s of wall time; default: until Ctrl-C)")
     _ground_args(p)
-    p.set_defaults(func="gcs_tools.ground_cmds:cmd_telemetry")
+    p.set_defaults(func="gcs_tools.ground.station_cmds:cmd_telemetry")
 
 
 def _bench(sub) -> None:
@@ -412,7 +412,7 @@ def _zenoh_router(sub) -> None:
                    help="another router to join, tcp/ADDR:PORT, repeatable (default: none)")
     p.add_argument("--duration", type=float, metavar="S",
                    help="stop after this long (s of wall time; default: until Ctrl-C or SIGTERM)")
-    p.set_defaults(func="gcs_tools.zenoh_router:cmd_zenoh_router")
+    p.set_defaults(func="gcs_tools.launch.zenoh_router:cmd_zenoh_router")
 
 
 def build_parser() -> argparse.ArgumentParser:

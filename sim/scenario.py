@@ -19,7 +19,7 @@ from sim.actuators import ActuatorSpec
 from sim.disturbance import ZETA_SHAPES, Disturbance
 from sim.payload import TRIGGERS, PayloadEvent
 from sim.plant import RK4_CONTACT_LIMIT, Drag, GroundContact
-from sim.sensors import (
+from sim.sensor_models import (
     GPS_MODELS,
     BaroConfig,
     GpsConfig,
@@ -312,7 +312,7 @@ def _outages(t: _Table, key: str) -> tuple[tuple[float, float], ...]:
 
 
 def _parse_sensors(t: _Table) -> SensorConfig:
-    """The ``[sensors]`` table (sim.sensors): absent or ``truth = true``, no sensors."""
+    """The ``[sensors]`` table (sim.sensor_models): absent or ``truth = true``, no sensors."""
     try:
         truth = t.boolean("truth", True)
         seed = t._get("seed", 0)

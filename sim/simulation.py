@@ -17,7 +17,7 @@ from sim.actuators import make_actuators
 from sim.payload import PayloadEvent, PayloadSchedule
 from sim.plant import QuadPlant
 from sim.scenario import Scenario
-from sim.sensors import Kinematics, SensorSuite
+from sim.sensor_models import Kinematics, SensorSuite
 from sim.wind import Wind
 
 Vec3 = tuple[float, float, float]

@@ -5,7 +5,7 @@
 - ASMC (ref. [35]): adaptive sliding mode on altitude and body rates around the nominal
   model; switching gains grow with |s|. boundary_layer = 0 is the sign function.
 - PD: the fixed nominal model, no adaptation at all.
-- PX4: PX4's multicopter cascade with its hover-thrust estimator (fcu/core/px4.py).
+- PX4: PX4's multicopter cascade with its hover-thrust estimator (fcu/core/px4_cascade.py).
 ``build_laws`` returns the (thrust law, rate law) pair of a FlightConfig.
 """
 
@@ -14,7 +14,7 @@ from __future__ import annotations
 from fcu.config import AsmcGains, FlightConfig
 from fcu.core.attitude import AdaptiveRateLaw, RateStatus
 from fcu.core.blocks import KernelLaw, Slot, Slots, kernel
-from fcu.core.px4 import Px4Airframe, Px4HoverThrust, Px4RateControl
+from fcu.core.px4_cascade import Px4Airframe, Px4HoverThrust, Px4RateControl
 from fcu.core.thrust import AdaptiveThrust, FixedMassThrust, ThrustStatus
 
 Vec3 = tuple[float, float, float]
@@ -123,7 +123,7 @@ def build_laws(config: FlightConfig):
         rate = AdaptiveRateLaw(config.rate, v.inertia_nominal_kgm2, nominal_w1(v.inertia_nominal_kgm2),
                                (0.0, 0.0, 0.0), v.inertia_nominal_kgm2, adaptive=False)
     elif config.controller == "px4":
-        # PX4's cascade (fcu/core/px4.py): the hover-thrust estimator in the thrust slot, the
+        # PX4's cascade (fcu/core/px4_cascade.py): the hover-thrust estimator in the thrust slot, the
         # rate PID in the rate slot; FlightCore runs PX4's position and attitude control.
         airframe = Px4Airframe.of(config.px4, v)
         thrust = Px4HoverThrust(config.px4, airframe)

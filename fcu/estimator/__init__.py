@@ -4,7 +4,7 @@ EKF with a delayed horizon and an output predictor (ekf.py), configured by Estim
     Estimator(config).update(meas: Measurements) -> VehicleState | None
 """
 
-from fcu.estimator.config import EstimatorConfig, EstimatorConfigError
 from fcu.estimator.ekf import Estimator, EstimatorStatus
+from fcu.estimator.ekf_config import EstimatorConfig, EstimatorConfigError
 
 __all__ = ["Estimator", "EstimatorConfig", "EstimatorConfigError", "EstimatorStatus"]

@@ -85,7 +85,7 @@ from contract.sensors import (
     PositionFix,
     PositionSource,
 )
-from fcu.estimator.config import EstimatorConfig
+from fcu.estimator.ekf_config import EstimatorConfig
 
 Vec3 = tuple[float, float, float]
 _MAX_PENDING = 64       # queued fixes or baro samples beyond this are dropped, oldest first

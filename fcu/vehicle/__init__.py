@@ -24,7 +24,7 @@
 
 from fcu.core.trajectory import FlatOutput
 from fcu.vehicle.commander import Commander
-from fcu.vehicle.config import (
+from fcu.vehicle.commander_config import (
     TAKEOFF_ALT_RANGE_M,
     CommanderConfig,
     FenceAction,

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from fcu.vehicle.config import CommanderConfig
+from fcu.vehicle.commander_config import CommanderConfig
 from fcu.vehicle.failsafe import FailsafeReason, LinkTimer
 from fcu.vehicle.failsafe_handler import FailsafeHandler
 from fcu.vehicle.flight_mode import FlightMode

@@ -20,7 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import IntEnum, StrEnum
 
-from fcu.vehicle.config import CommanderConfig, FenceAction, LinkLossAction
+from fcu.vehicle.commander_config import CommanderConfig, FenceAction, LinkLossAction
 from fcu.vehicle.modes import Mode
 
 FENCE_CLEAR_M = 0.25  # a latched fence breach clears this far inside (hysteresis)

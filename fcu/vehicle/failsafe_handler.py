@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Protocol
 
-from fcu.vehicle.config import CommanderConfig
+from fcu.vehicle.commander_config import CommanderConfig
 from fcu.vehicle.failsafe import (
     FENCE_CLEAR_M,
     Action,

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from typing import Protocol
 
-from fcu.vehicle.config import CommanderConfig
+from fcu.vehicle.commander_config import CommanderConfig
 from fcu.vehicle.modes import Mode
 from fcu.vehicle.navigator import Navigator
 from fcu.vehicle.results import Result

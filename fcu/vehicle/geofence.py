@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-from fcu.vehicle.config import CommanderConfig
+from fcu.vehicle.commander_config import CommanderConfig
 
 Vec3 = tuple[float, float, float]
 

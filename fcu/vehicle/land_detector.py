@@ -3,7 +3,7 @@ and not moving vertically, unless climbing away on purpose."""
 
 from __future__ import annotations
 
-from fcu.vehicle.config import CommanderConfig
+from fcu.vehicle.commander_config import CommanderConfig
 
 
 class LandDetector:

@@ -24,7 +24,7 @@ import math
 from dataclasses import dataclass
 
 from fcu.core.trajectory import FlatOutput
-from fcu.vehicle.config import CommanderConfig, StickInputMode
+from fcu.vehicle.commander_config import CommanderConfig, StickInputMode
 from fcu.vehicle.failsafe import LinkTimer
 from fcu.vehicle.setpoints import VelocityFollower
 

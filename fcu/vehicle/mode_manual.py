@@ -18,7 +18,7 @@ As PX4 does it:
 
 from __future__ import annotations
 
-from fcu.vehicle.config import LinkLossAction
+from fcu.vehicle.commander_config import LinkLossAction
 from fcu.vehicle.flight_mode import ModeVehicle
 from fcu.vehicle.manual import (
     YAW_LEAD_S,

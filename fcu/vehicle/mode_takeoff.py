@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 
-from fcu.vehicle.config import TAKEOFF_ALT_RANGE_M
+from fcu.vehicle.commander_config import TAKEOFF_ALT_RANGE_M
 from fcu.vehicle.flight_mode import ModeVehicle
 from fcu.vehicle.modes import Mode
 from fcu.vehicle.results import Result

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 
 from fcu.core.trajectory import FlatOutput
-from fcu.vehicle.config import CommanderConfig
+from fcu.vehicle.commander_config import CommanderConfig
 from fcu.vehicle.results import Result
 from fcu.vehicle.setpoints import (
     Converging,

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 
-from fcu.vehicle.config import CommanderConfig
+from fcu.vehicle.commander_config import CommanderConfig
 from fcu.vehicle.results import Result
 
 SPEED_MIN_MPS = 0.1  # slower is refused ...

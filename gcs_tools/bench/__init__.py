@@ -41,7 +41,7 @@ def cmd_bench(args) -> int:
 
         return cmd_turbulence(args)
     if args.what == "all":
-        from gcs_tools.bench.report import bench_all, format_all
+        from gcs_tools.bench.bench_all import bench_all, format_all
 
         if args.runs < 1:
             print("quadsitl: error: --runs must be at least 1", file=sys.stderr)
@@ -56,7 +56,7 @@ def cmd_bench(args) -> int:
         print(format_inproc(r))
     elif args.what == "fuzz":
         from gcs_tools.bench.fuzz import format_fuzz, run_fuzz
-        from gcs_tools.stack import StackError
+        from gcs_tools.launch.stack import StackError
 
         try:
             r = run_fuzz(args.datagrams, rate_hz=args.rate)

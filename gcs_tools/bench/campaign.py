@@ -26,8 +26,8 @@ TRIVIAL_SERIAL = 200
 
 
 def bench_campaign(spec_name: str = "payload_sweep", samples: int = 40, workers=(1, 2)) -> dict:
-    from gcs_tools.campaign.flight import fly_sample, trivial
     from gcs_tools.campaign.runner import open_client, run_campaign
+    from gcs_tools.campaign.sample_flight import fly_sample, trivial
     from gcs_tools.campaign.spec import load_spec
     from gcs_tools.campaign.store import RunStore
 

@@ -136,7 +136,7 @@ def _digest(path) -> tuple[int, str]:
 def _fly(path: str, tmp, name: str, hostile=None) -> dict:
     """One lockstep flight of the scenario at full speed, both logs written; with ``hostile``
     (a function of the three ports and an alive() check) flooding it while it flies."""
-    from gcs_tools.stack import Stack, StackError
+    from gcs_tools.launch.stack import Stack, StackError
 
     fcu_log, sim_log = tmp / f"{name}-fcu.csv", tmp / f"{name}-sim.csv"
     r: dict = {}
@@ -170,7 +170,7 @@ def _px4_plant(datagrams, n_udp: int, n_tcp: int, rate_hz: float, tmp) -> dict:
     reads what the fcu answers). Both stay up, stop cleanly, and count what they refused."""
     from importlib import resources
 
-    from gcs_tools.stack import Stack, StackError
+    from gcs_tools.launch.stack import Stack, StackError
 
     vehicle = str(resources.files("fcu.vehicles").joinpath("crazyflie.toml"))
     out: dict = {}

@@ -16,7 +16,7 @@ import time
 
 from fcu.autopilot import Autopilot
 from fcu.flight import FlightCore
-from gcs_tools.inproc import scenario_config
+from gcs_tools.inproc_runner import scenario_config
 from sim.scenario import loads_scenario, scenario_variant
 from sim.simulation import Simulation
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import time
 
-from gcs_tools.up import FREE_GROUND
+from gcs_tools.launch.up import FREE_GROUND
 
 
 class _NullSimulation:
@@ -80,7 +80,7 @@ def _floor_fcu(port_q, cpu, spin: bool = False) -> None:
 
 def _floor_sim(port: int, n_steps: int, cpu, out_q, spin: bool = False) -> None:
     from contract.codec import Codec
-    from sim.lockstep import LockstepServer, serve
+    from sim.lockstep_server import LockstepServer, serve
 
     _pin(cpu)
     server = LockstepServer(_NullSimulation(n_steps, 1000), Codec(1, 200), reset_counter=1)
@@ -129,8 +129,8 @@ def bench_lockstep(duration_s: float = 20.0) -> dict:
     import tempfile
     from pathlib import Path
 
-    from gcs_tools.inproc import run_inproc, scenario_config
-    from gcs_tools.up import run_up
+    from gcs_tools.inproc_runner import run_inproc, scenario_config
+    from gcs_tools.launch.up import run_up
     from sim.scenario import loads_scenario, scenario_variant
 
     floor_steps = round(duration_s * 1000)
@@ -206,7 +206,7 @@ def bench_wall_clock(rate_hz: float, seconds: float = 3.0) -> dict:
     import tempfile
     from pathlib import Path
 
-    from gcs_tools.up import run_up
+    from gcs_tools.launch.up import run_up
     from sim.scenario import scenario_variant
 
     outer_hz = rate_hz / 4 if rate_hz == 1000 else rate_hz / 5

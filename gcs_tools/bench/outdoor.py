@@ -12,7 +12,7 @@ sensors' seed (1 .. ``--seeds``), the controller, and the position source:
 * ``mocap``: motion capture instead of the GPS (100 Hz, 1 mm, 10 ms), the twin RTK is judged
   against.
 
-Per flight, from gcs_tools.demo.summarise_flight: landed and disarmed, the estimate against
+Per flight, from gcs_tools.analysis.demo.summarise_flight: landed and disarmed, the estimate against
 the setpoint (RMS in hover and on the move), the size of the z dip after each payload event (of the
 truth, and of the estimate: on a GPS the truth's carries the receiver's drift), m_hat's first
 time within 2 %, its largest error while the vehicle holds the point, its spread, the mass
@@ -51,9 +51,9 @@ SOURCE_CHANGES = {
 def fly_job(job: dict) -> dict:
     """One flight (``job``: index, source, controller, seed, text, scenario); never raises."""
     from fcu.script import load_script
-    from gcs_tools.demo import summarise_flight
+    from gcs_tools.analysis.demo import summarise_flight
     from gcs_tools.files import shipped
-    from gcs_tools.inproc import run_ground_inproc
+    from gcs_tools.inproc_runner import run_ground_inproc
     from sim.scenario import loads_scenario
 
     out = {k: job[k] for k in ("index", "source", "controller", "seed")}

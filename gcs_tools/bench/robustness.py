@@ -17,7 +17,7 @@ the same seeds, changed only by:
 ``--seed N`` sets the sensors' seed to N and the wind's to N + 1 in every cell (default: the
 scenario's seeds). A run is deterministic: the same grid and seed give the same numbers.
 
-Per run, gcs_tools.metrics.run_metrics (each figure defined in the README's "Metrics"):
+Per run, gcs_tools.analysis.metrics.run_metrics (each figure defined in the README's "Metrics"):
 ``fitness_avg_pct`` and ``fitness_pct`` (eq. 38 over the scenario's fitness window, as
 `quadsitl paper`), per payload event (``events``) its z dip, m_hat's settling time, mean
 error and spread, the mass since the event; ``peak_tilt_deg``; ``effort`` (Table 3, ``tau``
@@ -42,9 +42,9 @@ from pathlib import Path
 import numpy as np
 
 from fcu.config import CONTROLLERS, ConfigError
+from gcs_tools.analysis.metrics import DIP_WINDOW_S, SETTLED_AFTER_S, run_metrics, tilt_deg
 from gcs_tools.bench.pool import map_jobs
 from gcs_tools.files import write_json
-from gcs_tools.metrics import DIP_WINDOW_S, SETTLED_AFTER_S, run_metrics, tilt_deg
 
 DEFAULT_SCENARIO = "realistic"
 DEFAULT_CONTROLLERS = ("ours", "px4", "pd")
@@ -149,7 +149,7 @@ def lost(cols: dict) -> tuple[float, str] | None:
 
 def run_cell(job: dict) -> dict:
     """Fly one cell (``job``: index, controller, noise, wind, text, source); never raises."""
-    from gcs_tools.inproc import run_inproc, scenario_config
+    from gcs_tools.inproc_runner import run_inproc, scenario_config
     from sim.scenario import loads_scenario
 
     out = {k: job[k] for k in ("index", "controller", "noise", "wind")}

@@ -45,7 +45,7 @@ class _Ground:
         self.counts[what] = self.counts.get(what, 0) + 1
 
     def pump(self, wall_s: float) -> None:
-        from gcs_tools.mission import M
+        from gcs_tools.ground.mission_client import M
 
         end = time.monotonic() + wall_s
         for _ in range(100_000):
@@ -61,7 +61,7 @@ class _Ground:
             self._seen(m)
 
     def _seen(self, m) -> None:
-        from gcs_tools.mission import M
+        from gcs_tools.ground.mission_client import M
 
         kind = m.get_type()
         if hasattr(m, "time_boot_ms"):
@@ -86,7 +86,7 @@ class _Ground:
         return cond()
 
     def command(self, name: str, cmd: int, *params: float) -> int | None:
-        from gcs_tools.mission import M, MissionError, command
+        from gcs_tools.ground.mission_client import M, MissionError, command
 
         try:
             result = command(self.conn, cmd, *params, timeout_s=3.0)
@@ -97,7 +97,7 @@ class _Ground:
         return result
 
     def param_set(self, pid: str, value: float) -> None:
-        from gcs_tools.mission import M
+        from gcs_tools.ground.mission_client import M
 
         self.conn.mav.param_set_send(self.conn.target_system, self.conn.target_component, pid.encode(), value,
                                      M.MAV_PARAM_TYPE_REAL32)
@@ -107,7 +107,7 @@ class _Ground:
 
     def chatter(self, k: int) -> None:
         """What a ground station does in flight besides commanding: tune, read, rates."""
-        from gcs_tools.mission import M
+        from gcs_tools.ground.mission_client import M
 
         self.param_set("QS_TILT_MAX", 30.0 if k % 2 else 35.0)
         rate_us = 20_000 if k % 2 else 50_000
@@ -121,7 +121,7 @@ class _Ground:
 def _fly_cycle(g: _Ground, k: int, items, home) -> None:
     """One flight: even cycles upload the mission and fly it; odd ones take off, reposition,
     return. Both end landed and disarmed (or at the end of the sim time)."""
-    from gcs_tools.mission import M, MissionError, upload
+    from gcs_tools.ground.mission_client import M, MissionError, upload
 
     if k % 2 == 0:
         try:
@@ -198,8 +198,8 @@ def run_soak(sim_seconds: float = 3600.0, *, inner_rate_hz: float | None = None,
     from importlib import resources
     from pathlib import Path
 
-    from gcs_tools.mission import MissionError, connect, load_plan
-    from gcs_tools.stack import Stack, StackError, fcu_stats
+    from gcs_tools.ground.mission_client import MissionError, connect, load_plan
+    from gcs_tools.launch.stack import Stack, StackError, fcu_stats
     from sim.scenario import scenario_variant
 
     changes = {"duration_s": sim_seconds, "metrics.fitness_window_s": [0.0, sim_seconds]}
@@ -365,7 +365,7 @@ def _station_minute(url: str, k: int, items, home, minute_s: float, sim_t: list[
     """One ground station's visit: connect, see the vehicle, do this minute's part of the
     flights (start a mission or a take-off when landed, a reposition or RTL when holding),
     chatter (parameters, stream rates, mission downloads) for ``minute_s`` of sim time, leave."""
-    from gcs_tools.mission import M, MissionError, connect, upload
+    from gcs_tools.ground.mission_client import M, MissionError, connect, upload
 
     counts: dict[str, int] = {}
     try:
@@ -428,8 +428,8 @@ def run_up_soak(sim_seconds: float = 86_400.0, *, instance: int = 9, out_dir: st
     from importlib import resources
     from pathlib import Path
 
-    from gcs_tools.mission import load_plan
-    from gcs_tools.stack import Stack, cli_argv
+    from gcs_tools.ground.mission_client import load_plan
+    from gcs_tools.launch.stack import Stack, cli_argv
 
     items = load_plan(resources.files("sim.scenarios").joinpath("demo.plan"))
     home = (items[0].lat_e7 * 1e-7, items[0].lon_e7 * 1e-7, 488.0)

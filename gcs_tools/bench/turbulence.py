@@ -7,7 +7,7 @@ tells from mass on a few seconds (DESIGN 7b), so one flight says little: the fig
 in their wind and sensor seeds (wind seed = sensors seed = base + k, k = 1..N). Per flight and
 payload event at t_e (the next at t_n):
 
-* m_hat's mean error (gcs_tools.metrics, README "Metrics"), % of the true mass; the target:
+* m_hat's mean error (gcs_tools.analysis.metrics, README "Metrics"), % of the true mass; the target:
   its mean over the seeds within +-1 %;
 * the mass since the event (fcu.core.payload_mass; the ``mass_seg_kg`` and ``mass_seg_std_kg``
   columns) at t_e + 1, 2 and 3 s: does [m - 2 sigma, m + 2 sigma] hold the true mass? The
@@ -53,8 +53,8 @@ def correlation_time_s(x: np.ndarray, dt_s: float, max_s: float = 10.0) -> float
 def fly_seed(job: dict) -> dict:
     """One flight (``job``: index, text, source); never raises."""
     from fcu.core.payload_mass import GUARD_S
-    from gcs_tools.inproc import run_inproc, scenario_config
-    from gcs_tools.metrics import payload_event_metrics
+    from gcs_tools.analysis.metrics import payload_event_metrics
+    from gcs_tools.inproc_runner import run_inproc, scenario_config
     from sim.scenario import loads_scenario
 
     out = {"index": job["index"], "seed": job["seed"], "events": [], "error": None}

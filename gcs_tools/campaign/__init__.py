@@ -107,9 +107,3 @@ def _cmd_replay(args) -> int:
     else:
         print(f"fly it: quadsitl up --scenario {dest} --out DIR")
     return 0
-
-
-def main(argv=None) -> int:  # pragma: no cover - the CLI is gcs_tools.cli
-    from gcs_tools.cli import main as cli_main
-
-    return cli_main(["campaign", *(argv or sys.argv[1:])])

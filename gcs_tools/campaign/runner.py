@@ -18,7 +18,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from gcs_tools.campaign.flight import ROW_FIELDS, fly_sample
+from gcs_tools.campaign.sample_flight import ROW_FIELDS, fly_sample
 from gcs_tools.campaign.spec import Spec, SpecError, sample
 from gcs_tools.campaign.store import RunStore
 

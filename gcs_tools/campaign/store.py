@@ -2,7 +2,7 @@
 
     DIR/campaign.json   name, digest of the SPEC and its scenario, number of samples
     DIR/spec.toml       the SPEC as given (replay reads it), DIR/scenario.toml its base scenario
-    DIR/runs/part-*.parquet   the rows (gcs_tools.campaign.flight.ROW_FIELDS + p_<parameter>)
+    DIR/runs/part-*.parquet   the rows (gcs_tools.campaign.sample_flight.ROW_FIELDS + p_<parameter>)
 
 Rows are flushed every FLUSH_S seconds or FLUSH_ROWS rows, each part written to a temporary
 name and renamed, so a campaign killed at any moment leaves only whole files. Reading keeps
@@ -21,7 +21,7 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from gcs_tools.campaign.flight import ROW_FIELDS
+from gcs_tools.campaign.sample_flight import ROW_FIELDS
 from gcs_tools.campaign.spec import PARAMETERS, Spec, SpecError
 
 FLUSH_S = 2.0

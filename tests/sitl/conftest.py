@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from contract.urls import SIM_PORT_LINE
-from gcs_tools.stack import Child, Stack
+from gcs_tools.launch.stack import Child, Stack
 from sim.scenario import scenario_variant
 
 PORT_LINE = SIM_PORT_LINE  # group 1 host, group 2 port

@@ -5,7 +5,7 @@
 and removes them all with ``ip netns del`` on exit. Names carry the test process's pid so
 parallel or leftover runs never collide; addresses live inside the namespaces, so two runs
 may use the same ones. Processes are started in a namespace with ``ip netns exec``, which
-execs the command: the Popen pid is the process, stopped by that pid (gcs_tools.stack).
+execs the command: the Popen pid is the process, stopped by that pid (gcs_tools.launch.stack).
 
 Run as a script inside a namespace, it is a small MAVLink listener::
 

@@ -140,7 +140,7 @@ def test_a_campaign_on_a_local_cluster_writes_every_sample_once_and_a_summary(tm
     assert "flew 16 samples" in r.stdout
     # ... a worker's row is the row this process computes for the same sample
     from gcs_tools.campaign import load_spec
-    from gcs_tools.campaign.flight import fly_sample
+    from gcs_tools.campaign.sample_flight import fly_sample
 
     mine = fly_sample(load_spec(spec), 5)
     theirs = next(x for x in rows if x["sample"] == 5)
@@ -226,14 +226,14 @@ def test_a_replayed_sample_flies_the_same_trajectory_in_lockstep(tmp_path):
     replay = out / "replay" / "sample-7.toml"
     assert f"quadsitl up --scenario {replay}" in r.stdout
     # WHEN `quadsitl up` flies it: a sim and an fcu in lockstep over UDP
-    from gcs_tools.up import FREE_GROUND, run_up
+    from gcs_tools.launch.up import FREE_GROUND, run_up
 
     res = run_up(str(replay), speed=0.0, out=tmp_path / "up", echo=False, ground_bind=FREE_GROUND, zenoh=False)
     assert res["sim_rc"] == 0 and res["fcu_rc"] == 0, res["sim_lines"][-3:] + res["fcu_lines"][-3:]
     header, data = read_rows(str(tmp_path / "up" / "pd.csv"))
     cols = {h: np.array(data)[:, i] for i, h in enumerate(header)}
     # THEN its metrics are the campaign's row for that sample, exactly: the same trajectory
-    from gcs_tools.metrics import run_metrics
+    from gcs_tools.analysis.metrics import run_metrics
     from sim.scenario import load_scenario
 
     row = next(x for x in rows_of(out) if x["sample"] == 7)

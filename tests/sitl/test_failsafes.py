@@ -14,7 +14,7 @@ import pytest
 from pymavlink import mavutil
 
 from contract.urls import GCS_PORT_LINE
-from gcs_tools.mission import M, command, connect
+from gcs_tools.ground.mission_client import M, command, connect
 
 from .conftest import scenario_file, start_fcu
 

@@ -35,10 +35,10 @@ from contract.frames import VehicleState  # noqa: E402
 from contract.urls import GCS_PORT_LINE
 from fcu.autopilot import Autopilot  # noqa: E402
 from fcu.flight import FCU_COLUMNS, FlightCore  # noqa: E402
-from fcu.links.lockstep import LockstepClient  # noqa: E402
+from fcu.links.lockstep_client import LockstepClient  # noqa: E402
 from fcu.params import BY_ID  # noqa: E402
-from gcs_tools.inproc import run_inproc, scenario_config  # noqa: E402
-from sim.lockstep import LockstepServer  # noqa: E402
+from gcs_tools.inproc_runner import run_inproc, scenario_config  # noqa: E402
+from sim.lockstep_server import LockstepServer  # noqa: E402
 from sim.scenario import load_scenario  # noqa: E402
 from sim.simulation import SIM_COLUMNS, Simulation  # noqa: E402
 

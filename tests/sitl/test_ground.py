@@ -218,10 +218,10 @@ def test_arming_waits_for_a_vehicle_state(tmp_path, procs):
     """Before the sim has sent a state there is nothing to fly on: arming is refused
     (TEMPORARILY_REJECTED, PX4's answer to a failing pre-arm check) with a STATUSTEXT saying
     why, and SYS_STATUS reports the pre-arm check unhealthy; once the sim steps, the pre-arm
-    check is healthy (what gcs_tools.fly waits for) and the vehicle arms. The race a ground
+    check is healthy (what gcs_tools.ground.fly waits for) and the vehicle arms. The race a ground
     script ran into on a cold first start, when the sim came up seconds after the fcu."""
-    from gcs_tools.fly import wait_ready_to_arm
-    from gcs_tools.mission import connect
+    from gcs_tools.ground.fly import wait_ready_to_arm
+    from gcs_tools.ground.mission_client import connect
 
     path = scenario_file(tmp_path, "demo")
     fcu, port = start_fcu(procs, path, "--reference", "ground", "--gcs-bind", "udp:127.0.0.1:0")

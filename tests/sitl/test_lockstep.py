@@ -11,8 +11,8 @@ import pytest
 
 from contract.csvlog import read_rows
 from contract.urls import PX4_PORT_LINE
-from gcs_tools.inproc import run_inproc, scenario_config
-from gcs_tools.up import FREE_GROUND, run_up
+from gcs_tools.inproc_runner import run_inproc, scenario_config
+from gcs_tools.launch.up import FREE_GROUND, run_up
 from sim.scenario import load_scenario
 from sim.simulation import SIM_COLUMNS
 
@@ -39,7 +39,7 @@ def test_lockstep_run_is_bit_identical_to_the_quantised_inprocess_run(tmp_path):
     plain = run_inproc(sc, cfg, ref)
     assert np.abs(arr[:, header.index("z_m")] - plain.cols["z_m"]).max() < 1e-4
     fit = r["summary"]["runs"][0]["fitness_pct"]["avg"]
-    from gcs_tools.metrics import fitness_table
+    from gcs_tools.analysis.metrics import fitness_table
 
     assert abs(fit - fitness_table(plain.cols, sc.fitness_window_s)["avg"]) < 0.01
 
@@ -192,7 +192,7 @@ def test_px4_plant_mode_flies_a_simulator_written_for_px4(tmp_path, procs, trans
     import sys
     from pathlib import Path
 
-    from gcs_tools.up import Child
+    from gcs_tools.launch.up import Child
 
     path = scenario_file(tmp_path, "practical", 2.0)
     vehicle = str(Path(__file__).resolve().parents[2] / "fcu" / "vehicles" / "generic_quad_x.toml")

@@ -31,7 +31,7 @@ from pymavlink import mavutil
 
 from contract.urls import GCS_PORT_LINE
 from fcu.params import LINK_PARAMS, PARAMS, VEHICLE_PARAMS
-from gcs_tools.up import Child
+from gcs_tools.launch.up import Child
 
 from .conftest import scenario_file, start_fcu
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from gcs_tools.stack import Child
+from gcs_tools.launch.stack import Child
 
 from .conftest import scenario_file, start_fcu
 

@@ -19,7 +19,7 @@ pytest.importorskip("pymavlink")
 from pymavlink import mavutil  # noqa: E402
 
 from contract.urls import API_PORT_BASE, GCS_PORT_BASE, QGC_PORT  # noqa: E402
-from gcs_tools.stack import cli_argv, port_free  # noqa: E402
+from gcs_tools.launch.stack import cli_argv, port_free  # noqa: E402
 
 M = mavutil.mavlink
 VEHICLES = 3

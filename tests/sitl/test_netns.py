@@ -25,8 +25,8 @@ import pytest
 
 from contract.monitoring import ZenohOptions, open_session
 from contract.urls import SIM_PORT_LINE
-from gcs_tools.stack import Child, Stack, cli_argv
-from gcs_tools.zenoh_router import READY_LINE
+from gcs_tools.launch.stack import Child, Stack, cli_argv
+from gcs_tools.launch.zenoh_router import READY_LINE
 
 from .conftest import read_record, scenario_file
 from .netns import LISTENER_LINE, Lab, netns_argv

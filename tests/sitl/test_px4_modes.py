@@ -14,7 +14,7 @@ from pymavlink import mavutil
 
 from contract.urls import GCS_PORT_LINE
 from fcu.vehicle.modes import Mode, px4_custom_mode
-from gcs_tools.mission import M, command, connect
+from gcs_tools.ground.mission_client import M, command, connect
 
 from .conftest import start_fcu
 

@@ -15,7 +15,7 @@ import pytest
 
 from contract.csvlog import read_rows
 from fcu.core.trajectory import PaperTrajectory
-from gcs_tools.up import Child
+from gcs_tools.launch.up import Child
 
 from .px4_sim import crazyflie_scenario
 

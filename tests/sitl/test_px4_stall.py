@@ -1,5 +1,5 @@
 """--plant px4 over TCP against a simulator that stops reading (issue 21, item 2): the fcu's
-writes to it are bounded (fcu/px4_service.py: 64 KB queued, then at most 5 s for the
+writes to it are bounded (fcu/px4_sim_service.py: 64 KB queued, then at most 5 s for the
 simulator to read), after which the connection is dropped with the reason and the fcu waits
 for the simulator again; its memory never grows with what the simulator does not read."""
 
@@ -14,7 +14,7 @@ from pathlib import Path
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
-from fcu.px4_service import DRAIN_TIMEOUT_S, WRITE_BOUND_BYTES  # noqa: E402
+from fcu.px4_sim_service import DRAIN_TIMEOUT_S, WRITE_BOUND_BYTES  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 VEHICLE = str(ROOT / "fcu" / "vehicles" / "crazyflie.toml")

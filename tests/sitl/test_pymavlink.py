@@ -13,7 +13,7 @@ import pytest
 from pymavlink import mavutil
 
 from contract.urls import GCS_PORT_LINE
-from gcs_tools.mission import M, command, connect, load_plan, upload
+from gcs_tools.ground.mission_client import M, command, connect, load_plan, upload
 
 from .conftest import start_fcu
 

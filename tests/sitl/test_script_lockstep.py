@@ -13,7 +13,7 @@ import numpy as np
 
 from contract.csvlog import read_array
 from fcu.script import load_script
-from gcs_tools.inproc import COLUMNS, join_columns, run_ground_inproc
+from gcs_tools.inproc_runner import COLUMNS, join_columns, run_ground_inproc
 from sim.scenario import load_scenario
 
 from .conftest import scenario_file, start_fcu

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from contract.csvlog import read_array
-from gcs_tools.inproc import COLUMNS, join_columns, run_inproc, scenario_config
+from gcs_tools.inproc_runner import COLUMNS, join_columns, run_inproc, scenario_config
 from sim.scenario import load_scenario
 
 from .conftest import LossyRelay, scenario_file, start_fcu

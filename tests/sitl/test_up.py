@@ -17,7 +17,7 @@ pytest.importorskip("pymavlink")
 from pymavlink import mavutil  # noqa: E402
 
 from contract.urls import GCS_PORT_BASE  # noqa: E402
-from gcs_tools.stack import cli_argv, port_free  # noqa: E402
+from gcs_tools.launch.stack import cli_argv, port_free  # noqa: E402
 
 from .conftest import scenario_file  # noqa: E402
 
@@ -165,7 +165,7 @@ if __name__ == "__main__":
 def test_a_new_run_in_the_same_out_directory_does_not_inherit_the_last_runs_segments(tmp_path):
     # GIVEN an --out directory where an earlier run left a restarted vehicle's segments
     from contract.csvlog import read_rows, segment_paths
-    from gcs_tools.up import FREE_GROUND, run_up
+    from gcs_tools.launch.up import FREE_GROUND, run_up
 
     out = tmp_path / "out"
     out.mkdir()

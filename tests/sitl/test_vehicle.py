@@ -10,7 +10,7 @@ import pytest
 from pymavlink import mavutil
 
 from contract.urls import GCS_PORT_LINE
-from gcs_tools.mission import Item, M, clear, command, connect, download, upload
+from gcs_tools.ground.mission_client import Item, M, clear, command, connect, download, upload
 
 from .conftest import start_fcu
 
@@ -155,7 +155,7 @@ def test_offboard_setpoints_nan_refused_and_loss_holds(vehicle):
 
 
 def test_the_demo_mission_flies_to_the_end(tmp_path):
-    from gcs_tools.demo import run_demo
+    from gcs_tools.analysis.demo import run_demo
 
     rc = run_demo(tmp_path / "demo", speed=0.0, progress=False, timeout_s=240.0)
     import json
@@ -178,7 +178,7 @@ def test_the_realistic_demo_lands_and_disarms(tmp_path):
     its estimator (IMU + mocap, wind, drag): every item reached, landed and disarmed."""
     import json
 
-    from gcs_tools.demo import MASS_MEAN_TOL_PCT, run_demo
+    from gcs_tools.analysis.demo import MASS_MEAN_TOL_PCT, run_demo
 
     rc = run_demo(tmp_path / "demo", speed=0.0, progress=False, timeout_s=240.0, scenario="demo_realistic")
     s = json.loads((tmp_path / "demo" / "summary.json").read_text())

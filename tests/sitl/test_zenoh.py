@@ -13,7 +13,7 @@ import numpy as np
 from contract.csvlog import read_rows
 from contract.monitoring import ZenohOptions, open_session
 from contract.urls import GCS_PORT_LINE
-from gcs_tools.up import run_up
+from gcs_tools.launch.up import run_up
 
 from .conftest import read_record, scenario_file, start_fcu
 

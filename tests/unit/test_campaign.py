@@ -8,7 +8,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from gcs_tools.campaign.flight import fly_sample
+from gcs_tools.campaign.sample_flight import fly_sample
 from gcs_tools.campaign.spec import SpecError, load_spec, loads_spec, sample, variant_text
 from gcs_tools.campaign.store import RunStore
 from sim.scenario import loads_scenario
@@ -137,7 +137,7 @@ def test_one_sample_flies_and_its_row_has_the_metrics_of_the_run():
 
 
 def test_a_sample_that_raises_is_a_row_not_an_exception(monkeypatch):
-    import gcs_tools.inproc as inproc
+    import gcs_tools.inproc_runner as inproc
 
     def boom(*a, **k):
         raise FloatingPointError("the plant blew up")

@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from gcs_tools.stack import Child, Tail
+from gcs_tools.launch.stack import Child, Tail
 
 
 def test_tail_keeps_the_last_lines_and_counts_them_all():

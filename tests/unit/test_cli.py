@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from gcs_tools.inproc import COLUMNS
+from gcs_tools.inproc_runner import COLUMNS
 
 REQUIRED = ["t_s", "x_m", "y_m", "z_m", "phi_rad", "theta_rad", "psi_rad", "p_radps", "q_radps",
             "r_radps"]
@@ -130,8 +130,8 @@ def test_fcu_instance_follows_px4s_ports_and_explicit_options_win(monkeypatch):
 
 def test_up_passes_each_vehicle_its_instance_and_sim_peer(monkeypatch):
     # GIVEN the launcher's fcu and sim starts replaced by stand-ins that keep their options
-    import gcs_tools.up as up
-    from gcs_tools.stack import Stack
+    import gcs_tools.launch.up as up
+    from gcs_tools.launch.stack import Stack
 
     started = []
 
@@ -168,8 +168,8 @@ def test_up_passes_each_vehicle_its_instance_and_sim_peer(monkeypatch):
 
 
 def test_a_scripted_scenario_keeps_its_duration_and_runs_as_fast_as_possible(monkeypatch):
-    import gcs_tools.up as up
-    from gcs_tools.stack import Stack
+    import gcs_tools.launch.up as up
+    from gcs_tools.launch.stack import Stack
 
     sims = []
 
@@ -188,11 +188,11 @@ def test_a_scripted_scenario_keeps_its_duration_and_runs_as_fast_as_possible(mon
 
 def test_demo_in_process_runs_the_in_process_demo(tmp_path, monkeypatch):
     # GIVEN the in-process demo replaced by a stand-in that records its output directory
-    import gcs_tools.demo_inproc
+    import gcs_tools.analysis.demo_inproc
     from gcs_tools.cli import main
 
     seen = []
-    monkeypatch.setattr(gcs_tools.demo_inproc, "run_demo_inprocess", lambda out: seen.append(out) or 7)
+    monkeypatch.setattr(gcs_tools.analysis.demo_inproc, "run_demo_inprocess", lambda out: seen.append(out) or 7)
     # WHEN `quadsitl demo --in-process --out DIR` runs THEN it is called with DIR, its code returned
     assert main(["demo", "--in-process", "--out", str(tmp_path / "d")]) == 7
     assert seen == [tmp_path / "d"]

@@ -5,9 +5,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from gcs_tools.inproc import run_inproc, scenario_config
-from gcs_tools.metrics import fitness_table, settle_time_s
-from gcs_tools.paper import paper_law
+from gcs_tools.analysis.metrics import fitness_table, settle_time_s
+from gcs_tools.analysis.paper import paper_law
+from gcs_tools.inproc_runner import run_inproc, scenario_config
 from sim.scenario import load_scenario
 
 

@@ -28,7 +28,7 @@ import pytest
 
 from fcu.core.trajectory import FlatOutput
 from fcu.flight import FCU_LAW_COLUMNS
-from gcs_tools.inproc import _fly, run_inproc, scenario_config  # noqa: F401
+from gcs_tools.inproc_runner import _fly, run_inproc, scenario_config  # noqa: F401
 from sim.scenario import loads_scenario, scenario_variant
 from sim.simulation import SIM_LAW_COLUMNS
 

@@ -128,7 +128,7 @@ def test_each_law_adopts_its_named_blocks_of_the_cores_buffers(controller):
     cfg: FlightConfig = dataclasses.replace(practical_preset(), controller=controller)
     core = FlightCore(cfg)
     laws = {"position": core.position, "angle": core.angle, "lag": core.lag_comp, "inertia_id": core.inertia_id}
-    if controller != "px4":  # PX4's laws are its own (fcu/core/px4.py)
+    if controller != "px4":  # PX4's laws are its own (fcu/core/px4_cascade.py)
         laws |= {"thrust": core.thrust_law, "rate": core.rate_law}
     for block, law in laws.items():
         if law is None:

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from fcu.script import Step, load_script
-from gcs_tools.demo import summarise_flight
-from gcs_tools.inproc import run_ground_inproc
-from gcs_tools.mission import load_plan
+from gcs_tools.analysis.demo import summarise_flight
+from gcs_tools.ground.mission_client import load_plan
+from gcs_tools.inproc_runner import run_ground_inproc
 from sim.scenario import loads_scenario, scenario_text, scenario_text_variant
 
 

@@ -10,7 +10,7 @@ import numpy as np
 
 
 def test_plot_envelope_keeps_every_bucket_extreme(rng):
-    from gcs_tools.demo import _envelope
+    from gcs_tools.analysis.demo import _envelope
 
     t = np.arange(51_001) * 1e-3
     y = np.cumsum(rng.normal(size=t.size))

@@ -11,9 +11,9 @@ from importlib import resources
 
 import pytest
 
-from gcs_tools.demo import MASS_MEAN_TOL_PCT, resolve_scenario
-from gcs_tools.demo_inproc import run_demo_inprocess
-from gcs_tools.mission import load_plan
+from gcs_tools.analysis.demo import MASS_MEAN_TOL_PCT, resolve_scenario
+from gcs_tools.analysis.demo_inproc import run_demo_inprocess
+from gcs_tools.ground.mission_client import load_plan
 from sim.scenario import load_scenario
 
 

@@ -365,7 +365,7 @@ def test_bad_config_is_refused_with_the_field_named(field, value):
         EstimatorConfig(**{field: value})
 
 
-ACCEL_RANGE_16G_MPS2 = 16.0 * 9.80665  # the sim's and PX4's IMU range (sim/sensors.py)
+ACCEL_RANGE_16G_MPS2 = 16.0 * 9.80665  # the sim's and PX4's IMU range (sim/sensor_models.py)
 
 
 def touchdown(config: EstimatorConfig, seed: int = 7, z0_ned_m: float = -1.2, v_down_mps: float = 0.6,

@@ -1,7 +1,7 @@
 """The estimator on a GPS as EKF2 flies one (fcu/estimator, issue 20 item 2): the quality
 checks before the first fix, the local origin at it, the barometer as the height reference,
 the output's continuity at 5 Hz fixes, dead reckoning and its timeout, the reset after a long
-outage. The sensors are the sim's (sim/sensors.py), the vehicle at rest in the air."""
+outage. The sensors are the sim's (sim/sensor_models.py), the vehicle at rest in the air."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import pytest
 
 from contract.frames import pos_zup_to_ned
 from fcu.estimator import Estimator, EstimatorConfig
-from sim.sensors import GpsConfig, ImuConfig, Kinematics, MagConfig, SensorConfig, SensorSuite
+from sim.sensor_models import GpsConfig, ImuConfig, Kinematics, MagConfig, SensorConfig, SensorSuite
 
 G = 9.8
 STEP_US = 1000

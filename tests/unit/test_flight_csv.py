@@ -1,4 +1,4 @@
-"""The demo's flight.csv from the two logs' text (gcs_tools.demo.write_flight_csv): the same
+"""The demo's flight.csv from the two logs' text (gcs_tools.analysis.demo.write_flight_csv): the same
 bytes as the numbers parsed and written again, and a clear error for logs that do not pair."""
 
 from __future__ import annotations
@@ -8,8 +8,8 @@ import pytest
 
 from contract.csvlog import write_rows
 from fcu.flight import FCU_COLUMNS
-from gcs_tools.demo import join_logs, write_flight_csv
-from gcs_tools.inproc import COLUMNS
+from gcs_tools.analysis.demo import join_logs, write_flight_csv
+from gcs_tools.inproc_runner import COLUMNS
 from sim.simulation import SIM_COLUMNS
 
 

@@ -11,8 +11,8 @@ import pytest
 
 from contract.frames import rotation_from_euler
 from fcu.script import Step
-from gcs_tools.demo import resolve_scenario
-from gcs_tools.inproc import run_ground_inproc
+from gcs_tools.analysis.demo import resolve_scenario
+from gcs_tools.inproc_runner import run_ground_inproc
 from sim.actuators import ActuatorSpec, make_actuators
 from sim.disturbance import Disturbance
 from sim.plant import GroundContact, QuadPlant

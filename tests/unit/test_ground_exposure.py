@@ -16,7 +16,7 @@ from fcu.flight import FlightCore
 from fcu.links.ground import GroundLink
 from fcu.links.ground.link import MAX_PEERS
 from fcu.links.signing import Signing, now_ticks
-from gcs_tools.run_fcu import check_exposure, is_loopback
+from gcs_tools.launch.fcu_main import check_exposure, is_loopback
 
 KEY = bytes(range(32))
 

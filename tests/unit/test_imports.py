@@ -35,7 +35,7 @@ PURE_PACKAGES = ("fcu/core", "fcu/vehicle", "fcu/estimator", "fcu/links/ground")
 PURE_MODULES = ("fcu/flight.py", "fcu/config.py", "fcu/params.py", "fcu/autopilot.py",
                 "contract/frames.py", "contract/frames_kernel.py", "contract/sensors.py",
                 "sim/plant.py", "sim/plant_kernel.py", "sim/payload.py", "sim/disturbance.py", "sim/actuators.py",
-                "sim/wind.py", "sim/sensors.py", "sim/simulation.py")
+                "sim/wind.py", "sim/sensor_models.py", "sim/simulation.py")
 NOT_PURE = {"fcu/links/ground/link.py"}  # the asyncio DatagramProtocol over the pure ground link
 
 
@@ -89,3 +89,42 @@ def test_fcu_and_sim_never_import_each_other():
         assert not any(m.split(".")[0] == "fcu" for m in _imports(f)), f
     for f in (ROOT / "contract").rglob("*.py"):
         assert not any(m.split(".")[0] in ("fcu", "sim", "gcs_tools") for m in _imports(f)), f
+
+
+def _gcs_imports(f: Path) -> set[str]:
+    return {m for m in _imports(f) if m.split(".")[0] == "gcs_tools"}
+
+
+def test_only_the_cli_wires_gcs_tools_commands():
+    """The CLI (gcs_tools/cli.py) imports the command modules, never the reverse: a library
+    (the in-process runner, metrics, a bench) is reachable without the argument parser."""
+    for f in (ROOT / "gcs_tools").rglob("*.py"):
+        if f.name == "cli.py":
+            continue
+        assert "gcs_tools.cli" not in _gcs_imports(f), f
+
+
+def test_the_runner_and_the_metrics_need_no_command_module():
+    """The in-process runner (what the tests, the benches and the campaigns fly) and the
+    metrics read no options of a command and import no launcher, ground client or report."""
+    for rel in ("gcs_tools/inproc_runner.py", "gcs_tools/analysis/metrics.py", "gcs_tools/files.py"):
+        found = {m for m in _gcs_imports(ROOT / rel)
+                 if m == "gcs_tools.cli_options" or m.split(".")[:2] in (["gcs_tools", "ground"],
+                                                                        ["gcs_tools", "analysis"],
+                                                                        ["gcs_tools", "bench"])
+                 and m != "gcs_tools.analysis.metrics"}
+        assert not found, (rel, found)
+
+
+# what a ground client may read of the fcu: PX4's custom-mode numbers (the wire's mode table)
+# and the error a bad option raises
+GROUND_MAY_IMPORT = {"fcu.vehicle.modes", "fcu.config"}
+
+
+def test_ground_clients_import_no_vehicle_code():
+    """A ground client talks to the vehicle over MAVLink or Zenoh as QGC would: it imports the
+    contract (mission files, Zenoh schemas, URLs) and PX4's mode table, never the fcu's flight
+    code or the sim."""
+    for f in (ROOT / "gcs_tools/ground").rglob("*.py"):
+        found = {m for m in _imports(f) if m.split(".")[0] in ("fcu", "sim")} - GROUND_MAY_IMPORT
+        assert not found, (f, found)

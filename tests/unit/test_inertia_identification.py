@@ -21,8 +21,8 @@ import pytest
 
 from fcu.config import ConfigError, Sweep, flight_config_from_table
 from fcu.core.attitude import sweep_sample
-from gcs_tools.inproc import run_inproc, scenario_config
-from gcs_tools.metrics import INERTIA_TOL, sweep_metrics
+from gcs_tools.analysis.metrics import INERTIA_TOL, sweep_metrics
+from gcs_tools.inproc_runner import run_inproc, scenario_config
 from sim.scenario import loads_scenario, scenario_variant
 
 STILL = {"wind.steady_zup_mps": [0.0, 0.0, 0.0], "wind.turbulence": "none"}

@@ -89,7 +89,7 @@ class _Sent:
 def test_every_datagram_shell_counts_a_failing_handler_and_logs_it_at_a_bounded_rate(capsys):
     # GIVEN the fcu's three UDP shells on one standard (contract.iolog.DatagramShell), each
     # over a core that raises on every datagram
-    from fcu.px4_service import _Px4Datagrams
+    from fcu.px4_sim_service import _Px4Datagrams
     from fcu.service import SimProtocol
 
     for proto in (GroundProtocol(_Boom()), SimProtocol(_Boom()), _Px4Datagrams(_Boom(), None)):

@@ -5,9 +5,9 @@ import dataclasses
 from contract.codec import Codec
 from fcu.autopilot import Autopilot
 from fcu.flight import FlightCore
-from fcu.links.lockstep import LockstepClient
-from gcs_tools.inproc import scenario_config
-from sim.lockstep import LockstepServer
+from fcu.links.lockstep_client import LockstepClient
+from gcs_tools.inproc_runner import scenario_config
+from sim.lockstep_server import LockstepServer
 from sim.scenario import load_scenario
 from sim.simulation import Simulation
 

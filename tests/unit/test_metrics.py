@@ -1,4 +1,4 @@
-"""One set of metrics (gcs_tools.metrics, README "Metrics"): for the same flight the demo
+"""One set of metrics (gcs_tools.analysis.metrics, README "Metrics"): for the same flight the demo
 summary, `quadsitl paper`'s summary, the robustness bench and a campaign row give the same
 settling time, dip, mean error and spread of m_hat as a hand computation of the README's
 definitions; and those definitions' edges on made-up tables."""
@@ -9,12 +9,17 @@ import numpy as np
 import pytest
 
 from fcu.script import FlightRecord
+from gcs_tools.analysis.demo import summarise_flight
+from gcs_tools.analysis.metrics import (
+    judged_until_s,
+    payload_event_metrics,
+    payload_events,
+    settle_time_s,
+)
+from gcs_tools.analysis.paper import summarise
 from gcs_tools.bench.robustness import run_cell
-from gcs_tools.campaign.flight import row_metrics
-from gcs_tools.demo import summarise_flight
-from gcs_tools.inproc import run_inproc, scenario_config
-from gcs_tools.metrics import judged_until_s, payload_event_metrics, payload_events, settle_time_s
-from gcs_tools.paper import summarise
+from gcs_tools.campaign.sample_flight import row_metrics
+from gcs_tools.inproc_runner import run_inproc, scenario_config
 from sim.scenario import loads_scenario, scenario_variant
 
 # practical shortened to 4 s: a grab at 1 s, a release at 2.5 s (as test_paper_events)

@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from gcs_tools.mission import (
+from gcs_tools.ground.mission_client import (
     Item,
     MissionFileError,
     load_mission,

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import json
 
-from gcs_tools import monitor
-from gcs_tools.monitor import _plain_lines, _take, load_jsonl, sysid_of
+from gcs_tools.ground import zenoh_tools as monitor
+from gcs_tools.ground.zenoh_tools import _plain_lines, _take, load_jsonl, sysid_of
 
 
 def _samples():

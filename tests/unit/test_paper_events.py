@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from gcs_tools.inproc import run_inproc, scenario_config
-from gcs_tools.paper import format_tables, summarise
+from gcs_tools.analysis.paper import format_tables, summarise
+from gcs_tools.inproc_runner import run_inproc, scenario_config
 from sim.scenario import loads_scenario, scenario_variant
 
 

@@ -19,7 +19,7 @@ import fcu.flight
 from fcu.config import AngleGains, paper_preset
 from fcu.core.attitude import AngleLoop
 from fcu.core.position import AttitudeTarget
-from gcs_tools.inproc import run_inproc, scenario_config
+from gcs_tools.inproc_runner import run_inproc, scenario_config
 from sim.scenario import load_scenario
 
 
@@ -77,7 +77,7 @@ def test_predicted_acceleration_drives_w3_off_while_m_hat_is_wrong(monkeypatch):
 
 def test_the_share_of_the_run_at_a_projection_bound():
     from fcu.config import preset
-    from gcs_tools.paper import _w3_at_bound_pct
+    from gcs_tools.analysis.paper import _w3_at_bound_pct
 
     cfg = preset("practical")  # bounds 0.5-2 x (0.16, 0.16, 0.32)
     n = 8

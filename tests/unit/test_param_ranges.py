@@ -1,7 +1,7 @@
 """The advertised parameter ranges are ranges the vehicle survives (issue 10.8).
 
 The ranges of fcu.params.PARAMS (the practical preset's) and PRESET_RANGES (the paper
-preset's, where they differ) come from `python -m gcs_tools.param_sweep [--preset paper]`;
+preset's, where they differ) come from `python -m gcs_tools.analysis.param_sweep [--preset paper]`;
 these cases fly the practical survival flight (hover, a 1 m step up and north, a +50 %
 payload step; its criteria in the module docstring) at both ends of the riskiest parameters'
 ranges, check that each preset refuses what breaks the other's vehicle but takes its own
@@ -25,7 +25,7 @@ from fcu.params import (
     value_of,
     with_param,
 )
-from gcs_tools.param_sweep import fly
+from gcs_tools.analysis.param_sweep import fly
 
 RISKY = ("QS_THR_KA", "QS_THR_KB", "QS_MASS_GAMMA", "QS_MASS_Q1", "QS_MASS_Q2", "QS_MASS_MIN",
          "QS_MASS_MAX", "QS_POS_KP_Z", "QS_RATE_K_R", "QS_RATE_K_P", "QS_RATE_K_Y")

@@ -1,4 +1,4 @@
-"""The PX4-style baseline (controller "px4", fcu/core/px4.py) flown in process on the
+"""The PX4-style baseline (controller "px4", fcu/core/px4_cascade.py) flown in process on the
 practical scenario: hover, a 1 m step, the +50 % payload step with its hover-thrust estimate,
 and its pure pieces (the hover-thrust EKF, ControlMath, the rate PID)."""
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from fcu.config import ConfigError, Px4Gains, VehicleModel, practical_preset
-from fcu.core.px4 import (
+from fcu.core.px4_cascade import (
     HoverThrustEkf,
     Px4Airframe,
     Px4AttitudeControl,
@@ -18,7 +18,7 @@ from fcu.core.px4 import (
     thrust_to_attitude,
 )
 from fcu.core.trajectory import FlatOutput
-from gcs_tools.inproc import run_inproc, scenario_config
+from gcs_tools.inproc_runner import run_inproc, scenario_config
 from sim.scenario import load_scenario
 
 

@@ -8,7 +8,7 @@ import types
 
 from contract.codec import Codec
 from contract.codec import mavlink as M
-from fcu.links.px4_plant import RESTART_BACK_US, Px4Motors, Px4PlantClient
+from fcu.links.px4_sim_link import RESTART_BACK_US, Px4Motors, Px4PlantClient
 
 
 class _Tick:

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from fcu.config import ConfigError, PositionGains, ThrustGains, flight_config_from_table, preset
-from gcs_tools.inproc import run_inproc, scenario_config
-from gcs_tools.metrics import settle_time_s
+from gcs_tools.analysis.metrics import settle_time_s
+from gcs_tools.inproc_runner import run_inproc, scenario_config
 from sim.scenario import loads_scenario, scenario_text
 
 OPTIONS = re.compile(r"\n\[fcu\.position\]\n.*?(?=\n\[fcu\.estimator\])", re.S)

@@ -17,8 +17,8 @@ from fcu.config import InitialEstimates, paper_preset, practical_preset
 from fcu.core.mixer import LagCompensator, QuadXMixer
 from fcu.core.trajectory import Hold
 from fcu.flight import FlightCore
-from gcs_tools.inproc import scenario_config
-from gcs_tools.metrics import settle_time_s
+from gcs_tools.analysis.metrics import settle_time_s
+from gcs_tools.inproc_runner import scenario_config
 from sim.scenario import loads_scenario, scenario_text
 from sim.simulation import Simulation
 
@@ -237,7 +237,7 @@ def _scenario_text(scale: float, t_step_s: float, duration_s: float) -> str:
 
 @functools.cache
 def _fly(scale: float, t_step_s: float = 1.0, duration_s: float = 2.5) -> dict[str, np.ndarray]:
-    """The in-process loop of gcs_tools.inproc, reading FlightCore.status() each period."""
+    """The in-process loop of gcs_tools.inproc_runner, reading FlightCore.status() each period."""
     sc = loads_scenario(_scenario_text(scale, t_step_s, duration_s), f"payload x{scale}")
     cfg, ref = scenario_config(sc)
     sim, core = Simulation(sc, cfg.inner_period_us), FlightCore(cfg)

@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 from fcu.config import ConfigError, flight_config_from_table
-from gcs_tools.inproc import scenario_config
+from gcs_tools.inproc_runner import scenario_config
 from sim.scenario import ScenarioError, load_scenario, loads_scenario, scenario_variant
 
 PAPER = Path(__file__).resolve().parents[2] / "sim" / "scenarios" / "paper.toml"

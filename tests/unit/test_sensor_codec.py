@@ -120,7 +120,7 @@ def test_datagram_without_hil_sensor_refused():
 
 
 def test_lockstep_sends_hil_sensor_at_step_time_in_sensor_mode():
-    from sim.lockstep import LockstepServer
+    from sim.lockstep_server import LockstepServer
     from sim.scenario import loads_scenario, scenario_text
     from sim.simulation import Simulation
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gcs_tools.inproc import run_inproc, scenario_config
+from gcs_tools.inproc_runner import run_inproc, scenario_config
 from sim.scenario import loads_scenario, scenario_variant
 
 GRAB_S = 4.0

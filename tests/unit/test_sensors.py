@@ -1,4 +1,4 @@
-"""Sensor models (sim/sensors.py): statistics recovered from long samples, latency, dropouts,
+"""Sensor models (sim/sensor_models.py): statistics recovered from long samples, latency, dropouts,
 determinism, and bad [sensors] tables refused with the field named."""
 
 import math
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from sim.scenario import ScenarioError, loads_scenario, scenario_text
-from sim.sensors import (
+from sim.sensor_models import (
     GpsConfig,
     ImuConfig,
     Kinematics,

@@ -1,4 +1,4 @@
-"""gcs_tools.stack: children started, their port lines read, signals forwarded, every child
+"""gcs_tools.launch.stack: children started, their port lines read, signals forwarded, every child
 stopped by PID in reverse order; and the sim's --stats-json."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import textwrap
 
 import pytest
 
-from gcs_tools.stack import Stack, StackError
+from gcs_tools.launch.stack import Stack, StackError
 
 # a stand-in fcu: prints the ground-link line, then the sim-port line, then records which
 # signal stopped it (and when) to a file, so the order of stopping can be read back
@@ -73,14 +73,14 @@ def test_a_signal_to_the_launcher_is_forwarded_to_every_child(tmp_path):
 
 
 def test_the_fcu_ports_are_read_from_the_contract_lines(tmp_path, monkeypatch):
-    monkeypatch.setattr("gcs_tools.stack.cli_argv", lambda *args: _fake(tmp_path, "fcu"))
+    monkeypatch.setattr("gcs_tools.launch.stack.cli_argv", lambda *args: _fake(tmp_path, "fcu"))
     with Stack() as st:
         fcu, sim_port, gcs_port = st.start_fcu("practical")
     assert (sim_port, gcs_port) == (1234, 4321)
 
 
 def test_an_fcu_that_never_says_its_port_is_an_error_naming_its_last_lines(monkeypatch):
-    monkeypatch.setattr("gcs_tools.stack.cli_argv",
+    monkeypatch.setattr("gcs_tools.launch.stack.cli_argv",
                         lambda *args: [sys.executable, "-c", "print('fcu: broken config')"])
     with Stack() as st, pytest.raises(StackError, match="broken config"):
         st.start_fcu("practical", timeout_s=5.0)
@@ -105,7 +105,7 @@ def test_the_sim_writes_its_stop_statistics_as_json(tmp_path):
 def test_the_sim_binds_the_port_it_is_given_and_refuses_a_taken_one():
     import socket
 
-    from gcs_tools.stack import free_port, port_free
+    from gcs_tools.launch.stack import free_port, port_free
 
     # GIVEN a free port for the sim's own socket
     port = free_port()
@@ -128,7 +128,7 @@ def test_the_sim_binds_the_port_it_is_given_and_refuses_a_taken_one():
 
 def test_children_stopped_together_are_signalled_once(tmp_path):
     """A second SIGTERM would find the sim's default handlers back while it writes its log
-    on the way out (sim.lockstep restores them when its loop ends) and kill it there: the
+    on the way out (sim.lockstep_server restores them when its loop ends) and kill it there: the
     demo once read a sim_log.csv cut at 0.53 s. Each child gets one signal, however stopped."""
     with Stack() as st:
         kids = [st.start(n, _fake(tmp_path, n)) for n in ("sim", "fcu")]

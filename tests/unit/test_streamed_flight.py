@@ -1,5 +1,5 @@
 """demo --in-process writes flight.csv in a forked child from the rows as the flight makes
-them (gcs_tools.demo_inproc.StreamedFlight): the same bytes as writing the joined columns.
+them (gcs_tools.analysis.demo_inproc.StreamedFlight): the same bytes as writing the joined columns.
 
 GIVEN a short in-process flight whose rows are handed out in chunks as they accumulate
 WHEN the child writes them and the run's columns are written the ordinary way
@@ -11,9 +11,9 @@ import numpy as np
 from contract.csvlog import write_rows
 from fcu.autopilot import Autopilot
 from fcu.flight import FlightCore
-from gcs_tools import inproc
-from gcs_tools.demo_inproc import StreamedFlight
-from gcs_tools.inproc import COLUMNS, _fly, scenario_config
+from gcs_tools import inproc_runner as inproc
+from gcs_tools.analysis.demo_inproc import StreamedFlight
+from gcs_tools.inproc_runner import COLUMNS, _fly, scenario_config
 from sim.scenario import loads_scenario, scenario_variant
 from sim.simulation import Simulation
 
@@ -46,7 +46,7 @@ def test_streamed_figures_are_all_drawn_half_of_them_by_a_grandchild(tmp_path):
     _fly(sim, Autopilot(FlightCore(config), reference), config, scenario.name, quantise=True, rows_out=child.rows)
     # WHEN it has ended; THEN every figure is a PNG, the grandchild's half included, exit 0
     assert child.wait() == 0
-    from gcs_tools.demo import FLIGHT_FIGURES
+    from gcs_tools.analysis.demo import FLIGHT_FIGURES
 
     for name in FLIGHT_FIGURES:
         assert (tmp_path / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name

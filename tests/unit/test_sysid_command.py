@@ -24,7 +24,7 @@ from fcu.links.ground import VehicleLink
 from fcu.params import BY_ID, value_of
 from fcu.script import ScriptError, steps_from_table
 from fcu.vehicle import Commander
-from gcs_tools.inproc import run_ground_inproc
+from gcs_tools.inproc_runner import run_ground_inproc
 from sim.scenario import loads_scenario, scenario_variant
 
 AUTOTUNE = M.MAV_CMD_DO_AUTOTUNE_ENABLE

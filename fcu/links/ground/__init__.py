@@ -11,6 +11,7 @@
 """
 
 from fcu.links.ground.commands import Command, CommandProtocol, VehicleCommands
+from fcu.links.ground.health_monitor import LinkConfig
 from fcu.links.ground.link import (
     DEFAULT_HOME,
     MAX_PEERS,
@@ -19,8 +20,12 @@ from fcu.links.ground.link import (
     GroundStats,
     VehicleLink,
 )
-from fcu.links.ground.mission import GLOBAL_FRAMES, MAX_MISSION_ITEMS, GlobalFrames, MissionProtocol
-from fcu.links.ground.monitor import LinkConfig
+from fcu.links.ground.mavlink_mission import (
+    GLOBAL_FRAMES,
+    MAX_MISSION_ITEMS,
+    GlobalFrames,
+    MissionProtocol,
+)
 from fcu.links.ground.telemetry import (
     CAPABILITIES,
     DEFAULT_RATES_HZ,

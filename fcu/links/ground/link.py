@@ -19,11 +19,11 @@ from contract.frames import FlatEarth
 from contract.sensors import PX4_HOME
 from fcu.links.ground.commands import CommandProtocol, VehicleCommands
 from fcu.links.ground.ftp import FtpProtocol
-from fcu.links.ground.mission import GlobalFrames, MissionProtocol
-from fcu.links.ground.modes import ModeProtocol
-from fcu.links.ground.monitor import HealthMonitor, LinkConfig
-from fcu.links.ground.offboard import OffboardProtocol
-from fcu.links.ground.params import FIXED, FixedLimits, ParamProtocol
+from fcu.links.ground.health_monitor import HealthMonitor, LinkConfig
+from fcu.links.ground.mavlink_mission import GlobalFrames, MissionProtocol
+from fcu.links.ground.mavlink_modes import ModeProtocol
+from fcu.links.ground.mavlink_offboard import OffboardProtocol
+from fcu.links.ground.mavlink_params import FIXED, FixedLimits, ParamProtocol
 from fcu.links.ground.telemetry import (
     DEFAULT_RATES_HZ,
     VEHICLE_RATES_HZ,

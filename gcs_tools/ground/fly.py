@@ -6,7 +6,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-from gcs_tools.mission import M, MissionError, command, upload
+from gcs_tools.ground.mission_client import M, MissionError, command, upload
 
 
 @dataclass

@@ -15,8 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from contract.csvlog import read_array
-from gcs_tools.files import shipped, write_json
-from gcs_tools.metrics import (
+from gcs_tools.analysis.metrics import (
     SETTLED_AFTER_S,
     PayloadEvent,
     event_metrics,
@@ -25,12 +24,13 @@ from gcs_tools.metrics import (
     z_dip_mm,
     z_error_m,
 )
-from gcs_tools.stack import Stack, StackError, free_port, zenoh_endpoint
+from gcs_tools.files import shipped, write_json
+from gcs_tools.launch.stack import Stack, StackError, free_port, zenoh_endpoint
 
 
 def join_logs(out: Path) -> dict[str, np.ndarray]:
     """sim_log.csv and fcu_log.csv on their common times -> the COLUMNS of a run."""
-    from gcs_tools.inproc import join_columns
+    from gcs_tools.inproc_runner import join_columns
 
     _, srows = read_array(str(out / "sim_log.csv"))
     _, frows = read_array(str(out / "fcu_log.csv"))
@@ -48,7 +48,7 @@ def write_flight_csv(out: Path) -> None:
     import operator
 
     from fcu.flight import FCU_COLUMNS
-    from gcs_tools.inproc import COLUMNS
+    from gcs_tools.inproc_runner import COLUMNS
     from sim.simulation import SIM_COLUMNS
 
     sim_lines = (out / "sim_log.csv").read_text().splitlines()
@@ -123,7 +123,7 @@ def _hold_after(cols, ev: PayloadEvent, speed: np.ndarray) -> dict:
 
 
 def event_summary(cols, ev: PayloadEvent, speed: np.ndarray) -> dict:
-    """One payload event of the demo summary: gcs_tools.metrics.event_metrics (the figures
+    """One payload event of the demo summary: gcs_tools.analysis.metrics.event_metrics (the figures
     every tool gives), the same dip of the flown state (the estimate: on a GPS the truth's
     carries the receiver's own drift, which no controller sees), m_hat at the segment's end
     and its signed error, and the hold after the event (_hold_after)."""
@@ -137,7 +137,7 @@ def event_summary(cols, ev: PayloadEvent, speed: np.ndarray) -> dict:
 def summarise_flight(cols, flight) -> dict:
     """The demo's summary of a flight table and its ground station's record (``reached``,
     ``landed_disarmed_s``): each payload event (event_summary) judged up to the touchdown
-    (gcs_tools.metrics.judged_until_s), the tracking error per leg and over the flight."""
+    (gcs_tools.analysis.metrics.judged_until_s), the tracking error per leg and over the flight."""
     t = cols["t_s"]
     x, y, z = _local_truth(cols)
     speed = _setpoint_speed(cols)
@@ -276,7 +276,7 @@ def resolve_scenario(name_or_path: str | None) -> str:
 def cmd_demo(args) -> int:
     """`quadsitl demo [--scenario S] [--in-process] [--compare]`: the mission with a payload
     pickup and drop, flown in lockstep from the ground link (run_demo) or in one process
-    (gcs_tools.demo_inproc), on the scenario given (a ground-flown one: ``[reference] kind =
+    (gcs_tools.analysis.demo_inproc), on the scenario given (a ground-flown one: ``[reference] kind =
     "ground"`` and gripper payload events, like demo and demo_realistic); --compare adds the
     in-process comparison with the baselines on the practical scenario."""
     import datetime as _dt
@@ -305,7 +305,7 @@ def cmd_demo(args) -> int:
         path = str(variant)
         args.scenario = path
     if args.in_process:
-        from gcs_tools.demo_inproc import run_demo_inprocess
+        from gcs_tools.analysis.demo_inproc import run_demo_inprocess
 
         # the default scenario (demo) is run_demo_inprocess's and run_demo's own
         extra = {"scenario_path": path} if getattr(args, "scenario", None) else {}
@@ -314,7 +314,7 @@ def cmd_demo(args) -> int:
         extra = {"scenario": path} if getattr(args, "scenario", None) else {}
         rc = run_demo(out, speed=args.speed, progress=not args.no_progress, **extra)
     if args.compare:
-        from gcs_tools.paper import format_tables, run_paper
+        from gcs_tools.analysis.paper import format_tables, run_paper
 
         print("\ndemo: the practical scenario in process, against the baselines (CLATC, ASMC, PD)")
         summary = run_paper(load_scenario("practical"), None, ["ours", "clatc", "asmc", "pd"],
@@ -425,7 +425,7 @@ def plot_flight(cols, out: Path, which: tuple[str, ...] = FLIGHT_FIGURES) -> lis
 
 def _plot_zenoh(out: Path) -> None:
     """The monitoring plane's figures from zenoh.jsonl (in a forked child)."""
-    from gcs_tools.monitor import plot as plot_zenoh
+    from gcs_tools.ground.zenoh_tools import plot as plot_zenoh
 
     try:
         plot_zenoh(out / "zenoh.jsonl", out / "zenoh")
@@ -459,8 +459,8 @@ def _fly_lockstep(out: Path, scenario: str, plan: str, ep: str, *, speed: float,
                   timeout_s: float):
     """The recorder, the fcu and the sim started, the plan flown over the ground link, all
     stopped; (flight log, mission items), or None if it failed (said on stderr)."""
-    from gcs_tools.fly import fly
-    from gcs_tools.mission import MissionError, Tlog, connect, load_plan
+    from gcs_tools.ground.fly import fly
+    from gcs_tools.ground.mission_client import MissionError, Tlog, connect, load_plan
 
     with Stack(echo=False) as st:
         rec = fcu = sim = None
@@ -510,7 +510,7 @@ def _write_run(out: Path, sc, flight, items, t0: float) -> int:
     import time
 
     from gcs_tools import background
-    from gcs_tools.fly import format_flight
+    from gcs_tools.ground.fly import format_flight
 
     print(format_flight(flight, items))
     # flight.csv from the two logs' text by a forked child, while this process reads them

@@ -1,13 +1,13 @@
 """One campaign sample flown in process: the task a Dask worker runs.
 
 ``fly_sample(spec, k)`` builds sample k's scenario from the SPEC (gcs_tools.campaign.spec),
-flies it with the one vehicle tick (gcs_tools.inproc: ``run_inproc`` for a scripted reference,
+flies it with the one vehicle tick (gcs_tools.inproc_runner: ``run_inproc`` for a scripted reference,
 ``run_ground_inproc`` with the SPEC's script for a mission flown from the ground), rounded to
 float32 as the wire does (``quantise=True``), so `quadsitl up --scenario` of the replayed
 sample flies the same trajectory in lockstep. It returns one flat row (ROW_FIELDS) and never
 raises: a run that raises or diverges is a row with its status, reason and error.
 
-The metrics are gcs_tools.metrics.run_metrics (as `quadsitl bench robustness`; each figure
+The metrics are gcs_tools.analysis.metrics.run_metrics (as `quadsitl bench robustness`; each figure
 defined in the README's "Metrics"), a mission's payload events judged up to its touchdown
 (judged_until_s), in row_metrics:
 
@@ -38,7 +38,7 @@ import time
 
 import numpy as np
 
-from gcs_tools.metrics import EventKind, finite_or_none, judged_until_s, run_metrics
+from gcs_tools.analysis.metrics import EventKind, finite_or_none, judged_until_s, run_metrics
 
 # (name, type) of every row; the SPEC's parameters follow as p_<name> (gcs_tools.campaign.store)
 ROW_FIELDS = (
@@ -81,7 +81,7 @@ def fly_sample(spec, k: int) -> dict:
 
 def _fly(spec, s, row: dict) -> None:
     from gcs_tools.campaign.spec import variant_text
-    from gcs_tools.inproc import run_ground_inproc, run_inproc, scenario_config
+    from gcs_tools.inproc_runner import run_ground_inproc, run_inproc, scenario_config
     from sim.scenario import loads_scenario
 
     text = variant_text(spec, s)

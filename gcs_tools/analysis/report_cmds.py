@@ -7,12 +7,12 @@ import dataclasses
 from pathlib import Path
 
 from fcu.config import CONTROLLERS, ConfigError
-from gcs_tools.options import scenario_for
+from gcs_tools.cli_options import scenario_for
 
 
 def cmd_paper(args: argparse.Namespace) -> int:
     """The paper's Section 4 comparison in one process; exit 1 if ours diverged."""
-    from gcs_tools.paper import format_tables, run_paper
+    from gcs_tools.analysis.paper import format_tables, run_paper
 
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
     bad = [c for c in controllers if c not in CONTROLLERS]

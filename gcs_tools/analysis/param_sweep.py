@@ -1,4 +1,4 @@
-"""`python -m gcs_tools.param_sweep`: the range of each QS_* parameter that the vehicle survives.
+"""`python -m gcs_tools.analysis.param_sweep`: the range of each QS_* parameter that the vehicle survives.
 
 As PX4 gives each parameter the range a vehicle flies with, this finds the ranges of
 fcu.params.PARAMS by flying: for each parameter, with every other one at its default, the
@@ -23,7 +23,7 @@ The vehicle *survives* a value when all of these hold (the thresholds a user wou
 3. the mass estimate sane in a still hover: m̂ within 10 % of the true mass over
    0.3 to 1.0 s and over 4.0 to 4.3 s (the estimate neither wanders nor bangs between its
    bounds);
-4. the payload held: its sag under 0.3 m (the z dip of gcs_tools.metrics, README "Metrics":
+4. the payload held: its sag under 0.3 m (the z dip of gcs_tools.analysis.metrics, README "Metrics":
    the lowest z - z_d over the second after the payload step, against its mean over the
    0.5 s before), and within 0.1 m of the target again over 5.2 to 5.5 s;
 5. the command saturated (mixer or lag compensator) in at most 15 % of the periods (the
@@ -64,7 +64,7 @@ The practical sweep (about 285 flights of 5.5 s of sim time, two workers) takes 
 Ranges of parameters that scale with the airframe (fcu.params: ``scales``) are found on the
 preset's own airframe (2.33 kg) and scaled by fcu.params.range_of for another one.
 
-Usage: ``python -m gcs_tools.param_sweep [--preset practical|paper] [--only QS_THR_KA,...]
+Usage: ``python -m gcs_tools.analysis.param_sweep [--preset practical|paper] [--only QS_THR_KA,...]
 [--workers 2] [--json FILE]``.
 """
 
@@ -85,7 +85,7 @@ from fcu.config import ConfigError, FlightConfig, paper_preset, practical_preset
 from fcu.core.trajectory import FlatOutput
 from fcu.flight import FlightCore
 from fcu.params import BY_ID, range_of, value_of, with_param
-from gcs_tools.metrics import payload_events, z_dip_mm, z_error_m
+from gcs_tools.analysis.metrics import payload_events, z_dip_mm, z_error_m
 from sim.scenario import Scenario, loads_scenario, scenario_variant
 from sim.simulation import Simulation
 
@@ -229,7 +229,7 @@ def fly(config: FlightConfig, scenario: Scenario | None = None) -> Verdict:
 
 def _payload_sag_m(trace: dict[str, list[float]]) -> float:
     """How far the payload step pulled the vehicle below its target: minus the z dip of
-    gcs_tools.metrics (its sag over DIP_WINDOW_S against the DIP_BASELINE_S before), m; 0
+    gcs_tools.analysis.metrics (its sag over DIP_WINDOW_S against the DIP_BASELINE_S before), m; 0
     before the step (a flight that diverged first)."""
     cols = {k: np.asarray(v, dtype=float) for k, v in trace.items()}
     events = payload_events(cols) if len(cols["t_s"]) > 1 else []
@@ -491,7 +491,7 @@ def _fmt(v: float) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m gcs_tools.param_sweep", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m gcs_tools.analysis.param_sweep", description=__doc__.split("\n")[0])
     ap.add_argument("--preset", default="practical", choices=tuple(PRESETS),
                     help="whose defaults and survival flight (paper: PAPER_SWEPT only)")
     ap.add_argument("--only", default="", help="comma-separated ids (default: all)")

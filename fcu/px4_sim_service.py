@@ -1,4 +1,4 @@
-"""`quadsitl fcu --plant px4`: the asyncio shell of the PX4-plant mode (fcu.links.px4_plant).
+"""`quadsitl fcu --plant px4`: the asyncio shell of the PX4-plant mode (fcu.links.px4_sim_link).
 
 Plays PX4's simulator_mavlink against a simulator written for PX4 SITL: a TCP connection
 (retried, and again after the simulator closes it) or UDP in either direction, with 1 Hz

@@ -64,7 +64,7 @@ def _write_streamed(out: Path, plots: bool, recv, send) -> None:
     value the repr of its float64) until the parent closes the pipe, then the figures."""
     from contract.csvlog import write_rows
     from fcu.flight import FCU_COLUMNS
-    from gcs_tools.inproc import COLUMNS
+    from gcs_tools.inproc_runner import COLUMNS
     from sim.simulation import SIM_COLUMNS
 
     send.close()
@@ -99,7 +99,7 @@ def _plot_on_two_cores(cols: dict, out: Path) -> None:
     multiprocessing: a daemonic process may not start one."""
     import os
 
-    from gcs_tools.demo import FLIGHT_FIGURES, plot_flight
+    from gcs_tools.analysis.demo import FLIGHT_FIGURES, plot_flight
 
     half = len(FLIGHT_FIGURES) // 2
     pid = os.fork()
@@ -122,14 +122,14 @@ def run_demo_inprocess(out: Path, *, scenario_path: str | None = None, script_pa
                        plots: bool = True) -> int:
     from contract.csvlog import write_rows
     from fcu.script import ScriptError, load_script
-    from gcs_tools.demo import (
+    from gcs_tools.analysis.demo import (
         demo_ok,
         format_summary,
         plot_flight,
         resolve_scenario,
         summarise_flight,
     )
-    from gcs_tools.inproc import COLUMNS, run_ground_inproc
+    from gcs_tools.inproc_runner import COLUMNS, run_ground_inproc
     from sim.scenario import load_scenario
 
     out.mkdir(parents=True, exist_ok=True)

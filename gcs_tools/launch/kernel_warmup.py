@@ -11,8 +11,8 @@ and the results are the same:
   call links them from there (about 3 s instead of 6); in process, a second child compiles
   the plant meanwhile. Not where there is no fork or other threads run (a Dask worker):
   FlightCore and Simulation then compile it all, as before.
-- ``sim_warmup_argv``: a launcher (gcs_tools.stack.Stack.start_fcu, when ``sim_is_cold``)
-  starts `python -m sim.warmup` next to the fcu, so the plant compiles while the fcu does,
+- ``sim_warmup_argv``: a launcher (gcs_tools.launch.stack.Stack.start_fcu, when ``sim_is_cold``)
+  starts `python -m sim.plant_warmup` next to the fcu, so the plant compiles while the fcu does,
   not after it (the sim starts once the fcu has its port).
 """
 
@@ -55,7 +55,7 @@ def compile_flight_core(config=None, scenario=None) -> bool:
         return False
     if not cache_is_cold(K.core_step) or threading.active_count() != 1:
         return False
-    from sim.warmup import warm
+    from sim.plant_warmup import warm
 
     inner, outer = _core_step_halves()
     # no fork here, or no process to be had: what is missing compiles where it is needed
@@ -87,4 +87,4 @@ def sim_is_cold() -> bool:
 
 
 def sim_warmup_argv(scenario: str) -> list[str]:
-    return [sys.executable, "-m", "sim.warmup", scenario]
+    return [sys.executable, "-m", "sim.plant_warmup", scenario]

@@ -10,12 +10,11 @@ starts. Each sim binds a port chosen here and its fcu takes states from that add
 (--sim-peer). Ctrl-C is forwarded to every child; all are stopped by PID at the end. With
 ``--out DIR`` the logs are kept, and for one vehicle on a scripted scenario joined on
 time_usec into the same summary.json and CSV as `quadsitl paper`. The launching is
-gcs_tools.stack's; Child, cli_argv and zenoh_endpoint are re-exported from there.
+gcs_tools.launch.stack's; Child, cli_argv and zenoh_endpoint are re-exported from there.
 """
 
 from __future__ import annotations
 
-import json
 import socket
 import sys
 import time
@@ -24,7 +23,7 @@ from pathlib import Path
 
 from contract.csvlog import read_rows, segment_paths
 from contract.urls import QGC_PORT, InstancePorts
-from gcs_tools.stack import (
+from gcs_tools.launch.stack import (
     Child,
     Stack,
     StackError,
@@ -371,8 +370,9 @@ def _supervise(st: Stack, fleet: list[_Vehicle], max_wall_s: float | None, resta
 
 def summarise_logs(scenario_path: str, out: Path, extra_fcu=()) -> dict:
     """Join sim_log.csv and fcu_log.csv on time_usec; write summary.json and <run>.csv."""
-    from gcs_tools.inproc import RunResult, join_columns, run_name, scenario_config
-    from gcs_tools.paper import _json_safe, summarise, write_csv
+    from gcs_tools.analysis.paper import summarise, write_csv
+    from gcs_tools.files import write_json
+    from gcs_tools.inproc_runner import RunResult, join_columns, run_name, scenario_config
     from sim.scenario import load_scenario
 
     scenario = load_scenario(scenario_path)
@@ -390,7 +390,7 @@ def summarise_logs(scenario_path: str, out: Path, extra_fcu=()) -> dict:
         "fitness_window_s": list(scenario.fitness_window_s),
         "runs": [summarise(res, scenario)],
     }
-    (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2))
+    write_json(out / "summary.json", summary)
     write_csv(out / f"{res.name}.csv", cols)
     return summary
 
@@ -401,8 +401,8 @@ def cmd_up(args) -> int:
     of its own), 130 if a bounded run was interrupted, 1 if a process failed, 2 for a bad
     option or a taken port (nothing started)."""
     from fcu.config import ConfigError
-    from gcs_tools.paper import format_tables
-    from gcs_tools.run_fcu import check_exposure
+    from gcs_tools.analysis.paper import format_tables
+    from gcs_tools.launch.fcu_main import check_exposure
 
     if args.speed is not None and args.speed < 0:
         raise ConfigError("--speed must be >= 0")

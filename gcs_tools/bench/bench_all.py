@@ -24,15 +24,15 @@ from pathlib import Path
 
 from gcs_tools.bench.inproc import bench_inproc
 from gcs_tools.bench.lockstep import bench_floor
-from gcs_tools.up import FREE_GROUND
+from gcs_tools.launch.up import FREE_GROUND
 
 
 def _lockstep_rate(path: str, cpu: int | None, zenoh: bool, spin: bool = False, watched: bool = False) -> float:
     """Sim + fcu steps/s of one lockstep run. ``watched``: with Zenoh, a `quadsitl record`
     subscribed to every key meanwhile (monitoring that someone watches: without a
     subscriber Zenoh routes the samples nowhere)."""
-    from gcs_tools.stack import Stack, free_port
-    from gcs_tools.up import run_up
+    from gcs_tools.launch.stack import Stack, free_port
+    from gcs_tools.launch.up import run_up
 
     flag = ["--spin"] if spin else []
     ep = f"tcp/127.0.0.1:{free_port(kind=socket.SOCK_STREAM)}" if zenoh else None
@@ -109,7 +109,7 @@ def bench_all(runs: int = 5, floor_steps: int = 20000) -> dict:
         # own, so this machine's cache is left as it is)
         cold = {**os.environ, "NUMBA_CACHE_DIR": str(Path(tmp) / "numba-cold")}
         out["demo_first_run_s"] = _timed([*exe, "demo", "--out", str(Path(tmp) / "demo_cold")], 600.0, env=cold)
-    out["cold_start_s"] = _timed([sys.executable, "-c", "import fcu.service, sim.lockstep, gcs_tools.cli"], 120.0)
+    out["cold_start_s"] = _timed([sys.executable, "-c", "import fcu.service, sim.lockstep_server, gcs_tools.cli"], 120.0)
     return out
 
 

@@ -4,7 +4,7 @@ and the fitness (eq. 38), the peak tilt, and the inertia estimate after an ident
 sweep. The demo summary, `quadsitl paper`, the benches and the campaign rows all read them
 from here, with the windows below.
 
-Pure: the COLUMNS of a flight table (gcs_tools.inproc: ``t_s``, the truth, the setpoints,
+Pure: the COLUMNS of a flight table (gcs_tools.inproc_runner: ``t_s``, the truth, the setpoints,
 the estimates; one row per control period) in, numbers out.
 """
 
@@ -52,7 +52,7 @@ TOUCHDOWN_GUARD_S = 2.0
 """A flight that lands and disarms is judged up to 2 s before the disarm: the touchdown's
 ground reaction is not a mass (it froze the sensor demo's m_hat in its band, a "settling"
 17 s after the release), and it comes about 1.5 s before the disarm (the land detector's
-land_confirm_s 0.3 s plus disarm_after_land_s 1.0 s, fcu.vehicle.config, after the last
+land_confirm_s 0.3 s plus disarm_after_land_s 1.0 s, fcu.vehicle.commander_config, after the last
 8 cm of descent)."""
 
 INERTIA_TOL = 0.15

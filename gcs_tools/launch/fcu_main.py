@@ -11,8 +11,8 @@ import tomllib
 from pathlib import Path
 
 from fcu.config import ConfigError
-from gcs_tools.options import zenoh_options
-from gcs_tools.warmup import compile_flight_core
+from gcs_tools.cli_options import zenoh_options
+from gcs_tools.launch.kernel_warmup import compile_flight_core
 
 
 def _log(msg: str) -> None:
@@ -226,8 +226,8 @@ def cmd_fcu_px4(args: argparse.Namespace) -> int:
     from fcu.config import flight_config_from_table
     from fcu.core.trajectory import reference_from_table
     from fcu.flight import FlightCore
-    from fcu.links.px4_plant import Px4Motors, Px4PlantClient
-    from fcu.px4_service import run_px4_service
+    from fcu.links.px4_sim_link import Px4Motors, Px4PlantClient
+    from fcu.px4_sim_service import run_px4_service
 
     try:
         parse_endpoint(args.sim, ("tcp", "udp", "udpin", "udpout"))

@@ -1,18 +1,18 @@
-"""`quadsitl sim`: the plant as a process, the lockstep server (sim.lockstep) on its options."""
+"""`quadsitl sim`: the plant as a process, the lockstep server (sim.lockstep_server) on its options."""
 
 from __future__ import annotations
 
 import argparse
 
 from fcu.config import ConfigError
-from gcs_tools.options import zenoh_options
+from gcs_tools.cli_options import zenoh_options
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
     """Check the options, take the control period from the scenario's [fcu] table unless
     --step-us gives it, and serve until done, failed or signalled."""
     from contract.urls import parse_udp_url
-    from sim.lockstep import run_sim_process
+    from sim.lockstep_server import run_sim_process
     from sim.scenario import load_scenario
 
     for opt, url in (("--fcu", args.fcu), ("--bind", args.bind)):

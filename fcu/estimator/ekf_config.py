@@ -1,6 +1,6 @@
 """The estimator's configuration: one frozen, validated dataclass.
 
-The IMU noise defaults are the sim's (sim/sensors.py): PX4 SITL's iris IMU
+The IMU noise defaults are the sim's (sim/sensor_models.py): PX4 SITL's iris IMU
 (PX4-SITL_gazebo-classic ``models/iris/iris.sdf``, the ``rotors_gazebo_imu_plugin`` block):
 
 - gyro noise density 1.8665e-4 rad/s/sqrt(Hz), bias random walk 3.8785e-5 rad/s^2/sqrt(Hz),
@@ -123,7 +123,7 @@ class EstimatorConfig:
     # EKF2 sets the delta-velocity variance to sq(dt * BADACC_BIAS_PNOISE). EKF2's 0.5 g is
     # sized for vibration clipping; an impact (the rigid ground's touchdown: ~600 m/s^2 for
     # 1 ms against 16 g) hides an excess of the range's order, hence the default of one range.
-    accel_range_mps2: float = 16.0 * 9.80665  # the IMU's (sim/sensors.py's default, PX4's 16 g)
+    accel_range_mps2: float = 16.0 * 9.80665  # the IMU's (sim/sensor_models.py's default, PX4's 16 g)
     accel_clip_handling: bool = True          # False: a clipped sample is trusted as read
     accel_clip_noise_mps2: float = 16.0 * 9.80665
 

@@ -1,6 +1,6 @@
-"""`python -m sim.warmup SCENARIO`: build the scenario's Simulation and take one odometry,
+"""`python -m sim.plant_warmup SCENARIO`: build the scenario's Simulation and take one odometry,
 which compiles (or loads) the plant's and the frames' compiled code into numba's cache, then
-exit. A launcher runs it next to a cold fcu (gcs_tools.warmup), so the sim it starts next
+exit. A launcher runs it next to a cold fcu (gcs_tools.launch.kernel_warmup), so the sim it starts next
 loads the plant in milliseconds. Exit 0, or 2 with the reason (the sim itself reports a bad
 scenario again)."""
 
@@ -23,12 +23,12 @@ def main(argv: list[str]) -> int:
     from sim.scenario import ScenarioError, load_scenario
 
     if len(argv) != 1:
-        print("usage: python -m sim.warmup SCENARIO", file=sys.stderr)
+        print("usage: python -m sim.plant_warmup SCENARIO", file=sys.stderr)
         return 2
     try:
         warm(load_scenario(argv[0]))
     except (ScenarioError, OSError, ValueError) as exc:
-        print(f"sim.warmup: {exc}", file=sys.stderr)
+        print(f"sim.plant_warmup: {exc}", file=sys.stderr)
         return 2
     return 0
 

@@ -357,7 +357,7 @@ def plot(path: Path, out_dir: Path) -> list[Path]:
 # --- the commands ------------------------------------------------------------------------
 def cmd_watch(args) -> int:
     """`quadsitl watch`."""
-    from gcs_tools.options import zenoh_options
+    from gcs_tools.cli_options import zenoh_options
 
     return watch(zenoh_options(args), sysid=str(args.sysid) if args.sysid else "*",
                  duration_s=args.duration, plain=args.plain or not sys.stdout.isatty())
@@ -366,7 +366,7 @@ def cmd_watch(args) -> int:
 def cmd_record(args) -> int:
     """`quadsitl record`: a one-line error (exit 2) if --out cannot be written."""
     from fcu.config import ConfigError
-    from gcs_tools.options import zenoh_options
+    from gcs_tools.cli_options import zenoh_options
 
     try:
         r = record(zenoh_options(args), Path(args.out), sysid=str(args.sysid) if args.sysid else "*",

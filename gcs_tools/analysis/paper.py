@@ -17,10 +17,7 @@ from contract.csvlog import write_rows
 from fcu.config import FlightConfig
 from fcu.core.thrust import lyapunov_p
 from gcs_tools import background
-from gcs_tools.files import json_safe as _json_safe  # noqa: F401  (gcs_tools.up imports it from here)
-from gcs_tools.files import write_json
-from gcs_tools.inproc import COLUMNS, RunResult, run_inproc, scenario_config
-from gcs_tools.metrics import (
+from gcs_tools.analysis.metrics import (
     EFFORT_KEYS,
     FITNESS_STATES,
     SETTLED_AFTER_S,
@@ -30,6 +27,8 @@ from gcs_tools.metrics import (
     sweep_metrics,
     z_error_m,
 )
+from gcs_tools.files import write_json
+from gcs_tools.inproc_runner import COLUMNS, RunResult, run_inproc, scenario_config
 from sim.scenario import Scenario
 
 # Table 2 and Table 3 of the paper, as published (fitness in %).
@@ -78,7 +77,7 @@ def paper_law(base: FlightConfig) -> FlightConfig:
 
 def summarise(result: RunResult, scenario: Scenario) -> dict:
     """One run's summary: Table 2's fitness over the scenario's window, Table 3's effort,
-    the figures of each payload event (gcs_tools.metrics), ``mass_settle_s`` the first
+    the figures of each payload event (gcs_tools.analysis.metrics), ``mass_settle_s`` the first
     event's settling time, ``z_offset_after_step_m`` the mean of z - z_d over the first
     event's statistics window (from SETTLED_AFTER_S after it to the next); None where the
     run diverged."""
@@ -241,7 +240,7 @@ def run_paper(scenario: Scenario, preset_name: str | None, controllers: list[str
             if w is None:
                 write_csv(out_dir / f"{r.name}.csv", r.cols)
         if plots:
-            from gcs_tools.plots import paper_figures
+            from gcs_tools.analysis.plots import paper_figures
 
             paper_figures(results, scenario, out_dir)
         procs = [p for p in writers if p is not None]

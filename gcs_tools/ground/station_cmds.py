@@ -13,7 +13,7 @@ from fcu.vehicle.modes import mode_from_px4, px4_main_sub
 @contextlib.contextmanager
 def _ground(args):
     """A pymavlink connection to the vehicle (and its --tlog), closed on the way out."""
-    from gcs_tools.mission import MissionError, Tlog, connect
+    from gcs_tools.ground.mission_client import MissionError, Tlog, connect
 
     try:
         conn = connect(args.url, timeout_s=args.timeout)
@@ -29,8 +29,7 @@ def _ground(args):
 
 
 def cmd_mission(args) -> int:
-    from gcs_tools import mission as ms
-
+    from gcs_tools.ground import mission_client as ms
     try:
         items = ms.load_mission(args.file) if args.action == "upload" else None
     except ms.MissionFileError as exc:
@@ -59,7 +58,7 @@ def _mission_action(args, ms, conn, items) -> int:
 
 
 def _home_of(conn) -> tuple[float, float, float]:
-    from gcs_tools.mission import M
+    from gcs_tools.ground.mission_client import M
 
     conn.mav.command_long_send(conn.target_system, conn.target_component, M.MAV_CMD_REQUEST_MESSAGE, 0,
                                M.MAVLINK_MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0)
@@ -68,8 +67,8 @@ def _home_of(conn) -> tuple[float, float, float]:
 
 
 def cmd_fly(args) -> int:
-    from gcs_tools import mission as ms
-    from gcs_tools.fly import fly, format_flight
+    from gcs_tools.ground import mission_client as ms
+    from gcs_tools.ground.fly import fly, format_flight
 
     try:
         items = ms.load_mission(args.file)
@@ -90,7 +89,7 @@ def cmd_telemetry(args) -> int:
     import math
     import time
 
-    from gcs_tools.mission import M
+    from gcs_tools.ground.mission_client import M
 
     last = {}
     end = time.monotonic() + (args.duration or 1e12)

@@ -1,0 +1,1 @@
+"""Analysis and reports: the paper's comparison, the demo, metrics, plots, sweeps."""

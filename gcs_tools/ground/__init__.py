@@ -1,0 +1,1 @@
+"""Ground-station clients over MAVLink and Zenoh: missions, flying, commands, watchers."""

@@ -10,7 +10,6 @@ DIR resumes: the samples stored are skipped, the others flown, none twice.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 from gcs_tools.campaign.spec import Spec, SpecError, load_spec, loads_spec, sample, variant_text

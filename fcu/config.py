@@ -18,16 +18,37 @@ Vec3 = tuple[float, float, float]
 class Controller(StrEnum):
     """The control law FlightCore flies (``FlightConfig.controller``; fcu.core.baselines).
     Values are the names scenarios, campaign specs and ``--controller`` write, so a TOML
-    string or a comparison with one (``controller == "px4"``) keeps working."""
+    string or a comparison with one (``controller == "px4-cascade"``) keeps working. The
+    names before issue 23 (``CONTROLLER_ALIASES``: "ours", "px4") are taken for the new."""
 
-    OURS = "ours"  # the paper's adaptive cascade: eq. 9/19, the mass law (Thm 1), the rate law (Thm 2)
+    # the paper's nested adaptive cascade: eq. 9/19, the mass law (Thm 1), the rate law (Thm 2)
+    NESTED_ADAPTIVE = "nested-adaptive"
     CLATC = "clatc"  # ref. [34]: the adaptive inertia law without the disturbance estimate, fixed mass
     ASMC = "asmc"  # ref. [35]: adaptive sliding mode on altitude and body rates
     PD = "pd"  # the fixed nominal model, no adaptation
-    PX4 = "px4"  # PX4's multicopter cascade with its hover-thrust estimator (fcu/core/px4_cascade.py)
+    PX4_CASCADE = "px4-cascade"  # PX4's multicopter cascade with its hover-thrust estimator (fcu/core/px4_cascade.py)
+
+    @classmethod
+    def _missing_(cls, value):
+        return cls.__members__.get(CONTROLLER_ALIASES.get(value, ""), None)
 
 
+# the controllers' earlier names, still accepted wherever a controller is named (CLI, TOML,
+# campaign specs); what is written (run names, CSVs, summaries) is the new name
+CONTROLLER_ALIASES = {"ours": "NESTED_ADAPTIVE", "px4": "PX4_CASCADE"}
 CONTROLLERS = tuple(c.value for c in Controller)  # the names, as the CLI offers them
+CONTROLLER_CHOICES = CONTROLLERS + tuple(CONTROLLER_ALIASES)  # what a --controller accepts
+
+
+def controller_named(name: str) -> Controller:
+    """The controller ``name`` (or its earlier alias) names; ConfigError listing the names."""
+    try:
+        return Controller(name)
+    except ValueError:
+        raise ConfigError(f"unknown controller {name!r}; choose from {', '.join(CONTROLLERS)} "
+                          f"(or the earlier {', '.join(CONTROLLER_ALIASES)})") from None
+
+
 MASS_LAWS = ("lyapunov", "paper")
 PRESETS = ("paper", "practical")
 
@@ -164,7 +185,7 @@ class AngleGains:
 class InertiaIdGains:
     """The inertia identifier, an option of the rate law (fcu.core.attitude.InertiaIdentifier).
 
-    With it the controller "ours" takes w3_hat (the inertia, kg m^2) from a prediction error
+    With it the controller "nested-adaptive" takes w3_hat (the inertia, kg m^2) from a prediction error
     instead of eq. (33)'s tracking error: per axis a recursive least-squares fit of
     I (filtered angular acceleration) = (filtered torque), the torque modelled from the motor
     commands as sent through a first-order motor model of ``motor_tau_s``. Both sides go
@@ -335,7 +356,7 @@ class AsmcGains:
 
 @dataclass(frozen=True, slots=True)
 class Px4Gains:
-    """PX4's multicopter cascade (controller "px4", fcu/core/px4_cascade.py) with PX4's default
+    """PX4's multicopter cascade (controller "px4-cascade", fcu/core/px4_cascade.py) with PX4's default
     parameters, named after them (PX4-Autopilot, src/modules/mc_pos_control/
     multicopter_*_params.c, mc_att_control_params.c, mc_rate_control_params.c,
     mc_hover_thrust_estimator/hover_thrust_estimator_params.c, sensors/.../imu_gyro_params.c).
@@ -459,7 +480,7 @@ class FlightConfig:
     """The whole cascade: which controller, at which rates, with which gains."""
 
     preset: str = "paper"
-    controller: Controller = Controller.OURS  # a name ("ours", ...) is taken and kept as the enum
+    controller: Controller = Controller.NESTED_ADAPTIVE  # a name ("nested-adaptive", "ours", ...) is taken and kept as the enum
     inner_rate_hz: float = 10_000.0
     outer_rate_hz: float = 10_000.0
     delay_steps: int = 0
@@ -482,12 +503,13 @@ class FlightConfig:
             raise ConfigError(f"sysid must be a table, got {self.sysid!r}")
         if not all(isinstance(e, ScheduledSweep) for e in self.excitation):
             raise ConfigError("excitation must be a list of sweeps (scenario [[fcu.excitation]] entries)")
-        if self.excitation and self.controller == Controller.PX4:
-            raise ConfigError("excitation: the px4 controller's rate loop (PX4's) takes no sweep")
+        if self.excitation and self.controller == Controller.PX4_CASCADE:
+            raise ConfigError("excitation: the px4-cascade controller's rate loop (PX4's) takes no sweep")
         try:
             object.__setattr__(self, "controller", Controller(self.controller))
         except ValueError:
-            raise ConfigError(f"controller must be one of {CONTROLLERS}, got {self.controller!r}") from None
+            raise ConfigError(f"controller must be one of {', '.join(CONTROLLERS)} (or the earlier "
+                              f"{', '.join(CONTROLLER_ALIASES)}), got {self.controller!r}") from None
         if self.zeta not in ("eq37", "none"):
             raise ConfigError(f"zeta must be 'eq37' or 'none', got {self.zeta!r}")
         _positive("inner_rate_hz", self.inner_rate_hz)
@@ -546,7 +568,7 @@ def practical_preset() -> FlightConfig:
     2 % in about 0.3 s after a +50 % step; the inner loop extrapolates the attitude target
     between outer updates.
 
-    w3_hat (controller "ours") comes from the inertia identifier (``InertiaIdGains``), which
+    w3_hat (controller "nested-adaptive") comes from the inertia identifier (``InertiaIdGains``), which
     moves it only while a system-identification sweep excites its axis; it starts at the
     nominal inertia. Eq. (33)'s tracking-error law (Gamma3 = 1000, which the CLATC baseline
     keeps) sat at its projection bounds a third to a half of the time on realistic.toml,

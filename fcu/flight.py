@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from contract.frames import VehicleState, euler_from_quat, quat_from_euler
-from fcu.config import FlightConfig, Sweep
+from fcu.config import Controller, FlightConfig, Sweep
 from fcu.core.attitude import (
     AdaptiveRateLaw,
     AngleLoop,
@@ -159,7 +159,7 @@ class FlightCore:
         self.position = PositionLoop(config.position, v.gravity_mps2)
         self.angle = AngleLoop(config.angle)
         self.thrust_law, self.rate_law = build_laws(config)
-        # the inertia identifier: for the rate law that hands it w3_hat (ours); it runs only
+        # the inertia identifier: for the rate law that hands it w3_hat (nested-adaptive); it runs only
         # while config.rate.inertia_id.enabled
         self.inertia_id = (InertiaIdentifier(config.rate.inertia_id)
                            if isinstance(self.rate_law, AdaptiveRateLaw) and self.rate_law.identifies_inertia
@@ -168,15 +168,15 @@ class FlightCore:
         self.lag_comp = (
             LagCompensator(config.rate.lag_comp_tau_s, v.motor_thrust_max_n,
                            config.rate.lag_comp_boost_max, mixer=self.mixer)
-            if config.rate.lag_comp_tau_s is not None and config.controller not in ("asmc", "px4")
+            if config.rate.lag_comp_tau_s is not None and config.controller not in (Controller.ASMC, Controller.PX4_CASCADE)
             else None
         )
-        # controller "px4": PX4's position and attitude control in place of eq. 9/19, the
+        # controller "px4-cascade": PX4's position and attitude control in place of eq. 9/19, the
         # thrust law and the angle loop (fcu/core/px4_cascade.py; the laws' slots hold its hover-
         # thrust estimator and rate PID). None for every other controller.
         self._px4_pos: Px4PositionControl | None = None
         self._px4_att: Px4AttitudeControl | None = None
-        if config.controller == "px4":
+        if config.controller == Controller.PX4_CASCADE:
             self._px4_pos = Px4PositionControl(config.px4, v.gravity_mps2, self.thrust_law.hover_thrust)
             self._px4_att = Px4AttitudeControl(config.px4)
         self._x = np.zeros(K.X.size + 4 * (config.delay_steps + 1))  # the last: the delay line's ring
@@ -378,7 +378,7 @@ class FlightCore:
 
     @property
     def sweeps_supported(self) -> bool:
-        """Sweeps ride on the rate target of every controller but "px4" (its rate loop is PX4's)."""
+        """Sweeps ride on the rate target of every controller but "px4-cascade" (its rate loop is PX4's)."""
         return self._px4_pos is None
 
     def sweeps_pending(self, now_us: int) -> bool:

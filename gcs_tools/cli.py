@@ -11,7 +11,7 @@ import importlib
 import sys
 
 from contract.monitoring import DEFAULT_ENDPOINT, add_zenoh_arguments
-from fcu.config import CONTROLLERS, PRESETS, ConfigError
+from fcu.config import CONTROLLER_CHOICES, CONTROLLERS, PRESETS, ConfigError
 
 
 def _paper(sub) -> None:
@@ -20,9 +20,9 @@ def _paper(sub) -> None:
                    help="paper (10 kHz, ideal wrench) or practical (1 kHz/250 Hz, motors); picks the "
                         "shipped scenario of that name (default: paper)")
     p.add_argument("--scenario", help="a scenario TOML file or shipped name (default: the preset's)")
-    p.add_argument("--controllers", default="ours,clatc,asmc,pd",
-                   help="comma-separated from ours,clatc,asmc,pd,px4; ours runs both mass laws "
-                        "(default: %(default)s)")
+    p.add_argument("--controllers", default="nested-adaptive,clatc,asmc,pd",
+                   help=f"comma-separated from {','.join(CONTROLLERS)} (ours and px4 are the earlier "
+                        "names); nested-adaptive runs both mass laws (default: %(default)s)")
     p.add_argument("--out", help="write summary.json, CSVs and figures to this directory (default: none)")
     p.add_argument("--duration", type=float,
                    help="shorten the run to this many seconds of sim time (s; default: the scenario's)")
@@ -44,9 +44,10 @@ def _demo(sub) -> None:
                         "as two processes in lockstep)")
     p.add_argument("--compare", action="store_true",
                    help="also the in-process comparison with the baselines (default: off)")
-    p.add_argument("--controller", choices=CONTROLLERS,
-                   help="fly the mission with this control law (px4: PX4's cascade) instead of the "
-                        "scenario's (default: the scenario's, ours)")
+    p.add_argument("--controller", choices=CONTROLLER_CHOICES, metavar="{" + ",".join(CONTROLLERS) + "}",
+                   help="fly the mission with this control law (px4-cascade: PX4's cascade; ours and px4, the "
+                        "earlier names, are taken) instead of the scenario's (default: the scenario's, "
+                        "nested-adaptive)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (default: shown)")
     p.set_defaults(func="gcs_tools.analysis.demo:cmd_demo")
 
@@ -105,7 +106,8 @@ def _fcu(sub) -> None:
                                       "(file or shipped name; default: none, --preset's gains)")
     p.add_argument("--preset", choices=PRESETS,
                    help="the gains preset (default: the scenario's, else practical)")
-    p.add_argument("--controller", choices=CONTROLLERS, help="the control law (default: the config's, ours)")
+    p.add_argument("--controller", choices=CONTROLLER_CHOICES, metavar="{" + ",".join(CONTROLLERS) + "}",
+                   help="the control law (ours, px4: the earlier names) (default: the config's, nested-adaptive)")
     p.add_argument("--spin", action="store_true",
                    help="busy-poll the sim's socket instead of waiting in epoll: faster lockstep steps when "
                         "this process has a core of its own, a core burnt (default: off)")
@@ -219,8 +221,8 @@ def _up(sub) -> None:
     p.add_argument("--gcs", action="append", default=None, metavar="URL",
                    help="every fcu sends telemetry here before anyone talks, udp:HOST:PORT, repeatable "
                         "(default: udp:127.0.0.1:14550 and the vehicle's udp:127.0.0.1:14540+N)")
-    p.add_argument("--controller", choices=CONTROLLERS,
-                   help="the control law (default: the scenario's, ours)")
+    p.add_argument("--controller", choices=CONTROLLER_CHOICES, metavar="{" + ",".join(CONTROLLERS) + "}",
+                   help="the control law (ours, px4: the earlier names) (default: the scenario's, nested-adaptive)")
     p.add_argument("--script", metavar="FILE",
                    help="every fcu runs this script of ground-station steps on sim time (fcu --script), for "
                         "a scenario flown from the ground (default: none)")
@@ -348,8 +350,9 @@ def _bench(sub) -> None:
                    help="inproc, lockstep, all, robustness: sim time to run (s; default: the scenario's for "
                         "inproc and robustness; 20 for lockstep and all, whose floor runs as many 1 ms periods)")
     p.add_argument("--controllers", default=None,
-                   help="robustness, outdoor: comma-separated from ours,clatc,asmc,pd,px4; ours flies the "
-                        "scenario's mass law (default: ours,px4,pd for robustness, ours,px4 for outdoor)")
+                   help=f"robustness, outdoor: comma-separated from {','.join(CONTROLLERS)} (ours, px4: the "
+                        "earlier names); nested-adaptive flies the scenario's mass law (default: "
+                        "nested-adaptive,px4-cascade,pd for robustness, nested-adaptive,px4-cascade for outdoor)")
     p.add_argument("--noise", default="0,1,2,4",
                    help="robustness: sensor-noise scales >= 0, each multiplying every noise density, bias walk "
                         "and std of the scenario's [sensors]; 0 = no noise on the same sensor path, its "

@@ -24,6 +24,7 @@ from contract.frames import f32
 from fcu.autopilot import Autopilot
 from fcu.config import (
     ConfigError,
+    Controller,
     FlightConfig,
     estimator_config_from_table,
     flight_config_from_table,
@@ -87,8 +88,8 @@ def scenario_config(scenario: Scenario, **changes) -> tuple[FlightConfig, Refere
 
 
 def run_name(config: FlightConfig) -> str:
-    if config.controller == "ours":
-        return f"ours-{config.thrust.mass_law}"
+    if config.controller == Controller.NESTED_ADAPTIVE:
+        return f"{config.controller}-{config.thrust.mass_law}"
     return config.controller
 
 

@@ -117,7 +117,7 @@ class AdaptiveRateLaw(KernelLaw):
 
     ``use_disturbance = False`` drops w2_hat (the CLATC baseline of ref. [34]);
     ``adaptive = False`` holds every estimate (the fixed-gain PD baseline);
-    ``identifies_inertia = True`` (the controller "ours") hands w3_hat to the inertia
+    ``identifies_inertia = True`` (the controller "nested-adaptive") hands w3_hat to the inertia
     identifier while ``gains.inertia_id.enabled``: eq. (33)'s w3_hat line is then off
     (Gamma3 written as 0 into the kernel's gains) and InertiaIdentifier moves w3_hat. The arithmetic
     is fcu.core.kernel.rate_update; the estimates, bound flags and freeze are the state

@@ -11,7 +11,7 @@
 
 from __future__ import annotations
 
-from fcu.config import AsmcGains, FlightConfig
+from fcu.config import AsmcGains, Controller, FlightConfig
 from fcu.core.attitude import AdaptiveRateLaw, RateStatus
 from fcu.core.blocks import KernelLaw, Slot, Slots, kernel
 from fcu.core.px4_cascade import Px4Airframe, Px4HoverThrust, Px4RateControl
@@ -107,22 +107,22 @@ class SlidingModeRateLaw(KernelLaw):
 def build_laws(config: FlightConfig):
     """(thrust law, rate law) for ``config.controller``."""
     v, init = config.vehicle, config.initial
-    if config.controller == "ours":
+    if config.controller == Controller.NESTED_ADAPTIVE:
         thrust = AdaptiveThrust(config.thrust, v.mass_nominal_kg, v.gravity_mps2, init.mass_kg)
         rate = AdaptiveRateLaw(config.rate, v.inertia_nominal_kgm2, init.w1, init.w2_radps2,
                                init.w3_kgm2, identifies_inertia=True)
-    elif config.controller == "clatc":
+    elif config.controller == Controller.CLATC:
         thrust = FixedMassThrust(config.thrust, v.mass_nominal_kg, v.gravity_mps2)
         rate = AdaptiveRateLaw(config.rate, v.inertia_nominal_kgm2, init.w1, init.w2_radps2,
                                init.w3_kgm2, use_disturbance=False)
-    elif config.controller == "asmc":
+    elif config.controller == Controller.ASMC:
         thrust = SlidingModeThrust(config.asmc, v.mass_nominal_kg, v.gravity_mps2)
         rate = SlidingModeRateLaw(config.asmc, v.inertia_nominal_kgm2)
-    elif config.controller == "pd":
+    elif config.controller == Controller.PD:
         thrust = FixedMassThrust(config.thrust, v.mass_nominal_kg, v.gravity_mps2)
         rate = AdaptiveRateLaw(config.rate, v.inertia_nominal_kgm2, nominal_w1(v.inertia_nominal_kgm2),
                                (0.0, 0.0, 0.0), v.inertia_nominal_kgm2, adaptive=False)
-    elif config.controller == "px4":
+    elif config.controller == Controller.PX4_CASCADE:
         # PX4's cascade (fcu/core/px4_cascade.py): the hover-thrust estimator in the thrust slot, the
         # rate PID in the rate slot; FlightCore runs PX4's position and attitude control.
         airframe = Px4Airframe.of(config.px4, v)

@@ -1,4 +1,4 @@
-"""The PX4-style baseline (controller "px4"): PX4's multicopter cascade, in zup / FLU.
+"""The PX4-style baseline (controller "px4-cascade"): PX4's multicopter cascade, in zup / FLU.
 
 The laws follow PX4-Autopilot (cited per class):
     P position -> PID velocity -> acceleration setpoint (+ the reference's feed-forward)

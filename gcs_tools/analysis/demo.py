@@ -317,7 +317,7 @@ def cmd_demo(args) -> int:
         from gcs_tools.analysis.paper import format_tables, run_paper
 
         print("\ndemo: the practical scenario in process, against the baselines (CLATC, ASMC, PD)")
-        summary = run_paper(load_scenario("practical"), None, ["ours", "clatc", "asmc", "pd"],
+        summary = run_paper(load_scenario("practical"), None, ["nested-adaptive", "clatc", "asmc", "pd"],
                             out / "comparison", progress=not args.no_progress)
         print(format_tables(summary))
     return rc

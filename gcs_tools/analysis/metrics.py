@@ -31,7 +31,7 @@ and the campaigns judge the mass estimate by (a 2 % mass error is a 2 % thrust e
 
 DIP_WINDOW_S = 1.0
 """The dip is looked for over [t_e, t_e + 1 s). The sag a payload event causes peaks within
-it: 0.13 s after the grab and the release for ours in the demo and on sensors. A longer window
+it: 0.13 s after the grab and the release for the nested adaptive controller in the demo and on sensors. A longer window
 lets in what the event did not cause: on a GPS the receiver's drift (a bias correlated over
 12 s: the demo's old 3 s window read 58 mm where the flown state dipped 4 mm), in turbulence
 the gusts, on a scripted reference the next manoeuvre. For a slow estimator (px4's

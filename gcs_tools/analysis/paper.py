@@ -1,6 +1,6 @@
 """`quadsitl paper`: the paper's Section 4 comparison, in one process.
 
-Runs the scenario once per controller (ours with both mass laws, CLATC, ASMC, PD, PX4), prints
+Runs the scenario once per controller (the nested adaptive one with both mass laws, CLATC, ASMC, PD, PX4's cascade), prints
 Table 2 (fitness) and Table 3 (efforts) beside the paper's published columns, the
 mass-estimate settling time, and writes summary.json, one CSV per run and the figures.
 """
@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from contract.csvlog import write_rows
-from fcu.config import FlightConfig
+from fcu.config import Controller, FlightConfig, controller_named
 from fcu.core.thrust import lyapunov_p
 from gcs_tools import background
 from gcs_tools.analysis.metrics import (
@@ -28,7 +28,7 @@ from gcs_tools.analysis.metrics import (
     z_error_m,
 )
 from gcs_tools.files import write_json
-from gcs_tools.inproc_runner import COLUMNS, RunResult, run_inproc, scenario_config
+from gcs_tools.inproc_runner import COLUMNS, RunResult, run_inproc, run_name, scenario_config
 from sim.scenario import Scenario
 
 # Table 2 and Table 3 of the paper, as published (fitness in %).
@@ -37,24 +37,24 @@ PAPER_TABLE2 = {
               "x": 99.9659, "y": 99.9450, "z": 93.2952, "avg": 96.8178},
     "asmc": {"p": 97.2657, "q": 90.3576, "r": 89.5838, "phi": 97.5545, "theta": 99.6649,
              "x": 99.9725, "y": 99.6831, "z": 99.3774, "avg": 96.6824},
-    "ours": {"p": 99.9223, "q": 99.2270, "r": 99.3781, "phi": 98.5617, "theta": 99.9276,
-             "x": 99.9973, "y": 99.9962, "z": 99.4648, "avg": 99.5594},
+    "nested-adaptive": {"p": 99.9223, "q": 99.2270, "r": 99.3781, "phi": 98.5617, "theta": 99.9276,
+                        "x": 99.9973, "y": 99.9962, "z": 99.4648, "avg": 99.5594},
 }
 # The extracted Table 3 has no row labels; the fourth row is the thrust (the text: "the
 # total thrust effort for CLATC was less than our method"), the first three the torques.
 PAPER_TABLE3 = {
     "clatc": {"tau_p": 55.7138, "tau_q": 17.2888, "tau_r": 8.1215e3, "u": 1.1879e4},
     "asmc": {"tau_p": 2.4230e3, "tau_q": 2.4419e5, "tau_r": 4.9736e5, "u": 1.6565e5},
-    "ours": {"tau_p": 106.9775, "tau_q": 9.8360, "tau_r": 7.7383e3, "u": 1.4615e4},
+    "nested-adaptive": {"tau_p": 106.9775, "tau_q": 9.8360, "tau_r": 7.7383e3, "u": 1.4615e4},
 }
 
 
 def run_configs(base: FlightConfig, controllers: list[str]) -> list[FlightConfig]:
-    """One config per run: "ours" gives two (the lyapunov and the paper mass law)."""
+    """One config per run: "nested-adaptive" gives two (the lyapunov and the paper mass law)."""
     out = []
-    for c in controllers:
-        if c == "ours":
-            out.append(dataclasses.replace(base, controller="ours",
+    for c in map(controller_named, controllers):
+        if c == Controller.NESTED_ADAPTIVE:
+            out.append(dataclasses.replace(base, controller=c,
                                            thrust=dataclasses.replace(base.thrust, mass_law="lyapunov")))
             out.append(paper_law(base))
         else:
@@ -63,7 +63,7 @@ def run_configs(base: FlightConfig, controllers: list[str]) -> list[FlightConfig
 
 
 def paper_law(base: FlightConfig) -> FlightConfig:
-    """Ours with P_m = I. In the paper preset that is the paper's law with its own gamma; in
+    """The nested adaptive controller with P_m = I. In the paper preset that is the paper's law with its own gamma; in
     other presets gamma is scaled by the Lyapunov P_m[1, 1] so both laws have the same gain
     on e2 and differ only by the e1 term (a P_m = I with the Lyapunov law's gamma diverges)."""
     th = base.thrust
@@ -71,7 +71,7 @@ def paper_law(base: FlightConfig) -> FlightConfig:
     if base.preset != "paper":
         P = lyapunov_p(th.ka_n_per_m, th.kb_ns_per_m, base.vehicle.mass_nominal_kg, th.q_diag)
         gamma = th.gamma * float(P[1, 1])
-    return dataclasses.replace(base, controller="ours",
+    return dataclasses.replace(base, controller=Controller.NESTED_ADAPTIVE,
                                thrust=dataclasses.replace(th, mass_law="paper", gamma=gamma))
 
 
@@ -95,8 +95,8 @@ def summarise(result: RunResult, scenario: Scenario) -> dict:
     return {
         "controller": result.config.controller,
         "run": result.name,
-        "mass_law": (result.config.thrust.mass_law if result.config.controller == "ours"
-                     else "hover-thrust-ekf" if result.config.controller == "px4" else "fixed"),
+        "mass_law": (result.config.thrust.mass_law if result.config.controller == Controller.NESTED_ADAPTIVE
+                     else "hover-thrust-ekf" if result.config.controller == Controller.PX4_CASCADE else "fixed"),
         "fitness_pct": fit,
         "effort": eff,
         "mass_settle_s": events[0].settle_s if events else None,
@@ -147,20 +147,24 @@ def _fmt(v: float | None, width: int = 10) -> str:
 def format_tables(summary: dict) -> str:
     runs = summary["runs"]
     names = [r["run"] for r in runs]
-    pub = [k for k in ("ours", "clatc", "asmc") if any(r["controller"] == k for r in runs)]
-    head = "".join(n.rjust(14) for n in names) + "".join(f"paper:{k}".rjust(14) for k in pub)
+    pub = [k for k in (Controller.NESTED_ADAPTIVE, Controller.CLATC, Controller.ASMC)
+           if any(r["controller"] == k for r in runs)]
+    labels = [*names, *(f"paper:{k}" for k in pub)]
+    w = max(14, *(len(n) + 2 for n in labels))  # a column as wide as its longest name
+    nw = max(14, *(len(n) for n in names))
+    head = "".join(n.rjust(w) for n in labels)
     lines = [f"Table 2 - fitness (%) over t in {summary['fitness_window_s']} s "
              f"({summary['scenario']}, preset {summary['preset']})",
              "state".ljust(8) + head]
     for s in (*FITNESS_STATES, "avg"):
-        row = s.ljust(8) + "".join(_fmt(r["fitness_pct"][s], 14) for r in runs)
-        row += "".join(_fmt(PAPER_TABLE2[k][s], 14) for k in pub)
+        row = s.ljust(8) + "".join(_fmt(r["fitness_pct"][s], w) for r in runs)
+        row += "".join(_fmt(PAPER_TABLE2[k][s], w) for k in pub)
         lines.append(row)
     lines += ["", "Table 3 - control effort (integral of the square over the run)",
               "input".ljust(8) + head]
     for s in ("u", "tau_p", "tau_q", "tau_r"):
-        row = s.ljust(8) + "".join(_fmt(r["effort"][s], 14) for r in runs)
-        row += "".join(_fmt(PAPER_TABLE3[k][s], 14) for k in pub)
+        row = s.ljust(8) + "".join(_fmt(r["effort"][s], w) for r in runs)
+        row += "".join(_fmt(PAPER_TABLE3[k][s], w) for k in pub)
         lines.append(row)
     lines += ["", "Mass estimate after the payload step (within 2 % for good)"]
     for r in runs:
@@ -168,7 +172,7 @@ def format_tables(summary: dict) -> str:
         extra = f", z offset {r['z_offset_after_step_m'] * 1000:+.2f} mm" if r["z_offset_after_step_m"] is not None else ""
         state = f"diverged at {r['diverged_at_s']:.3f} s" if r["diverged_at_s"] is not None else (
             f"settles in {st:.3f} s" if st is not None else "does not settle")
-        lines.append(f"  {r['run']:<14} m_hat {r['mass_est_final_kg']:.4f} kg (true "
+        lines.append(f"  {r['run']:<{nw}} m_hat {r['mass_est_final_kg']:.4f} kg (true "
                      f"{r['mass_true_final_kg']:.4f}), {state}{extra}")
         events = r.get("payload_events") or []
         for e in events if len(events) > 1 else ():  # one event: the line above says it all
@@ -177,18 +181,18 @@ def format_tables(summary: dict) -> str:
                      if e["mhat_err_pct"] is not None else "")
             lines.append(f"      {e['kind']} at {e['t_s']:.2f} s (true {e['mass_after_kg']:.3f} kg): {st}{stats}, "
                          f"z dip {e['z_dip_mm']:+.1f} mm")
-    bounded = [r for r in runs if r.get("w3_at_bound_pct") is not None and r["controller"] in ("ours", "clatc")]
+    bounded = [r for r in runs if r.get("w3_at_bound_pct") is not None and r["controller"] in (Controller.NESTED_ADAPTIVE, Controller.CLATC)]
     if bounded:
         lines += ["", "w3_hat (the inertia estimate) at its projection bound, % of the run (p, q, r)"]
         for r in bounded:
-            lines.append(f"  {r['run']:<14} " + ", ".join(f"{v:.1f} %" for v in r["w3_at_bound_pct"]))
+            lines.append(f"  {r['run']:<{nw}} " + ", ".join(f"{v:.1f} %" for v in r["w3_at_bound_pct"]))
     if any(r.get("sweeps") for r in runs):
         lines += ["", "Inertia estimate after each system-identification sweep (within 15 % for good)"]
         for r in runs:
             for e in r.get("sweeps") or ():
                 st = (f"within 15 % {e['settle_s']:.2f} s after its start" if e["settle_s"] is not None
                       else "not within 15 % by the next payload event")
-                lines.append(f"  {r['run']:<14} {e['axis']:<5} at {e['t_s']:6.2f} s: w3_hat {e['w3_hat_kgm2']:.4f} kg m^2 "
+                lines.append(f"  {r['run']:<{nw}} {e['axis']:<5} at {e['t_s']:6.2f} s: w3_hat {e['w3_hat_kgm2']:.4f} kg m^2 "
                              f"(true {e['inertia_true_kgm2']:.4f}, {e['err_end_pct']:+.1f} %), {st}")
     return "\n".join(lines)
 
@@ -216,7 +220,7 @@ def run_paper(scenario: Scenario, preset_name: str | None, controllers: list[str
     try:
         for cfg in configs:
             if bar is not None:
-                bar.set_postfix_str(cfg.controller if cfg.controller != "ours" else f"ours-{cfg.thrust.mass_law}")
+                bar.set_postfix_str(run_name(cfg))
             res = run_inproc(scenario, cfg, reference, progress=bar.update if bar else None)
             results.append(res)
             if out_dir is not None:

@@ -6,10 +6,12 @@ from pathlib import Path
 
 import matplotlib
 
+from fcu.config import Controller
+
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-STYLE = {"ours-lyapunov": "-", "ours-paper": "--", "clatc": "-.", "asmc": ":", "pd": (0, (5, 1))}
+STYLE = {"nested-adaptive-lyapunov": "-", "nested-adaptive-paper": "--", "clatc": "-.", "asmc": ":", "pd": (0, (5, 1))}
 
 
 def _grid(rows: int, title: str):
@@ -93,7 +95,7 @@ def paper_figures(results, scenario, out: Path) -> list[Path]:
     axes[0].legend(fontsize=7)
     paths.append(_save(fig, out, "fig08_mass.png"))
     # w1_hat, w2_hat, w3_hat against truth (Figures 9-11), adaptive runs only.
-    adaptive = [r for r in ok if r.config.controller in ("ours", "clatc")]
+    adaptive = [r for r in ok if r.config.controller in (Controller.NESTED_ADAPTIVE, Controller.CLATC)]
     for k, (prefix, truth, label) in enumerate([
         ("w1_hat", "w1_true", "w1_hat"), ("w2_hat", "w2_true", "w2_hat (rad/s^2)"),
         ("w3_hat", "inertia_true", "w3_hat = I (kg m^2)")]):

@@ -6,18 +6,21 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from fcu.config import CONTROLLERS, ConfigError
+from fcu.config import CONTROLLERS, ConfigError, Controller, controller_named
 from gcs_tools.cli_options import scenario_for
 
 
 def cmd_paper(args: argparse.Namespace) -> int:
-    """The paper's Section 4 comparison in one process; exit 1 if ours diverged."""
+    """The paper's Section 4 comparison in one process; exit 1 if the nested adaptive controller diverged."""
     from gcs_tools.analysis.paper import format_tables, run_paper
 
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
-    bad = [c for c in controllers if c not in CONTROLLERS]
-    if bad or not controllers:
-        raise ConfigError(f"--controllers: unknown {bad}; choose from {','.join(CONTROLLERS)}")
+    if not controllers:
+        raise ConfigError(f"--controllers: give at least one of {','.join(CONTROLLERS)}")
+    try:
+        controllers = [controller_named(c) for c in controllers]
+    except ConfigError as exc:
+        raise ConfigError(f"--controllers: {exc}") from None
     scenario = scenario_for(args)
     if args.duration is not None:
         if not args.duration > 0:
@@ -31,5 +34,5 @@ def cmd_paper(args: argparse.Namespace) -> int:
     print(format_tables(summary))
     if out is not None:
         print(f"\nwrote {out}/summary.json, one CSV per run" + ("" if args.no_plots else " and figures"))
-    return 0 if all(r["diverged_at_s"] is None for r in summary["runs"] if r["controller"] == "ours") else 1
+    return 0 if all(r["diverged_at_s"] is None for r in summary["runs"] if r["controller"] == Controller.NESTED_ADAPTIVE) else 1
 

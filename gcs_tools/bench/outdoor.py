@@ -17,7 +17,7 @@ the setpoint (RMS in hover and on the move), the size of the z dip after each pa
 truth, and of the estimate: on a GPS the truth's carries the receiver's drift), m_hat's first
 time within 2 %, its largest error while the vehicle holds the point, its spread, the mass
 since the event at the end of that hold with its std, the estimate against the truth beside
-the GPS's own error. The targets (for ours; exit 1 when one is missed): every flight lands;
+the GPS's own error. The targets (for the nested adaptive controller; exit 1 when one is missed): every flight lands;
 on the GPS the estimate within 0.10 m RMS of the setpoint in hover and 0.30 m on the move, a
 dip under 0.15 m, m_hat within 2 % within 1.0 s of each event; RTK within 2x of mocap in
 hover, on the move, in the estimate's dip and in m_hat's spread (the means over the seeds).
@@ -30,12 +30,13 @@ import time
 
 import numpy as np
 
+from fcu.config import ConfigError, controller_named
 from gcs_tools.bench.pool import map_jobs_in_order, report_cli
 
 SCENARIO = "demo_outdoor"
 SOURCES = ("gps", "rtk", "mocap")
 DEFAULT_SEEDS = 4
-DEFAULT_CONTROLLERS = "ours,px4"
+DEFAULT_CONTROLLERS = "nested-adaptive,px4-cascade"
 RTK_SCALE = 0.02
 # the targets (module docstring)
 HOVER_MAX_M, MOVING_MAX_M, DIP_MAX_M, FIRST_WITHIN_MAX_S, RTK_RATIO_MAX = 0.10, 0.30, 0.15, 1.0, 2.0
@@ -140,18 +141,18 @@ def aggregate(flights: list[dict]) -> dict:
                 "events": min((len(f["events"]) for f in ok), default=0),
             }
     checks = []
-    gps, rtk, mocap = rows.get("gps/ours"), rows.get("rtk/ours"), rows.get("mocap/ours")
+    gps, rtk, mocap = rows.get("gps/nested-adaptive"), rows.get("rtk/nested-adaptive"), rows.get("mocap/nested-adaptive")
     for r in rows.values():
         checks.append((f"{r['source']}/{r['controller']}: every flight lands",
                        r["errors"] == 0 and r["landed"] == r["flights"]))
     if gps is not None:
         checks += [
-            (f"gps/ours: estimate - setpoint in hover <= {HOVER_MAX_M} m (every seed)",
+            (f"gps/nested-adaptive: estimate - setpoint in hover <= {HOVER_MAX_M} m (every seed)",
              gps["hover_max_m"] is not None and gps["hover_max_m"] <= HOVER_MAX_M),
-            (f"gps/ours: ... on the move <= {MOVING_MAX_M} m",
+            (f"gps/nested-adaptive: ... on the move <= {MOVING_MAX_M} m",
              gps["moving_max_m"] is not None and gps["moving_max_m"] <= MOVING_MAX_M),
-            (f"gps/ours: altitude dip <= {DIP_MAX_M} m", gps["dip_max_m"] is not None and gps["dip_max_m"] <= DIP_MAX_M),
-            (f"gps/ours: m_hat within 2 % within {FIRST_WITHIN_MAX_S} s of each event",
+            (f"gps/nested-adaptive: altitude dip <= {DIP_MAX_M} m", gps["dip_max_m"] is not None and gps["dip_max_m"] <= DIP_MAX_M),
+            (f"gps/nested-adaptive: m_hat within 2 % within {FIRST_WITHIN_MAX_S} s of each event",
              gps["first_within_max_s"] is not None and gps["first_within_max_s"] <= FIRST_WITHIN_MAX_S),
         ]
     ratios = {}
@@ -159,21 +160,21 @@ def aggregate(flights: list[dict]) -> dict:
         for key in ("hover_m", "moving_m", "dip_est_m", "mhat_std_pct"):
             a, b = rtk[key], mocap[key]
             ratios[key] = a / b if a is not None and b else None
-            checks.append((f"rtk/ours against mocap/ours, {key}: within {RTK_RATIO_MAX}x",
+            checks.append((f"rtk/nested-adaptive against mocap/nested-adaptive, {key}: within {RTK_RATIO_MAX}x",
                            ratios[key] is not None and ratios[key] <= RTK_RATIO_MAX))
     return {"rows": rows, "rtk_to_mocap": ratios, "checks": checks, "targets_met": all(ok for _, ok in checks)}
 
 
 def run_outdoor(seeds: int = DEFAULT_SEEDS, controllers: str = DEFAULT_CONTROLLERS, workers: int = 2,
                 progress: bool = True) -> dict:
-    from gcs_tools.bench.robustness import CONTROLLERS, parse_list
+    from gcs_tools.bench.robustness import parse_list
 
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise ValueError(f"--seeds: an integer >= 1, got {seeds!r}")
-    ctrl = parse_list(controllers, "--controllers")
-    unknown = [c for c in ctrl if c not in CONTROLLERS]
-    if unknown or not ctrl:
-        raise ValueError(f"--controllers: expected some of {', '.join(CONTROLLERS)}, got {controllers!r}")
+    try:
+        ctrl = [controller_named(c) for c in parse_list(controllers, "--controllers")]
+    except ConfigError as exc:
+        raise ValueError(f"--controllers: {exc}") from None
     jobs = jobs_for(seeds, ctrl)
     t0 = time.perf_counter()
     flights = map_jobs_in_order(fly_job, jobs, workers, "outdoor", progress)
@@ -203,7 +204,7 @@ def format_report(summary: dict) -> str:
             f"| {_f(r['seg_err_max_pct'], '.2f')} / {_f(r['seg_std_pct'], '.2f')} | {_f(r['nav_xy_m'], '.2f')} / "
             f"{_f(r['nav_z_m'], '.2f')} | {_f(r['gps_xy_m'], '.2f')} / {_f(r['gps_z_m'], '.2f')} |")
     if a["rtk_to_mocap"]:
-        lines.append("rtk against mocap (ours, means): " + ", ".join(
+        lines.append("rtk against mocap (nested-adaptive, means): " + ", ".join(
             f"{k} {_f(v, '.2f')}x" for k, v in a["rtk_to_mocap"].items()))
     for what, ok in a["checks"]:
         lines.append(f"  [{'ok' if ok else 'MISSED'}] {what}")

@@ -3,7 +3,7 @@
 Every cell of the grid flies the scenario (default ``realistic``) once with ``run_inproc`` on
 the same seeds, changed only by:
 
-* the controller (``ours`` with the scenario's mass law, ``px4``, ``pd``, ``clatc``, ``asmc``);
+* the controller (``nested-adaptive`` with the scenario's mass law, ``px4-cascade``, ``pd``, ``clatc``, ``asmc``);
 * the sensor-noise scale ``k``: every noise figure of the scenario's ``[sensors]`` is
   multiplied by ``k`` -- the IMU's noise densities, bias random walks and turn-on bias sigmas,
   the barometer's noise std, the mocap's position and attitude std, the GPS's noise scale
@@ -41,13 +41,13 @@ from pathlib import Path
 
 import numpy as np
 
-from fcu.config import CONTROLLERS, ConfigError
+from fcu.config import ConfigError, Controller, controller_named
 from gcs_tools.analysis.metrics import DIP_WINDOW_S, SETTLED_AFTER_S, run_metrics, tilt_deg
 from gcs_tools.bench.pool import map_jobs
 from gcs_tools.files import write_json
 
 DEFAULT_SCENARIO = "realistic"
-DEFAULT_CONTROLLERS = ("ours", "px4", "pd")
+DEFAULT_CONTROLLERS = (Controller.NESTED_ADAPTIVE, Controller.PX4_CASCADE, Controller.PD)
 DEFAULT_NOISE = (0.0, 1.0, 2.0, 4.0)
 DEFAULT_WIND = ("none", "light", "moderate")
 WIND_LEVELS = ("none", "light", "moderate", "severe")
@@ -73,10 +73,10 @@ def parse_list(text: str | list | tuple, option: str) -> list[str]:
 
 def check_grid(controllers, noise, wind, workers: int = 1) -> tuple[list[str], list[float], list[str]]:
     """The grid's axes, checked: a ConfigError naming the option and the bad value."""
-    ctrl = parse_list(controllers, "--controllers")
-    for c in ctrl:
-        if c not in CONTROLLERS:
-            raise ConfigError(f"--controllers: unknown controller {c!r}; expected some of {', '.join(CONTROLLERS)}")
+    try:
+        ctrl = [controller_named(c) for c in parse_list(controllers, "--controllers")]
+    except ConfigError as exc:
+        raise ConfigError(f"--controllers: {exc}") from None
     if len(set(ctrl)) != len(ctrl):
         raise ConfigError(f"--controllers: a controller is given twice: {','.join(ctrl)}")
     scales = []
@@ -159,8 +159,8 @@ def run_cell(job: dict) -> dict:
         scenario = loads_scenario(job["text"], job["source"])
         base, reference = scenario_config(scenario)
         cfg = dataclasses.replace(base, controller=job["controller"])
-        out["mass_law"] = (cfg.thrust.mass_law if cfg.controller == "ours"
-                           else "hover-thrust-ekf" if cfg.controller == "px4" else "fixed")
+        out["mass_law"] = (cfg.thrust.mass_law if cfg.controller == Controller.NESTED_ADAPTIVE
+                           else "hover-thrust-ekf" if cfg.controller == Controller.PX4_CASCADE else "fixed")
         result = run_inproc(scenario, cfg, reference)
         out["run"] = result.name
         out["steps"] = result.steps

@@ -6,7 +6,7 @@ SPEC.toml::
     scenario = "practical"          # a shipped scenario by name, or a file relative to the SPEC
     script = "demo_script.toml"     # only for a scenario flown from the ground ([reference]
                                     # kind = "ground"): the ground station's steps (fcu.script)
-    controllers = ["ours", "px4"]
+    controllers = ["nested-adaptive", "px4-cascade"]
     seed = 2026                     # the draws of sample k come from numpy's default_rng((seed, g, d))
     draws = 4                       # random draws per grid point (default 1)
     duration_s = 6.0                # optional: the scenario's duration_s otherwise
@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from fcu.config import CONTROLLERS, ConfigError
+from fcu.config import CONTROLLERS, ConfigError, controller_named
 
 WIND_LEVELS = ("none", "light", "moderate", "severe")
 # At most this many samples a SPEC: the store reads the samples done and the report every row
@@ -249,10 +249,10 @@ def _controllers(ctrls: list, source: str) -> list:
     """The SPEC's controllers, each known and named once (SpecError otherwise)."""
     if not ctrls:
         raise SpecError(f"{source}: field 'controllers' is empty")
-    for c in ctrls:
-        if c not in CONTROLLERS:
-            raise SpecError(f"{source}: field 'controllers': unknown controller {c!r}; expected some of "
-                            f"{', '.join(CONTROLLERS)}")
+    try:
+        ctrls = [str(controller_named(c)) for c in ctrls]
+    except ConfigError as exc:
+        raise SpecError(f"{source}: field 'controllers': {exc}") from None
     if len(set(ctrls)) != len(ctrls):
         raise SpecError(f"{source}: field 'controllers' names a controller twice")
     return ctrls

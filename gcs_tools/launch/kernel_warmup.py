@@ -22,6 +22,7 @@ import sys
 import threading
 
 from contract.jitcache import cache_is_cold
+from fcu.config import Controller
 from gcs_tools import background
 
 
@@ -48,10 +49,10 @@ def compile_flight_core(config=None, scenario=None) -> bool:
     """On a cold cache, core_step's two halves compiled at once (this process and a forked
     child), and with ``scenario`` (a sim.scenario.Scenario flown in this process) the plant
     in a second child; True if it did. Call before the first FlightCore of ``config`` (a
-    FlightConfig; controller "px4" flies in Python around other kernels: nothing to do)."""
+    FlightConfig; controller "px4-cascade" flies in Python around other kernels: nothing to do)."""
     from fcu.core import kernel as K
 
-    if getattr(config, "controller", None) == "px4":
+    if getattr(config, "controller", None) == Controller.PX4_CASCADE:
         return False
     if not cache_is_cold(K.core_step) or threading.active_count() != 1:
         return False

@@ -129,13 +129,13 @@ def test_a_campaign_on_a_local_cluster_writes_every_sample_once_and_a_summary(tm
     assert sorted(x["sample"] for x in rows) == list(range(16))
     assert len({x["worker"] for x in rows}) == 2
     assert all(x["status"] == "ok" for x in rows), [(x["sample"], x["reason"], x["error"]) for x in rows]
-    # ... ours holds every payload and settles m_hat; pd has no estimate to settle
-    ours = [x for x in rows if x["controller"] == "ours"]
+    # ... the nested adaptive controller ("ours" in the SPEC: its earlier name) holds every payload and settles m_hat; pd has no estimate to settle
+    ours = [x for x in rows if x["controller"] == "nested-adaptive"]
     assert all(x["success"] and x["mhat_settled"] for x in ours)
     assert not any(x["mhat_settled"] for x in rows if x["controller"] == "pd")
     # ... the summary and the figures are written, the summary counts what the rows hold
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["n_rows"] == 16 and summary["controllers"]["ours"]["success"] == 8
+    assert summary["n_rows"] == 16 and summary["controllers"]["nested-adaptive"]["success"] == 8
     assert (out / "success_rate.png").stat().st_size > 0 and (out / "distributions.png").stat().st_size > 0
     assert "flew 16 samples" in r.stdout
     # ... a worker's row is the row this process computes for the same sample

@@ -25,7 +25,7 @@ def test_lockstep_run_is_bit_identical_to_the_quantised_inprocess_run(tmp_path):
     # WHEN it is flown by two processes over UDP
     r = run_up(path, speed=0.0, out=tmp_path / "out", echo=False, ground_bind=FREE_GROUND)
     assert r["sim_rc"] == 0 and r["fcu_rc"] == 0, r["sim_lines"][-3:] + r["fcu_lines"][-3:]
-    lock = read_rows(str(tmp_path / "out" / "ours-lyapunov.csv"))
+    lock = read_rows(str(tmp_path / "out" / "nested-adaptive-lyapunov.csv"))
     # THEN it equals the in-process run that rounds to float32 where the wire does, bit for bit
     sc = load_scenario(path)
     cfg, ref = scenario_config(sc)
@@ -59,7 +59,7 @@ def test_spinning_sim_and_fcu_fly_the_same_trajectory(tmp_path):
                extra_fcu=["--spin"], extra_sim=["--spin"], zenoh=False)
     assert r["sim_rc"] == 0 and r["fcu_rc"] == 0, r["sim_lines"][-3:] + r["fcu_lines"][-3:]
     # THEN the flight is the quantised in-process one, bit for bit: only the waiting changed
-    header, rows = read_rows(str(tmp_path / "out" / "ours-lyapunov.csv"))
+    header, rows = read_rows(str(tmp_path / "out" / "nested-adaptive-lyapunov.csv"))
     sc = load_scenario(path)
     cfg, ref = scenario_config(sc)
     inproc = run_inproc(sc, cfg, ref, quantise=True)

@@ -251,7 +251,7 @@ def test_a_vehicle_on_another_host_reaches_the_watcher_on_zenoh_and_mavlink(tmp_
     assert wait_exit(sim, RUN_S) == 0, _fail(sim, "failed")
     assert sim.wait_line(re.compile(rf"done: {round(DURATION_S * 1000)} steps"), 5.0), sim.lines
     seen = fcus_seen(st, wat, ep, [1])  # the queryable answers across the router too
-    assert seen == {"alive": [1], "params": {"1": "ours"}}, seen
+    assert seen == {"alive": [1], "params": {"1": "nested-adaptive"}}, seen
     assert stop(fcu) == 0, _fail(fcu, "bad exit")
     assert wait_exit(rec, 20.0) == 0, _fail(rec, "bad exit")  # --until-gone: the fcu's token went
     assert stop(lis, signal.SIGINT) == 0, _fail(lis, "bad exit")
@@ -280,7 +280,7 @@ def test_one_router_and_one_record_see_three_vehicles_on_three_hosts(tmp_path, h
     fcus = {s: start_fcu(st, ns, scenario, s, veh_ip, wat_ip, rep) for s, (ns, wat_ip, veh_ip, rep) in vehicles.items()}
     assert rec.wait_line(re.compile(r"fcu/alive is alive"), START_S), _fail(rec, "no fcu")
     seen = fcus_seen(st, wat, ep, list(sysids))  # every fcu's token through the router: all connected
-    assert seen == {"alive": [1, 2, 3], "params": {"1": "ours", "2": "ours", "3": "ours"}}, seen
+    assert seen == {"alive": [1, 2, 3], "params": {"1": "nested-adaptive", "2": "nested-adaptive", "3": "nested-adaptive"}}, seen
     sims = [start_sim(st, vehicles[s][0], scenario, s, fcus[s][1], vehicles[s][3]) for s in sysids]
     for sim in sims:
         assert wait_exit(sim, RUN_S) == 0, _fail(sim, "failed")

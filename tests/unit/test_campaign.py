@@ -44,7 +44,7 @@ def test_the_samples_are_the_grid_times_the_draws_times_the_controllers_paired()
     assert points[:4] == [(0.2, 0.01)] * 4 and points[4] == (0.2, 0.03)
     # ... both controllers fly the same draw (a paired comparison), draws differ
     for a, b in zip(samples[::2], samples[1::2], strict=True):
-        assert (a.controller, b.controller) == ("ours", "pd") and a.values == b.values
+        assert (a.controller, b.controller) == ("nested-adaptive", "pd") and a.values == b.values
     assert samples[0].values["payload_t_s"] != samples[2].values["payload_t_s"]
     # ... and within the distributions' ranges, the fixed value everywhere
     assert all(0.5 <= s.values["payload_t_s"] <= 1.0 and s.values["thrust_to_weight"] == 2.5 for s in samples)

@@ -21,17 +21,17 @@ def test_paper_command_writes_summary_csvs_and_figures(tmp_path):
          "--controllers", "ours,pd", "--out", str(out), "--no-progress"],
         capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
-    assert "Table 2" in proc.stdout and "Table 3" in proc.stdout and "paper:ours" in proc.stdout
+    assert "Table 2" in proc.stdout and "Table 3" in proc.stdout and "paper:nested-adaptive" in proc.stdout
     summary = json.loads((out / "summary.json").read_text())
     assert summary["scenario"] == "practical" and summary["preset"] == "practical"
     runs = {r["run"]: r for r in summary["runs"]}
-    assert set(runs) == {"ours-lyapunov", "ours-paper", "pd"}
+    assert set(runs) == {"nested-adaptive-lyapunov", "nested-adaptive-paper", "pd"}  # "ours": the earlier name
     for r in runs.values():
         assert set(r["fitness_pct"]) == {"p", "q", "r", "phi", "theta", "x", "y", "z", "avg"}
         assert set(r["effort"]) == {"u", "tau", "tau_p", "tau_q", "tau_r"}
         assert {"controller", "mass_law", "mass_settle_s", "wall_s", "steps"} <= set(r)
         assert r["steps"] == 500
-    with (out / "ours-lyapunov.csv").open() as fh:
+    with (out / "nested-adaptive-lyapunov.csv").open() as fh:
         rows = list(csv.reader(fh))
     assert rows[0][: len(COLUMNS)] == list(COLUMNS)
     assert set(REQUIRED) <= set(rows[0])

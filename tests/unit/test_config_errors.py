@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 
 from fcu.config import ConfigError, flight_config_from_table
@@ -37,3 +39,28 @@ def test_the_fcu_command_reports_a_bad_gain_once(tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 2
     assert err.strip() == "quadsitl: error: fcu.thrust.ka_n_per_m must be positive and finite, got -5.0"
+
+
+@pytest.mark.parametrize(("given", "taken"), [("ours", "nested-adaptive"), ("px4", "px4-cascade"),
+                                              ("nested-adaptive", "nested-adaptive"), ("pd", "pd")])
+def test_a_controller_is_taken_by_its_name_or_its_earlier_one(given, taken):
+    """Issue 23: the controllers' names say what they are; the earlier "ours" and "px4" (in
+    users' scenarios, specs and scripts) still name the same law, and what is written (the
+    config, run names, summaries) is the new name."""
+    from fcu.config import Controller, FlightConfig, controller_named, preset
+
+    cfg = dataclasses.replace(preset("practical"), controller=given)
+    assert cfg.controller is Controller(taken) and controller_named(given) is Controller(taken)
+    assert isinstance(cfg.controller, str) and cfg.controller == taken
+    assert FlightConfig is type(cfg)
+
+
+def test_the_cli_takes_the_earlier_controller_names_and_offers_the_new(capsys):
+    from gcs_tools.cli import main
+
+    # an unknown name: exit 2 with the new names listed
+    with pytest.raises(SystemExit) as exc:
+        main(["demo", "--in-process", "--controller", "lqr"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "nested-adaptive" in err and "px4-cascade" in err

@@ -31,10 +31,10 @@ def tiny():
 def test_tiny_grid_gives_every_metric(tiny):
     assert tiny["n_runs"] == 2 and tiny["n_diverged"] == 0
     assert tiny["payload_events_s"] == [1.5, 3.0]
-    assert [(r["controller"], r["noise"], r["wind"]) for r in tiny["runs"]] == [("ours", 0.0, "none"),
-                                                                                ("ours", 1.0, "none")]
+    assert [(r["controller"], r["noise"], r["wind"]) for r in tiny["runs"]] == [("nested-adaptive", 0.0, "none"),
+                                                                                ("nested-adaptive", 1.0, "none")]
     for r in tiny["runs"]:
-        assert r["run"] == "ours-lyapunov" and not r["diverged"] and r["error"] is None
+        assert r["run"] == "nested-adaptive-lyapunov" and not r["diverged"] and r["error"] is None
         assert r["steps"] == 4500
         assert set(r["fitness_pct"]) == {"p", "q", "r", "phi", "theta", "x", "y", "z", "avg"}
         assert 0.0 < r["fitness_avg_pct"] <= 100.0
@@ -56,7 +56,7 @@ def test_tiny_grid_gives_every_metric(tiny):
 
     assert json.loads(json.dumps(json_safe(tiny)))["n_runs"] == 2
     md = rb.format_markdown(tiny)
-    assert md.count("| ours-lyapunov |") == 2 and "| ×0 | none |" in md and "runs/s" in md
+    assert md.count("| nested-adaptive-lyapunov |") == 2 and "| ×0 | none |" in md and "runs/s" in md
 
 
 def test_same_seed_same_numbers_serial_or_parallel(tiny):
@@ -127,7 +127,7 @@ def test_cli_refuses_bad_values_and_documents_the_options(capsys):
     bench = build_parser()._subparsers._group_actions[0].choices["bench"]
     text = bench.format_help()
     assert "robustness" in text
-    for opt, default in (("--controllers", "ours,px4,pd"), ("--noise", "0,1,2,4"),
+    for opt, default in (("--controllers", "nested-adaptive,px4-cascade,pd"), ("--noise", "0,1,2,4"),
                          ("--wind", "none,light,moderate"), ("--workers", "2"), ("--seed", "scenario's"),
                          ("--markdown", "none"), ("--json", "none"), ("--scenario", "realistic")):
         assert opt in text, opt

@@ -35,7 +35,7 @@ PURE_PACKAGES = ("fcu/core", "fcu/vehicle", "fcu/estimator", "fcu/links/ground")
 PURE_MODULES = ("fcu/flight.py", "fcu/config.py", "fcu/params.py", "fcu/autopilot.py",
                 "contract/frames.py", "contract/frames_kernel.py", "contract/sensors.py",
                 "sim/plant.py", "sim/plant_kernel.py", "sim/payload.py", "sim/disturbance.py", "sim/actuators.py",
-                "sim/wind.py", "sim/sensor_models.py", "sim/simulation.py")
+                "sim/wind.py", "sim/sensor_models.py", "sim/simulation.py", "gcs_tools/analysis/metrics.py")
 NOT_PURE = {"fcu/links/ground/link.py"}  # the asyncio DatagramProtocol over the pure ground link
 
 

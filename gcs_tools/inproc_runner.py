@@ -31,7 +31,7 @@ from fcu.config import (
 )
 from fcu.core.trajectory import Reference, reference_from_table
 from fcu.flight import FCU_COLUMNS, FlightCore
-from gcs_tools.launch.kernel_warmup import compile_flight_core
+from gcs_tools.kernel_warmup import compile_flight_core
 from sim.scenario import Scenario
 from sim.simulation import SIM_COLUMNS, Simulation
 

@@ -1,6 +1,6 @@
 """`python -m sim.plant_warmup SCENARIO`: build the scenario's Simulation and take one odometry,
 which compiles (or loads) the plant's and the frames' compiled code into numba's cache, then
-exit. A launcher runs it next to a cold fcu (gcs_tools.launch.kernel_warmup), so the sim it starts next
+exit. A launcher runs it next to a cold fcu (gcs_tools.kernel_warmup), so the sim it starts next
 loads the plant in milliseconds. Exit 0, or 2 with the reason (the sim itself reports a bad
 scenario again)."""
 

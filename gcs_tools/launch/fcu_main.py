@@ -12,7 +12,7 @@ from pathlib import Path
 
 from fcu.config import ConfigError
 from gcs_tools.cli_options import zenoh_options
-from gcs_tools.launch.kernel_warmup import compile_flight_core
+from gcs_tools.kernel_warmup import compile_flight_core
 
 
 def _log(msg: str) -> None:

@@ -329,8 +329,8 @@ class Stack:
         fcu = self.start_cli(name, "fcu", "--scenario", scenario, "--sim", sim_url, *extra, stats=stats, **kw)
         if self._warmup is None:
             # a cold numba cache: the plant compiles now, while the fcu compiles its core
-            # (gcs_tools.launch.kernel_warmup), not after it; the first sim waits for it (start_sim)
-            from gcs_tools.launch.kernel_warmup import sim_is_cold, sim_warmup_argv
+            # (gcs_tools.kernel_warmup), not after it; the first sim waits for it (start_sim)
+            from gcs_tools.kernel_warmup import sim_is_cold, sim_warmup_argv
 
             self._warmup = (self.start("sim-warmup", sim_warmup_argv(scenario), echo=False, cpu=kw.get("cpu"))
                             if sim_is_cold() else False)

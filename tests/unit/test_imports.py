@@ -106,12 +106,13 @@ def test_only_the_cli_wires_gcs_tools_commands():
 
 def test_the_runner_and_the_metrics_need_no_command_module():
     """The in-process runner (what the tests, the benches and the campaigns fly) and the
-    metrics read no options of a command and import no launcher, ground client or report."""
+    metrics read no options of a command and import no launcher, ground client, bench or report."""
     for rel in ("gcs_tools/inproc_runner.py", "gcs_tools/analysis/metrics.py", "gcs_tools/files.py"):
         found = {m for m in _gcs_imports(ROOT / rel)
                  if m == "gcs_tools.cli_options" or m.split(".")[:2] in (["gcs_tools", "ground"],
                                                                         ["gcs_tools", "analysis"],
-                                                                        ["gcs_tools", "bench"])
+                                                                        ["gcs_tools", "bench"],
+                                                                        ["gcs_tools", "launch"])
                  and m != "gcs_tools.analysis.metrics"}
         assert not found, (rel, found)
 

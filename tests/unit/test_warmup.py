@@ -1,4 +1,4 @@
-"""Compiling on a cold numba cache on both cores (gcs_tools.launch.kernel_warmup): it only orders the
+"""Compiling on a cold numba cache on both cores (gcs_tools.kernel_warmup): it only orders the
 compilations, so a flight is the same to the last bit, and the compiled halves are what
 the flight core then loads."""
 
@@ -14,7 +14,7 @@ _FLY = """
 import hashlib, json, sys, dataclasses
 from contract.jitcache import cache_is_cold
 from fcu.core import kernel as K
-from gcs_tools.launch.kernel_warmup import compile_flight_core, sim_is_cold
+from gcs_tools.kernel_warmup import compile_flight_core, sim_is_cold
 from gcs_tools.inproc_runner import run_inproc, scenario_config, COLUMNS
 from sim.scenario import load_scenario
 sc = dataclasses.replace(load_scenario("practical"), duration_s=0.3, fitness_window_s=(0.0, 0.3))
@@ -61,6 +61,6 @@ def test_the_sim_warmup_refuses_a_bad_scenario_and_warms_a_good_one(tmp_path):
     good = subprocess.run([sys.executable, "-m", "sim.plant_warmup", "practical"], capture_output=True, text=True,
                           env=env, timeout=300, cwd=ROOT)
     assert good.returncode == 0, good.stderr[-2000:]
-    check = subprocess.run([sys.executable, "-c", "from gcs_tools.launch.kernel_warmup import sim_is_cold; print(sim_is_cold())"],
+    check = subprocess.run([sys.executable, "-c", "from gcs_tools.kernel_warmup import sim_is_cold; print(sim_is_cold())"],
                            capture_output=True, text=True, env=env, timeout=120, cwd=ROOT)
     assert check.stdout.strip() == "False"

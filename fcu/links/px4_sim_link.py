@@ -24,7 +24,8 @@ simulator should send HIL_STATE_QUATERNION before the HIL_SENSOR of the same ste
 RotorPy and our test plant do; otherwise the fcu flies on the previous step's pose.
 
 Restarts: a step whose ``time_usec`` goes back, or a new connection (``reconnected()``,
-called by the shell for a new TCP connection or a new UDP peer), starts over: the vehicle
+called by the shell for a new TCP connection or a new UDP peer) once it sends its first
+MAVLink message, starts over: the vehicle
 tick is reset, the origin is taken again from the next fix and the clock restarts from the
 simulator's time, so a restarted simulator is flown from its first state.
 
@@ -112,6 +113,7 @@ class Px4PlantClient:
         self.rejected = 0
         self.restarts = 0
         self._flown = False  # stepped since the last start: a reset is needed to start over
+        self._new_connection = False  # reconnected, nothing received on it yet
         self._start()
 
     def _start(self) -> None:
@@ -123,10 +125,11 @@ class Px4PlantClient:
         self._last_reply = b""
 
     def reconnected(self) -> None:
-        """A new connection (TCP) or a new peer (UDP): the next step starts a new flight."""
+        """A new connection (TCP) or a new peer (UDP): the first MAVLink message it sends
+        starts a new flight. A connection that says nothing (a simulator's listening socket
+        still open while it exits takes the shell's reconnect, then closes) resets nothing."""
         self.codec.mav.buf, self.codec.mav.buf_index = bytearray(), 0  # no frame spans two connections
-        if self._flown or self.pose is not None:
-            self._restart("a new connection")
+        self._new_connection = True
 
     def _restart(self, why: str) -> None:
         if self._flown:
@@ -157,6 +160,10 @@ class Px4PlantClient:
     def received(self, data: bytes, *, stream: bool) -> bytes:
         out = bytearray()
         msgs = self.codec.decode_stream(data) if stream else self.codec.decode(data)
+        if msgs and self._new_connection:
+            self._new_connection = False
+            if self._flown or self.pose is not None:
+                self._restart("a new connection")
         for msg in msgs:
             kind = msg.get_type()
             try:

@@ -136,7 +136,7 @@ def test_a_restarted_simulator_is_flown_from_its_first_state(tmp_path, procs, mo
     # THEN the fcu saw the restart, started over (time, origin, estimates) and flew the
     # second run as well as a first one
     header, arr = _fcu_rows(fcu, log)
-    assert any("1 simulator restarts" in ln for ln in fcu.lines), fcu.lines[-5:]
+    assert any("1 simulator restarts" in ln for ln in fcu.lines), fcu.lines
     # the log holds the second run from its first state; the first run's is kept beside it
     # (--log streams: a restart closes it as a segment)
     first_header, before = read_rows(str(tmp_path / "fcu.seg1.csv"))

@@ -67,3 +67,19 @@ def test_a_time_that_goes_back_a_long_way_is_a_restart():
     client.received(_sim_frames(8000), stream=False)
     # THEN the flight starts over: reset, flown from its first full state on
     assert client.restarts == 1 and tick.resets == 1 and tick.steps[-1] == 0
+
+
+def test_a_new_connection_restarts_the_flight_at_its_first_message_not_before():
+    # GIVEN a flight flown on one connection
+    client, tick = _client()
+    for t in (4000, 8000, 12000):
+        client.received(_sim_frames(t), stream=True)
+    # WHEN the shell connects again and the connection says nothing (a simulator's listening
+    # socket still open while it exits: connected, then closed) ...
+    client.reconnected()
+    assert client.received(b"", stream=True) == b""
+    # THEN nothing is reset; the next connection's first message starts the new flight
+    assert client.restarts == 0 and tick.resets == 0
+    client.reconnected()
+    assert client.received(_sim_frames(4000), stream=True)  # flown from its first state
+    assert client.restarts == 1 and tick.resets == 1 and tick.steps[-1] == 0

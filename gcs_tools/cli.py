@@ -418,11 +418,20 @@ def _zenoh_router(sub) -> None:
     p.set_defaults(func="gcs_tools.launch.zenoh_router:cmd_zenoh_router")
 
 
+def _log(sub) -> None:
+    p = sub.add_parser("log", help="a run's logs for other tools: convert its flight table to ULog (PX4's format)")
+    p.add_argument("action", choices=["convert"], help="convert: flight.csv -> a .ulg for Flight Review, "
+                   "PlotJuggler, pyulog")
+    p.add_argument("run", help="a run directory holding flight.csv (demo, up --out), or a flight CSV (paper --out)")
+    p.add_argument("--out", metavar="FILE", help="the .ulg to write (default: beside the CSV, flight.ulg)")
+    p.set_defaults(func="gcs_tools.analysis.ulog_convert:cmd_log")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="quadsitl", description="MAVLink SITL flight controller and plant "
                                 "for a quadrotor with a changing payload")
     sub = p.add_subparsers(dest="command", required=True)
-    for add in (_paper, _demo, _sim, _fcu, _up, _monitoring, _ground, _bench, _campaign, _zenoh_router):
+    for add in (_paper, _demo, _sim, _fcu, _up, _monitoring, _ground, _bench, _campaign, _zenoh_router, _log):
         add(sub)
     return p
 

@@ -151,7 +151,7 @@ def test_the_flight_is_the_same_with_zenoh_on_off_and_without_a_peer(tmp_path, p
     logs = {}
     for label, zenoh in (("on", True), ("off", False)):
         out = tmp_path / label
-        r = run_up(path, speed=0.0, out=out, echo=False, zenoh=zenoh)
+        r = run_up(path, speed=0.0, out=out, echo=False, zenoh=zenoh, ground_bind="udp:127.0.0.1:0")
         assert r["sim_rc"] == 0 and r["fcu_rc"] == 0
         logs[label] = np.array(read_rows(str(out / "sim_log.csv"))[1])
     # no peer: the fcu's session connects to nobody and listens where no one comes

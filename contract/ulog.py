@@ -27,8 +27,10 @@ from __future__ import annotations
 
 import enum
 import math
+import platform
 import re
 import struct
+from importlib import metadata
 from pathlib import Path
 
 HEADER_MAGIC = b"ULog\x01\x12\x35"
@@ -187,6 +189,25 @@ class ULogWriter:
             raise ULogError(f"{topic.name}: {exc}") from None
         self._message("D", struct.pack("<H", msg_id) + payload)
 
+    def packer(self, msg_id: int):
+        """A fast ``write`` for one subscribed topic, for a logger that writes every control
+        period: ``pack(timestamp_us, *values)`` with the values flattened in field order (an
+        array element by element); only struct checks them (a wrong count or type raises
+        struct.error). ``write`` is the checked way."""
+        try:
+            topic = self._subscribed[msg_id]
+        except (IndexError, TypeError):
+            raise ULogError(f"packer: msg_id {msg_id!r} is not subscribed") from None
+        head = struct.pack("<HBH", 2 + topic.struct.size, ord("D"), msg_id)
+        size = len(head) + topic.struct.size
+        pack, write = topic.struct.pack, self._file.write
+
+        def packed(timestamp_us: int, *values) -> None:
+            write(head + pack(timestamp_us, *values))
+            self.bytes_written += size
+
+        return packed
+
     def log(self, level: LogLevel | int, timestamp_us: int, text: str) -> None:
         """A logged string (STATUSTEXT's place in a log), at ``level``."""
         lvl = int(level)
@@ -257,3 +278,139 @@ class ULogWriter:
     def _write(self, data: bytes) -> None:
         self._file.write(data)
         self.bytes_written += len(data)
+
+
+def quadsitl_version() -> str:
+    try:
+        return metadata.version("quadsitl")
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def write_info(log: ULogWriter, *, sys_uuid: str, extra: dict | None = None) -> None:
+    """The info keys Flight Review reads (sys_name, ver_hw, ver_sw, sys_os_name, sys_uuid,
+    time_ref_utc, ver_data_format) and ``extra`` (quadsitl_* keys)."""
+    log.info("sys_name", "quadsitl")
+    log.info("ver_hw", "SITL")
+    log.info("ver_sw", quadsitl_version())
+    log.info("sys_os_name", platform.system())
+    log.info("sys_uuid", sys_uuid)
+    log.info("time_ref_utc", 0)  # no UTC offset: sim time is the log's clock
+    log.info("ver_data_format", 1)
+    for key, value in (extra or {}).items():
+        log.info(key, value)
+
+
+# -- reading back and joining (our own files: ``quadsitl log merge``) -------------------------
+_DATA_KINDS = frozenset(b"ADLCSOR")  # what starts the data section
+
+
+def read_messages(path):
+    """The header's timestamp and an iterator of ``(kind, payload)`` of a ULog file, in file
+    order (``kind`` the message type byte). A file cut short (a killed process) ends at its
+    last whole message."""
+    f = open(path, "rb")  # noqa: SIM115 - closed when the iterator ends
+    head = f.read(16)
+    if len(head) < 16 or head[:7] != HEADER_MAGIC:
+        f.close()
+        raise ULogError(f"{path}: not a ULog file (no ULog header)")
+    start_us = struct.unpack_from("<Q", head, 8)[0]
+
+    def messages():
+        with f:
+            while True:
+                h = f.read(3)
+                if len(h) < 3:
+                    return
+                size, kind = struct.unpack("<HB", h)
+                payload = f.read(size)
+                if len(payload) < size:
+                    return
+                yield kind, payload
+
+    return start_us, messages()
+
+
+def _stamp(kind: int, payload: bytes) -> int | None:
+    if kind == ord("D"):
+        return struct.unpack_from("<Q", payload, 2)[0]
+    if kind == ord("L"):
+        return struct.unpack_from("<Q", payload, 1)[0]
+    if kind == ord("C"):
+        return struct.unpack_from("<Q", payload, 3)[0]
+    return None
+
+
+def merge(paths, out) -> int:
+    """Join ULog files of one flight on one clock (the fcu's log and the sim's truth) into
+    ``out``: the first file's info keys win, each topic is defined once (the same name with
+    other fields is an error), the data sections are interleaved by timestamp (a message
+    without one keeps its place after the one before it in its file) and the subscriptions
+    renumbered. Streams: memory holds one message per file. Returns the messages written."""
+    opened = [read_messages(p) for p in paths]
+    formats: dict[bytes, bytes] = {}
+    seen_keys: set[bytes] = set()
+    definitions: list[tuple[int, bytes]] = []
+    heads: list = []
+    for (_, msgs), path in zip(opened, paths, strict=True):
+        first_data = None
+        for kind, payload in msgs:
+            if kind == ord("B"):
+                continue
+            if kind in _DATA_KINDS:
+                first_data = (kind, payload)
+                break
+            if kind == ord("F"):
+                name = payload.split(b":", 1)[0]
+                if name in formats:
+                    if formats[name] != payload:
+                        raise ULogError(f"{path}: topic {name.decode()} defined with other fields than before")
+                    continue
+                formats[name] = payload
+            elif kind in (ord("I"), ord("P")):
+                key = payload[1:1 + payload[0]].split(b" ", 1)[-1]
+                if (kind, key) in seen_keys:
+                    continue
+                seen_keys.add((kind, key))
+            definitions.append((kind, payload))
+        heads.append([first_data, msgs, 0])
+    written = 0
+    with open(out, "wb") as f:
+        f.write(HEADER_MAGIC + bytes([FILE_VERSION]) + struct.pack("<Q", min(s for s, _ in opened)))
+        flags = bytes(8) + bytes(8) + struct.pack("<3Q", 0, 0, 0)
+        for kind, payload in [(ord("B"), flags), *definitions]:
+            f.write(struct.pack("<HB", len(payload), kind) + payload)
+            written += 1
+        ids: dict[tuple[int, int], int] = {}
+        while True:
+            best = None
+            for k, (msg, _, last) in enumerate(heads):
+                if msg is None:
+                    continue
+                t = _stamp(*msg)
+                key = last if t is None else t
+                if best is None or key < best[0]:
+                    best = (key, k)
+            if best is None:
+                break
+            head = heads[best[1]]
+            kind, payload = head[0]
+            t = _stamp(kind, payload)
+            if t is not None:
+                head[2] = t
+            if kind == ord("A"):
+                multi_id, msg_id = struct.unpack_from("<BH", payload)
+                new = ids[(best[1], msg_id)] = len(ids)
+                payload = struct.pack("<BH", multi_id, new) + payload[3:]
+            elif kind in (ord("D"), ord("R")):
+                at = 0 if kind == ord("D") else 1
+                old = struct.unpack_from("<H", payload, at)[0]
+                new = ids.get((best[1], old))
+                if new is None:
+                    raise ULogError(f"{paths[best[1]]}: data for msg_id {old}, never subscribed")
+                payload = payload[:at] + struct.pack("<H", new) + payload[at + 2:]
+            if kind != ord("S"):  # the sync markers of the inputs mark nothing in the join
+                f.write(struct.pack("<HB", len(payload), kind) + payload)
+                written += 1
+            head[0] = next(head[1], None)
+    return written

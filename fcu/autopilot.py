@@ -77,6 +77,7 @@ class Autopilot:
         self._mass_estimate: MassEstimate | None = self.mass.estimate()
         self._block: list | None = None  # [t0_us, periods, thrust sum (N), accel sum FRD (3), samples, vz0]
         self._accel_frd: tuple | None = None  # this period's accelerometer (sensor mode)
+        self.last_measurements = None  # sensor mode: this period's Measurements (the logger's)
         self._gripper = 0.0
         self._airborne = False
         # a core without laws (the lockstep bench's floor) has no mass to estimate
@@ -93,6 +94,16 @@ class Autopilot:
     @property
     def last_state(self) -> VehicleState | None:
         return self.core.last_state
+
+    @property
+    def sensor_mode(self) -> bool:
+        """Flying on the estimator (the sim sends measurements, not the state)."""
+        return self._sensor_mode
+
+    @property
+    def awaiting_estimate(self) -> bool:
+        """Sensor mode before the estimator's first state: no law has run this period."""
+        return self._awaiting
 
     def estimator_status(self):
         """The estimator's status (fcu.estimator.EstimatorStatus) in sensor mode, else None."""
@@ -134,6 +145,7 @@ class Autopilot:
         period's IMU sample and the fixes that arrived) to the estimator, then ``step`` on its
         state. Before the estimator has a state: zero thrust, no gripper, no law stepped (so
         the adaptation is frozen at its initial values)."""
+        self.last_measurements = meas
         state = self.estimate(meas)
         self.core.state_source = self.estimator
         self._accel_frd = meas.imu[-1].accel_frd_mps2 if meas.imu else None

@@ -132,6 +132,8 @@ class ServiceOptions:
     sim_peer: tuple[str, int] | None = None  # the sim's own address, if known: ODOMETRY from no other
     autopilot: str = "px4"  # what the ground link's heartbeat announces: "px4" or "generic"
     estimator: object = None  # fcu.estimator.EstimatorConfig ([fcu.estimator]); None: its defaults
+    ulog_path: str | None = None  # the flight log as ULog, streamed as it flies (fcu.logger); None: none
+    ulog_rate_hz: float = 100.0  # its per-period topics' rate of sim time (0: every period)
 
 
 class GroundProtocol(DatagramShell, asyncio.DatagramProtocol):
@@ -182,6 +184,23 @@ class _GroundTelemetry:
 
     def step(self, autopilot, time_usec: int) -> None:
         self.proto.send(self.link.poll(time_usec))
+
+
+def _flight_logger(opts: ServiceOptions, core: FlightCore, ground, stats):
+    """The ULog flight log (fcu.logger), told of the ground link's STATUSTEXTs and parameter
+    changes; without a ground link its parameters are the flight configuration's."""
+    from fcu.logger import FlightLogger
+    from fcu.params import PARAMS, value_of
+
+    params = (ground.params.values() if ground is not None
+              else {s.id: value_of(core.config, s) for s in PARAMS if s.owner == "flight"})
+    flight_log = FlightLogger(opts.ulog_path, core.config, params, sysid=opts.sysid, dialect=opts.autopilot,
+                              home=opts.home, stats=stats, rate_hz=opts.ulog_rate_hz)
+    if ground is not None:
+        ground.text_listeners.append(flight_log.statustext)
+        ground.params.listeners.append(flight_log.param_changed)
+    _log(f"fcu: flight log {opts.ulog_path} (ULog)")
+    return flight_log
 
 
 def _announce(host: str, port: int) -> None:
@@ -237,7 +256,7 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
     for s in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(s, stop.set)
     ground, gproto, gtransport = await _open_ground(loop, core, opts)
-    transport = rows = None
+    transport = rows = flight_log = None
     try:  # every socket bound (and the log opened) so far is closed if the start-up fails past here
         hooks = _Hooks([monitor, _GroundTelemetry(ground, gproto) if ground is not None else None])
         pre_step = _script_hook(steps, ground, opts, hooks)
@@ -252,6 +271,9 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
         client = LockstepClient(autopilot, Codec(opts.sysid, 1), log=_log, record=rows if rows is not None else False,
                                 step_on_receive=opts.clock == "lockstep", monitor=hooks, pre_step=pre_step,
                                 home=opts.home)
+        if opts.ulog_path:
+            flight_log = _flight_logger(opts, core, ground, lambda: client.stats)
+            hooks.hooks.append(flight_log)
         if opts.spin:
             proto = SimProtocol(client, opts.sim_peer)
             transport = _SpinTransport(opts.host, opts.port)
@@ -269,7 +291,7 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
             monitor.health = lambda: _health(client, proto, ground, opts.commander)
             monitor.estimator = lambda: client.autopilot.estimator_status()
     except BaseException:
-        for closing in (transport, gtransport, rows):
+        for closing in (transport, gtransport, rows, flight_log):
             if closing is not None:
                 closing.close()
         raise
@@ -294,6 +316,8 @@ async def _serve(core: FlightCore, reference, opts: ServiceOptions, announce, mo
             print(jitter.report(core.config.inner_period_us), flush=True)
         if rows is not None:
             rows.close()
+        if flight_log is not None:
+            flight_log.close()
         wall = time.monotonic() - t0
         last = (client.last_time_usec or 0) * 1e-6
         if monitor is not None:

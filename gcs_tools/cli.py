@@ -14,6 +14,17 @@ from contract.monitoring import DEFAULT_ENDPOINT, add_zenoh_arguments
 from fcu.config import CONTROLLER_CHOICES, CONTROLLERS, PRESETS, ConfigError
 
 
+def _log_rate_hz(text: str) -> float:
+    """--ulog-rate-hz: a rate >= 0 (0: every period), refused by argparse otherwise."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (v >= 0.0 and v < float("inf")):
+        raise argparse.ArgumentTypeError(f"a rate >= 0 Hz (0: every period), got {text!r}")
+    return v
+
+
 def _paper(sub) -> None:
     p = sub.add_parser("paper", help="reproduce the paper's Section 4 comparison in one process")
     p.add_argument("--preset", choices=PRESETS, default=None,
@@ -79,6 +90,12 @@ def _sim(sub) -> None:
                    help="ODOMETRY reset_counter, 0-255 (default: the low byte of the pid)")
     p.add_argument("--sysid", type=int, default=1,
                    help="MAVLink system id, the fcu's (default: %(default)s)")
+    p.add_argument("--ulog", metavar="FILE",
+                   help="write the truth as ULog (PX4 SITL's *_groundtruth topics and the payload truth), "
+                        "streamed as it runs; `quadsitl log merge` joins it to the fcu's --ulog (default: none)")
+    p.add_argument("--ulog-rate-hz", type=_log_rate_hz, default=100.0, metavar="HZ",
+                   help="--ulog: the truth at this rate of sim time, on the fcu log's grid; 0 = every step "
+                        "(default: %(default)s)")
     p.add_argument("--log", help="write the state and truth per period to this CSV, streamed as it runs "
                                  "(default: none)")
     p.add_argument("--log-rotate-mb", type=float, default=None, metavar="MB",
@@ -142,6 +159,14 @@ def _fcu(sub) -> None:
     p.add_argument("--log-rotate-mb", type=float, default=None, metavar="MB",
                    help="--log: past this size the file is closed as NAME.segN.csv and NAME.csv starts "
                         "again (default: never)")
+    p.add_argument("--ulog", metavar="FILE",
+                   help="write the flight log as ULog (PX4's topics: Flight Review, PlotJuggler, pyulog), "
+                        "streamed as it flies; a sim restart closes the flight before it as NAME.segN.ulg "
+                        "(default: none)")
+    p.add_argument("--ulog-rate-hz", type=_log_rate_hz, default=100.0, metavar="HZ",
+                   help="--ulog: the per-period topics at this rate of sim time (PX4's logger logs most at "
+                        "10-50 Hz); fixes, status changes and messages whenever they happen; 0 = every "
+                        "control period (default: %(default)s)")
     p.add_argument("--stats-json", metavar="FILE",
                    help="write the stop statistics (steps, duplicates, stale, ..., ground) to this JSON "
                         "file at exit (default: none)")
@@ -419,11 +444,16 @@ def _zenoh_router(sub) -> None:
 
 
 def _log(sub) -> None:
-    p = sub.add_parser("log", help="a run's logs for other tools: convert its flight table to ULog (PX4's format)")
-    p.add_argument("action", choices=["convert"], help="convert: flight.csv -> a .ulg for Flight Review, "
-                   "PlotJuggler, pyulog")
-    p.add_argument("run", help="a run directory holding flight.csv (demo, up --out), or a flight CSV (paper --out)")
-    p.add_argument("--out", metavar="FILE", help="the .ulg to write (default: beside the CSV, flight.ulg)")
+    p = sub.add_parser("log", help="a run's logs for other tools: a flight table as ULog (PX4's format), "
+                                   "or the fcu's and the sim's ULogs joined")
+    p.add_argument("action", choices=["convert", "merge"],
+                   help="convert RUN: flight.csv -> a .ulg for Flight Review, PlotJuggler, pyulog; "
+                        "merge A.ulg B.ulg ...: one .ulg of a flight's logs (fcu --ulog with sim --ulog's truth)")
+    p.add_argument("inputs", nargs="+", metavar="RUN|ULG",
+                   help="convert: a run directory holding flight.csv (demo, up --out) or a flight CSV "
+                        "(paper --out); merge: the .ulg files, the first one's info keys kept")
+    p.add_argument("--out", metavar="FILE", help="the .ulg to write (convert's default: beside the CSV, "
+                                                 "flight.ulg; merge: required)")
     p.set_defaults(func="gcs_tools.analysis.ulog_convert:cmd_log")
 
 

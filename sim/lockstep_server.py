@@ -337,6 +337,23 @@ def write_stats_json(path: str, stats: dict) -> None:
     os.replace(tmp, path)
 
 
+class _Both:
+    """Two monitors stepped in turn (the Zenoh truth publisher, the truth ULog)."""
+
+    def __init__(self, first, second) -> None:
+        self.first, self.second = first, second
+
+    def step(self, sim) -> None:
+        self.first.step(sim)
+        self.second.step(sim)
+
+
+def _monitors(zenoh, truth_log):
+    if zenoh is None or truth_log is None:
+        return zenoh if truth_log is None else truth_log
+    return _Both(zenoh, truth_log)
+
+
 def run_sim_process(args) -> int:
     """`quadsitl sim`: parse options, serve, log, print the one-line summary."""
     from sim.scenario import load_scenario
@@ -366,6 +383,11 @@ def run_sim_process(args) -> int:
                 session.close()
             session = monitor = None
             log(f"sim: ERROR: no zenoh session ({exc}); running without the truth publisher")
+    truth_log = None
+    if getattr(args, "ulog", None):
+        from sim.truth_log import TruthLog
+
+        truth_log = TruthLog(args.ulog, args.sysid, getattr(args, "ulog_rate_hz", 100.0))
     rotate_mb = getattr(args, "log_rotate_mb", None)
     rows = (RowLog(args.log, SIM_COLUMNS, rotate_bytes=round(rotate_mb * 1e6) if rotate_mb else None)
             if args.log else None)
@@ -373,7 +395,7 @@ def run_sim_process(args) -> int:
         server = LockstepServer(sim, Codec(args.sysid, SIM_COMPONENT_ID), reset_counter=reset_counter,
                                 speed=args.speed, resend_s=args.resend_ms * 1e-3,
                                 peer_timeout_s=args.fcu_timeout, lockstep=not args.no_lockstep,
-                                log=log, monitor=monitor, record=rows if rows is not None else False)
+                                log=log, monitor=_monitors(monitor, truth_log), record=rows if rows is not None else False)
         fcu_addr = parse_udp_url(args.fcu)
         t0 = time.monotonic()
         try:
@@ -385,6 +407,8 @@ def run_sim_process(args) -> int:
     finally:
         if rows is not None:  # before Zenoh's teardown: nothing that waits on a peer can lose the log
             rows.close()
+        if truth_log is not None:
+            truth_log.close()
         if monitor is not None:
             monitor.close()
         if session is not None:

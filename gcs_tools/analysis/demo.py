@@ -2,7 +2,8 @@
 ground link with a payload picked up and dropped, m_hat following it, a summary and plots.
 
 Everything lands in runs/<timestamp>/: fcu_log.csv and sim_log.csv (each side's own log),
-flight.csv (both joined on time_usec, the `quadsitl paper` columns), ground.tlog (the
+flight.csv (both joined on time_usec, the `quadsitl paper` columns), fcu.ulg and sim.ulg
+(each side's ULog) joined as vehicle.ulg (PX4's log tools open it), ground.tlog (the
 ground link, readable by mavlogdump.py), zenoh.jsonl, summary.json and the figures.
 """
 
@@ -24,6 +25,7 @@ from gcs_tools.analysis.metrics import (
     z_dip_mm,
     z_error_m,
 )
+from gcs_tools.analysis.ulog_convert import join_ulogs
 from gcs_tools.files import shipped, write_json
 from gcs_tools.launch.stack import Stack, StackError, free_port, zenoh_endpoint
 
@@ -471,11 +473,13 @@ def _fly_lockstep(out: Path, scenario: str, plan: str, ep: str, *, speed: float,
             sim_url = f"udp:127.0.0.1:{free_port()}"  # the sim's own port: the fcu takes states from it alone
             fcu, sim_port, gcs_port = st.start_fcu(
                 scenario, ["--reference", "ground", "--gcs-bind", "udp:127.0.0.1:0", "--zenoh-listen", ep,
-                           "--sim-peer", sim_url, "--log", str(out / "fcu_log.csv")])
+                           "--sim-peer", sim_url, "--log", str(out / "fcu_log.csv"),
+                           "--ulog", str(out / "fcu.ulg")])
             if gcs_port is None:
                 raise StackError("the fcu has no ground link: " + " | ".join(fcu.lines[-4:]))
             sim = st.start_sim(scenario, sim_port, speed, ["--zenoh-connect", ep, "--bind", sim_url,
-                                                           "--log", str(out / "sim_log.csv")])
+                                                           "--log", str(out / "sim_log.csv"),
+                                                           "--ulog", str(out / "sim.ulg")])
             conn = connect(f"udpout:127.0.0.1:{gcs_port}")
             tlog = Tlog(conn, out / "ground.tlog")
             items = load_plan(plan)
@@ -518,6 +522,7 @@ def _write_run(out: Path, sc, flight, items, t0: float) -> int:
     # the plotting library) by another child meanwhile (no fork: here, in turn)
     writer = background.start(write_flight_csv, out) or write_flight_csv(out)
     cols = join_logs(out)
+    join_ulogs(out, [""], "demo")  # vehicle.ulg: the fcu's flight log and the sim's truth in one
     zplots = background.start(_plot_zenoh, out) or _plot_zenoh(out)
     summary = summarise_flight(cols, flight)
     summary["mode"] = "lockstep"
@@ -536,6 +541,6 @@ def _write_run(out: Path, sc, flight, items, t0: float) -> int:
                 child.join(5.0)
             print(f"demo: FAILED to write {what} (exit {child.exitcode})", file=sys.stderr)
             return 1
-    print(f"demo: wrote {out}: summary.json, flight.csv, ground.tlog, zenoh.jsonl, *.png")
+    print(f"demo: wrote {out}: summary.json, flight.csv, vehicle.ulg, ground.tlog, zenoh.jsonl, *.png")
     ok = demo_ok(summary, not sc.sensors.truth) and summary["landed_disarmed_s"] is not None
     return 0 if ok else 1

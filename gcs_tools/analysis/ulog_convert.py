@@ -25,15 +25,14 @@ limits, which the table does not hold: they are not written rather than guessed.
 from __future__ import annotations
 
 import math
-import platform
-from importlib import metadata
+import sys
 from pathlib import Path
 
 import numpy as np
 
 from contract.csvlog import read_array
 from contract.frames import euler_zup_to_ned, flu_to_frd, pos_zup_to_ned, quat_from_euler
-from contract.ulog import ULogWriter
+from contract.ulog import ULogWriter, write_info
 
 F32_REL = 1e-6  # float32's rounding (2^-24 = 6e-8) with room: mocap's 1 mm noise is far above it
 
@@ -112,18 +111,8 @@ def convert(run: str | Path, out: str | Path | None = None) -> Path:
 
 
 def _info(log: ULogWriter, path: Path, truth_mode: bool) -> None:
-    try:
-        version = metadata.version("quadsitl")
-    except metadata.PackageNotFoundError:
-        version = "unknown"
-    log.info("sys_name", "quadsitl")
-    log.info("ver_hw", "SITL")
-    log.info("ver_sw", version)
-    log.info("sys_os_name", platform.system())
-    log.info("time_ref_utc", 0)
-    log.info("sys_uuid", f"quadsitl:{path.resolve().parent.name}")
-    log.info("quadsitl_source", str(path))
-    log.info("quadsitl_state", "truth" if truth_mode else "estimate")
+    write_info(log, sys_uuid=f"quadsitl:{path.resolve().parent.name}",
+               extra={"quadsitl_source": str(path), "quadsitl_state": "truth" if truth_mode else "estimate"})
 
 
 def _write_row(log: ULogWriter, ids: dict, t: int, r: dict, est: list[float]) -> None:
@@ -155,12 +144,53 @@ def _write_row(log: ULogWriter, ids: dict, t: int, r: dict, est: list[float]) ->
     w(ids["quadsitl_motors"], t, [v(f"motor{i}_cmd_n") for i in range(1, 5)], [v(f"motor{i}_n") for i in range(1, 5)])
 
 
+def join_ulogs(out: Path, names: list[str], who: str) -> list[str]:
+    """Each vehicle's fcu<name>.ulg and sim<name>.ulg (its latest flight) joined into
+    vehicle<name>.ulg (contract.ulog.merge: the flight log with the truth beside it); the
+    files written. A pair that cannot be joined (a process killed before its log began) is
+    said on stderr (as ``who``) and skipped; the two logs stay as they are."""
+    from contract.ulog import ULogError, merge
+
+    written = []
+    for name in names:
+        fcu, sim, dest = out / f"fcu{name}.ulg", out / f"sim{name}.ulg", out / f"vehicle{name}.ulg"
+        if not (fcu.is_file() and sim.is_file()):
+            continue
+        try:
+            merge([fcu, sim], dest)
+        except (ULogError, OSError) as exc:
+            print(f"{who}: {dest.name} not written: {exc}", file=sys.stderr, flush=True)
+            continue
+        written.append(str(dest))
+    return written
+
+
 def cmd_log(args) -> int:
-    """`quadsitl log convert RUN_DIR [--out FILE]`."""
+    """`quadsitl log convert RUN_DIR [--out FILE]`, `quadsitl log merge A.ulg B.ulg --out FILE`."""
+    if args.action == "merge":
+        return _cmd_merge(args)
+    if len(args.inputs) != 1:
+        print(f"quadsitl log convert: one run directory or flight CSV, got {len(args.inputs)}")
+        return 2
     try:
-        dest = convert(args.run, args.out)
+        dest = convert(args.inputs[0], args.out)
     except ConvertError as exc:
         print(f"quadsitl log convert: {exc}")
         return 2
     print(f"wrote {dest}")
+    return 0
+
+
+def _cmd_merge(args) -> int:
+    from contract.ulog import ULogError, merge
+
+    if args.out is None or len(args.inputs) < 2:
+        print("quadsitl log merge: give two or more .ulg files and --out FILE")
+        return 2
+    try:
+        n = merge(args.inputs, args.out)
+    except (ULogError, OSError) as exc:
+        print(f"quadsitl log merge: {exc}")
+        return 2
+    print(f"wrote {args.out} ({n} messages from {len(args.inputs)} files)")
     return 0

@@ -161,6 +161,10 @@ def run_up(scenario_path: str | None = None, *, speed: float | None = None, out:
     per = [_vehicle_result(v) for v in fleet]
     result = {**per[0], "wall_s": wall, "interrupted": interrupted, "vehicles": per, "ground": ground,
               "speed": speed, "duration_s": sim_duration}
+    if out is not None:
+        from gcs_tools.analysis.ulog_convert import join_ulogs
+
+        result["ulogs"] = join_ulogs(out, [v.name.format("") for v in fleet], "up")
     if out is not None and not many and not ground and result["sim_rc"] == 0:
         result["summary"] = summarise_logs(scenario_path, out, extra_fcu)
     return result
@@ -184,8 +188,12 @@ def _vehicle_argv(v: _Vehicle, zenoh_args: tuple[list[str], list[str]], *, autop
     if sim_duration is not None:
         sim_args += ["--duration", repr(float(sim_duration))]
     if out is not None:
-        fcu_args += ["--log", str(_clear_segments(out / f"fcu{v.name.format('')}_log.csv"))]
-        sim_args += ["--log", str(_clear_segments(out / f"sim{v.name.format('')}_log.csv"))]
+        name = v.name.format('')
+        _clear_segments(out / f"vehicle{name}.ulg")
+        fcu_args += ["--log", str(_clear_segments(out / f"fcu{name}_log.csv")),
+                     "--ulog", str(_clear_segments(out / f"fcu{name}.ulg"))]
+        sim_args += ["--log", str(_clear_segments(out / f"sim{name}_log.csv")),
+                     "--ulog", str(_clear_segments(out / f"sim{name}.ulg"))]
     return fcu_args, sim_args
 
 
@@ -340,8 +348,9 @@ def _supervise(st: Stack, fleet: list[_Vehicle], max_wall_s: float | None, resta
                     st.stop(v.fcu)
                 for side in (("fcu", "sim") if both else ("sim",)):
                     args = v.extra[side]
-                    if "--log" in args:
-                        keep_segment(args[args.index("--log") + 1])
+                    for opt in ("--log", "--ulog"):
+                        if opt in args:
+                            keep_segment(args[args.index(opt) + 1])
                 started = len(st.children)
                 try:
                     start(v, both)
@@ -455,6 +464,8 @@ def cmd_up(args) -> int:
         print(line)
         ok = ok and v["sim_rc"] == 0 and v["fcu_rc"] == 0 and v["error"] is None
     print(f"up: {r['wall_s']:.2f} s wall")
+    for path in r.get("ulogs", ()):
+        print(f"up: wrote {path} (ULog: the flight log with the truth; Flight Review, PlotJuggler, pyulog)")
     if "summary" in r:
         print(format_tables(r["summary"]))
         print(f"\nwrote {out}/summary.json and {r['summary']['runs'][0]['run']}.csv")

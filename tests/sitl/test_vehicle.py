@@ -13,6 +13,7 @@ from contract.urls import GCS_PORT_LINE
 from gcs_tools.ground.mission_client import Item, M, clear, command, connect, download, upload
 
 from .conftest import start_fcu
+from .ulog_checks import check_demo_ulog
 
 DEMO = "demo"
 HOME = (47.397742, 8.545594, 488.0)
@@ -171,6 +172,7 @@ def test_the_demo_mission_flies_to_the_end(tmp_path):
     assert (tmp_path / "demo" / "ground.tlog").stat().st_size > 10_000
     for png in ("path3d.png", "altitude_mass.png", "attitude.png", "inputs.png"):
         assert (tmp_path / "demo" / png).stat().st_size > 10_000
+    check_demo_ulog(tmp_path / "demo", sensors=False)  # vehicle.ulg: what PX4's log tools need
 
 
 def test_the_realistic_demo_lands_and_disarms(tmp_path):
@@ -189,3 +191,4 @@ def test_the_realistic_demo_lands_and_disarms(tmp_path):
     assert [e["mass_after_kg"] for e in s["payload_events"]] == [3.13, 2.33]
     for e in s["payload_events"]:
         assert abs(e["mhat_err_pct"]) <= MASS_MEAN_TOL_PCT, e
+    check_demo_ulog(tmp_path / "demo", sensors=True)  # IMU, mocap and the estimator in the ULog too

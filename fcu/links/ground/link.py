@@ -152,6 +152,7 @@ class GroundLink:
 
     def _compose(self, param_store) -> None:
         c = self.commander
+        self.text_listeners: list = []  # (severity, text) of every STATUSTEXT sent
         self.telemetry = Telemetry(self, self.core, self.origin, c, self.autopilot)
         self.streams = Streams(self, self.telemetry, {**DEFAULT_RATES_HZ, **(VEHICLE_RATES_HZ if c else {})})
         self.commands = CommandProtocol(self)
@@ -206,9 +207,12 @@ class GroundLink:
         self._pending.extend(packets)
 
     def statustext(self, severity: int, text: str, log: bool = True) -> None:
-        """Queue a STATUSTEXT of any length (MAVLink 2 chunks beyond 50 bytes)."""
+        """Queue a STATUSTEXT of any length (MAVLink 2 chunks beyond 50 bytes); the
+        ``text_listeners`` (the flight log) are told ``(severity, text)``."""
         if log:
             self.log(f"fcu: statustext: {text}")
+        for listener in self.text_listeners:
+            listener(severity, text)
         self._text_id = self._text_id % 0xFFFF + 1
         mav = self.codec.mav
         self._pending.extend(m.pack(mav) for m in encode_statustext(mav, severity, text, self._text_id))

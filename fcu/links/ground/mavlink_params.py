@@ -42,6 +42,18 @@ class ParamProtocol:
         self.link, self.core, self.specs, self.store = link, core, specs, store
         self._owners = owners
         self.defaults = params_text(self.configs(), specs)  # the start-up values
+        self.listeners: list = []  # told (id, value) of every parameter that changed (the flight log)
+
+    def values(self) -> dict[str, float]:
+        """Every parameter's current wire value, by id."""
+        configs = self.configs()
+        return {s.id: value_of(configs[s.owner], s) for s in self.specs}
+
+    def _changed(self, ids) -> None:
+        for pid in ids:
+            value = self.value(BY_ID[pid])
+            for listener in self.listeners:
+                listener(pid, value)
 
     def configs(self) -> dict:
         return {name: get() for name, (get, _) in self._owners.items()}
@@ -113,6 +125,7 @@ class ParamProtocol:
             link.statustext(M.MAV_SEVERITY_WARNING, f"{exc}; kept {old:g}")
             return [self._param_value(index)]
         link.stats.param_sets += 1
+        self._changed((pid,))
         link.log(f"fcu: param {pid} = {self.value(spec):g} (was {old:g}) "
                  f"from {msg.get_srcSystem()}/{msg.get_srcComponent()}")
         return [self._param_value(index)]
@@ -122,6 +135,7 @@ class ParamProtocol:
         configs, applied, errors = apply_params_text(self.configs(), text, source, live_only=True,
                                                      refuse=self.missing)
         self._apply(configs)
+        self._changed(applied)
         return applied, errors
 
     def handle_cmd_preflight_storage(self, cmd) -> int:

@@ -17,6 +17,7 @@ import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -209,17 +210,45 @@ def join_columns(sim_rows: list[tuple], fcu_rows: list[tuple]) -> dict[str, np.n
     return {name: cols[name] for name in COLUMNS}
 
 
+class _SimStep:
+    """The sim's truth log as a logger of the in-process loop: ``step(sim, now_us)``."""
+
+    def __init__(self, truth_log) -> None:
+        self.truth_log = truth_log
+
+    def step(self, sim, now_us: int) -> None:
+        self.truth_log.step(sim)
+
+    def close(self) -> None:
+        self.truth_log.close()
+
+
+def _ulogs(out: Path, config: FlightConfig, link, home, sim) -> tuple:
+    """The fcu's flight log (told of the link's texts and parameter changes) and the sim's
+    truth log, as the two processes of a lockstep run write them."""
+    from fcu.logger import FlightLogger
+    from sim.truth_log import TruthLog
+
+    flight_log = FlightLogger(out / "fcu.ulg", config, link.params.values(), home=home or link.home)
+    link.text_listeners.append(flight_log.statustext)
+    link.params.listeners.append(flight_log.param_changed)
+    return flight_log, _SimStep(TruthLog(out / "sim.ulg"))
+
+
 def run_ground_inproc(scenario: Scenario, steps, *, config: FlightConfig | None = None,
                       quantise: bool = True, stop_when_landed: bool = True,
                       home: tuple[float, float, float] | None = None, log=None,
-                      rows_out: Callable[[list[tuple], list[tuple]], None] | None = None) -> tuple[RunResult, object]:
+                      rows_out: Callable[[list[tuple], list[tuple]], None] | None = None,
+                      ulog_dir: Path | None = None) -> tuple[RunResult, object]:
     """Fly a ground scenario (``[reference] kind = "ground"``) in one process: the vehicle's
     ground link and Commander driven by a scripted ground station (fcu.script) on sim time,
     no sockets. The same script given to `quadsitl fcu --script` in lockstep flies the same
     trajectory (quantise=True rounds to float32 as the wire does). Stops at the scenario's
     duration, or once landed and disarmed after the script is done. Returns the run (its
     ``extra["estimator_status"]``: the estimator's status at the end, on sensors) and the
-    station's FlightRecord (reached items, results, texts, m_hat, landed time)."""
+    station's FlightRecord (reached items, results, texts, m_hat, landed time). ``ulog_dir``:
+    the flight's ULogs there as the processes write them (fcu.ulg, sim.ulg; joined as
+    vehicle.ulg by the caller)."""
     from contract.codec import Codec
     from fcu.links.ground import DEFAULT_HOME, VehicleLink
     from fcu.script import ADDR, ScriptedGround
@@ -238,11 +267,21 @@ def run_ground_inproc(scenario: Scenario, steps, *, config: FlightConfig | None 
                        log=log)
     ground = ScriptedGround(steps, log=log)
     autopilot = Autopilot(core, commander=commander, estimator=_estimator(scenario))
-    run = _fly(sim, autopilot, config, scenario.name,
-               quantise=quantise, home=home,
-               before=lambda now_us: ground.before_step(link, now_us),
-               after=lambda now_us: ground.observe(link.poll(now_us), now_us),
-               stop=lambda: stop_when_landed and ground.done and ground.record.landed_disarmed_s is not None,
-               rows_out=rows_out)
+    logs = _ulogs(Path(ulog_dir), config, link, home, sim) if ulog_dir is not None else ()
+
+    def after(now_us: int) -> None:
+        ground.observe(link.poll(now_us), now_us)
+        for lg in logs:
+            lg.step(autopilot if lg is logs[0] else sim, now_us)
+
+    try:
+        run = _fly(sim, autopilot, config, scenario.name,
+                   quantise=quantise, home=home,
+                   before=lambda now_us: ground.before_step(link, now_us), after=after,
+                   stop=lambda: stop_when_landed and ground.done and ground.record.landed_disarmed_s is not None,
+                   rows_out=rows_out)
+    finally:
+        for lg in logs:
+            lg.close()
     run.extra["estimator_status"] = autopilot.estimator_status()  # on sensors; None on the truth
     return run, ground.record

@@ -2,7 +2,8 @@
 
 The same demo.toml and demo.plan as `quadsitl demo`, flown by a scripted ground station
 (sim/scenarios/demo_script.toml: upload, arm, start) through the vehicle's ground-link
-protocol and the one vehicle tick; the same summary, summary.json, flight.csv and figures.
+protocol and the one vehicle tick; the same summary, summary.json, flight.csv, vehicle.ulg
+(fcu.ulg and sim.ulg joined, as the processes of a lockstep demo write them) and figures.
 Deterministic: run it twice, get the same numbers; run the script with `quadsitl fcu
 --script` in lockstep, get the same trajectory.
 """
@@ -150,7 +151,7 @@ def run_demo_inprocess(out: Path, *, scenario_path: str | None = None, script_pa
     child = StreamedFlight.start(out, plots)
     try:
         run, record = run_ground_inproc(scenario, steps, log=texts.append,
-                                        rows_out=child.rows if child is not None else None)
+                                        rows_out=child.rows if child is not None else None, ulog_dir=out)
     except BaseException:
         if child is not None:
             child.kill()
@@ -177,7 +178,10 @@ def run_demo_inprocess(out: Path, *, scenario_path: str | None = None, script_pa
     elif (code := child.wait()) != 0:
         print(f"demo: writing flight.csv or the figures failed (exit {code})", file=sys.stderr)
         return 1
-    print(f"demo: wrote {out}: summary.json, flight.csv{', *.png' if plots else ''}")
+    from gcs_tools.analysis.ulog_convert import join_ulogs
+
+    join_ulogs(out, [""], "demo")
+    print(f"demo: wrote {out}: summary.json, flight.csv, vehicle.ulg{', *.png' if plots else ''}")
     ok = (not refused and run.diverged_at_s is None and demo_ok(summary, not scenario.sensors.truth)
           and summary["landed_disarmed_s"] is not None)
     return 0 if ok else 1

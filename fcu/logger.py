@@ -110,11 +110,15 @@ class FlightLogger:
     """
 
     def __init__(self, path, config, params: dict | None = None, *, sysid: int = 1, dialect: str = "px4",
-                 home: tuple[float, float, float] | None = None, stats=None, rate_hz: float = DEFAULT_RATE_HZ) -> None:
+                 home: tuple[float, float, float] | None = None, stats=None, rate_hz: float = DEFAULT_RATE_HZ,
+                 rotate_bytes: int | None = None) -> None:
         from fcu.core.px4_cascade import Px4Airframe
 
         if not (rate_hz >= 0.0 and math.isfinite(rate_hz)):
             raise ValueError(f"the log rate must be >= 0 Hz (0: every control period), got {rate_hz!r}")
+        if rotate_bytes is not None and rotate_bytes <= 0:
+            raise ValueError(f"rotate_bytes must be positive, got {rotate_bytes}")
+        self.rotate_bytes = rotate_bytes  # a new segment past this size (None: never)
         self.path, self.sysid, self.dialect, self.stats = str(path), sysid, dialect, stats
         # the per-period topics every interval_us of sim time (0: every period)
         self.interval_us = round(1e6 / rate_hz) if rate_hz > 0 else 0
@@ -150,7 +154,8 @@ class FlightLogger:
         self.log.close()
 
     def reset(self) -> None:
-        """A sim restart: this file becomes the next segment beside it, NAME starts again."""
+        """A sim restart (or a rotation): this file becomes the next segment beside it, NAME
+        starts again with its definitions and the parameters as they are now."""
         self.log.close()
         self.segments += 1
         keep_segment(self.path)
@@ -210,6 +215,8 @@ class FlightLogger:
             self._stats_at = t
             s = self.stats()
             p["quadsitl_lockstep"](t, s.steps, s.duplicates, s.stale, s.rejected, s.restarts)
+        if self.rotate_bytes is not None and self.log.bytes_written >= self.rotate_bytes:
+            self.reset()
 
     def _vehicle_status(self, autopilot, t: int) -> None:
         c = autopilot.commander

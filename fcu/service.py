@@ -134,6 +134,7 @@ class ServiceOptions:
     estimator: object = None  # fcu.estimator.EstimatorConfig ([fcu.estimator]); None: its defaults
     ulog_path: str | None = None  # the flight log as ULog, streamed as it flies (fcu.logger); None: none
     ulog_rate_hz: float = 100.0  # its per-period topics' rate of sim time (0: every period)
+    ulog_rotate_mb: float | None = None  # a new ULog segment past this size (None: never)
 
 
 class GroundProtocol(DatagramShell, asyncio.DatagramProtocol):
@@ -195,7 +196,8 @@ def _flight_logger(opts: ServiceOptions, core: FlightCore, ground, stats):
     params = (ground.params.values() if ground is not None
               else {s.id: value_of(core.config, s) for s in PARAMS if s.owner == "flight"})
     flight_log = FlightLogger(opts.ulog_path, core.config, params, sysid=opts.sysid, dialect=opts.autopilot,
-                              home=opts.home, stats=stats, rate_hz=opts.ulog_rate_hz)
+                              home=opts.home, stats=stats, rate_hz=opts.ulog_rate_hz,
+                              rotate_bytes=round(opts.ulog_rotate_mb * 1e6) if opts.ulog_rotate_mb else None)
     if ground is not None:
         ground.text_listeners.append(flight_log.statustext)
         ground.params.listeners.append(flight_log.param_changed)

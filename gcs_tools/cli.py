@@ -25,6 +25,17 @@ def _log_rate_hz(text: str) -> float:
     return v
 
 
+def _megabytes(text: str) -> float:
+    """--log-rotate-mb, --ulog-rotate-mb: a size > 0, refused by argparse otherwise."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (v > 0.0 and v < float("inf")):
+        raise argparse.ArgumentTypeError(f"a size > 0 MB, got {text!r}")
+    return v
+
+
 def _paper(sub) -> None:
     p = sub.add_parser("paper", help="reproduce the paper's Section 4 comparison in one process")
     p.add_argument("--preset", choices=PRESETS, default=None,
@@ -96,9 +107,12 @@ def _sim(sub) -> None:
     p.add_argument("--ulog-rate-hz", type=_log_rate_hz, default=100.0, metavar="HZ",
                    help="--ulog: the truth at this rate of sim time, on the fcu log's grid; 0 = every step "
                         "(default: %(default)s)")
+    p.add_argument("--ulog-rotate-mb", type=_megabytes, default=None, metavar="MB",
+                   help="--ulog: past this size the file is closed as NAME.segN.ulg and NAME.ulg starts "
+                        "again, a whole ULog each (default: never)")
     p.add_argument("--log", help="write the state and truth per period to this CSV, streamed as it runs "
                                  "(default: none)")
-    p.add_argument("--log-rotate-mb", type=float, default=None, metavar="MB",
+    p.add_argument("--log-rotate-mb", type=_megabytes, default=None, metavar="MB",
                    help="--log: past this size the file is closed as NAME.segN.csv and NAME.csv starts "
                         "again (default: never)")
     p.add_argument("--stats-json", metavar="FILE",
@@ -156,7 +170,7 @@ def _fcu(sub) -> None:
                         "set PX4's modes) or generic (MAV_AUTOPILOT_GENERIC) (default: %(default)s)")
     p.add_argument("--log", help="write the fcu's per-period log to this CSV, streamed as it flies; a sim "
                                  "restart closes the flight before it as NAME.segN.csv (default: none)")
-    p.add_argument("--log-rotate-mb", type=float, default=None, metavar="MB",
+    p.add_argument("--log-rotate-mb", type=_megabytes, default=None, metavar="MB",
                    help="--log: past this size the file is closed as NAME.segN.csv and NAME.csv starts "
                         "again (default: never)")
     p.add_argument("--ulog", metavar="FILE",
@@ -167,6 +181,9 @@ def _fcu(sub) -> None:
                    help="--ulog: the per-period topics at this rate of sim time (PX4's logger logs most at "
                         "10-50 Hz); fixes, status changes and messages whenever they happen; 0 = every "
                         "control period (default: %(default)s)")
+    p.add_argument("--ulog-rotate-mb", type=_megabytes, default=None, metavar="MB",
+                   help="--ulog: past this size the file is closed as NAME.segN.ulg and NAME.ulg starts "
+                        "again, a whole ULog each with the parameters as they are (default: never)")
     p.add_argument("--stats-json", metavar="FILE",
                    help="write the stop statistics (steps, duplicates, stale, ..., ground) to this JSON "
                         "file at exit (default: none)")

@@ -387,7 +387,9 @@ def run_sim_process(args) -> int:
     if getattr(args, "ulog", None):
         from sim.truth_log import TruthLog
 
-        truth_log = TruthLog(args.ulog, args.sysid, getattr(args, "ulog_rate_hz", 100.0))
+        mb = getattr(args, "ulog_rotate_mb", None)
+        truth_log = TruthLog(args.ulog, args.sysid, getattr(args, "ulog_rate_hz", 100.0),
+                             rotate_bytes=round(mb * 1e6) if mb else None)
     rotate_mb = getattr(args, "log_rotate_mb", None)
     rows = (RowLog(args.log, SIM_COLUMNS, rotate_bytes=round(rotate_mb * 1e6) if rotate_mb else None)
             if args.log else None)

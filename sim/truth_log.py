@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import uuid
 
+from contract.csvlog import keep_segment
 from contract.frames import euler_zup_to_ned, flip_yz, quat_from_euler
 from contract.ulog import ULogWriter, write_info
 from sim.simulation import SIM_COLUMNS
@@ -44,18 +45,24 @@ _FZ = _C["dist_force_z_n"]
 class TruthLog:
     """A sim monitor (``step(sim)`` after each step) writing the truth to ``path``."""
 
-    def __init__(self, path, sysid: int = 1, rate_hz: float = 100.0) -> None:
+    def __init__(self, path, sysid: int = 1, rate_hz: float = 100.0, rotate_bytes: int | None = None) -> None:
         if not (rate_hz >= 0.0 and math.isfinite(rate_hz)):
             raise ValueError(f"the log rate must be >= 0 Hz (0: every step), got {rate_hz!r}")
-        self.path = str(path)
+        if rotate_bytes is not None and rotate_bytes <= 0:
+            raise ValueError(f"rotate_bytes must be positive, got {rotate_bytes}")
+        self.path, self.sysid, self.rotate_bytes = str(path), sysid, rotate_bytes
+        self.segments = 0
         # on the fcu's grid (fcu.logger): every interval_us of sim time from 0 (0: every step)
         self.interval_us = round(1e6 / rate_hz) if rate_hz > 0 else 0
         self._due_us = 0
+        self._open()
+
+    def _open(self) -> None:
         self.log = log = ULogWriter(self.path)
         for name, fields in TRUTH_TOPICS.items():
             log.add_format(name, fields)
-        write_info(log, sys_uuid=f"quadsitl-sim-{sysid}-{uuid.uuid4().hex[:12]}",
-                   extra={"quadsitl_source": "sim"})
+        write_info(log, sys_uuid=f"quadsitl-sim-{self.sysid}-{uuid.uuid4().hex[:12]}",
+                   extra={"quadsitl_source": "sim", "quadsitl_segment": self.segments})
         self._p = {name: log.packer(log.subscribe(name)) for name in TRUTH_TOPICS}
 
     def step(self, sim) -> None:
@@ -71,6 +78,11 @@ class TruthLog:
         p["quadsitl_payload_truth"](t, *r[_PAYLOAD])
         p["quadsitl_motors_delivered"](t, *r[_MOTORS])
         p["quadsitl_disturbance"](t, r[_FZ], *flip_yz(r[_GPS_ERR]))
+        if self.rotate_bytes is not None and self.log.bytes_written >= self.rotate_bytes:
+            self.log.close()  # rotation: this file becomes the next segment beside it
+            self.segments += 1
+            keep_segment(self.path)
+            self._open()
 
     def close(self) -> None:
         self.log.close()

@@ -200,7 +200,7 @@ def cmd_fcu(args: argparse.Namespace) -> int:
                           gcs_outputs=outputs, home=_home(args.home), commander=commander,
                           params_path=args.params, link_cfg=link_cfg, signing=signing,
                           stats_json=args.stats_json, script_path=args.script, sim_peer=sim_peer, ulog_path=args.ulog,
-                          ulog_rate_hz=args.ulog_rate_hz,
+                          ulog_rate_hz=args.ulog_rate_hz, ulog_rotate_mb=args.ulog_rotate_mb,
                           autopilot=args.autopilot, estimator=estimator)
     compile_flight_core(config)
     return asyncio.run(run_service(FlightCore(config), reference, opts))

@@ -197,3 +197,42 @@ def test_the_ground_links_parameter_changes_and_texts_reach_the_log(tmp_path):
                        ("QS_POS_KP_X", pytest.approx(start, rel=1e-6))]
     texts = [m.message for m in log.logged_messages]
     assert any("out of range" in t for t in texts) and "parameters reset to the start-up values" in texts
+
+
+def test_rotation_closes_whole_ulogs_beside_the_log(tmp_path):
+    """--ulog-rotate-mb: past the size each side's file is closed as NAME.segN.ulg, a whole
+    ULog (definitions, parameters), and NAME.ulg starts again; nothing is lost."""
+    sc = loads_scenario(scenario_variant("practical", duration_s=0.5, **{"metrics.fitness_window_s": [0.0, 0.5]}),
+                        "practical")
+    config, reference = scenario_config(sc)
+    sim = Simulation(sc, config.inner_period_us)
+    ap = Autopilot(FlightCore(config), reference)
+    fcu_log = FlightLogger(tmp_path / "fcu.ulg", config, {"QS_THR_KA": 1000.0}, rate_hz=0.0, rotate_bytes=60_000)
+    sim_log = TruthLog(tmp_path / "sim.ulg", rate_hz=0.0, rotate_bytes=40_000)
+
+    def after(t_us):
+        fcu_log.step(ap, t_us)
+        sim_log.step(sim)
+
+    res = _fly(sim, ap, config, sc.name, quantise=False, record=False, after=after)
+    fcu_log.close()
+    sim_log.close()
+    for name, logger, topic in (("fcu", fcu_log, "vehicle_local_position"),
+                                ("sim", sim_log, "vehicle_local_position_groundtruth")):
+        assert logger.segments >= 2
+        files = [tmp_path / f"{name}.seg{k}.ulg" for k in range(1, logger.segments + 1)] + [tmp_path / f"{name}.ulg"]
+        stamps = []
+        for f in files:
+            log = ULog(str(f))
+            assert log.msg_info_dict["quadsitl_segment"] == files.index(f)
+            if name == "fcu":
+                assert log.initial_parameters["QS_THR_KA"] == pytest.approx(1000.0)
+            stamps.append(log.get_dataset(topic).data["timestamp"].astype(np.int64))
+        joined = np.concatenate(stamps)
+        assert len(joined) == res.steps + 1 and np.all(np.diff(joined) > 0)
+    # a size that is not one is refused before anything starts
+    for argv in (["fcu", "--ulog", "x.ulg", "--ulog-rotate-mb", "0"], ["sim", "--ulog-rotate-mb", "-1"],
+                 ["fcu", "--ulog-rate-hz", "nan"]):
+        with pytest.raises(SystemExit) as exc:
+            main(argv)
+        assert exc.value.code == 2

@@ -7,7 +7,6 @@ QGroundControl's connect sequence answered request by request. In process, no so
 
 from __future__ import annotations
 
-import math
 import struct
 
 import pytest
@@ -263,6 +262,10 @@ def test_a_mission_reads_mission_at_its_land_item_and_after_its_end():
 
 
 # -- 3. PROTOCOL_VERSION -----------------------------------------------------------------
+def _msg_ids(raw_frames) -> list[int]:
+    return [int.from_bytes(b[7:10], "little") for b in raw_frames if b[0] == MAGIC_V2]
+
+
 def _protocol_version(raw_frames) -> tuple | None:
     for b in raw_frames:
         if b[0] == MAGIC_V2 and int.from_bytes(b[7:10], "little") == MSG_ID_PROTOCOL_VERSION:
@@ -362,14 +365,14 @@ def test_no_fence_is_healthy_not_present():
 # -- 7. QGroundControl's connect sequence ------------------------------------------------
 # InitialConnectStateMachine: AUTOPILOT_VERSION, PROTOCOL_VERSION, ComponentInformationManager
 # (COMPONENT_METADATA, then COMPONENT_INFORMATION), StandardModes (AVAILABLE_MODES), then
-# parameters, mission, fence and rally (COMPONENT_METADATA 397, COMPONENT_INFORMATION 395, AVAILABLE_MODES 435 by number:
+# parameters, mission, fence and rally (COMPONENT_METADATA 397, COMPONENT_INFORMATION 395 answered, AVAILABLE_MODES 435 by number:
 # pymavlink 2.4 does not define them); older QGC: REQUEST_AUTOPILOT_CAPABILITIES,
 # REQUEST_PROTOCOL_VERSION, GET_HOME_POSITION; a camera probe; MAVLink FTP for the params file.
 QGC_REQUESTS = [
     ("request_message", M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, "AUTOPILOT_VERSION"),
     ("request_message", MSG_ID_PROTOCOL_VERSION, None),
-    ("request_message", 397, None),
-    ("request_message", 395, None),
+    ("request_message", 397, 397),  # answered by id: pymavlink 2.4 decodes neither
+    ("request_message", 395, 395),
     ("request_message", 435, None),
     ("request_message", M.MAVLINK_MSG_ID_HOME_POSITION, "HOME_POSITION"),
     ("command", M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, "AUTOPILOT_VERSION"),
@@ -390,6 +393,8 @@ def test_qgc_connect_sequence_is_answered_within_the_same_poll():
         assert result in (M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_UNSUPPORTED, M.MAV_RESULT_DENIED), (kind, value)
         if value == MSG_ID_PROTOCOL_VERSION or value == M.MAV_CMD_REQUEST_PROTOCOL_VERSION:
             assert result == M.MAV_RESULT_ACCEPTED and _protocol_version(gcs.raw) is not None
+        elif isinstance(reply, int):  # the component metadata's pointer (fcu.links.ground.component_metadata)
+            assert result == M.MAV_RESULT_ACCEPTED and reply in _msg_ids(gcs.raw), (kind, value)
         elif reply is not None:
             assert result == M.MAV_RESULT_ACCEPTED and any(m.get_type() == reply for m in msgs), (kind, value)
         else:
@@ -399,8 +404,11 @@ def test_qgc_connect_sequence_is_answered_within_the_same_poll():
     for mtype in (M.MAV_MISSION_TYPE_MISSION, M.MAV_MISSION_TYPE_FENCE, M.MAV_MISSION_TYPE_RALLY):
         msgs = gcs.send(M.MAVLink_mission_request_list_message(1, 1, mtype))
         assert [m.mission_type for m in msgs if m.get_type() == "MISSION_COUNT"] == [mtype]
-    ftp_open = bytes([0, 0, 0, 4]) + bytes(251 - 4)  # OpenFileRO of "@PARAM/param.pck"
+    # QGC's ArduPilot path and MAVProxy ask for the parameters as a file: NAK FileNotFound at
+    # once (QGC then falls back to PARAM_REQUEST_LIST on "File Not Found" without a retry)
+    path = b"@PARAM/param.pck"
+    ftp_open = (bytes([0, 0, 0, 4, len(path)]) + bytes(7) + path).ljust(251, b"\0")  # OpenFileRO
     msgs = gcs.send(M.MAVLink_file_transfer_protocol_message(0, 1, 1, list(ftp_open)))
     (ftp,) = [m for m in msgs if m.get_type() == "FILE_TRANSFER_PROTOCOL"]
-    assert ftp.payload[3] == 129  # NAK
-    assert not math.isnan(ftp.payload[0])
+    assert (ftp.payload[3], ftp.payload[4], ftp.payload[12]) == (129, 1, 10)  # NAK, FileNotFound
+    assert ftp.payload[0] | ftp.payload[1] << 8 == 1  # the request's seq + 1

@@ -5,7 +5,7 @@
 - ``commands``: COMMAND_LONG / COMMAND_INT, the ack cache, the Commander's commands
 - ``mission``: the mission transfer, bound to its partner
 - ``params``: the parameter protocol and PREFLIGHT_STORAGE through an injected store
-- ``ftp``: MAVLink FTP refused at once
+- ``ftp``: a read-only MAVLink FTP server; ``component_metadata``: the parameters' metadata it serves
 - ``monitor``: pinned estimates, cannot-carry, rejected-packet STATUSTEXT
 - ``offboard``: SET_POSITION_TARGET_LOCAL_NED
 """

@@ -3,7 +3,7 @@
 ``GroundLink`` decodes, applies the signing gate, keeps the peers, dispatches each message
 ``handle_<msg_lower>(msg, addr)`` to the protocol object that registered it, and queues what
 goes to every destination. The protocols are composed, one per module (PX4's mavlink_*):
-telemetry streams, commands, parameters, FTP refusal, the health monitor; a ``VehicleLink``
+telemetry streams, commands, parameters, metadata over FTP, the health monitor; a ``VehicleLink``
 adds the Commander's commands, the mission protocol and offboard setpoints.
 
 ``datagram_received(data, addr, now_us)`` and ``poll(now_us)`` return (bytes, addr) pairs to
@@ -18,6 +18,11 @@ from contract.codec import mavlink
 from contract.frames import FlatEarth
 from contract.sensors import PX4_HOME
 from fcu.links.ground.commands import CommandProtocol, VehicleCommands
+from fcu.links.ground.component_metadata import (
+    MSG_ID_COMPONENT_INFORMATION,
+    MSG_ID_COMPONENT_METADATA,
+    ComponentMetadata,
+)
 from fcu.links.ground.ftp import FtpProtocol
 from fcu.links.ground.health_monitor import HealthMonitor, LinkConfig
 from fcu.links.ground.mavlink_mission import GlobalFrames, MissionProtocol
@@ -165,7 +170,10 @@ class GroundLink:
             specs = (*specs, *VEHICLE_PARAMS)
         self.params = ParamProtocol(self, self.core, specs, owners, param_store)
         self.monitor = HealthMonitor(self, self.core)
-        protocols = [self, self.commands, self.params, FtpProtocol(self)]
+        self.metadata = ComponentMetadata(self, self.params)  # the parameters' metadata, served over FTP
+        self.streams.provide(MSG_ID_COMPONENT_METADATA, self.metadata.encode_component_metadata)
+        self.streams.provide(MSG_ID_COMPONENT_INFORMATION, self.metadata.encode_component_information)
+        protocols = [self, self.commands, self.params, FtpProtocol(self, self.metadata.files)]
         self.commands.register(self.streams)
         self.commands.register(self.params)
         self.mission = self.offboard = None

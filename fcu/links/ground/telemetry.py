@@ -216,6 +216,11 @@ class Streams:
         self.period_us = dict(self.default_period_us)
         self.next_us = {name: 0 for name in rates_hz}
         self.due_at_us = 0  # no stream is due before this (the poll runs every period)
+        self.one_shots: dict[int, object] = {}  # message id -> () -> packets, for REQUEST_MESSAGE (provide)
+
+    def provide(self, msg_id: int, encode) -> None:
+        """REQUEST_MESSAGE of ``msg_id`` is answered with ``encode()`` (packed messages)."""
+        self.one_shots[msg_id] = encode
 
     def due(self, now_us: int) -> list[bytes]:
         """Every stream whose time has come, each at most once; the next one on the grid of
@@ -263,6 +268,10 @@ class Streams:
     def handle_cmd_request_message(self, cmd) -> int:
         if not math.isfinite(cmd.params[0]):
             return M.MAV_RESULT_DENIED
+        provider = self.one_shots.get(int(cmd.params[0]))
+        if provider is not None:
+            self.link.send_later(provider())
+            return M.MAV_RESULT_ACCEPTED
         name = STREAM_IDS.get(int(cmd.params[0]))
         if name is None or (name in VEHICLE_RATES_HZ and self.telemetry.commander is None):
             return M.MAV_RESULT_UNSUPPORTED  # no such message here (MISSION_CURRENT without a vehicle)

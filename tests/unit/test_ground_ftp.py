@@ -138,6 +138,16 @@ def test_component_information_points_to_the_same_file():
     assert general_crc == mavlink_crc32(link.metadata.files[GENERAL_PATH])
 
 
+def test_autopilot_version_offers_ftp():
+    # the spec's discovery bit; QGC's metadata download, MAVProxy's and MAVSDK's clients do
+    # not gate on it (QGC tries @PARAM/param.pck for ArduPilot firmware only, whatever the bit)
+    link, _ = _log_link(False)
+    (version,) = [m for m in Peer(link).send(M.MAVLink_command_long_message(
+        1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0))
+        if m.get_type() == "AUTOPILOT_VERSION"]
+    assert version.capabilities & M.MAV_PROTOCOL_CAPABILITY_FTP
+
+
 def test_mavlink_crc32_is_the_unreflected_zlib_crc():
     # PX4's crc32part / ArduPilot's crc_crc32: zlib's CRC-32 without the two inversions
     data = bytes(range(256)) * 3

@@ -90,8 +90,9 @@ def test_mavproxy_params_waypoints_modes_mission_rtl_land(tmp_path, procs):
 
         # GIVEN a vehicle on the ground, disarmed: its mode by PX4 name (AUTO.LOITER)
         wait(r"Mode LOITER", 0, 15.0)
-        got = do("param fetch", r"Received (\d+) parameters", 30.0)
+        got = do("param fetch", r"Received (\d+) parameters( \(ftp\))?", 30.0)
         assert int(got.group(1)) == len(PARAMS) + len(LINK_PARAMS) + len(VEHICLE_PARAMS)
+        assert got.group(2), got.group(0)  # as one file over MAVLink FTP, @PARAM/param.pck
         mp.send("param set QS_TILT_MAX 30")
         shown = []
         for _ in range(10):  # ask the vehicle (MAVProxy's cache can lag a set: it retries)

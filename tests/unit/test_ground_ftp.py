@@ -290,7 +290,8 @@ def test_list_directory_and_crc():
 
 
 @pytest.mark.parametrize("payload, error", [
-    (request(0, OPEN_RO, size=16, data=b"@PARAM/param.pck"), ERR_FILE_NOT_FOUND),  # ArduPilot's, MAVProxy asks
+    (request(0, OPEN_RO, size=15, data=b"/fs/microsd/log"), ERR_FILE_NOT_FOUND),  # PX4's, not here
+    (request(0, OPEN_RO, size=11, data=b"/@PARAM/x.y"), ERR_FILE_NOT_FOUND),
     (request(0, OPEN_RO, size=0), ERR_FILE_NOT_FOUND),  # no path
     (request(0, OPEN_RO, size=4, data=b"\xff\xfe/x"), ERR_FILE_NOT_FOUND),  # not UTF-8
     (request(0, OPEN_RO, size=240, data=b"a" * 239), ERR_INVALID_DATA_SIZE),  # size beyond the payload
@@ -300,7 +301,7 @@ def test_list_directory_and_crc():
     (request(0, CREATE, size=6, data=b"/x.txt"), ERR_FILE_PROTECTED),
     (request(0, WRITE, size=3, data=b"abc"), ERR_FILE_PROTECTED),
     (request(0, REMOVE, size=len(A), data=A.encode()), ERR_FILE_PROTECTED),
-], ids=["param.pck", "empty", "utf8", "size-open", "size-read", "unknown", "list-time", "create", "write",
+], ids=["px4-log", "param-dir", "empty", "utf8", "size-open", "size-read", "unknown", "list-time", "create", "write",
         "remove"])
 def test_malformed_and_refused_requests_get_a_nak_and_a_log_line(payload, error):
     link, log = _log_link(True)
@@ -328,3 +329,49 @@ def test_an_ftp_request_for_another_system_is_not_answered():
     before = link.stats.rejected
     assert Peer(link).ftp(request(0, OPEN_RO, size=len(GENERAL_PATH), data=GENERAL_PATH.encode()), target=(7, 1)) == []
     assert link.stats.rejected == before + 1
+
+
+# -- @PARAM/param.pck (fcu.links.ground.param_pack) ------------------------------------------
+@pytest.mark.parametrize("query, with_defaults", [("?withdefaults=1", True), ("", False)],
+                         ids=["mavproxy", "qgc-ardupilot"])
+def test_the_parameters_as_arduPilots_packed_file_read_back_by_mavproxy(query, with_defaults):
+    param_ftp = pytest.importorskip("MAVProxy.modules.lib.param_ftp")
+    # GIVEN a vehicle whose QS_TILT_MAX was set after start-up
+    link, _ = _log_link(True)
+    gcs = Peer(link)
+    gcs.send(M.MAVLink_param_set_message(1, 1, b"QS_TILT_MAX", 30.0, M.MAV_PARAM_TYPE_REAL32))
+    # WHEN MAVProxy's param module (QGC's for ArduPilot, without defaults) downloads the file
+    d = gcs.download("@PARAM/param.pck" + query)
+    # THEN it decodes to every parameter's value now, in index order, and the start-up defaults
+    pdata = param_ftp.ftp_param_decode(d.data)
+    specs = link.params.specs
+    assert [n.decode() for n, _, _ in pdata.params] == [s.id for s in specs]
+    values = {n.decode(): v for n, v, _ in pdata.params}
+    assert all(t == 4 for _, _, t in pdata.params)  # float
+    for spec in specs:
+        now = link.params.value(spec)
+        assert values[spec.id] == pytest.approx(now, rel=1e-7, nan_ok=True), spec.id
+    assert values["QS_TILT_MAX"] == 30.0
+    if with_defaults:
+        defaults = {n.decode(): v for n, v, _ in pdata.defaults}
+        assert defaults["QS_TILT_MAX"] == pytest.approx(35.0) and defaults["QS_RATE_K_R"] == values["QS_RATE_K_R"]
+    else:
+        assert pdata.defaults is None
+
+
+def test_a_packed_file_is_one_snapshot_per_session():
+    # GIVEN the packed file opened WHEN a parameter is set before it is read THEN the read is
+    # the file as it was opened; a new open has the new value
+    link, _ = _log_link(False)
+    gcs = Peer(link)
+    make = link.metadata.files["/@PARAM/param.pck"]
+    before = make("")
+    (opened,) = gcs.ftp(request(0, OPEN_RO, size=17, data=b"/@PARAM/param.pck"))
+    assert struct.unpack("<I", reply_fields(opened)["data"])[0] == len(before)
+    gcs.send(M.MAVLink_param_set_message(1, 1, b"QS_TILT_MAX", 30.0, M.MAV_PARAM_TYPE_REAL32))
+    data = b"".join(reply_fields(r)["data"] for r in gcs.ftp(request(2, BURST, size=239))
+                    if reply_fields(r)["opcode"] == ACK)
+    assert data == before and make("") != before
+    # not listed, as ArduPilot's @PARAM is not
+    (listing,) = gcs.ftp(request(4, LIST, size=1, data=b"/"))
+    assert b"@PARAM" not in reply_fields(listing)["data"]

@@ -404,9 +404,9 @@ def test_qgc_connect_sequence_is_answered_within_the_same_poll():
     for mtype in (M.MAV_MISSION_TYPE_MISSION, M.MAV_MISSION_TYPE_FENCE, M.MAV_MISSION_TYPE_RALLY):
         msgs = gcs.send(M.MAVLink_mission_request_list_message(1, 1, mtype))
         assert [m.mission_type for m in msgs if m.get_type() == "MISSION_COUNT"] == [mtype]
-    # QGC's ArduPilot path and MAVProxy ask for the parameters as a file: NAK FileNotFound at
-    # once (QGC then falls back to PARAM_REQUEST_LIST on "File Not Found" without a retry)
-    path = b"@PARAM/param.pck"
+    # a file that is not there (PX4's log directory): NAK FileNotFound at once (QGC gives up
+    # on "File Not Found" without a retry; tests/unit/test_ground_ftp.py has the rest)
+    path = b"/fs/microsd/log"
     ftp_open = (bytes([0, 0, 0, 4, len(path)]) + bytes(7) + path).ljust(251, b"\0")  # OpenFileRO
     msgs = gcs.send(M.MAVLink_file_transfer_protocol_message(0, 1, 1, list(ftp_open)))
     (ftp,) = [m for m in msgs if m.get_type() == "FILE_TRANSFER_PROTOCOL"]

@@ -37,6 +37,7 @@ import math
 import struct
 
 from contract.codec import mavlink
+from fcu.links.ground import param_pack
 from fcu.param_docs import DOCS
 from fcu.params import ParamSpec, range_of, value_of
 
@@ -216,7 +217,8 @@ class ComponentMetadata:
 
     ``link``: the ground link (its clock, for time_boot_ms); ``params``: its ParamProtocol
     (the specs it serves and the owners' configs at start-up). ``files`` is what the FTP
-    server serves: path -> content.
+    server serves: path -> content, the metadata files and the parameters packed as
+    ArduPilot's ``@PARAM/param.pck`` (fcu.links.ground.param_pack: made when opened).
     """
 
     def __init__(self, link, params) -> None:
@@ -224,7 +226,8 @@ class ComponentMetadata:
         configs = params.configs()
         parameters = to_json(parameter_metadata(params.specs, configs))
         general = to_json(general_metadata({COMP_METADATA_TYPE_PARAMETER: (PARAMETER_PATH, parameters)}))
-        self.files: dict[str, bytes] = {GENERAL_PATH: general, PARAMETER_PATH: parameters}
+        self.files: dict = {GENERAL_PATH: general, PARAMETER_PATH: parameters,
+                            param_pack.PATH: param_pack.ParamPackFile(params)}
         self.general_crc = mavlink_crc32(general)
 
     def _time_boot_ms(self) -> int:

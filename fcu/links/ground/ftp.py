@@ -25,10 +25,13 @@ written against, PX4's mavlink_ftp.cpp and QGC's FTPManager.cc):
 - ListDirectory: entries ``F<name>\\t<size>`` / ``D<name>``, NUL-separated, from the entry
   index ``offset``; past the last one NAK EOF; CalcFileCRC32: ACK with MAVLink's CRC-32 of
   the file (component_metadata.mavlink_crc32);
-- NAKs: FileNotFound for a path that is not here (QGC's parameter download over FTP, ArduPilot's
-  ``@PARAM/param.pck``, falls back to PARAM_REQUEST_LIST on "File Not Found" at once, and so
-  does MAVProxy on any NAK), FileProtected for anything that writes, UnknownCommand for any
-  other opcode, InvalidDataSize for a size beyond 239. ACK and NAK opcodes are replies, not
+- a file may be made when it is opened, from the query after ``?`` in its path (ArduPilot's
+  ``@PARAM/param.pck?withdefaults=1``, fcu.links.ground.param_pack): the session keeps what
+  was made, so every read of it sees one snapshot;
+- NAKs: FileNotFound for a path that is not here (a client that looks for a file over FTP,
+  QGC and MAVProxy for the parameters, falls back on it at once: QGC on "File Not Found"
+  without a retry), FileProtected for anything that writes, UnknownCommand for any other
+  opcode, InvalidDataSize for a size beyond 239. ACK and NAK opcodes are replies, not
   requests: ignored (two servers never answer each other).
 """
 
@@ -124,7 +127,9 @@ class _Last:
 
 
 class FtpServer:
-    """A read-only MAVLink FTP server over ``files`` (path -> content), sans I/O.
+    """A read-only MAVLink FTP server over ``files``, sans I/O: path -> content, or -> a
+    callable of the path's query (after ``?``) that makes the content when the file is
+    opened (not listed: ArduPilot's ``@PARAM`` files are not either).
 
     ``handle(payload, client, now_us) -> (replies, errors)``: the reply payloads (251 bytes
     each, in order) and, per NAK that is not a plain EOF, a line saying why (for the log).
@@ -132,8 +137,8 @@ class FtpServer:
     retransmission cache. Nothing here raises on any payload.
     """
 
-    def __init__(self, files: dict[str, bytes]) -> None:
-        self.files = {"/" + p.strip("/"): bytes(d) for p, d in files.items()}
+    def __init__(self, files: dict) -> None:
+        self.files = {"/" + p.strip("/"): d if callable(d) else bytes(d) for p, d in files.items()}
         self.sessions: dict[int, Session] = {}
         self._last: dict[object, _Last] = {}
         self.retransmissions = 0
@@ -145,7 +150,7 @@ class FtpServer:
         prefix = directory.rstrip("/") + "/"
         dirs, files = set(), {}
         for path, data in self.files.items():
-            if not path.startswith(prefix):
+            if not path.startswith(prefix) or callable(data):
                 continue
             head, _, rest = path[len(prefix):].partition("/")
             if rest:
@@ -211,17 +216,26 @@ class FtpServer:
         if op == LIST:
             return [self._list(req)]
         if op == CRC32:
-            path = req.path()
-            if path not in self.files:
+            data = self._content(req.path())
+            if data is None:
                 return [nak(req, ERR_FILE_NOT_FOUND)]
-            return [encode_reply(req, ACK, struct.pack("<I", mavlink_crc32(self.files[path])))]
+            return [encode_reply(req, ACK, struct.pack("<I", mavlink_crc32(data)))]
         if op in WRITES:
             return [nak(req, ERR_FILE_PROTECTED)]
         return [nak(req, ERR_UNKNOWN_COMMAND)]
 
+    def _content(self, path: str | None) -> bytes | None:
+        """The content of ``path`` (a query after ``?`` goes to a made file), None if none."""
+        if path is None:
+            return None
+        name, _, query = path.partition("?")
+        data = self.files.get(name)
+        return data(query) if callable(data) else data
+
     def _open(self, req: Request, now_us: int) -> bytes:
         path = req.path()
-        if path not in self.files:
+        data = self._content(path)
+        if data is None:
             return nak(req, ERR_FILE_NOT_FOUND)
         if len(self.sessions) >= MAX_SESSIONS:
             sid, idle = min(self.sessions.items(), key=lambda kv: kv[1].last_used_us)
@@ -229,7 +243,6 @@ class FtpServer:
                 return nak(req, ERR_NO_SESSIONS)
             del self.sessions[sid]  # abandoned by a client that went away
         sid = req.session if req.session not in self.sessions else min(set(range(256)) - set(self.sessions))
-        data = self.files[path]
         self.sessions[sid] = Session(path, data, now_us)
         reply = encode_reply(req, ACK, struct.pack("<I", len(data)))
         return reply[:2] + bytes([sid]) + reply[3:]

@@ -212,6 +212,17 @@ class ComponentInformationMessage(_UriMessage):
     unpacker = struct.Struct("<III100s100s")
 
 
+def encode_component_metadata(mav, time_boot_ms: int, file_crc: int, uri: str) -> bytes:
+    """COMPONENT_METADATA packed: ``uri`` (at most 99 bytes, NUL-terminated) of the general
+    metadata file and its CRC."""
+    return ComponentMetadataMessage(time_boot_ms & 0xFFFFFFFF, file_crc, uri[:99]).pack(mav)
+
+
+def encode_component_information(mav, time_boot_ms: int, file_crc: int, uri: str) -> bytes:
+    """COMPONENT_INFORMATION packed: the same pointer, no peripherals file."""
+    return ComponentInformationMessage(time_boot_ms & 0xFFFFFFFF, file_crc, uri[:99], 0, "").pack(mav)
+
+
 class ComponentMetadata:
     """The metadata files of one vehicle and the messages that point to them.
 
@@ -230,13 +241,12 @@ class ComponentMetadata:
                             param_pack.PATH: param_pack.ParamPackFile(params)}
         self.general_crc = mavlink_crc32(general)
 
-    def _time_boot_ms(self) -> int:
-        return (self.link.now_us // 1000) & 0xFFFFFFFF
-
     def encode_component_metadata(self) -> list[bytes]:
-        msg = ComponentMetadataMessage(self._time_boot_ms(), self.general_crc, mftp_uri(GENERAL_PATH))
-        return [msg.pack(self.link.codec.mav)]
+        link = self.link
+        return [encode_component_metadata(link.codec.mav, link.now_us // 1000, self.general_crc,
+                                          mftp_uri(GENERAL_PATH))]
 
     def encode_component_information(self) -> list[bytes]:
-        msg = ComponentInformationMessage(self._time_boot_ms(), self.general_crc, mftp_uri(GENERAL_PATH), 0, "")
-        return [msg.pack(self.link.codec.mav)]
+        link = self.link
+        return [encode_component_information(link.codec.mav, link.now_us // 1000, self.general_crc,
+                                             mftp_uri(GENERAL_PATH))]

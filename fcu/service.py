@@ -130,7 +130,7 @@ class ServiceOptions:
     stats_json: str | None = None  # where the stop statistics go as JSON (None: only the stop line)
     script_path: str | None = None  # a scripted ground station on sim time (fcu.script), or None
     sim_peer: tuple[str, int] | None = None  # the sim's own address, if known: ODOMETRY from no other
-    autopilot: str = "px4"  # what the ground link's heartbeat announces: "px4" or "generic"
+    autopilot: str = "px4"  # the ground link's dialect: "px4", "generic" or "ardupilot"
     estimator: object = None  # fcu.estimator.EstimatorConfig ([fcu.estimator]); None: its defaults
 
 

@@ -134,9 +134,11 @@ def _fcu(sub) -> None:
                    help="report the sim lost after this long without a state (s; default: %(default)s)")
     p.add_argument("--sysid", type=int, default=None,
                    help="MAVLink system id, 1-255 (default: --instance + 1)")
-    p.add_argument("--autopilot", choices=["px4", "generic"], default="px4",
-                   help="what the heartbeat announces: px4 (MAV_AUTOPILOT_PX4, so ground stations name and "
-                        "set PX4's modes) or generic (MAV_AUTOPILOT_GENERIC) (default: %(default)s)")
+    p.add_argument("--autopilot", choices=["px4", "generic", "ardupilot"], default="px4",
+                   help="the dialect the ground link speaks: px4 (MAV_AUTOPILOT_PX4, so ground stations name and "
+                        "set PX4's modes), generic (MAV_AUTOPILOT_GENERIC, PX4's modes) or ardupilot "
+                        "(MAV_AUTOPILOT_ARDUPILOTMEGA: ArduCopter's mode numbers, GUIDED, relative take-off, "
+                        "mission item 0 as home, data streams) (default: %(default)s)")
     p.add_argument("--log", help="write the fcu's per-period log to this CSV, streamed as it flies; a sim "
                                  "restart closes the flight before it as NAME.segN.csv (default: none)")
     p.add_argument("--log-rotate-mb", type=float, default=None, metavar="MB",
@@ -216,8 +218,8 @@ def _up(sub) -> None:
     p.add_argument("--vehicles", type=int, default=1, metavar="K",
                    help="bring up K vehicles, instances N..N+K-1, each its own sim and fcu, all sending to "
                         "QGroundControl's 14550 (default: %(default)s)")
-    p.add_argument("--autopilot", choices=["px4", "generic"], default="px4",
-                   help="what each fcu's heartbeat announces (fcu --autopilot) (default: %(default)s)")
+    p.add_argument("--autopilot", choices=["px4", "generic", "ardupilot"], default="px4",
+                   help="the dialect each fcu's ground link speaks (fcu --autopilot) (default: %(default)s)")
     p.add_argument("--gcs", action="append", default=None, metavar="URL",
                    help="every fcu sends telemetry here before anyone talks, udp:HOST:PORT, repeatable "
                         "(default: udp:127.0.0.1:14550 and the vehicle's udp:127.0.0.1:14540+N)")

@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 import struct
 
+from pymavlink.dialects.v20 import ardupilotmega as apm
+
 from contract.codec import mavlink
 from contract.frames import (
     euler_zup_to_ned,
@@ -37,9 +39,12 @@ DEFAULT_RATES_HZ = {
     "NAMED_VALUE_FLOAT": 10.0, "VFR_HUD": 4.0, "ALTITUDE": 1.0,
 }
 VEHICLE_RATES_HZ = {"MISSION_CURRENT": 1.0}
+# what ArduPilot's EXTRA3 stream group adds (ArduCopter/GCS_Mavlink.cpp), sent in its dialect only
+ARDUPILOT_RATES_HZ = {"EKF_STATUS_REPORT": 1.0, "SYSTEM_TIME": 1.0}
 ONE_SHOTS = ("AUTOPILOT_VERSION", "PROTOCOL_VERSION")  # REQUEST_MESSAGE only, no stream
 STATUSTEXT_CHUNK = 50  # bytes of text in one STATUSTEXT
-AUTOPILOTS = {"px4": M.MAV_AUTOPILOT_PX4, "generic": M.MAV_AUTOPILOT_GENERIC}
+AUTOPILOTS = {"px4": M.MAV_AUTOPILOT_PX4, "generic": M.MAV_AUTOPILOT_GENERIC,
+              "ardupilot": M.MAV_AUTOPILOT_ARDUPILOTMEGA}
 # base_mode flags by PX4 main mode, as PX4's get_mavlink_navigation_mode sets them (beside
 # CUSTOM_MODE_ENABLED and SAFETY_ARMED); a multicopter's MANUAL is stabilized
 _MANUAL, _STAB, _GUIDED = (M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED, M.MAV_MODE_FLAG_STABILIZE_ENABLED,
@@ -52,7 +57,8 @@ MAVLINK_VERSION, MAVLINK_MIN_VERSION, MAVLINK_MAX_VERSION = 200, 100, 200  # PRO
 
 
 def autopilot_id(name: str) -> int:
-    """MAV_AUTOPILOT of the heartbeat: "px4" (the default) or "generic"; ValueError else."""
+    """MAV_AUTOPILOT of the heartbeat: "px4" (the default), "generic" or "ardupilot"
+    (MAV_AUTOPILOT_ARDUPILOTMEGA, ArduCopter's dialect: fcu.links.ground.ardupilot); ValueError else."""
     try:
         return AUTOPILOTS[name]
     except (KeyError, TypeError):
@@ -71,7 +77,9 @@ MSG_ID_PROTOCOL_VERSION = 300  # not in pymavlink's v2 dialects (2.4.x), which Q
 
 
 def _msg_id(name: str) -> int:
-    return MSG_ID_PROTOCOL_VERSION if name == "PROTOCOL_VERSION" else getattr(M, f"MAVLINK_MSG_ID_{name}")
+    if name == "PROTOCOL_VERSION":
+        return MSG_ID_PROTOCOL_VERSION
+    return getattr(M, f"MAVLINK_MSG_ID_{name}", None) or getattr(apm, f"MAVLINK_MSG_ID_{name}")
 
 
 class ProtocolVersionMessage(M.MAVLink_message):
@@ -109,7 +117,7 @@ class ProtocolVersionMessage(M.MAVLink_message):
         return self._pack(mav, self.crc_extra, payload, force_mavlink1=force_mavlink1)
 
 
-STREAM_IDS = {_msg_id(n): n for n in (*DEFAULT_RATES_HZ, *VEHICLE_RATES_HZ, *ONE_SHOTS)}
+STREAM_IDS = {_msg_id(n): n for n in (*DEFAULT_RATES_HZ, *VEHICLE_RATES_HZ, *ARDUPILOT_RATES_HZ, *ONE_SHOTS)}
 
 
 # -- pure encoders ------------------------------------------------------------------------
@@ -165,9 +173,35 @@ def encode_altitude(mav, time_usec: int, alt_amsl_m: float, alt_local_m: float, 
     return mav.altitude_encode(time_usec, alt_amsl_m, alt_amsl_m, alt_local_m, alt_rel_m, nan, nan)
 
 
-def encode_autopilot_version(mav, system_id: int):
-    return mav.autopilot_version_encode(CAPABILITIES, 0x00010000, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0,
+def encode_autopilot_version(mav, system_id: int, capabilities: int = CAPABILITIES):
+    return mav.autopilot_version_encode(capabilities, 0x00010000, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0,
                                         system_id)
+
+
+# EKF_STATUS_REPORT flags of a valid estimate (ArduPilot's EKF3 send_status_report sets them
+# from its filter status): attitude, velocity, relative and absolute position, predicted too
+# (ardupilotmega.xml: the message and its flags are not in common.xml, which our codec
+# decodes; the message is packed with our codec's framing like any other)
+EKF_VALID_FLAGS = (apm.EKF_ATTITUDE | apm.EKF_VELOCITY_HORIZ | apm.EKF_VELOCITY_VERT | apm.EKF_POS_HORIZ_REL
+                   | apm.EKF_POS_HORIZ_ABS | apm.EKF_POS_VERT_ABS | apm.EKF_PRED_POS_HORIZ_REL
+                   | apm.EKF_PRED_POS_HORIZ_ABS)
+EKF_ATTITUDE_ONLY = apm.EKF_ATTITUDE | apm.EKF_VELOCITY_VERT | apm.EKF_POS_VERT_ABS | apm.EKF_CONST_POS_MODE
+EKF_UNINITIALIZED = apm.EKF_UNINITIALIZED
+
+
+def encode_ekf_status_report(mav, flags: int, velocity_ratio: float, pos_horiz_ratio: float,
+                             pos_vert_ratio: float):
+    """EKF_STATUS_REPORT: ``flags`` EKF_STATUS_FLAGS; the "variances" are ArduPilot's
+    innovation test ratios (1: at the gate; ground stations warn from 0.5, fail at 0.8);
+    compass and terrain 0 (no magnetometer fusion reported, no terrain)."""
+    return apm.MAVLink_ekf_status_report_message(flags, float(velocity_ratio), float(pos_horiz_ratio),
+                                                 float(pos_vert_ratio), 0.0, 0.0)
+
+
+def encode_system_time(mav, time_unix_usec: int, time_boot_ms: int):
+    """SYSTEM_TIME: UNIX time (0: unknown, as ArduPilot sends it without a GPS time) and the
+    time since boot (here: sim time)."""
+    return mav.system_time_encode(time_unix_usec, time_boot_ms % (1 << 32))
 
 
 def encode_sys_status(mav, present: int, enabled: int, health: int, errors_comm: int):

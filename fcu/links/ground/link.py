@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 from contract.codec import mavlink
 from contract.frames import FlatEarth
 from contract.sensors import PX4_HOME
+from fcu.links.ground import ardupilot
+from fcu.links.ground.apm_modes import CopterModes
 from fcu.links.ground.commands import CommandProtocol, VehicleCommands
 from fcu.links.ground.ftp import FtpProtocol
 from fcu.links.ground.health_monitor import HealthMonitor, LinkConfig
@@ -25,6 +27,8 @@ from fcu.links.ground.mavlink_modes import ModeProtocol
 from fcu.links.ground.mavlink_offboard import OffboardProtocol
 from fcu.links.ground.mavlink_params import FIXED, FixedLimits, ParamProtocol
 from fcu.links.ground.telemetry import (
+    ARDUPILOT_RATES_HZ,
+    CAPABILITIES,
     DEFAULT_RATES_HZ,
     VEHICLE_RATES_HZ,
     Streams,
@@ -114,8 +118,9 @@ class GroundLink:
     signing : fcu.links.signing.Signing: refuse unsigned changes, sign telemetry; or None
     commander : the Commander (fcu.vehicle) of a vehicle flown from the ground, or None
     autopilot : what the heartbeat announces: "px4" (MAV_AUTOPILOT_PX4, the default: the modes
-        are PX4's and every tool reads them so) or "generic" (MAV_AUTOPILOT_GENERIC); ValueError
-        for anything else
+        are PX4's and every tool reads them so), "generic" (MAV_AUTOPILOT_GENERIC, PX4's modes)
+        or "ardupilot" (MAV_AUTOPILOT_ARDUPILOTMEGA: ArduCopter's dialect, fcu.links.ground.
+        ardupilot and apm_modes, over the same vehicle); ValueError for anything else
     """
 
     def __init__(self, core, codec, *, system_id: int = 1, component_id: int = 1, outputs: tuple = (),
@@ -150,10 +155,19 @@ class GroundLink:
             param_store = FileParamStore(params_path)
         self._compose(param_store)
 
+    @property
+    def ardupilot(self) -> bool:
+        """The link speaks ArduCopter's dialect."""
+        return self.autopilot == M.MAV_AUTOPILOT_ARDUPILOTMEGA
+
     def _compose(self, param_store) -> None:
         c = self.commander
-        self.telemetry = Telemetry(self, self.core, self.origin, c, self.autopilot)
-        self.streams = Streams(self, self.telemetry, {**DEFAULT_RATES_HZ, **(VEHICLE_RATES_HZ if c else {})})
+        apm = self.ardupilot
+        self.copter_modes = CopterModes() if apm else None
+        self.telemetry = Telemetry(self, self.core, self.origin, c, self.autopilot, self.copter_modes,
+                                   ardupilot.CAPABILITIES if apm else CAPABILITIES)
+        self.streams = Streams(self, self.telemetry, {**DEFAULT_RATES_HZ, **(VEHICLE_RATES_HZ if c else {}),
+                                                      **(ARDUPILOT_RATES_HZ if apm else {})})
         self.commands = CommandProtocol(self)
         owners = {"flight": (lambda: self.core.config, self.core.apply_config),
                   "link": (lambda: self.link_cfg, lambda cfg: setattr(self, "link_cfg", cfg))}
@@ -171,10 +185,15 @@ class GroundLink:
         self.mission = self.offboard = None
         if c is not None:
             self.frames = GlobalFrames(self.origin, c)
-            self.mission = MissionProtocol(self, c, self.frames)
+            self.mission = MissionProtocol(self, c, self.frames, seq_offset=ardupilot.SEQ_HOME if apm else 0)
             self.offboard = OffboardProtocol(self, c)
-            self.commands.register(VehicleCommands(c, self.frames, self.autopilot))
+            px4 = VehicleCommands(c, self.frames, self.autopilot)
             protocols += [self.mission, self.offboard, ModeProtocol(self, c)]
+            if apm:  # ArduCopter's commands first, its messages registered last: they win
+                copter = ardupilot.CopterCommands(self, c, self.frames, self.copter_modes, px4)
+                self.commands.register(copter)
+                protocols.append(ardupilot.CopterMessages(self, c, self.frames, self.copter_modes, copter))
+            self.commands.register(px4)
         for proto in protocols:
             self.register(proto)
 
@@ -245,6 +264,8 @@ class GroundLink:
             self.streams.restart(now_us)
             self.monitor.due_at_us = 0
         self.now_us = now_us
+        if self.copter_modes is not None and self.commander is not None:  # the vehicle's own mode changes
+            self.copter_modes.observe(self.commander.nav_state, self.commander.armed)
         mission = self.mission
         if (now_us < self.streams.due_at_us and now_us < self.monitor.due_at_us and not self._pending
                 and (mission is None or mission.quiet())):

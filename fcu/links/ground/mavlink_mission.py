@@ -16,11 +16,12 @@ import math
 from dataclasses import dataclass, field
 
 from contract.codec import mavlink
-from contract.frames import pos_ned_to_zup
+from contract.frames import pos_ned_to_zup, pos_zup_to_ned
 from fcu.vehicle import (
     MISSION_COMMANDS,
     NAV_LAND,
     NAV_RETURN_TO_LAUNCH,
+    NAV_TAKEOFF,
     MissionItem,
 )
 from fcu.vehicle.geofence import reachable
@@ -97,10 +98,16 @@ class Transfer:
 
 class MissionProtocol:
     """Upload, download, clear, set current; the vehicle's MISSION_CURRENT and
-    MISSION_ITEM_REACHED events. ``link`` gives the codec, clock, statustext and for_us."""
+    MISSION_ITEM_REACHED events. ``link`` gives the codec, clock, statustext and for_us.
 
-    def __init__(self, link, commander, frames: GlobalFrames) -> None:
+    ``seq_offset`` 1 is ArduPilot's numbering (AP_Mission: item 0 holds home): item 0 of an
+    upload is taken and not flown, a download's item 0 is home (MAV_FRAME_GLOBAL, AMSL), and
+    every sequence number on the wire is the vehicle's item + 1. In that dialect a NAV_TAKEOFF
+    at lat/lon 0 climbs where the vehicle is, as ArduCopter's take-off item does."""
+
+    def __init__(self, link, commander, frames: GlobalFrames, seq_offset: int = 0) -> None:
         self.link, self.commander, self.frames = link, commander, frames
+        self.seq_offset = seq_offset
         self.transfer: Transfer | None = None
 
     @property
@@ -133,7 +140,7 @@ class MissionProtocol:
         if mtype != M.MAV_MISSION_TYPE_MISSION:
             return [self._ack(M.MAV_MISSION_UNSUPPORTED, sysid, compid, mtype)]
         self.transfer = None  # the partner starting again
-        if msg.count == 0:
+        if msg.count <= self.seq_offset:  # nothing (or ArduPilot's home item alone)
             self.commander.mission, self.commander.current = [], 0
             return [self._ack(M.MAV_MISSION_ACCEPTED, sysid, compid)]
         if msg.count > MAX_MISSION_ITEMS:
@@ -162,8 +169,8 @@ class MissionProtocol:
             self.transfer = None
             self.link.statustext(M.MAV_SEVERITY_WARNING, f"mission item {msg.seq} refused; mission unchanged")
             return [self._ack(error, sysid, compid)]
-        t.items.append((msg.seq, msg.frame, msg.command, msg.current, msg.autocontinue, msg.param1,
-                        msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z))
+        t.items.append((msg.seq - self.seq_offset, msg.frame, msg.command, msg.current, msg.autocontinue,
+                        msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z))
         t.last_us, t.retries = self.link.now_us, 0
         if t.next_seq < t.count:
             return [self._request(t)]
@@ -171,8 +178,16 @@ class MissionProtocol:
         self.transfer = None
         return [self._ack(M.MAV_MISSION_ACCEPTED, sysid, compid)]
 
+    def _here_takeoff(self, msg) -> bool:
+        """ArduPilot's take-off item without a position: straight up where the vehicle is."""
+        return self.seq_offset > 0 and msg.command == NAV_TAKEOFF and msg.x == 0 and msg.y == 0
+
     def check_item(self, msg) -> int | None:
         """None if the vehicle can fly the item, else the MAV_MISSION_RESULT refusing it."""
+        if msg.seq < self.seq_offset:
+            return None  # ArduPilot's home item: taken, never flown (home is where it arms)
+        if self._here_takeoff(msg):
+            return None if msg.frame in GLOBAL_FRAMES and math.isfinite(msg.z) else M.MAV_MISSION_INVALID_PARAM7
         if msg.command not in MISSION_COMMANDS:
             return M.MAV_MISSION_UNSUPPORTED
         if msg.command in (*DO_ITEMS, NAV_RETURN_TO_LAUNCH):
@@ -191,12 +206,20 @@ class MissionProtocol:
 
     def _install(self, raw_items: list[tuple]) -> None:
         items = []
-        for raw in raw_items:
+        for raw in raw_items[self.seq_offset:]:
             seq, frame, command, _, _, p1, p2, p3, p4, x, y, z = raw
             pos = self.frames.local_from_item(frame, x, y, z) if frame in GLOBAL_FRAMES and (x or y) else None
+            if pos is None and self.seq_offset and command == NAV_TAKEOFF:
+                pos = self._takeoff_here(frame, z)
             items.append(MissionItem(seq, command, pos, (p1, p2, p3, p4), raw))
         self.commander.mission, self.commander.current = items, 0
         self.link.statustext(M.MAV_SEVERITY_INFO, f"mission of {len(items)} items accepted")
+
+    def _takeoff_here(self, frame: int, z: float):
+        """A position-less take-off item's point: above home at its altitude (the mission
+        mode climbs from where the vehicle is; only the height is flown)."""
+        lat, lon, _ = self.frames.origin.geodetic_from_ned(pos_zup_to_ned(self.commander.home_zup_m))
+        return self.frames.local_from_geodetic(lat, lon, z, GLOBAL_FRAMES[frame])
 
     def quiet(self) -> bool:
         """Nothing for ``poll`` or ``events`` to do: no upload going on, no vehicle event."""
@@ -221,7 +244,7 @@ class MissionProtocol:
         if not self.link.for_us(msg):
             return []
         mtype = getattr(msg, "mission_type", 0)
-        count = len(self.commander.mission) if mtype == M.MAV_MISSION_TYPE_MISSION else 0
+        count = len(self.commander.mission) + self.seq_offset if mtype == M.MAV_MISSION_TYPE_MISSION else 0
         mav = self.link.codec.mav
         return [mav.mission_count_encode(msg.get_srcSystem(), msg.get_srcComponent(), count, mtype).pack(mav)]
 
@@ -229,12 +252,17 @@ class MissionProtocol:
         if not self.link.for_us(msg):
             return []
         items, src = self.commander.mission, (msg.get_srcSystem(), msg.get_srcComponent())
-        if not 0 <= msg.seq < len(items) or getattr(msg, "mission_type", 0) != M.MAV_MISSION_TYPE_MISSION:
+        off = self.seq_offset
+        if not 0 <= msg.seq < len(items) + off or getattr(msg, "mission_type", 0) != M.MAV_MISSION_TYPE_MISSION:
             return [self._ack(M.MAV_MISSION_INVALID_SEQUENCE, *src)]
-        seq, frame, command, _, autocontinue, p1, p2, p3, p4, x, y, z = items[msg.seq].raw
-        current = 1 if seq == self.commander.current else 0
         mav = self.link.codec.mav
-        return [mav.mission_item_int_encode(*src, seq, frame, command, current, autocontinue,
+        if msg.seq < off:  # ArduPilot's item 0: home, AMSL
+            (lat, lon, alt), _ = self.link.telemetry.home()
+            return [mav.mission_item_int_encode(*src, 0, M.MAV_FRAME_GLOBAL, M.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 0, 0, 0,
+                                                round(lat * 1e7), round(lon * 1e7), alt, 0).pack(mav)]
+        seq, frame, command, _, autocontinue, p1, p2, p3, p4, x, y, z = items[msg.seq - off].raw
+        current = 1 if seq == self.commander.current else 0
+        return [mav.mission_item_int_encode(*src, seq + off, frame, command, current, autocontinue,
                                             p1, p2, p3, p4, x, y, z, 0).pack(mav)]
 
     handle_mission_request = handle_mission_request_int  # the legacy request is answered the same way
@@ -253,7 +281,7 @@ class MissionProtocol:
     def handle_mission_set_current(self, msg, addr) -> list[bytes]:
         if not self.link.for_us(msg):
             return []
-        if not self.commander.set_current(msg.seq):
+        if msg.seq < self.seq_offset or not self.commander.set_current(msg.seq - self.seq_offset):
             self.link.statustext(M.MAV_SEVERITY_WARNING, f"no mission item {msg.seq}")
         return []
 
@@ -266,7 +294,7 @@ class MissionProtocol:
         sent_current = None
         for kind, value in c.events:
             if kind == "reached":
-                out.append(mav.mission_item_reached_encode(value).pack(mav))
+                out.append(mav.mission_item_reached_encode(value + self.seq_offset).pack(mav))
             elif kind == "current":
                 if value != sent_current:  # set_current then start_item name the same item
                     sent_current = value

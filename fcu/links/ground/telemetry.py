@@ -13,8 +13,12 @@ import math
 from contract.frames import euler_zup_to_ned, pos_zup_to_ned, vel_zup_to_ned
 from fcu.links.ground.encoders import (  # noqa: F401 - re-exported: link, __init__, tests
     _AUTO_FLAGS,
+    ARDUPILOT_RATES_HZ,
     AUTOPILOTS,
     CAPABILITIES,
+    EKF_ATTITUDE_ONLY,
+    EKF_UNINITIALIZED,
+    EKF_VALID_FLAGS,
     DEFAULT_RATES_HZ,
     GPS_STALE_US,
     MSG_ID_PROTOCOL_VERSION,
@@ -34,6 +38,7 @@ from fcu.links.ground.encoders import (  # noqa: F401 - re-exported: link, __ini
     encode_altitude,
     encode_autopilot_version,
     encode_battery_status,
+    encode_ekf_status_report,
     encode_extended_sys_state,
     encode_gps_raw_int,
     encode_heartbeat,
@@ -44,9 +49,11 @@ from fcu.links.ground.encoders import (  # noqa: F401 - re-exported: link, __ini
     encode_state,
     encode_statustext,
     encode_sys_status,
+    encode_system_time,
     encode_vfr_hud,
     px4_base_mode,
 )
+from fcu.links.ground.apm_modes import CopterMode, copter_base_mode
 from fcu.vehicle import MISSION
 from fcu.vehicle.mission import mission_state
 from fcu.vehicle.modes import px4_custom_mode
@@ -56,12 +63,16 @@ from fcu.vehicle.modes import px4_custom_mode
 class Telemetry:
     """The current value of each message, from the flight core (and the Commander, if any).
 
-    ``link`` gives the codec, the clock, sim_lost and the rejected count.
+    ``link`` gives the codec, the clock, sim_lost and the rejected count. ``copter``: in
+    ArduCopter's dialect its CopterModes (apm_modes), which say the heartbeat's mode; then
+    the mission's numbering starts after ArduPilot's home item (``seq_offset`` 1).
     """
 
-    def __init__(self, link, core, origin, commander=None, autopilot: int = M.MAV_AUTOPILOT_PX4) -> None:
+    def __init__(self, link, core, origin, commander=None, autopilot: int = M.MAV_AUTOPILOT_PX4,
+                 copter=None, capabilities: int = CAPABILITIES) -> None:
         self.link, self.core, self.origin, self.commander = link, core, origin, commander
-        self.autopilot = autopilot
+        self.autopilot, self.copter, self.capabilities = autopilot, copter, capabilities
+        self.seq_offset = 0 if copter is None else 1
 
     def home(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
         """(lat deg, lon deg, alt AMSL m) and local NED (m) of home: the Commander's (set at
@@ -77,7 +88,7 @@ class Telemetry:
         if name == "HEARTBEAT":
             msgs = [self._heartbeat()]
         elif name == "AUTOPILOT_VERSION":
-            msgs = [encode_autopilot_version(mav, link.system_id)]
+            msgs = [encode_autopilot_version(mav, link.system_id, self.capabilities)]
         elif name == "SYS_STATUS":
             msgs = [self._sys_status()]
         elif name == "EXTENDED_SYS_STATE":
@@ -99,6 +110,10 @@ class Telemetry:
                          encode_named_value_float(mav, now_us // 1000, b"MASS_STD", seg.std_kg)]
         elif name == "PROTOCOL_VERSION":
             msgs = [encode_protocol_version(mav)]
+        elif name == "SYSTEM_TIME":
+            msgs = [encode_system_time(mav, 0, now_us // 1000)]
+        elif name == "EKF_STATUS_REPORT":
+            msgs = [self._ekf_status_report()]
         elif name == "MISSION_CURRENT":
             if c is None:
                 return []
@@ -120,7 +135,11 @@ class Telemetry:
         c = self.commander
         runner = c.mission_runner  # last item reached, finished
         seq = c.current if seq is None else seq
-        return encode_mission_current(self.link.codec.mav, seq, len(c.mission), mission_state(runner, c.nav_state))
+        state = mission_state(runner, c.nav_state)
+        if self.seq_offset:  # ArduPilot's: item 0 is home, not counted in total (MAVLink's MISSION_CURRENT)
+            n = len(c.mission)
+            return self.link.codec.mav.mission_current_encode(min(seq, max(n - 1, 0)) + self.seq_offset, n, int(state))
+        return encode_mission_current(self.link.codec.mav, seq, len(c.mission), state)
 
     def throttle_pct(self) -> float:
         """The collective as PX4's VFR_HUD gives it: % of the motors' full thrust (of twice
@@ -147,8 +166,27 @@ class Telemetry:
         amsl = self.origin.alt0_m + up_m
         return encode_altitude(self.link.codec.mav, self.link.now_us, amsl, up_m, amsl - home_amsl)
 
+    def _ekf_status_report(self):
+        """EKF_STATUS_REPORT from the estimator's validity (sensor mode), or a valid estimate
+        (the exact state): no state yet UNINITIALIZED; attitude and height without a valid
+        horizontal position CONST_POS_MODE, as EKF3 reports it; the position test ratio is
+        the estimator's last fix's."""
+        src = self.core.state_source
+        status = src.status() if hasattr(src, "status") and callable(src.status) else None
+        if status is None:
+            flags = EKF_VALID_FLAGS if self.core.last_state is not None else EKF_UNINITIALIZED
+            return encode_ekf_status_report(self.link.codec.mav, flags, 0.0, 0.0, 0.0)
+        if not status.initialised:
+            flags = EKF_UNINITIALIZED
+        else:
+            flags = EKF_VALID_FLAGS if status.xy_valid else EKF_ATTITUDE_ONLY
+        ratio = status.test_ratio_pos if math.isfinite(status.test_ratio_pos) else 1.0
+        return encode_ekf_status_report(self.link.codec.mav, flags, 0.0, min(ratio, 1.0), 0.0)
+
     def _heartbeat(self):
         mav, c, lost = self.link.codec.mav, self.commander, self.link.sim_lost
+        if self.copter is not None:
+            return self._copter_heartbeat()
         if c is None:  # flying the scenario's reference: AUTO.MISSION, armed
             custom = px4_custom_mode(MISSION)
             return encode_heartbeat(mav, custom, px4_base_mode(custom, armed=True),
@@ -157,6 +195,19 @@ class Telemetry:
         state = (M.MAV_STATE_CRITICAL if lost or c.failsafe else
                  M.MAV_STATE_ACTIVE if c.armed else M.MAV_STATE_STANDBY)
         return encode_heartbeat(mav, custom, px4_base_mode(custom, c.armed), state, self.autopilot)
+
+    def _copter_heartbeat(self):
+        """ArduCopter's heartbeat: custom_mode the Copter mode number, base_mode as
+        GCS_MAVLINK_Copter::base_mode; CRITICAL on a failsafe, STANDBY landed, else ACTIVE
+        (vehicle_system_status). Without a Commander (a scripted reference) AUTO, armed."""
+        mav, c, lost = self.link.codec.mav, self.commander, self.link.sim_lost
+        if c is None:
+            mode, armed, landed = CopterMode.AUTO, True, False
+        else:
+            mode, armed, landed = self.copter.observe(c.nav_state, c.armed), c.armed, c.landed or not c.armed
+        state = (M.MAV_STATE_CRITICAL if lost or (c is not None and c.failsafe) else
+                 M.MAV_STATE_STANDBY if landed else M.MAV_STATE_ACTIVE)
+        return encode_heartbeat(mav, int(mode), copter_base_mode(mode, armed), state, self.autopilot)
 
     def armable(self) -> bool:
         """The pre-arm check SYS_STATUS reports: the sim not lost, the vehicle has a state to
@@ -230,6 +281,16 @@ class Streams:
         self.due_at_us = min((self.next_us[n] for n, p in self.period_us.items() if p > 0), default=1 << 62)
         return out
 
+    def set_rate_hz(self, name: str, hz: float) -> bool:
+        """A stream's rate (Hz; 0 or less: off) from now, as REQUEST_DATA_STREAM sets a
+        group's; False for a message not streamed here."""
+        if name not in self.period_us:
+            return False
+        self.period_us[name] = round(1e6 / hz) if hz > 0 else 0
+        self.next_us[name] = self.link.now_us
+        self.due_at_us = 0
+        return True
+
     def restart(self, now_us: int) -> None:
         """Sim time went back to ``now_us``: every stream is due from there."""
         for name in self.next_us:
@@ -264,6 +325,8 @@ class Streams:
         if not math.isfinite(cmd.params[0]):
             return M.MAV_RESULT_DENIED
         name = STREAM_IDS.get(int(cmd.params[0]))
+        if name in ARDUPILOT_RATES_HZ and name not in self.period_us:
+            name = None  # ArduPilot's messages, in its dialect only
         if name is None or (name in VEHICLE_RATES_HZ and self.telemetry.commander is None):
             return M.MAV_RESULT_UNSUPPORTED  # no such message here (MISSION_CURRENT without a vehicle)
         msgs = self.telemetry.encode(name)

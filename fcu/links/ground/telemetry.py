@@ -11,15 +11,16 @@ from __future__ import annotations
 import math
 
 from contract.frames import euler_zup_to_ned, pos_zup_to_ned, vel_zup_to_ned
+from fcu.links.ground.apm_modes import CopterMode, copter_base_mode
 from fcu.links.ground.encoders import (  # noqa: F401 - re-exported: link, __init__, tests
     _AUTO_FLAGS,
     ARDUPILOT_RATES_HZ,
     AUTOPILOTS,
     CAPABILITIES,
+    DEFAULT_RATES_HZ,
     EKF_ATTITUDE_ONLY,
     EKF_UNINITIALIZED,
     EKF_VALID_FLAGS,
-    DEFAULT_RATES_HZ,
     GPS_STALE_US,
     MSG_ID_PROTOCOL_VERSION,
     NO_MISSION_TOTAL,
@@ -53,7 +54,6 @@ from fcu.links.ground.encoders import (  # noqa: F401 - re-exported: link, __ini
     encode_vfr_hud,
     px4_base_mode,
 )
-from fcu.links.ground.apm_modes import CopterMode, copter_base_mode
 from fcu.vehicle import MISSION
 from fcu.vehicle.mission import mission_state
 from fcu.vehicle.modes import px4_custom_mode
@@ -138,7 +138,8 @@ class Telemetry:
         state = mission_state(runner, c.nav_state)
         if self.seq_offset:  # ArduPilot's: item 0 is home, not counted in total (MAVLink's MISSION_CURRENT)
             n = len(c.mission)
-            return self.link.codec.mav.mission_current_encode(min(seq, max(n - 1, 0)) + self.seq_offset, n, int(state))
+            seq = min(seq, n - 1) + self.seq_offset if n else 0
+            return self.link.codec.mav.mission_current_encode(seq, n, int(state))
         return encode_mission_current(self.link.codec.mav, seq, len(c.mission), state)
 
     def throttle_pct(self) -> float:

@@ -183,6 +183,30 @@ LINK_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("QS_REJ_TEXT_T", "rejected_text_s", None, "s", 0.5, 600.0, owner="link"),
 )
 BY_ID = {p.id: p for p in (*PARAMS, *VEHICLE_PARAMS, *LINK_PARAMS)}
+# ArduCopter's names for the same fields, in its units (cm, cm/s, centidegrees: ``scale``),
+# listed beside the others by a ground link speaking ArduCopter's dialect (--autopilot
+# ardupilot) only; the PX4 and QS_ names stay in both. Names and units as ArduCopter's
+# parameter docs (WPNAV_*, RTL_ALT, LAND_SPEED, ANGLE_MAX, FENCE_*, FS_GCS_TIMEOUT,
+# GUID_TIMEOUT, DISARM_DELAY, PILOT_TKOFF_ALT, LOIT_SPEED); the ranges are ours.
+_CM = 100.0
+ARDUPILOT_PARAMS: tuple[ParamSpec, ...] = tuple(ParamSpec(*a, owner="commander", **kw) for *a, kw in (
+    ("WPNAV_SPEED", "speed_mps", None, "cm/s", 10.0, 2000.0, {"scale": _CM}),
+    ("WPNAV_SPEED_UP", "climb_mps", None, "cm/s", 10.0, 1000.0, {"scale": _CM}),
+    ("WPNAV_ACCEL", "accel_mps2", None, "cm/s/s", 10.0, 2000.0, {"scale": _CM}),
+    ("WPNAV_RADIUS", "acceptance_m", None, "cm", 5.0, 5000.0, {"scale": _CM}),
+    ("LAND_SPEED", "land_mps", None, "cm/s", 10.0, 500.0, {"scale": _CM}),
+    ("RTL_ALT", "rtl_alt_m", None, "cm", 50.0, 50000.0, {"scale": _CM}),
+    ("PILOT_TKOFF_ALT", "takeoff_alt_m", None, "cm", TAKEOFF_ALT_RANGE_M[0] * _CM, TAKEOFF_ALT_RANGE_M[1] * _CM,
+     {"scale": _CM}),
+    ("LOIT_SPEED", "manual_speed_mps", None, "cm/s", 50.0, 2000.0, {"scale": _CM}),
+    ("DISARM_DELAY", "disarm_after_land_s", None, "s", 0.0, 60.0, {}),
+    ("FS_GCS_TIMEOUT", "dl_loss_s", None, "s", 1.0, 300.0, {}),
+    ("GUID_TIMEOUT", "offboard_timeout_s", None, "s", 0.1, 60.0, {}),
+    ("FENCE_RADIUS", "fence_radius_m", None, "m", 0.0, 1e4, {}),
+    ("FENCE_ALT_MAX", "fence_alt_m", None, "m", 0.0, 1e4, {}),
+)) + (
+    ParamSpec("ANGLE_MAX", "position.tilt_max_rad", None, "cdeg", 800.0, 8000.0, scale=18000.0 / math.pi),
+)
 
 
 @functools.cache
@@ -307,13 +331,15 @@ def params_text(owners: dict, specs=PARAMS, system_id: int = 1, component_id: in
 
 
 def apply_params_text(owners, text: str, source: str = "<params>", *, live_only: bool = False,
-                      refuse=None) -> tuple[object, list[str], list[str]]:
+                      refuse=None, by_id: dict | None = None) -> tuple[object, list[str], list[str]]:
     """Apply a parameter file: (new owners, ids applied, one error per bad line). ``owners``
     as in params_text (a bare FlightConfig in, a FlightConfig out). A bad line (unknown id,
     not a number, out of range; with live_only, a restart-only parameter) is reported and
     skipped; the others still apply. Values equal to the current one (to 7 digits) are left
     alone and not counted; ids of an owner not given are refused. ``refuse(spec)``, if
-    given, returns why a parameter may not be set here (or None)."""
+    given, returns why a parameter may not be set here (or None). ``by_id``: the ids known
+    (default BY_ID; a ground link passes its own table, ArduCopter's names included)."""
+    by_id = BY_ID if by_id is None else by_id
     bare = not isinstance(owners, dict)
     owners = dict({"flight": owners} if bare else owners)
     applied, errors = [], []
@@ -329,7 +355,7 @@ def apply_params_text(owners, text: str, source: str = "<params>", *, live_only:
         else:
             errors.append(f"{source}:{n}: expected 'NAME VALUE' or QGC's 5 columns, got {raw!r}")
             continue
-        spec = BY_ID.get(pid)
+        spec = by_id.get(pid)
         if spec is None or spec.owner not in owners:
             errors.append(f"{source}:{n}: unknown parameter {pid!r}")
             continue

@@ -294,3 +294,31 @@ def test_px4_dialect_has_no_arducopter_messages():
     link = VehicleLink(core, Codec(1, 1), commander=Commander())
     assert "EKF_STATUS_REPORT" not in link.streams.period_us and link.copter_modes is None
     assert "REQUEST_DATA_STREAM" not in link.handlers
+
+
+# -- parameters ------------------------------------------------------------------------------
+def _param(out, pid: str) -> float:
+    values = [m.param_value for m in out if m.get_type() == "PARAM_VALUE" and m.param_id == pid]
+    assert values, out
+    return values[-1]
+
+
+def test_arducopter_parameter_names_in_its_units_beside_the_px4_ones(gcs):
+    # GIVEN the cruise speed as MPC_XY_CRUISE (m/s): WPNAV_SPEED is the same field in cm/s
+    read = gcs.send(M.MAVLink_param_request_read_message(1, 1, b"WPNAV_SPEED", -1))
+    assert _param(read, "WPNAV_SPEED") == pytest.approx(gcs.c.cfg.speed_mps * 100.0)
+    # WHEN set by its ArduPilot name THEN the vehicle flies it, and the PX4 name says so too
+    assert _param(gcs.send(M.MAVLink_param_set_message(1, 1, b"WPNAV_SPEED", 350.0, 9)), "WPNAV_SPEED") == 350.0
+    assert gcs.c.cfg.speed_mps == pytest.approx(3.5)
+    assert _param(gcs.send(M.MAVLink_param_request_read_message(1, 1, b"MPC_XY_CRUISE", -1)),
+                  "MPC_XY_CRUISE") == pytest.approx(3.5)
+    # out of range: refused with a STATUSTEXT, the value kept
+    out = gcs.send(M.MAVLink_param_set_message(1, 1, b"RTL_ALT", 1e7, 9))
+    assert any("RTL_ALT" in m.text for m in out if m.get_type() == "STATUSTEXT")
+    assert _param(out, "RTL_ALT") == pytest.approx(gcs.c.cfg.rtl_alt_m * 100.0)
+
+
+def test_px4_dialect_has_no_arducopter_parameter_names():
+    core = FlightCore(preset("practical"))
+    link = VehicleLink(core, Codec(1, 1), commander=Commander())
+    assert not any(s.id == "WPNAV_SPEED" for s in link.params.specs)

@@ -36,7 +36,7 @@ from fcu.links.ground.telemetry import (
     autopilot_id,
     encode_statustext,
 )
-from fcu.params import LINK_PARAMS, PARAMS, VEHICLE_PARAMS
+from fcu.params import ARDUPILOT_PARAMS, LINK_PARAMS, PARAMS, VEHICLE_PARAMS
 
 M = mavlink
 DEFAULT_HOME = PX4_HOME  # PX4 SITL's default home (contract.sensors)
@@ -176,7 +176,7 @@ class GroundLink:
             fixed = FixedLimits()
             owners["commander"] = (lambda: c.cfg, lambda cfg: setattr(c, "cfg", cfg))
             owners[FIXED] = (lambda: fixed, lambda cfg: None)  # never set: ParamProtocol refuses
-            specs = (*specs, *VEHICLE_PARAMS)
+            specs = (*specs, *VEHICLE_PARAMS, *(ARDUPILOT_PARAMS if apm else ()))
         self.params = ParamProtocol(self, self.core, specs, owners, param_store)
         self.monitor = HealthMonitor(self, self.core)
         protocols = [self, self.commands, self.params, FtpProtocol(self)]

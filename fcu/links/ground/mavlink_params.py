@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from contract.codec import mavlink
-from fcu.params import BY_ID, ParamSpec, apply_params_text, params_text, value_of, with_param
+from fcu.params import ParamSpec, apply_params_text, params_text, value_of, with_param
 from fcu.vehicle.speeds import SPEED_MAX_MPS
 
 M = mavlink
@@ -41,6 +41,7 @@ class ParamProtocol:
     def __init__(self, link, core, specs: tuple[ParamSpec, ...], owners: dict, store=None) -> None:
         self.link, self.core, self.specs, self.store = link, core, specs, store
         self._owners = owners
+        self._by_id = {s.id: s for s in specs}
         self.defaults = params_text(self.configs(), specs)  # the start-up values
 
     def configs(self) -> dict:
@@ -69,8 +70,7 @@ class ParamProtocol:
                                       len(self.specs), index).pack(mav)
 
     def _spec(self, pid: str) -> ParamSpec | None:
-        spec = BY_ID.get(pid)
-        return spec if spec in self.specs else None
+        return self._by_id.get(pid)
 
     # -- messages ----------------------------------------------------------------------------
     def handle_param_request_list(self, msg, addr) -> list[bytes]:
@@ -120,7 +120,7 @@ class ParamProtocol:
     # -- MAV_CMD_PREFLIGHT_STORAGE -----------------------------------------------------------
     def _load(self, text: str, source: str) -> tuple[list[str], list[str]]:
         configs, applied, errors = apply_params_text(self.configs(), text, source, live_only=True,
-                                                     refuse=self.missing)
+                                                     refuse=self.missing, by_id=self._by_id)
         self._apply(configs)
         return applied, errors
 

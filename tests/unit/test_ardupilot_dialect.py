@@ -322,3 +322,15 @@ def test_px4_dialect_has_no_arducopter_parameter_names():
     core = FlightCore(preset("practical"))
     link = VehicleLink(core, Codec(1, 1), commander=Commander())
     assert not any(s.id == "WPNAV_SPEED" for s in link.params.specs)
+
+
+def test_a_guided_waypoint_is_flown_in_guided_and_not_stored(gcs):
+    gcs.fly()
+    north_e7 = LAT_E7 + round(10.0 / 111_195.0 * 1e7)
+    out = gcs.send(M.MAVLink_mission_item_int_message(1, 1, 0, REL, 16, 2, 0, 0, 0, 0, 0, north_e7, LON_E7, 6.0, 0))
+    assert [m.type for m in out if m.get_type() == "MISSION_ACK"] == [M.MAV_MISSION_ACCEPTED]
+    goal = gcs.c.navigator.pending[0] if gcs.c.navigator.pending else gcs.c.navigator.segment.p1
+    assert goal[0] == pytest.approx(10.0, abs=0.1) and goal[2] == pytest.approx(6.0, abs=1e-3)
+    assert gcs.c.mission == []
+    bad = M.MAVLink_mission_item_int_message(1, 1, 0, REL, 16, 2, 0, 0, 0, 0, 0, north_e7, LON_E7, math.nan, 0)
+    assert [m.type for m in gcs.send(bad) if m.get_type() == "MISSION_ACK"] == [M.MAV_MISSION_ERROR]

@@ -319,6 +319,27 @@ class CopterMessages:
         target = self.frames.local_from_geodetic(msg.lat_int * 1e-7, msg.lon_int * 1e-7, msg.alt, relative)
         return self._fly("pos", target, yaw)
 
+    def handle_mission_item_int(self, msg, addr) -> list[bytes]:
+        """``current`` 2 is ArduPilot's guided waypoint, not a mission item (GCS_MAVLINK::
+        handle_mission_item: Mission Planner's "fly to here"): flown in GUIDED only,
+        answered by MISSION_ACK (ACCEPTED or ERROR); anything else is the mission protocol's."""
+        if msg.current != 2:
+            return self.link.mission.handle_mission_item_int(msg, addr)
+        link = self.link
+        if not link.for_us(msg):
+            return []
+        relative = _GLOBAL_FRAMES.get(msg.frame)
+        ok = (self.modes.reported == C.GUIDED and msg.command == M.MAV_CMD_NAV_WAYPOINT and relative is not None
+              and math.isfinite(msg.z) and abs(msg.x) <= 90e7 and abs(msg.y) <= 180e7)
+        if ok:
+            target = self.frames.local_from_geodetic(msg.x * 1e-7, msg.y * 1e-7, msg.z, relative)
+            ok = self.commander.goto(target) == Result.ACCEPTED
+        if not ok:
+            self._refuse("guided waypoint refused (GUIDED, NAV_WAYPOINT, a global frame, in the air)")
+        mav = link.codec.mav
+        result = M.MAV_MISSION_ACCEPTED if ok else M.MAV_MISSION_ERROR
+        return [mav.mission_ack_encode(msg.get_srcSystem(), msg.get_srcComponent(), result, 0).pack(mav)]
+
     # -- streams -----------------------------------------------------------------------------
     def handle_request_data_stream(self, msg, addr) -> list[bytes]:
         """GCS_MAVLINK::handle_request_data_stream: start_stop 1 sets every message of the

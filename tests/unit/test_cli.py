@@ -122,6 +122,9 @@ def test_fcu_instance_follows_px4s_ports_and_explicit_options_win(monkeypatch):
                  "--gcs-bind", "udp:127.0.0.1:0", "--autopilot", "generic"]) == 0
     o = seen["opts"]
     assert (o.sysid, o.gcs_bind, o.autopilot) == (7, ("127.0.0.1", 0), "generic")
+    # ArduCopter's dialect (issue 22, item 2)
+    assert main(["fcu", "--scenario", "ground", "--no-zenoh", "--autopilot", "ardupilot"]) == 0
+    assert seen["opts"].autopilot == "ardupilot"
     # and an instance without a sysid is refused before anything starts
     seen.clear()
     assert main(["fcu", "--scenario", "ground", "--no-zenoh", "--instance", "255"]) == 2
@@ -152,12 +155,13 @@ def test_up_passes_each_vehicle_its_instance_and_sim_peer(monkeypatch):
     monkeypatch.setattr(Stack, "start_sim", fake_sim)
     monkeypatch.setattr(Stack, "stop", lambda self, c: 0)
     # WHEN `up --vehicles 2 --instance 3` runs with no scenario
-    r = up.run_up(None, vehicles=2, instance=3, zenoh=False, echo=False, autopilot="px4")
+    r = up.run_up(None, vehicles=2, instance=3, zenoh=False, echo=False, autopilot="ardupilot")
     # THEN two fcus and two sims on the ground scenario, instances 3 and 4, sysids 4 and 5
     assert [(n, s) for n, s, _ in started] == [("fcu4", "ground"), ("sim4", "ground"),
                                                 ("fcu5", "ground"), ("sim5", "ground")]
     for (_, _, fcu), (_, _, sim), inst in ((started[0], started[1], 3), (started[2], started[3], 4)):
         assert fcu[fcu.index("--instance") + 1] == str(inst)
+        assert fcu[fcu.index("--autopilot") + 1] == "ardupilot"  # every fcu speaks the dialect asked for
         assert sim[sim.index("--sysid") + 1] == str(inst + 1)
         # each fcu takes states only from its own sim's known address
         peer = fcu[fcu.index("--sim-peer") + 1]

@@ -334,3 +334,20 @@ def test_a_guided_waypoint_is_flown_in_guided_and_not_stored(gcs):
     assert gcs.c.mission == []
     bad = M.MAVLink_mission_item_int_message(1, 1, 0, REL, 16, 2, 0, 0, 0, 0, 0, north_e7, LON_E7, math.nan, 0)
     assert [m.type for m in gcs.send(bad) if m.get_type() == "MISSION_ACK"] == [M.MAV_MISSION_ERROR]
+
+
+def test_reposition_outside_guided_needs_the_change_mode_flag(gcs):
+    # GIVEN a vehicle holding in BRAKE, 5 m up
+    gcs.fly()
+    assert gcs.set_mode(C.BRAKE)[0] == M.MAV_RESULT_ACCEPTED
+
+    def reposition(flags: int) -> int:
+        msg = M.MAVLink_command_int_message(1, 1, REL, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, flags, 0, math.nan,
+                                            LAT_E7 + 500, LON_E7, 6.0)
+        return [m.result for m in gcs.send(msg) if m.get_type() == "COMMAND_ACK"][0]
+
+    # WHEN asked without MAV_DO_REPOSITION_FLAGS_CHANGE_MODE THEN DENIED; with it (MAVProxy's
+    # `guided LAT LON ALT`) ACCEPTED, and the vehicle is in GUIDED
+    assert reposition(0) == M.MAV_RESULT_DENIED
+    assert reposition(M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE) == M.MAV_RESULT_ACCEPTED
+    assert gcs.heartbeat().custom_mode == C.GUIDED

@@ -115,7 +115,7 @@ def test_the_heartbeat_of_a_generic_autopilot_and_a_bad_name():
     link, _ = _vehicle("generic")
     assert _heartbeat(link)[1].autopilot == M.MAV_AUTOPILOT_GENERIC
     with pytest.raises(ValueError, match="autopilot"):
-        _vehicle("ardupilot")
+        _vehicle("betaflight")  # "ardupilot" is a dialect since issue 22 (test_ardupilot_dialect.py)
 
 
 # -- 2. mission events -------------------------------------------------------------------

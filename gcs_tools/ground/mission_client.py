@@ -40,8 +40,22 @@ def _recv(conn, kinds, timeout_s: float, cond=lambda m: True):
     return None
 
 
+# ArduPilot's mission item 0 is home (AP_Mission): QGroundControl and MAVProxy send a home
+# item first to an ArduPilot vehicle, and its download starts with one
+_HOME_ITEM = Item(M.MAV_FRAME_GLOBAL, M.MAV_CMD_NAV_WAYPOINT, (0.0, 0.0, 0.0, 0.0), 0, 0, 0.0)
+
+
+def home_item_first(conn) -> bool:
+    """The vehicle's heartbeat says ArduPilot: its mission numbering starts with home."""
+    state = getattr(conn, "sysid_state", {}).get(conn.target_system)
+    return getattr(state, "mav_autopilot", None) == M.MAV_AUTOPILOT_ARDUPILOTMEGA
+
+
 def upload(conn, items: list[Item], timeout_s: float = 10.0) -> None:
-    """MISSION_COUNT, then one MISSION_ITEM_INT per MISSION_REQUEST(_INT), until MISSION_ACK."""
+    """MISSION_COUNT, then one MISSION_ITEM_INT per MISSION_REQUEST(_INT), until MISSION_ACK;
+    to an ArduPilot vehicle a home item first, as QGroundControl sends it."""
+    if home_item_first(conn):
+        items = [_HOME_ITEM, *items]
     ts, tc = conn.target_system, conn.target_component
     conn.mav.mission_count_send(ts, tc, len(items), M.MAV_MISSION_TYPE_MISSION)
     end = time.monotonic() + timeout_s
@@ -79,7 +93,7 @@ def download(conn, timeout_s: float = 10.0) -> list[Item]:
         items.append(Item(got.frame, got.command, (got.param1, got.param2, got.param3, got.param4),
                           got.x, got.y, got.z, got.autocontinue))
     conn.mav.mission_ack_send(ts, tc, M.MAV_MISSION_ACCEPTED, M.MAV_MISSION_TYPE_MISSION)
-    return items
+    return items[1:] if home_item_first(conn) else items  # an ArduPilot vehicle's item 0 is home
 
 
 def clear(conn, timeout_s: float = 5.0) -> None:

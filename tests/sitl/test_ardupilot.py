@@ -21,6 +21,7 @@ import pytest
 from pymavlink import mavutil
 
 from contract.urls import GCS_PORT_LINE
+from gcs_tools.ground.mission_client import download, load_wpl, upload
 from gcs_tools.launch.stack import Stack
 from gcs_tools.launch.up import Child
 
@@ -145,7 +146,8 @@ def _ack(conn, command: int, timeout_s: float = 5.0) -> int | None:
 
 
 def test_pymavlink_modes_and_a_plain_ardupilot_script_flies_guided(vehicle):
-    fcu, port, _ = vehicle
+    fcu, port, tmp = vehicle
+    (tmp / "p.waypoints").write_text(WAYPOINTS)
     conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255, source_component=190)
     try:
         conn.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
@@ -156,6 +158,10 @@ def test_pymavlink_modes_and_a_plain_ardupilot_script_flies_guided(vehicle):
         conn.set_mode_apm("GUIDED")
         assert _ack(conn, mavutil.mavlink.MAV_CMD_DO_SET_MODE) == mavutil.mavlink.MAV_RESULT_ACCEPTED
         assert _wait(conn, ["HEARTBEAT"], lambda m: conn.flightmode == "GUIDED", 5.0)
+        # the ground tools' mission client puts ArduPilot's home item first, and takes it off again
+        items = load_wpl(tmp / "p.waypoints")
+        upload(conn, items)
+        assert download(conn) == items
         # WHEN a plain ArduPilot script arms, takes off to 5 m above home and goes 8 m north
         conn.arducopter_arm()
         assert _ack(conn, mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM) == mavutil.mavlink.MAV_RESULT_ACCEPTED

@@ -206,3 +206,18 @@ DOCS: dict[str, ParamDoc] = {
     "QS_REJ_TEXT_T": ParamDoc("Rejected packets report interval",
                               "At most one \"rejected packets\" STATUSTEXT per this (sim time)."),
 }
+
+
+def doc_of(spec) -> ParamDoc:
+    """The doc of a parameter of any table: its own, or for ArduCopter's name of one of ours
+    (fcu.params.ARDUPILOT_PARAMS, the same config field) the doc of ours with the alias said."""
+    doc = DOCS.get(spec.id)
+    if doc is not None:
+        return doc
+    from fcu.params import LINK_PARAMS, PARAMS, VEHICLE_PARAMS
+
+    for twin in (*PARAMS, *VEHICLE_PARAMS, *LINK_PARAMS):
+        if (twin.owner, twin.path, twin.index) == (spec.owner, spec.path, spec.index):
+            return ParamDoc(DOCS[twin.id].short, f"{DOCS[twin.id].long} ArduCopter's name for {twin.id}, "
+                                                 f"in {spec.unit}.")
+    raise KeyError(f"{spec.id}: no description (fcu.param_docs.DOCS) and no parameter of ours it names")

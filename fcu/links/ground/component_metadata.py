@@ -38,7 +38,7 @@ import struct
 
 from contract.codec import mavlink
 from fcu.links.ground import param_pack
-from fcu.param_docs import DOCS
+from fcu.param_docs import doc_of
 from fcu.params import ParamSpec, range_of, value_of
 
 M = mavlink
@@ -113,7 +113,7 @@ def _field(config, path: str):
 
 def parameter_entry(spec: ParamSpec, config) -> dict:
     """One parameter in QGC's schema. ``config``: its owner's config object at start-up."""
-    doc = DOCS[spec.id]
+    doc = doc_of(spec)
     lo, hi = range_of(spec, config)
     default = value_of(config, spec)
     entry = {"name": spec.id, "type": "Float", "shortDesc": doc.short, "longDesc": doc.long,

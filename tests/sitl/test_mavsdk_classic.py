@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from gcs_tools.launch.stack import Child
+from gcs_tools.launch.stack import Child, Stack
 
 from .conftest import scenario_file, start_fcu
 
@@ -50,8 +50,19 @@ def classic_python() -> str:
     return str(py)
 
 
+# every flow, in one client process against one vehicle (a vehicle, a mavsdk_server and its
+# connection each cost seconds to start): each flow ends landed and disarmed at home (the
+# mission returns there), so the next one starts where a fresh vehicle would; each test
+# below checks its own flows' results, and a flow that fails names itself in "error" and
+# stops the ones after it
+FLOWS_TAKEOFF = ["telemetry", "takeoff_and_land", "goto", "return_to_launch"]
+FLOWS_MISSION = ["mission"]
+FLOWS_OFFBOARD = ["offboard_position_ned", "offboard_velocity_ned"]
+ALL_FLOWS = FLOWS_TAKEOFF + FLOWS_MISSION + FLOWS_OFFBOARD
+
+
 def _run_flows(procs, tmp_path, python: str, flows: list[str], speed: float = 2.0,
-               timeout_s: float = 240.0) -> dict:
+               timeout_s: float = 720.0) -> dict:
     api_port = _free_port()
     scenario = scenario_file(tmp_path, "demo", duration_s=3600.0)  # the flows end the run, not the sim
     fcu, port = start_fcu(procs, scenario, "--reference", "ground", "--gcs-bind", "udp:127.0.0.1:0",
@@ -69,14 +80,32 @@ def _run_flows(procs, tmp_path, python: str, flows: list[str], speed: float = 2.
         print("\n".join(fcu.lines[-30:]))
     assert line is not None, client.lines[-20:]
     out = json.loads(line.group(1))
-    assert "error" not in out, out
-    assert out["done"] == flows
-    assert fcu.proc.poll() is None
+    out["fcu_alive"] = fcu.proc.poll() is None
     return out
 
 
-def test_classic_takeoff_and_land_goto_return_to_launch_telemetry(procs, tmp_path, classic_python):
-    out = _run_flows(procs, tmp_path, classic_python, ["telemetry", "takeoff_and_land", "goto", "return_to_launch"])
+@pytest.fixture(scope="module")
+def flown(classic_python, tmp_path_factory) -> dict:
+    """ALL_FLOWS flown once by one client (its RESULT), for every test of this module."""
+    with Stack(echo=False, interrupt=True) as stack:
+
+        def procs(name: str, *args: str) -> Child:
+            return stack.start_cli(name, *args)
+
+        procs.stack = stack
+        yield _run_flows(procs, tmp_path_factory.mktemp("classic"), classic_python, ALL_FLOWS)
+
+
+def _check_flown(out: dict, flows: list[str]) -> None:
+    """What each run was checked for: the flows flown to their end, and the fcu still up."""
+    done = out.get("done", [])
+    assert all(f in done for f in flows), (flows, done, out.get("error"))
+    assert out["fcu_alive"]
+
+
+def test_classic_takeoff_and_land_goto_return_to_launch_telemetry(flown):
+    out = flown
+    _check_flown(out, FLOWS_TAKEOFF)
     tel = out["telemetry"]
     assert tel["in_air"] is False and tel["satellites"] > 0 and tel["battery_pct"] > 0
     assert abs(tel["abs_alt_m"] - 488.0) < 0.5  # PX4 SITL's home
@@ -86,14 +115,16 @@ def test_classic_takeoff_and_land_goto_return_to_launch_telemetry(procs, tmp_pat
     assert out["rtl_landed_from_home_m"] < 0.5
 
 
-def test_classic_offboard_position_and_velocity_from_the_ground(procs, tmp_path, classic_python):
-    out = _run_flows(procs, tmp_path, classic_python, ["offboard_position_ned", "offboard_velocity_ned"])
+def test_classic_offboard_position_and_velocity_from_the_ground(flown):
+    out = flown
+    _check_flown(out, FLOWS_OFFBOARD)
     assert out.get("offboard_error") is None and out["offboard_started_on_ground"] is True
     assert len(out["offboard_heading_deg"]) == 2  # both flows turned to face East
 
 
-def test_classic_mission_until_finished_then_rtl(procs, tmp_path, classic_python):
-    out = _run_flows(procs, tmp_path, classic_python, ["mission"])
+def test_classic_mission_until_finished_then_rtl(flown):
+    out = flown
+    _check_flown(out, FLOWS_MISSION)
     assert out["mission_finished"] is True
     total = out["progress"][-1][1]
     assert out["progress"][-1] == [total, total] and total >= 3

@@ -93,7 +93,7 @@ def flown(classic_python, tmp_path_factory) -> dict:
             return stack.start_cli(name, *args)
 
         procs.stack = stack
-        yield _run_flows(procs, tmp_path_factory.mktemp("classic"), classic_python, ALL_FLOWS)
+        yield _run_flows(procs, tmp_path_factory.mktemp("classic"), classic_python, ALL_FLOWS, speed=0.0)
 
 
 def _check_flown(out: dict, flows: list[str]) -> None:

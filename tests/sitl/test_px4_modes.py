@@ -48,7 +48,7 @@ def _set_mode(conn, mode: Mode, sticks=None):
 def test_posctl_from_manual_control_then_rc_loss(procs):
     fcu, port = start_fcu(procs, DEMO, "--reference", "ground")
     m = fcu.wait_line(GCS_PORT_LINE, 10.0)
-    procs("sim", "sim", "--scenario", DEMO, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "2", "--no-zenoh")
+    procs("sim", "sim", "--scenario", DEMO, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "0", "--no-zenoh")
     conn = connect(f"udpout:127.0.0.1:{m.group(2)}")
     try:
         assert command(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
@@ -99,7 +99,9 @@ def test_qgc_virtual_joystick_posctl_from_the_ground(procs):
     descends, is landed (EXTENDED_SYS_STATE) and auto-disarms, the heartbeat POSCTL throughout."""
     fcu, port = start_fcu(procs, DEMO, "--reference", "ground")
     m = fcu.wait_line(GCS_PORT_LINE, 10.0)
-    procs("sim", "sim", "--scenario", DEMO, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "2", "--no-zenoh")
+    # real time: the 3 s (wall) idle on the ground below must stay well inside the 10 s (sim)
+    # auto-disarm of a vehicle that does not take off (free-running, it disarms first)
+    procs("sim", "sim", "--scenario", DEMO, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "1", "--no-zenoh")
     conn = connect(f"udpout:127.0.0.1:{m.group(2)}")
     centred, up, down = (0, 0, 500, 0), (0, 0, 1000, 0), (0, 0, 0, 0)
 

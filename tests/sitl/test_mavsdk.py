@@ -171,7 +171,7 @@ def test_mavsdk_flies_the_vehicle(tmp_path, procs):
     fcu, port = start_fcu(procs, "demo", "--reference", "ground", "--gcs-bind", "udp:127.0.0.1:0",
                           "--gcs", f"udp:127.0.0.1:{api_port}")
     assert fcu.wait_line(re.compile("ground link on"), 10.0)
-    procs("sim", "sim", "--scenario", "demo", "--fcu", f"udp:127.0.0.1:{port}", "--speed", "2", "--no-zenoh")
+    procs("sim", "sim", "--scenario", "demo", "--fcu", f"udp:127.0.0.1:{port}", "--speed", "0", "--no-zenoh")
     try:
         out = asyncio.run(_fly(api_port))
     finally:
@@ -233,7 +233,7 @@ def test_mavsdk_offboard_from_the_ground_mission_finished_and_rtl(tmp_path, proc
     fcu, port = start_fcu(procs, "demo", "--reference", "ground", "--gcs-bind", "udp:127.0.0.1:0",
                           "--gcs", f"udp:127.0.0.1:{api_port}")
     assert fcu.wait_line(re.compile("ground link on"), 10.0)
-    procs("sim", "sim", "--scenario", "demo", "--fcu", f"udp:127.0.0.1:{port}", "--speed", "2", "--no-zenoh")
+    procs("sim", "sim", "--scenario", "demo", "--fcu", f"udp:127.0.0.1:{port}", "--speed", "0", "--no-zenoh")
     try:
         out = asyncio.run(_ground_offboard_mission_rtl(api_port))
         print("MAVSDK modes:", out["modes"])

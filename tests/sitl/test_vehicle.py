@@ -28,7 +28,7 @@ def vehicle(procs):
     fcu, port = start_fcu(procs, DEMO, "--reference", "ground", "--gcs-bind", "udp:127.0.0.1:0",
                           "--gcs", "udp:127.0.0.1:9")
     m = fcu.wait_line(GCS_PORT_LINE, 10.0)
-    procs("sim", "sim", "--scenario", DEMO, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "2", "--no-zenoh")
+    procs("sim", "sim", "--scenario", DEMO, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "0", "--no-zenoh")
     conn = connect(f"udpout:127.0.0.1:{m.group(2)}")
     try:
         yield conn, fcu

@@ -1,4 +1,5 @@
-"""The ground link with a real pymavlink client against a flying fcu (sim at real time)."""
+"""The ground link with a real pymavlink client against a flying fcu (the sim free-running,
+--speed 0: every wait here is on the vehicle's messages, bounded in wall time)."""
 
 from __future__ import annotations
 
@@ -23,11 +24,11 @@ M = mavutil.mavlink
 
 @pytest.fixture
 def flying(tmp_path, procs):
-    path = scenario_file(tmp_path, "practical", 60.0)
+    path = scenario_file(tmp_path, "practical", 600.0)  # free-running, longer than any test here
     fcu, port = start_fcu(procs, path, "--gcs-bind", "udp:127.0.0.1:0", "--gcs", "udp:127.0.0.1:9")
     m = fcu.wait_line(GCS_PORT_LINE, 10.0)
     assert m, fcu.lines
-    procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "1", "--no-zenoh")
+    procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "0", "--no-zenoh")
     gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{m.group(2)}", source_system=255, source_component=190)
     gcs.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
     try:
@@ -170,7 +171,7 @@ def test_parameters_persist_through_preflight_storage_and_a_restart(tmp_path, pr
         fcu, port = start_fcu(procs, path, "--gcs-bind", "udp:127.0.0.1:0", "--params", str(pfile))
         m = fcu.wait_line(GCS_PORT_LINE, 10.0)
         assert m, fcu.lines
-        sim = procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "1",
+        sim = procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "0",
                     "--no-zenoh")
         gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{m.group(2)}", source_system=255, source_component=190)
         gcs.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
@@ -237,7 +238,7 @@ def test_arming_waits_for_a_vehicle_state(tmp_path, procs):
         assert text is not None and "no vehicle state" in text.text
     finally:
         gcs.close()
-    procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "1", "--no-zenoh")
+    procs("sim", "sim", "--scenario", path, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "0", "--no-zenoh")
     conn = connect(f"udpout:127.0.0.1:{m.group(2)}")
     try:
         wait_ready_to_arm(conn, 30.0)

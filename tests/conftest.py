@@ -14,6 +14,7 @@ SLOW_FILES = (
     "tests/sitl/test_campaign.py",  # 76
     "tests/sitl/test_lockstep.py",  # 50
     "tests/sitl/test_multi_vehicle.py",  # 47
+    "tests/sitl/test_ardupilot.py",  # 45 (measured in the full run, the two tests)
     "tests/sitl/test_netns.py",  # 46
     "tests/sitl/test_px4_plant.py",  # 44
     "tests/sitl/test_failsafes.py",  # 41

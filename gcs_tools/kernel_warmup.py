@@ -80,6 +80,13 @@ def compile_flight_core(config=None, scenario=None) -> bool:
     return True
 
 
+def core_is_cold() -> bool:
+    """The flight core's compiled code is not in the cache yet (an fcu starting now compiles it)."""
+    from fcu.core import kernel as K
+
+    return cache_is_cold(K.core_step)
+
+
 def sim_is_cold() -> bool:
     """The plant's compiled code is not in the cache yet."""
     from sim import plant_kernel

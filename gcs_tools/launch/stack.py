@@ -29,6 +29,8 @@ from pathlib import Path
 
 from contract.urls import GCS_PORT_LINE, SIM_PORT_LINE
 
+COLD_START_S = 240.0  # the bound on an fcu's start on a cold numba cache (start_fcu)
+
 
 class StackError(RuntimeError):
     """A child did not start as expected (its last lines are in the message)."""
@@ -326,6 +328,12 @@ class Stack:
         """`quadsitl fcu --scenario SCENARIO --sim udp:127.0.0.1:0 EXTRA...`, waited for until
         it prints its sim port. Returns (child, sim_port, gcs_port or None without a ground
         link). StackError if it does not get that far within timeout_s (s)."""
+        from gcs_tools.kernel_warmup import core_is_cold
+
+        if core_is_cold():
+            # a cold numba cache: the fcu compiles its core before it binds (about 3 s alone,
+            # far more with both cores busy: a fresh clone's test run starts two at once)
+            timeout_s = max(timeout_s, COLD_START_S)
         fcu = self.start_cli(name, "fcu", "--scenario", scenario, "--sim", sim_url, *extra, stats=stats, **kw)
         if self._warmup is None:
             # a cold numba cache: the plant compiles now, while the fcu compiles its core

@@ -5,19 +5,27 @@ from __future__ import annotations
 
 import multiprocessing
 import sys
+import threading
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
 
 def map_jobs(fn: Callable, jobs: list, workers: int) -> Iterable:
     """fn(job) for every job, in completion order: in this process with one worker (or one
-    job), else in a pool of forked workers (spawned where fork is missing), one job each."""
+    job), else in a pool of worker processes, one job each: forked from this process when it
+    runs no other thread; else from a fork server (or spawned), since a fork copies the locks
+    other threads hold (a pytest-xdist worker's channel thread: a pool worker once hung on
+    one for good)."""
     if workers == 1 or len(jobs) <= 1:
         for j in jobs:
             yield fn(j)
         return
     methods = multiprocessing.get_all_start_methods()
-    ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+    if "fork" in methods and threading.active_count() == 1:
+        method = "fork"
+    else:
+        method = "forkserver" if "forkserver" in methods else "spawn"
+    ctx = multiprocessing.get_context(method)
     with ctx.Pool(min(workers, len(jobs))) as pool:
         yield from pool.imap_unordered(fn, jobs, chunksize=1)
 

@@ -14,7 +14,6 @@ ArduCopter SITL user drives them, on one vehicle for the module (sim at --speed 
 from __future__ import annotations
 
 import re
-import sys
 import time
 
 import pytest
@@ -23,10 +22,9 @@ from pymavlink import mavutil
 from contract.urls import GCS_PORT_LINE
 from gcs_tools.ground.mission_client import download, load_wpl, upload
 from gcs_tools.launch.stack import Stack
-from gcs_tools.launch.up import Child
 
 from .conftest import scenario_file
-from .test_mavproxy import _mavproxy
+from .test_mavproxy import MavproxyConsole
 
 HOME_LAT, HOME_LON = 47.397742, 8.545594
 # ArduPilot's waypoint file: item 0 is home (never flown), then relative altitudes (frame 3):
@@ -64,20 +62,10 @@ def vehicle(tmp_path_factory):
 def test_mavproxy_guided_takeoff_auto_mission_with_gripper_rtl_land(vehicle):
     fcu, port, tmp = vehicle
     (tmp / "m.waypoints").write_text(WAYPOINTS)
-    mp = Child("mavproxy", [sys.executable, _mavproxy(), "--master", f"udpout:127.0.0.1:{port}"],
-               echo=False, stdin=True, cwd=str(tmp))
+    mp = MavproxyConsole(port, tmp, fcu)
+    do, wait = mp.do, mp.wait
     try:
         assert mp.wait_line(re.compile(r"Detected vehicle 1:1"), 30.0), mp.lines
-
-        def do(cmd: str, expect: str, timeout_s: float = 20.0) -> re.Match:
-            found = mp.wait_line(re.compile(expect), timeout_s, since=mp.send(cmd))
-            assert found, (cmd, mp.lines[-30:], fcu.lines[-10:])
-            return found
-
-        def wait(expect: str, since: int, timeout_s: float) -> re.Match:
-            found = mp.wait_line(re.compile(expect), timeout_s, since=since)
-            assert found, (expect, mp.lines[-30:], fcu.lines[-10:])
-            return found
 
         # GIVEN the vehicle on the ground: MAVProxy lists ArduCopter's modes, by their names
         listed = do("mode", r"Available modes:\s+(.*)").group(1).replace(" ", "").split(",")
@@ -114,7 +102,7 @@ def test_mavproxy_guided_takeoff_auto_mission_with_gripper_rtl_land(vehicle):
         assert fcu.wait_line(re.compile(r"mode LAND -> LANDED"), 60.0), fcu.lines[-10:]
         do("disarm", r"Got COMMAND_ACK: COMPONENT_ARM_DISARM: ACCEPTED")
         wait(r"^DISARMED", since, 20.0)  # MAVProxy saw the heartbeat disarmed
-        mp.proc.stdin.close()  # end of input: MAVProxy quits
+        mp.end_input()  # end of input: MAVProxy quits
     finally:
         mp.stop()
         (tmp / "mavproxy.out").write_text("\n".join(mp.lines))  # kept for a failure's reader

@@ -55,6 +55,40 @@ def _mavproxy() -> str:
     return exe
 
 
+class MavproxyConsole:
+    """MAVProxy as a user runs it (its own process, commands on stdin), for the tests:
+    ``do(cmd, expect)`` types a command and waits for a line matching ``expect``, ``wait``
+    waits for one since line ``since``; both fail with MAVProxy's and the fcu's last lines."""
+
+    def __init__(self, port: int, cwd, fcu) -> None:
+        self.fcu = fcu
+        self.child = Child("mavproxy", [sys.executable, _mavproxy(), "--master", f"udpout:127.0.0.1:{port}"],
+                           echo=False, stdin=True, cwd=str(cwd))
+        self.lines = self.child.lines
+
+    def send(self, cmd: str) -> int:
+        return self.child.send(cmd)
+
+    def wait_line(self, pattern, timeout_s: float, since: int = 0):
+        return self.child.wait_line(pattern, timeout_s, since=since)
+
+    def wait(self, expect: str, since: int, timeout_s: float) -> re.Match:
+        found = self.child.wait_line(re.compile(expect), timeout_s, since=since)
+        assert found, (expect, self.child.lines[-30:], self.fcu.lines[-10:])
+        return found
+
+    def do(self, cmd: str, expect: str, timeout_s: float = 20.0) -> re.Match:
+        found = self.child.wait_line(re.compile(expect), timeout_s, since=self.child.send(cmd))
+        assert found, (cmd, self.child.lines[-30:], self.fcu.lines[-10:])
+        return found
+
+    def end_input(self) -> None:
+        self.child.proc.stdin.close()
+
+    def stop(self) -> None:
+        self.child.stop()
+
+
 def test_mavproxy_params_waypoints_modes_mission_rtl_land(tmp_path, procs):
     scenario = scenario_file(tmp_path, "demo", duration_s=3600.0)  # the vehicle outlives the session
     fcu, port = start_fcu(procs, scenario, "--reference", "ground", "--gcs-bind", "udp:127.0.0.1:0")
@@ -62,21 +96,11 @@ def test_mavproxy_params_waypoints_modes_mission_rtl_land(tmp_path, procs):
     assert m, fcu.lines
     procs("sim", "sim", "--scenario", scenario, "--fcu", f"udp:127.0.0.1:{port}", "--speed", "2", "--no-zenoh")
     (tmp_path / "m.waypoints").write_text(WAYPOINTS)
-    mp = Child("mavproxy", [sys.executable, _mavproxy(), "--master", f"udpout:127.0.0.1:{m.group(2)}"],
-               echo=False, stdin=True, cwd=str(tmp_path))
+    mp = MavproxyConsole(int(m.group(2)), tmp_path, fcu)
+    do, wait = mp.do, mp.wait
     workarounds = []
     try:
         assert mp.wait_line(re.compile(r"Detected vehicle 1:1"), 30.0), mp.lines
-
-        def do(cmd: str, expect: str, timeout_s: float = 20.0) -> re.Match:
-            found = mp.wait_line(re.compile(expect), timeout_s, since=mp.send(cmd))
-            assert found, (cmd, mp.lines[-30:], fcu.lines[-10:])
-            return found
-
-        def wait(expect: str, since: int, timeout_s: float) -> re.Match:
-            found = mp.wait_line(re.compile(expect), timeout_s, since=since)
-            assert found, (expect, mp.lines[-30:], fcu.lines[-10:])
-            return found
 
         def mode(cmd: str, name: str) -> str:
             """``cmd`` (``mode NAME`` or a mode typed as a command); if MAVProxy fails on it
@@ -144,7 +168,7 @@ def test_mavproxy_params_waypoints_modes_mission_rtl_land(tmp_path, procs):
         do("land", r"Got COMMAND_ACK: DO_LAND_START: ACCEPTED")
         wait(r"Mode LAND", since, 10.0)
         wait(r"^DISARMED", since, 40.0)  # touched down, auto-disarmed
-        mp.proc.stdin.close()  # end of input: MAVProxy quits
+        mp.end_input()  # end of input: MAVProxy quits
     finally:
         mp.stop()
         (tmp_path / "mavproxy.out").write_text("\n".join(mp.lines))  # kept for a failure's reader

@@ -255,16 +255,24 @@ class CopterMessages:
             return "yaw-rate targets are not flown (give a yaw)"
         return None
 
+    def _target_gate(self, msg):
+        """What a position target must pass first (for us, in GUIDED, a type_mask flown here):
+        (the reply that ends it, None), or (None, the mask's (use_pos, use_vel, use_yaw))."""
+        why = self._guided(msg)
+        if why is not None:
+            return ([] if why == "not for us" else self._refuse(why)), None
+        mask = self._mask(msg.type_mask)
+        if isinstance(mask, str):
+            return self._refuse(mask), None
+        return None, mask
+
     def handle_set_position_target_local_ned(self, msg, addr) -> list[bytes]:
         """As ArduCopter: in GUIDED only; MAV_FRAME_LOCAL_NED is north/east of the local
         origin and down from home (ArduCopter adds home's altitude), the OFFSET and BODY frames
         are from where the vehicle is (BODY ones turned by its heading)."""
-        why = self._guided(msg)
-        if why is not None:
-            return [] if why == "not for us" else self._refuse(why)
-        mask = self._mask(msg.type_mask)
-        if isinstance(mask, str):
-            return self._refuse(mask)
+        done, mask = self._target_gate(msg)
+        if done is not None:
+            return done
         use_pos, _, use_yaw = mask
         frame = msg.coordinate_frame
         if frame not in _LOCAL_FRAMES:
@@ -297,12 +305,9 @@ class CopterMessages:
     def handle_set_position_target_global_int(self, msg, addr) -> list[bytes]:
         """As ArduCopter: in GUIDED only; lat/lon degE7, alt in the frame's reference (AMSL,
         above home, or above terrain: the ground here is flat at home)."""
-        why = self._guided(msg)
-        if why is not None:
-            return [] if why == "not for us" else self._refuse(why)
-        mask = self._mask(msg.type_mask)
-        if isinstance(mask, str):
-            return self._refuse(mask)
+        done, mask = self._target_gate(msg)
+        if done is not None:
+            return done
         use_pos, _, use_yaw = mask
         relative = _GLOBAL_FRAMES.get(msg.coordinate_frame)
         if relative is None:

@@ -153,6 +153,8 @@ def test_mavlink_crc32_is_the_unreflected_zlib_crc():
     data = bytes(range(256)) * 3
     assert mavlink_crc32(data) == zlib.crc32(data, 0xFFFFFFFF) ^ 0xFFFFFFFF
     assert mavlink_crc32(b"") == 0
+    # the check string, as the table-driven crc32part computes it (no inversions), and in parts
+    assert mavlink_crc32(b"123456789") == 0x2DFD2D88 == mavlink_crc32(b"456789", mavlink_crc32(b"123"))
 
 
 def test_decimal_places_show_three_digits_of_the_smallest_value():

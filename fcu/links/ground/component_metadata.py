@@ -35,6 +35,7 @@ from __future__ import annotations
 import json
 import math
 import struct
+import zlib
 
 from contract.codec import mavlink
 from fcu.links.ground import param_pack
@@ -56,26 +57,12 @@ GROUPS = {  # the group a parameter editor files a parameter under, by config pa
 }
 
 
-def _crc_table() -> tuple[int, ...]:
-    table = []
-    for n in range(256):
-        c = n
-        for _ in range(8):
-            c = (c >> 1) ^ 0xEDB88320 if c & 1 else c >> 1
-        table.append(c)
-    return tuple(table)
-
-
-_CRC_TABLE = _crc_table()
-
-
 def mavlink_crc32(data: bytes, crc: int = 0) -> int:
     """MAVLink's CRC-32 of ``data`` (continuing from ``crc``): the reflected 0xEDB88320
     polynomial without zlib's initial and final inversion, as PX4's crc32part and
-    ArduPilot's crc_crc32 compute it for CalcFileCRC32 and the metadata's fileCrc."""
-    for b in data:
-        crc = _CRC_TABLE[(crc ^ b) & 0xFF] ^ (crc >> 8)
-    return crc
+    ArduPilot's crc_crc32 compute it for CalcFileCRC32 and the metadata's fileCrc. zlib's C
+    loop with its two inversions undone (zlib inverts the start value and the result)."""
+    return zlib.crc32(data, crc ^ 0xFFFFFFFF) ^ 0xFFFFFFFF
 
 
 def decimal_places(*values: float) -> int:

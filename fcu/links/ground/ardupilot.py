@@ -35,6 +35,7 @@ from fcu.links.ground.apm_modes import (
     copter_mode,
 )
 from fcu.links.ground.commands import yaw_zup
+from fcu.links.ground.mavlink_modes import set_mode_reply
 from fcu.vehicle.mode_offboard import REPLAN_M
 from fcu.vehicle.results import Result
 
@@ -206,12 +207,7 @@ class CopterMessages:
             result = self.commands.set_mode(msg.custom_mode)
         else:
             result = M.MAV_RESULT_UNSUPPORTED
-        src = (msg.get_srcSystem(), msg.get_srcComponent())
-        entry = M.enums["MAV_RESULT"].get(result)
-        link.log(f"fcu: SET_MODE(base {msg.base_mode}, custom {msg.custom_mode}) from {src[0]}/{src[1]}: "
-                 f"{entry.name if entry else result}")
-        mav = link.codec.mav
-        return [mav.command_ack_encode(M.MAVLINK_MSG_ID_SET_MODE, result, 0, 0, *src).pack(mav)]
+        return set_mode_reply(link, msg, result, "", M.MAVLINK_MSG_ID_SET_MODE)
 
     # -- GUIDED's targets --------------------------------------------------------------------
     def _mask(self, mask: int) -> tuple[bool, bool, bool] | str:

@@ -17,6 +17,17 @@ from fcu.vehicle.modes import px4_main_sub
 M = mavlink
 
 
+def set_mode_reply(link, msg, result: int, what: str, ack_command: int) -> list[bytes]:
+    """A SET_MODE's answer in either dialect: the log line (``what``: the mode it named, or
+    "") and the COMMAND_ACK for ``ack_command`` (PX4: DO_SET_MODE; ArduPilot: SET_MODE's id)."""
+    src = (msg.get_srcSystem(), msg.get_srcComponent())
+    entry = M.enums["MAV_RESULT"].get(result)
+    link.log(f"fcu: SET_MODE(base {msg.base_mode}, custom {msg.custom_mode}) from {src[0]}/{src[1]}: "
+             f"{what}{entry.name if entry else result}")
+    mav = link.codec.mav
+    return [mav.command_ack_encode(ack_command, result, 0, 0, *src).pack(mav)]
+
+
 class ModeProtocol:
     def __init__(self, link, commander) -> None:
         self.link, self.commander = link, commander
@@ -30,12 +41,7 @@ class ModeProtocol:
         mode = mode_from_request(msg.base_mode, main, sub)
         result = (M.MAV_RESULT_UNSUPPORTED if mode is None
                   else mav_result(self.commander.select_mode(mode)))
-        src = (msg.get_srcSystem(), msg.get_srcComponent())
-        entry = M.enums["MAV_RESULT"].get(result)
-        link.log(f"fcu: SET_MODE(base {msg.base_mode}, custom {msg.custom_mode}) from {src[0]}/{src[1]}: "
-                 f"{mode or 'unknown'} {entry.name if entry else result}")
-        mav = link.codec.mav
-        return [mav.command_ack_encode(M.MAV_CMD_DO_SET_MODE, result, 0, 0, *src).pack(mav)]
+        return set_mode_reply(link, msg, result, f"{mode or 'unknown'} ", M.MAV_CMD_DO_SET_MODE)
 
     def handle_manual_control(self, msg, addr) -> list[bytes]:
         link = self.link

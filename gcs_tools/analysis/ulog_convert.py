@@ -2,23 +2,25 @@
 columns) as a ULog file, for PX4's log tools (Flight Review, PlotJuggler, pyulog's
 ulog_info / ulog2csv).
 
-Topics with PX4's names and fields where the table holds what they mean, in NED/FRD
-(contract.frames does every conversion), one sample per control period:
+The topics of the live logs (fcu.logger's and sim.truth_log's schemas, so a converted run and
+a flown one read alike), in NED/FRD (contract.frames does every conversion), one sample per
+control period, NaN in the fields the table does not hold (the estimate's velocity and
+heading, the normalised thrust):
 
 - ``vehicle_local_position`` (x, y, z, xy_valid, z_valid): the position the fcu flew on (the
   estimate on sensors; invalid until the estimator has a state);
 - ``vehicle_local_position_setpoint`` (x, y, z, yaw);
 - ``vehicle_attitude_setpoint`` (q_d), ``vehicle_rates_setpoint`` (roll, pitch, yaw);
-- the truth, as PX4 SITL logs it: ``vehicle_local_position_groundtruth`` (x, y, z),
+- the truth, as PX4 SITL logs it: ``vehicle_local_position_groundtruth`` (x, y, z, heading),
   ``vehicle_attitude_groundtruth`` (q), ``vehicle_angular_velocity_groundtruth`` (xyz);
   on the exact state (no sensors) the fcu flew the truth, so ``vehicle_attitude`` and
   ``vehicle_angular_velocity`` are written too;
 - quadsitl's own: ``quadsitl_adaptation`` (m̂, ŵ1, ŵ2, ŵ3, the mass since the last payload
   event and its σ), ``quadsitl_payload_truth`` (the true mass, w1, w2, inertia),
-  ``quadsitl_wrench`` (thrust N, torques N m FRD), ``quadsitl_motors`` (commanded and
-  delivered thrust per motor, N, PX4's quad-X order).
+  ``quadsitl_wrench`` (thrust N, torques N m FRD), ``quadsitl_motors`` and
+  ``quadsitl_motors_delivered`` (commanded and delivered thrust per motor, N, quad-X order).
 
-PX4's own thrust and torque setpoints and actuator_motors are normalised to the airframe's
+PX4's thrust and torque setpoints and actuator_motors are normalised to the airframe's
 limits, which the table does not hold: they are not written rather than guessed.
 """
 
@@ -33,27 +35,20 @@ import numpy as np
 from contract.csvlog import read_array
 from contract.frames import euler_zup_to_ned, flu_to_frd, pos_zup_to_ned, quat_from_euler
 from contract.ulog import ULogWriter, write_info
+from fcu.logger import TOPICS as FCU_TOPICS
+from sim.truth_log import TRUTH_TOPICS
 
 F32_REL = 1e-6  # float32's rounding (2^-24 = 6e-8) with room: mocap's 1 mm noise is far above it
 
-TOPICS = {
-    "vehicle_local_position": [("float", "x"), ("float", "y"), ("float", "z"), ("bool", "xy_valid"),
-                               ("bool", "z_valid")],
-    "vehicle_local_position_setpoint": [("float", "x"), ("float", "y"), ("float", "z"), ("float", "yaw")],
-    "vehicle_attitude_setpoint": [("float[4]", "q_d")],
-    "vehicle_rates_setpoint": [("float", "roll"), ("float", "pitch"), ("float", "yaw")],
-    "vehicle_local_position_groundtruth": [("float", "x"), ("float", "y"), ("float", "z")],
-    "vehicle_attitude_groundtruth": [("float[4]", "q")],
-    "vehicle_angular_velocity_groundtruth": [("float[3]", "xyz")],
-    "vehicle_attitude": [("float[4]", "q")],
-    "vehicle_angular_velocity": [("float[3]", "xyz")],
-    "quadsitl_adaptation": [("float", "mass_est_kg"), ("float[3]", "w1_hat"), ("float[3]", "w2_hat_radps2"),
-                            ("float[3]", "w3_hat_kgm2"), ("float", "mass_seg_kg"), ("float", "mass_seg_std_kg")],
-    "quadsitl_payload_truth": [("float", "mass_kg"), ("float[3]", "w1"), ("float[3]", "w2_radps2"),
-                               ("float[3]", "inertia_kgm2")],
-    "quadsitl_wrench": [("float", "thrust_n"), ("float[3]", "torque_frd_nm")],
-    "quadsitl_motors": [("float[4]", "cmd_n"), ("float[4]", "delivered_n")],
-}
+# the live logs' schemas (fcu --ulog, sim --ulog), so a converted run and a flown one have the
+# same topics; what the table does not hold (velocities, the normalised setpoints) is NaN
+_NAMES = ("vehicle_local_position", "vehicle_local_position_setpoint", "vehicle_attitude_setpoint",
+          "vehicle_rates_setpoint", "vehicle_attitude", "vehicle_angular_velocity", "quadsitl_adaptation",
+          "quadsitl_wrench", "quadsitl_motors")
+TOPICS = {**{name: FCU_TOPICS[name] for name in _NAMES},
+          **{name: TRUTH_TOPICS[name] for name in ("vehicle_local_position_groundtruth", "vehicle_attitude_groundtruth",
+                                                    "vehicle_angular_velocity_groundtruth", "quadsitl_payload_truth",
+                                                    "quadsitl_motors_delivered")}}
 TRUTH_ONLY = ("vehicle_attitude", "vehicle_angular_velocity")  # written only on the exact state
 
 
@@ -119,15 +114,19 @@ def _write_row(log: ULogWriter, ids: dict, t: int, r: dict, est: list[float]) ->
     def v(name):
         return r.get(name, math.nan)
 
-    w = log.write
+    w, nan = log.write, math.nan
     pos_ok = all(math.isfinite(e) for e in est)
-    w(ids["vehicle_local_position"], t, *pos_zup_to_ned(tuple(est)), pos_ok, pos_ok)
+    heading = euler_zup_to_ned((v("phi_rad"), v("theta_rad"), v("psi_rad")))[2]
+    # the table holds the estimate's position, not its velocity or heading
+    w(ids["vehicle_local_position"], t, *pos_zup_to_ned(tuple(est)), nan, nan, nan, nan, pos_ok, pos_ok, False, False)
     sp = pos_zup_to_ned((v("x_m_d"), v("y_m_d"), v("z_m_d")))
     att_d = euler_zup_to_ned((v("phi_rad_d"), v("theta_rad_d"), v("psi_rad_d")))
+    no_thrust = (nan, nan, nan)  # normalised by the airframe's limits, which the table does not hold
     w(ids["vehicle_local_position_setpoint"], t, *sp, att_d[2])
-    w(ids["vehicle_attitude_setpoint"], t, quat_from_euler(att_d))
-    w(ids["vehicle_rates_setpoint"], t, *flu_to_frd((v("p_radps_d"), v("q_radps_d"), v("r_radps_d"))))
-    w(ids["vehicle_local_position_groundtruth"], t, *pos_zup_to_ned((v("x_m"), v("y_m"), v("z_m"))))
+    w(ids["vehicle_attitude_setpoint"], t, quat_from_euler(att_d), no_thrust)
+    w(ids["vehicle_rates_setpoint"], t, *flu_to_frd((v("p_radps_d"), v("q_radps_d"), v("r_radps_d"))), no_thrust)
+    w(ids["vehicle_local_position_groundtruth"], t, *pos_zup_to_ned((v("x_m"), v("y_m"), v("z_m"))), nan, nan, nan,
+      heading)
     q = _quat_ned(v("phi_rad"), v("theta_rad"), v("psi_rad"))
     rates = flu_to_frd((v("p_radps"), v("q_radps"), v("r_radps")))
     w(ids["vehicle_attitude_groundtruth"], t, q)
@@ -141,7 +140,8 @@ def _write_row(log: ULogWriter, ids: dict, t: int, r: dict, est: list[float]) ->
     w(ids["quadsitl_payload_truth"], t, v("mass_true_kg"), [v(f"w1_true_{a}") for a in "pqr"],
       [v(f"w2_true_{a}") for a in "pqr"], [v(f"inertia_true_{a}") for a in "pqr"])
     w(ids["quadsitl_wrench"], t, v("u_n"), flu_to_frd((v("tau_p_nm"), v("tau_q_nm"), v("tau_r_nm"))))
-    w(ids["quadsitl_motors"], t, [v(f"motor{i}_cmd_n") for i in range(1, 5)], [v(f"motor{i}_n") for i in range(1, 5)])
+    w(ids["quadsitl_motors"], t, [v(f"motor{i}_cmd_n") for i in range(1, 5)])
+    w(ids["quadsitl_motors_delivered"], t, [v(f"motor{i}_n") for i in range(1, 5)])
 
 
 def join_ulogs(out: Path, names: list[str], who: str) -> list[str]:

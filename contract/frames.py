@@ -44,6 +44,14 @@ def euler_ned_to_zup(euler_ned_rad: Vec3) -> Vec3:
 euler_zup_to_ned = euler_ned_to_zup
 
 
+def heading_frame_to_ned(v_m: Vec3, heading_ned_rad: float) -> Vec3:
+    """A vector in a frame turned by the vehicle's heading (MAVLink's MAV_FRAME_BODY_NED:
+    x forward, y right, z down, level) into NED."""
+    ch, sh = math.cos(heading_ned_rad), math.sin(heading_ned_rad)
+    x, y, z = v_m
+    return (ch * x - sh * y, sh * x + ch * y, z)
+
+
 def wrap_pi(angle_rad: float) -> float:
     """Wrap an angle to [-pi, pi)."""
     return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi

@@ -227,3 +227,15 @@ def test_state_from_any_wire_odometry_is_bit_identical(pos, q, vel, rate):
             continue
         assert _bits(_state_tuple(fr.state_from_odometry(o))) == _bits(ref)
     assert _bits(_odo_tuple(odo.quantised())) == _bits(tuple(_ref_f32(v) for v in (pos, q, vel, rate)))
+
+
+def test_a_heading_frame_vector_turns_into_ned():
+    import math
+
+    from contract.frames import heading_frame_to_ned
+
+    # heading east (90 deg): forward is east, right is south, down stays down
+    fwd = heading_frame_to_ned((1.0, 0.0, 2.0), math.pi / 2)
+    right = heading_frame_to_ned((0.0, 1.0, 0.0), math.pi / 2)
+    assert fwd == pytest.approx((0.0, 1.0, 2.0), abs=1e-12)
+    assert right == pytest.approx((-1.0, 0.0, 0.0), abs=1e-12)

@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 
 from contract.codec import mavlink
-from contract.frames import euler_zup_to_ned, pos_ned_to_zup, vel_ned_to_zup
+from contract.frames import euler_zup_to_ned, heading_frame_to_ned, pos_ned_to_zup, vel_ned_to_zup
 from fcu.links.ground.apm_modes import (
     ARMABLE,
     FLOWN,
@@ -285,8 +285,7 @@ class CopterMessages:
             yaw = yaw_zup(msg.yaw + (heading if body else 0.0))
         x, y, z = (msg.x, msg.y, msg.z) if use_pos else (msg.vx, msg.vy, msg.vz)
         if body:
-            ch, sh = math.cos(heading), math.sin(heading)
-            x, y = ch * x - sh * y, sh * x + ch * y
+            x, y, z = heading_frame_to_ned((x, y, z), heading)
         if not use_pos:
             return self._fly("vel", vel_ned_to_zup((x, y, z)), yaw)
         if frame == M.MAV_FRAME_LOCAL_NED:
